@@ -1,0 +1,2 @@
+"""epsrig: EPS test-rig software."""
+__version__ = "0.1.0"

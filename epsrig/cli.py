@@ -1,0 +1,92 @@
+"""The `epsrig` command line.
+
+Each sub-command lives in its own module in `epsrig/commands/` with a function
+`add_parser(subparsers)` that registers it and sets `func=handler` on its parser; `handler(args)`
+returns the exit code (0 = success). Commands are discovered, so adding one touches no shared file.
+
+Conventions (ARCHITECTURE.md): `--help` everywhere; `--json` prints one JSON document on stdout;
+human text, progress and warnings go to stderr; on bad input or a fault a non-zero exit with one
+line on stderr and no traceback (EPSRIG_DEBUG=1 shows it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import pkgutil
+import sys
+from typing import Any
+
+import epsrig
+from epsrig.errors import EpsrigError
+
+
+def emit_json(doc: Any) -> None:
+    """Print one JSON document on stdout (numpy scalars and arrays are converted)."""
+
+    def default(o: Any) -> Any:
+        if hasattr(o, "tolist"):
+            return o.tolist()
+        if hasattr(o, "__fspath__"):
+            return os.fspath(o)
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+    json.dump(doc, sys.stdout, default=default, indent=1, allow_nan=False)
+    sys.stdout.write("\n")
+    sys.stdout.flush()
+
+
+def say(*parts: Any) -> None:
+    """Human-readable text for the user: always stderr, so that stdout stays machine-readable."""
+    print(*parts, file=sys.stderr, flush=True)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as argparse does, without the usage dump
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="epsrig", description="EPS test-rig software: run procedures, log to MCAP, "
+                     "fit the friction model, estimate rack force, diagnose the model.")
+    parser.add_argument("--version", action="version", version=f"epsrig {epsrig.__version__}")
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND", parser_class=_Parser)
+    import epsrig.commands as pkg
+
+    for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"epsrig.commands.{info.name}")
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        code = args.func(args)
+        return int(code or 0)
+    except EpsrigError as e:
+        print(f"epsrig: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("epsrig: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as e:  # noqa: BLE001 - the contract: no traceback on the console
+        if os.environ.get("EPSRIG_DEBUG"):
+            raise
+        print(f"epsrig: internal error: {type(e).__name__}: {e} (EPSRIG_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return 70
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Sub-commands of `epsrig`, one module each (see epsrig/cli.py)."""
