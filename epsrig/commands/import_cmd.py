@@ -1,0 +1,39 @@
+"""`epsrig import FILE.csv|.mf4|.mat [--out LOG.mcap] [--map NAME=SOURCE ...]`: lab data into a log."""
+
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "import", help="import CSV, MDF4 (.mf4) or MATLAB (.mat) data into a log",
+        description="Imports a CSV file (header row of contract signal names, 't' required, optional "
+        "unit suffix like 'F_r [N]'), an MDF4 file (.mf4, via asammdf) or a MATLAB .mat file (via "
+        "scipy.io; dSPACE X/Y exports too) into an epsrig MCAP log that every other command reads like a "
+        "rig log. Columns that are not contract signals are kept as extra signals (with a warning). "
+        "Nothing is written unless the whole file is valid. Prints the path of the log.")
+    p.add_argument("file", metavar="FILE", help="input .csv, .mf4 or .mat file")
+    p.add_argument("--out", metavar="LOG.mcap", help="output log (default: FILE with suffix .mcap)")
+    p.add_argument("--map", action="append", default=[], metavar="NAME=SOURCE",
+                   help="use the file's channel SOURCE as signal NAME, e.g. --map T_sen=TorsionBarTrq "
+                   "(repeatable)")
+    p.add_argument("--allow-nan", action="store_true", help="keep NaN cells (default: an error)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output log")
+    p.add_argument("--json", action="store_true",
+                   help='one JSON document on stdout: {"log", "rows", "signals", "warnings", "format"}')
+    p.set_defaults(func=handler)
+
+
+def handler(args) -> int:
+    from epsrig.cli import emit_json, say
+    from epsrig.importers import import_file
+
+    res = import_file(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force)
+    for w in res.warnings:
+        say(f"epsrig: warning: {w}")
+    if args.json:
+        emit_json({"log": str(res.log), "rows": res.rows, "signals": res.signals, "warnings": res.warnings,
+                   "format": res.source_format})
+    else:
+        say(f"imported {res.rows} samples of {len(res.signals)} signal(s) from {args.file}")
+        print(res.log)
+    return 0

@@ -1,0 +1,63 @@
+"""`epsrig info LOG [--json]`: duration, channels with counts and rates, metadata, procedure events."""
+
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "info", help="summary of a log: duration, channels, metadata, events",
+        description="Shows a log's duration, its channels with message counts and rates, the run "
+        "metadata (procedure, parameters, versions, seed), the exit reason and the procedure events. "
+        "A log cut short by a crash is read up to its last complete chunk and reported as truncated.")
+    p.add_argument("log", metavar="LOG", help="an epsrig MCAP log")
+    p.add_argument("--json", action="store_true",
+                   help='one JSON document on stdout: {"file", "duration", "truncated", "notes", '
+                   '"exit_reason", "metadata", "channels", "signals", "events": [{"t", "kind", "detail", '
+                   '"params"}]}')
+    p.set_defaults(func=handler)
+
+
+def describe(path) -> dict:
+    from epsrig.logfile import LogReader
+
+    with LogReader(path) as r:
+        return {"file": str(path), "duration": r.duration, "truncated": r.truncated, "notes": list(r.notes),
+                "exit_reason": r.exit_reason, "metadata": r.metadata, "channels": r.channels(),
+                "signals": r.signal_names(), "units": r.units(), "events": r.events}
+
+
+def _short(v, n: int = 70) -> str:
+    import json
+
+    s = v if isinstance(v, str) else json.dumps(v)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def handler(args) -> int:
+    from epsrig.cli import emit_json, say
+
+    doc = describe(args.log)
+    for note in doc["notes"]:
+        say(f"epsrig: note: {note}")
+    if args.json:
+        emit_json(doc)
+        return 0
+    out = [f"{doc['file']}",
+           f"  duration     {doc['duration']:.3f} s",
+           f"  truncated    {'yes' if doc['truncated'] else 'no'}",
+           f"  exit reason  {doc['exit_reason'] if doc['exit_reason'] is not None else '(log not closed)'}",
+           "  metadata"]
+    for k, v in doc["metadata"].items():
+        out.append(f"    {k:<18} {_short(v)}")
+    out.append("  channels")
+    w = max((len(c["topic"]) for c in doc["channels"]), default=8)
+    for c in doc["channels"]:
+        sig = f"  [{', '.join(c['signals'])}]" if c["signals"] else ""
+        out.append(f"    {c['topic']:<{w}}  {c['count']:>9} msgs  {c['rate']:>8.1f} Hz  {c['kind']}{sig}")
+    out.append(f"  events ({len(doc['events'])})")
+    for e in doc["events"]:
+        params = f"  {_short(e['params'], 60)}" if e["params"] else ""
+        t = f"{e['t']:.3f}" if isinstance(e["t"], int | float) else str(e["t"])
+        out.append(f"    {t:>10}  {e['kind']:<10} {e['detail']}{params}")
+    print("\n".join(out))
+    return 0
