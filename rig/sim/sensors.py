@@ -1,0 +1,134 @@
+"""Sensor path of the simulated rig: what the ECU, the load-cell amplifier, the linear-motor encoder
+and the steering-robot encoder report, from the plant's true values (issue 3 item 2).
+
+Per 1 kHz tick and channel (config `[sim.sensors]`):
+    ECU signals (T_sen, T_em, omega_rot, phi_rot, temp):
+        v = truth delayed by the ECU filter delay (+ `signal_delay` on one signal), linear
+            interpolation between ticks for fractional delays (a delay line, not a filter);
+        T_sen also carries the torsion-bar sensor offset (`torque_offset` effect) before the delay;
+        v += noise * N(0, 1);  v = lsb * round(v / lsb)
+        phi_rot: resolver LSB = 2 pi / (pole_pairs * 2^resolver_bits), noise before quantisation.
+    Load cell F_r, rack position x_r, steering-robot delta_sw / omega_sw: noise + quantisation,
+        no ECU delay (their own devices; delta_sw LSB = 2 pi / 2^encoder_bits_sw). The rack position
+        sensor is the linear-motor encoder at the tie-rod end (plant truth `x_t`), so tie-rod
+        compliance and the `backlash` lash lie between measured x_r and phi_rot / i_APA.
+
+Noise is drawn from `numpy.random.Generator(PCG64(seed))` in blocks of `NOISE_BLOCK` ticks, so
+the same seed and inputs give bit-identical values whether the plant is stepped online or run offline
+(`rig.sim.plant.simulate`), and a different seed changes only the noise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+MEAS_NAMES: tuple[str, ...] = ("T_sen", "T_em", "omega_rot", "phi_rot", "temp", "F_r", "x_r", "delta_sw",
+                               "omega_sw")
+N_MEAS = len(MEAS_NAMES)
+N_ECU = 5  # the first five channels come from the ECU and pass its delay line
+HIST = 64  # ticks of ECU history kept (max delay 60 ticks)
+NOISE_BLOCK = 1024
+
+HMASK = HIST - 1  # HIST is a power of two
+# sensor parameter vector layout: noise[0:9], lsb[9:18], 1/lsb (0 = none) [18:27],
+# delay_ticks[27:32], T_sen offset [32]
+SP_NOISE = 0
+SP_LSB = N_MEAS
+SP_INV_LSB = 2 * N_MEAS
+SP_DELAY = 3 * N_MEAS
+SP_OFFSET = 3 * N_MEAS + N_ECU
+N_SP = SP_OFFSET + 1
+
+
+def sensor_params(cfg, dt: float) -> np.ndarray:
+    """Pack `SimConfig` sensor settings (and the sensor-path effects) into the kernel vector."""
+    s, e = cfg.sensors, cfg.effects
+    sp = np.zeros(N_SP)
+    sp[SP_NOISE:SP_NOISE + N_MEAS] = [s.noise_T_sen, s.noise_T_em, s.noise_omega_rot, s.noise_phi_rot,
+                                      s.noise_temp, s.noise_F_r, s.noise_x_r, 0.0, s.noise_omega_sw]
+    lsb_phi = 2 * math.pi / (s.pole_pairs * 2.0**s.resolver_bits)
+    lsb_sw = 2 * math.pi / 2.0**s.encoder_bits_sw
+    lsb = np.array([s.lsb_T_sen, s.lsb_T_em, s.lsb_omega_rot, lsb_phi, s.lsb_temp, s.lsb_F_r, s.lsb_x_r,
+                    lsb_sw, 0.0])
+    sp[SP_LSB:SP_LSB + N_MEAS] = lsb
+    sp[SP_INV_LSB:SP_INV_LSB + N_MEAS] = np.divide(1.0, lsb, out=np.zeros(N_MEAS), where=lsb > 0)
+    delays = np.full(N_ECU, s.ecu_filter_delay)
+    if e.signal_delay.enabled:
+        delays[MEAS_NAMES.index(e.signal_delay.signal)] += e.signal_delay.delay
+    ticks = delays / dt
+    if ticks.max() > HIST - 2:
+        from epsrig.errors import EpsrigError
+
+        raise EpsrigError(f"sim.sensors: ECU delay {delays.max() * 1e3:.1f} ms exceeds {HIST - 2} ticks")
+    sp[SP_DELAY:SP_DELAY + N_ECU] = ticks
+    sp[SP_OFFSET] = e.torque_offset.offset if e.torque_offset.enabled else 0.0
+    return sp
+
+
+class NoiseSource:
+    """Seeded standard-normal noise, one row of N_MEAS values per tick, drawn in fixed blocks."""
+
+    def __init__(self, seed: int):
+        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
+        self.block = self._draw()
+        self.i = 0
+
+    def _draw(self) -> np.ndarray:
+        # float32 normals: half the cost of float64 ones, and ample resolution for sensor noise
+        return self.rng.standard_normal((NOISE_BLOCK, N_MEAS), dtype=np.float32)
+
+    def row(self) -> np.ndarray:
+        if self.i == NOISE_BLOCK:
+            self.block = self._draw()
+            self.i = 0
+        r = self.block[self.i]
+        self.i += 1
+        return r
+
+    def rows(self, n: int) -> np.ndarray:
+        """n rows, the same sequence `row()` would give n times."""
+        out = np.empty((n, N_MEAS), dtype=np.float32)
+        k = 0
+        while k < n:
+            if self.i == NOISE_BLOCK:
+                self.block = self._draw()
+                self.i = 0
+            m = min(n - k, NOISE_BLOCK - self.i)
+            out[k:k + m] = self.block[self.i:self.i + m]
+            self.i += m
+            k += m
+        return out
+
+
+@njit(cache=True, inline="always")
+def _quant(v, lsb, inv_lsb):
+    if inv_lsb > 0.0:
+        return lsb * math.floor(v * inv_lsb + 0.5)
+    return v
+
+
+@njit(cache=True, inline="always")
+def sense_tick(raw, n, hist, sp, noise, out):
+    """One sensor tick. raw: the N_MEAS undelayed true values of MEAS_NAMES at tick n (0, 1, ...);
+    hist: (HIST, N_ECU) ring buffer; noise: N_MEAS standard normals; out: measured values."""
+    w = n & HMASK
+    for k in range(N_ECU):
+        hist[w, k] = raw[k]
+    hist[w, 0] += sp[SP_OFFSET]
+    for k in range(N_MEAS):
+        if k < N_ECU:
+            d = sp[SP_DELAY + k]
+            i0 = int(d)
+            fr = d - i0
+            ia = n - i0
+            if ia < 1:  # before the history starts: the first sample
+                v = hist[0, k]
+            else:
+                v = (1.0 - fr) * hist[ia & HMASK, k] + fr * hist[(ia - 1) & HMASK, k]
+        else:
+            v = raw[k]
+        v += sp[SP_NOISE + k] * noise[k]
+        out[k] = _quant(v, sp[SP_LSB + k], sp[SP_INV_LSB + k])
