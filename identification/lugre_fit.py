@@ -1,0 +1,168 @@
+"""LuGre dynamic parameters sigma0, sigma1_0, omega_sigma1 (paper eq. 2, Table 2) from dynamic logs
+(sine sweep, presliding excitation) by simulation-error minimisation.
+
+The friction torque is measured through the 1-mass balance (eq. 1d, `segments.friction_torque`) and
+compared with the LuGre model of the estimator (`estimator.friction.lugre_run`, compiled), driven
+by the measured rotor speed and rack force; the bristle state z is simulated, never observed, so the
+residual is a simulation error. The static level T_fs (eq. 3 or the 2Q map) comes from the params
+file and stays fixed. Measurement and model output pass through the same zero-phase low-pass (the
+inertia term J_1m * domega/dt amplifies speed noise), and the speed that drives the model is
+low-passed the same way (noise on omega around a reversal would otherwise make the simulated
+bristles chatter). Parameters are fitted in log space with bounds (scipy.optimize.least_squares,
+trust-region reflective).
+
+Confidence intervals: from the Jacobian at the optimum, cov = s^2 (J^T J)^-1 with s^2 the residual
+variance, inflated by the integrated autocorrelation time of the residuals (low-passed, correlated
+samples carry less information than their count suggests), then Student's t at 95 % on the log
+parameters and mapped back (asymmetric intervals).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+from scipy.optimize import least_squares
+from scipy.signal import butter, sosfiltfilt
+
+from epsrig.errors import EpsrigError
+
+from .segments import Mech, friction_torque
+
+LUGRE_NAMES = ("sigma0", "sigma1_0", "omega_sigma1")
+BOUNDS = {"sigma0": (0.05, 500.0), "sigma1_0": (1e-5, 5.0), "omega_sigma1": (0.01, 100.0)}
+
+
+@dataclass
+class LuGreFit:
+    params: dict[str, float]
+    ci95: dict[str, list[float]]
+    rmse: float                    # Nm  filtered measured vs simulated friction
+    rmse_start: float              # Nm  same with the starting parameters
+    n: int                         # samples used
+    tau_int: float                 # integrated autocorrelation time of the residual (samples)
+    nfev: int
+    fixed: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    t: np.ndarray | None = None    # evaluation samples, for plots
+    T_meas: np.ndarray | None = None
+    T_model: np.ndarray | None = None
+    T_start: np.ndarray | None = None
+
+
+def _tau_int(r: np.ndarray, max_lag: int = 2000) -> float:
+    """Integrated autocorrelation time 1 + 2 sum rho_k (initial positive sequence), >= 1."""
+    r = r - r.mean()
+    n = len(r)
+    L = min(max_lag, n // 4)
+    f = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[: L + 1]
+    if acf[0] <= 0:
+        return 1.0
+    rho = acf / acf[0]
+    s = 0.0
+    for k in range(1, L + 1):
+        if rho[k] <= 0:
+            break
+        s += rho[k]
+    return max(1.0, 1.0 + 2.0 * s)
+
+
+def prepare(sig: dict[str, np.ndarray], mech: Mech, f_cut: float = 40.0, t_range=None):
+    """Measured friction (eq. 1d), low-passed speed and rack force for the fit; returns a dict."""
+    t = np.asarray(sig["t"], float)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    sos = butter(4, min(f_cut, 0.4 * fs), fs=fs, output="sos")
+    om_f = sosfiltfilt(sos, sig["omega_rot"])
+    T_meas = friction_torque({**sig, "omega_rot": om_f}, mech, smooth=0.0)
+    mask = np.ones(len(t), bool)
+    if t_range is not None:
+        mask = (t >= t_range[0]) & (t <= t_range[1])
+    return {"t": t, "dt": 1.0 / fs, "sos": sos, "omega": om_f, "F_r": np.asarray(sig["F_r"], float),
+            "T_meas": sosfiltfilt(sos, T_meas), "mask": mask}
+
+
+def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4,
+              edge: float = 0.2) -> LuGreFit:
+    """Fit the LuGre parameters `fit_names` to one or more prepared records (see `prepare`).
+
+    `params` is an EpsParams: its static friction part and the LuGre values not fitted stay fixed;
+    its LuGre values are the starting point. `edge` seconds at each record end are not scored (the
+    zero-phase filter's edge transients)."""
+    from estimator.friction import lugre_run
+
+    if not data:
+        raise EpsrigError("no dynamic record to fit the LuGre parameters to")
+    names = list(fit_names)
+    lg = params.lugre
+    start = {k: float(getattr(lg, k)) for k in LUGRE_NAMES}
+    for k in names:
+        lo, hi = BOUNDS[k]
+        start[k] = min(max(start[k], lo * 1.01), hi / 1.01)
+    fixed = {k: v for k, v in start.items() if k not in names}
+    idx = []
+    for d in data:
+        m = d["mask"].copy()
+        ne = int(edge / d["dt"])
+        m[:ne] = False
+        m[len(m) - ne:] = False
+        sel = np.flatnonzero(m)[::decimate]
+        if sel.size < 20:
+            raise EpsrigError(f"dynamic record too short for the LuGre fit ({sel.size} samples scored)")
+        idx.append(sel)
+
+    def simulate(theta) -> list[np.ndarray]:
+        ov = dict(fixed)
+        ov.update({k: float(math.exp(v)) for k, v in zip(names, theta, strict=True)})
+        out = []
+        for d in data:
+            T = lugre_run(d["omega"], d["F_r"], params, d["dt"], **ov)
+            out.append(sosfiltfilt(d["sos"], T))
+        return out
+
+    def resid(theta):
+        sims = simulate(theta)
+        return np.concatenate([(d["T_meas"] - s)[i] for d, s, i in zip(data, sims, idx, strict=True)])
+
+    th0 = np.log([start[k] for k in names])
+    lb = np.log([BOUNDS[k][0] for k in names])
+    ub = np.log([BOUNDS[k][1] for k in names])
+    r0 = resid(th0)
+    res = least_squares(resid, th0, bounds=(lb, ub), x_scale=1.0, diff_step=1e-3, method="trf")
+    r = res.fun
+    n, p = len(r), len(names)
+    tau = _tau_int(r)
+    s2 = float(r @ r) / max(n - p, 1)
+    Jm = res.jac
+    cov = np.linalg.pinv(Jm.T @ Jm) * s2 * tau
+    dof = max(int(n / tau) - p, 1)
+    q = stats.t.ppf(0.975, dof)
+    half = q * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    fitted = {k: float(math.exp(v)) for k, v in zip(names, res.x, strict=True)}
+    ci = {k: [float(math.exp(v - h)), float(math.exp(v + h))]
+          for k, v, h in zip(names, res.x, half, strict=True)}
+    notes = []
+    for k, v in zip(names, res.x, strict=True):
+        if np.isclose(v, np.log(BOUNDS[k][0]), atol=1e-3) or np.isclose(v, np.log(BOUNDS[k][1]), atol=1e-3):
+            notes.append(f"{k} ended at its bound {math.exp(v):.4g}: not identifiable from these logs")
+    sims = simulate(res.x)
+    sims0 = simulate(th0)
+    i0 = idx[0]
+    return LuGreFit(params=fitted, ci95=ci, rmse=float(np.sqrt(np.mean(r * r))),
+                    rmse_start=float(np.sqrt(np.mean(r0 * r0))), n=n, tau_int=tau, nfev=int(res.nfev),
+                    fixed=fixed, notes=notes, t=data[0]["t"][i0], T_meas=data[0]["T_meas"][i0],
+                    T_model=sims[0][i0], T_start=sims0[0][i0])
+
+
+def dynamic_t_range(events: list[dict]) -> tuple[float, float] | None:
+    """The one `measure` step of a dynamic procedure log (the sweep), or None to use the whole log
+    (no events, or several measure steps as in a preload-id log)."""
+    steps = sorted((e for e in events or () if e.get("kind") == "step"), key=lambda e: e["t"])
+    meas = [k for k, e in enumerate(steps) if (e.get("params") or {}).get("phase") == "measure"]
+    if len(meas) != 1:
+        return None
+    k = meas[0]
+    t1 = steps[k + 1]["t"] if k + 1 < len(steps) else float("inf")
+    return float(steps[k]["t"]), float(t1)

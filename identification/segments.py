@@ -1,0 +1,404 @@
+"""Measuring windows for static friction identification (paper, "Measurement and Identification of
+Friction Model").
+
+A measuring window is a stretch of a log where the rotor turns at constant speed under a constant
+rack preload. In such a window the 1-mass balance of paper eq. (1d) gives the friction torque
+
+    T_f = T_1m - F_r / i_APA - J_1m * domega_rot/dt          (eq. 1d solved for T_f)
+    T_1m = T_em + (i_pi / i_APA) * T_sen                      (eq. 1a, `epsrig.signals.T_1m`)
+
+Windows come from the procedure events when the log has them (Interface 5: a `step` event with
+`phase = "measure"` opens a window that lasts until the next `step` event), otherwise from the
+signals alone (imported CSV/MDF/MAT logs): stretches where the smoothed speed and the smoothed rack
+force are both steady. Either way, transients are trimmed and windows that are too short, not at
+constant speed or preload, at standstill, reversing, near a rack end stop or overlapping a fault
+are discarded (each rejection is counted by reason).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from epsrig.errors import EpsrigError
+from epsrig.signals import T_1m
+
+#: signals every friction fit needs (eq. 1); `x_r` is used for the end-stop check when present
+REQUIRED = ("T_sen", "T_em", "omega_rot", "F_r")
+OPTIONAL = ("x_r", "phi_rot")
+#: procedures whose logs are dynamic (no constant-speed windows): left out of the static map
+DYNAMIC_PROCEDURES = ("sine-sweep", "step", "freq-response", "torque-injection")
+
+
+@dataclass
+class Mech:
+    """The mechanics eq. (1) needs (a subset of `EpsParams.mechanics`)."""
+
+    i_APA: float = 2400.0
+    i_pi: float = 125.0
+    J_1m: float = 1.32e-4
+    x_r_max: float = 0.075
+
+    @classmethod
+    def from_params(cls, params) -> Mech:
+        m = params.mechanics
+        return cls(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m, x_r_max=m.x_r_max)
+
+
+@dataclass
+class Settings:
+    """Window detection and acceptance settings (SI units)."""
+
+    min_duration: float = 0.25     # s      shortest usable window (after trimming)
+    trim: float = 0.05             # s      cut from each end of an event window (filter delays)
+    omega_min: float = 0.3         # rad/s  below: standstill / creep (presliding, not the static map)
+    target_tol: float = 0.1        # 1      event windows: mean speed within this of the target
+    spread_outlier: float = 4.0    # 1      reject spread > this x the median spread (stick-slip)
+    omega_rel_tol: float = 0.05    # 1      allowed std of smoothed speed relative to its mean
+    omega_abs_tol: float = 0.05    # rad/s  ... plus this absolute allowance
+    F_rel_tol: float = 0.03        # 1      allowed std of smoothed rack force relative to its mean
+    F_abs_tol: float = 15.0        # N      ... plus this absolute allowance
+    x_r_margin: float = 0.03       # 1      reject when |x_r| > (1 - margin) * x_r_max
+    smooth: float = 0.05           # s      moving-average length for the steadiness tests
+    steady_len: float = 0.2        # s      rolling window of the signal-only steadiness test
+    settle: float = 0.0            # s      signal-only windows: extra cut after reaching steady speed
+    recover_partial: bool = False  # event windows not steady throughout: keep their steady stretch
+                                   # (off: such short post-breakaway stretches bias the CIs slightly)
+    n_batches: int = 10            # batch means for the standard error of a window mean
+
+
+@dataclass
+class Window:
+    """One measuring window (all values SI, signed as logged)."""
+
+    t0: float
+    t1: float
+    i0: int
+    i1: int
+    omega: float          # rad/s  mean omega_rot
+    F: float              # N      mean F_r (load)
+    T_f: float            # Nm     mean friction torque, eq. (1d); sign of omega
+    spread: float         # Nm     standard deviation of the per-sample T_f
+    se: float             # Nm     standard error of T_f (batch means: honours autocorrelation)
+    count: int            # samples
+    source: str           # "events" or "signals"
+    omega_target: float | None = None
+    F_target: float | None = None
+    rep: int | None = None
+    log: str = ""
+
+    @property
+    def direction(self) -> int:
+        return 1 if self.omega >= 0 else -1
+
+    @property
+    def T_fs(self) -> float:
+        """Static friction level as a positive magnitude (eq. 3 left-hand side)."""
+        return self.direction * self.T_f
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class WindowSet:
+    windows: list[Window]
+    rejected: Counter = field(default_factory=Counter)
+    source: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_candidates(self) -> int:
+        return len(self.windows) + sum(self.rejected.values())
+
+
+# ---------------------------------------------------------------------------------------------------
+def _fs(t: np.ndarray) -> float:
+    if len(t) < 2:
+        raise EpsrigError("log has fewer than 2 samples in /signals")
+    dt = np.median(np.diff(t))
+    if not dt > 0:
+        raise EpsrigError("signal time base 't' is not increasing")
+    return 1.0 / float(dt)
+
+
+def domega_dt(t: np.ndarray, omega: np.ndarray, smooth: float = 0.02) -> np.ndarray:
+    """Numerical derivative of the (moving-average smoothed) rotor speed, rad/s^2."""
+    n = max(1, int(round(smooth * _fs(t))))
+    om = uniform_filter1d(np.asarray(omega, float), n, mode="nearest") if n > 1 else omega
+    return np.gradient(om, t)
+
+
+def friction_torque(sig: dict[str, np.ndarray], mech: Mech, smooth: float = 0.02) -> np.ndarray:
+    """Per-sample friction torque from the 1-mass balance, eq. (1d) with eq. (1a), in Nm."""
+    t1m = T_1m(sig["T_em"], sig["T_sen"], mech.i_pi, mech.i_APA)
+    return t1m - sig["F_r"] / mech.i_APA - mech.J_1m * domega_dt(sig["t"], sig["omega_rot"], smooth)
+
+
+def _batch_se(x: np.ndarray, n_batches: int) -> float:
+    """Standard error of the mean of an autocorrelated series by non-overlapping batch means."""
+    n = len(x)
+    b = min(n_batches, n // 5)
+    if b < 2:
+        return float(np.std(x, ddof=1) / math.sqrt(max(n, 1))) if n > 1 else float("nan")
+    m = n // b
+    means = x[: b * m].reshape(b, m).mean(axis=1)
+    se_batch = float(np.std(means, ddof=1) / math.sqrt(b))
+    se_white = float(np.std(x, ddof=1) / math.sqrt(n))
+    return max(se_batch, se_white)
+
+
+def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mech, st: Settings, source: str,
+           faults: np.ndarray) -> tuple[Window | None, str]:
+    """Accept or reject the window [i0, i1) and compute its statistics."""
+    t = sig["t"]
+    if i1 - i0 < 5 or t[i1 - 1] - t[i0] < st.min_duration:
+        return None, "too short"
+    if faults.size and np.any((faults >= t[i0]) & (faults <= t[i1 - 1])):
+        return None, "fault during window"
+    om = om_s[i0:i1]
+    F = F_s[i0:i1]
+    om_mean = float(np.mean(sig["omega_rot"][i0:i1]))
+    F_mean = float(np.mean(sig["F_r"][i0:i1]))
+    if abs(om_mean) < st.omega_min:
+        return None, "standstill"
+    if np.any(np.sign(om) != np.sign(om_mean)):
+        return None, "speed reverses"
+    if np.std(om) > st.omega_rel_tol * abs(om_mean) + st.omega_abs_tol:
+        return None, "speed not constant"
+    if np.std(F) > st.F_rel_tol * abs(F_mean) + st.F_abs_tol:
+        return None, "preload not constant"
+    if "x_r" in sig and np.any(np.abs(sig["x_r"][i0:i1]) > (1.0 - st.x_r_margin) * mech.x_r_max):
+        return None, "rack near end stop"
+    x = T_f[i0:i1]
+    if not np.all(np.isfinite(x)):
+        return None, "non-finite samples"
+    # mean of J*domega/dt over the window is J*(omega_end - omega_start)/duration: use the smoothed
+    # end values so that the mean does not depend on the noisy per-sample derivative
+    dur = float(t[i1 - 1] - t[i0])
+    t1m = T_1m(sig["T_em"][i0:i1], sig["T_sen"][i0:i1], mech.i_pi, mech.i_APA)
+    T_mean = float(np.mean(t1m - sig["F_r"][i0:i1] / mech.i_APA) - mech.J_1m * (om[-1] - om[0]) / dur)
+    w = Window(t0=float(t[i0]), t1=float(t[i1 - 1]), i0=int(i0), i1=int(i1), omega=om_mean, F=F_mean,
+               T_f=T_mean, spread=float(np.std(x, ddof=1)), se=_batch_se(x, st.n_batches),
+               count=int(i1 - i0), source=source)
+    return w, ""
+
+
+def _smoothed(sig, st: Settings):
+    n = max(1, int(round(st.smooth * _fs(sig["t"]))))
+    om_s = uniform_filter1d(np.asarray(sig["omega_rot"], float), n, mode="nearest")
+    F_s = uniform_filter1d(np.asarray(sig["F_r"], float), n, mode="nearest")
+    return om_s, F_s
+
+
+def _fault_times(events) -> np.ndarray:
+    return np.array([e["t"] for e in events or () if e.get("kind") in ("fault", "abort", "safe_state")],
+                    float)
+
+
+def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Mech,
+                        st: Settings | None = None) -> WindowSet:
+    """Windows from procedure events (Interface 5): a `measure` step until the next `step` event."""
+    st = st or Settings()
+    t = sig["t"]
+    steps = sorted((e for e in events if e.get("kind") == "step"), key=lambda e: e["t"])
+    faults = _fault_times(events)
+    T_f = friction_torque(sig, mech)
+    om_s, F_s = _smoothed(sig, st)
+    steady, n_st = _steady_mask(sig, mech, st, om_s, F_s)
+    out = WindowSet([], Counter(), "events")
+    for k, e in enumerate(steps):
+        p = e.get("params") or {}
+        if p.get("phase") != "measure":
+            continue
+        ta = float(e["t"]) + st.trim
+        tb = (float(steps[k + 1]["t"]) if k + 1 < len(steps) else float(t[-1])) - st.trim
+        # a fault ends a window early: the samples after it are not a measurement
+        later = faults[faults >= e["t"]]
+        if later.size:
+            tb = min(tb, float(later[0]) - st.trim)
+        i0, i1 = np.searchsorted(t, ta), np.searchsorted(t, tb, side="right")
+        w, why = _stats(sig, T_f, om_s, F_s, i0, i1, mech, st, "events", np.array([]))
+        if w is None and st.recover_partial and why in ("speed not constant", "preload not constant", "speed reverses",
+                                 "standstill"):
+            # the speed reached its target late in the window (e.g. breaking away from a reversal
+            # under high load): keep the longest steady stretch inside the window, if long enough
+            a, b = _longest_run(steady[i0:i1])
+            if b > a:
+                a2 = i0 + a + (n_st // 2 if a > 0 else 0)
+                b2 = i0 + b - (n_st // 2 if i0 + b < i1 else 0)
+                w, why2 = _stats(sig, T_f, om_s, F_s, a2, b2, mech, st, "events", np.array([]))
+                why = why if w is None else why2
+        if w is None:
+            out.rejected[why] += 1
+            continue
+        w.omega_target = _float_or_none(p.get("omega_rot_target"))
+        w.F_target = _float_or_none(p.get("F_preload"))
+        w.rep = int(p["rep"]) if p.get("rep") is not None else None
+        if w.omega_target is not None and abs(w.omega - w.omega_target) > (
+                st.target_tol * abs(w.omega_target) + st.omega_abs_tol):
+            out.rejected["speed off target"] += 1  # e.g. still breaking away from a reversal
+            continue
+        out.windows.append(w)
+    return _reject_outliers(out, st)
+
+
+def _reject_outliers(ws: WindowSet, st: Settings) -> WindowSet:
+    """Drop windows whose friction spread is far above the typical one: stick-slip, breakaway or a
+    disturbance inside the window (the torque then is not a static friction level)."""
+    if len(ws.windows) >= 5:
+        med = float(np.median([w.spread for w in ws.windows]))
+        keep = [w for w in ws.windows if w.spread <= st.spread_outlier * med]
+        ws.rejected["friction spread outlier"] += len(ws.windows) - len(keep)
+        if not ws.rejected["friction spread outlier"]:
+            del ws.rejected["friction spread outlier"]
+        ws.windows = keep
+    return ws
+
+
+def _float_or_none(v) -> float | None:
+    try:
+        return None if v is None else float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def _rolling_std(x: np.ndarray, n: int) -> np.ndarray:
+    m = uniform_filter1d(x, n, mode="nearest")
+    m2 = uniform_filter1d(x * x, n, mode="nearest")
+    return np.sqrt(np.maximum(m2 - m * m, 0.0))
+
+
+def windows_from_signals(sig: dict[str, np.ndarray], mech: Mech, st: Settings | None = None,
+                         events: list[dict] | None = None) -> WindowSet:
+    """Windows from the signals alone: stretches of steady speed and steady rack force.
+
+    The speed and force are smoothed over `smooth`; a sample is steady when the rolling standard
+    deviation (over `steady_len`, centred) of both is within the tolerances, the speed is not at
+    standstill and the rack is not near an end stop. Runs of steady samples longer than
+    `min_duration` become windows after `smooth` is cut from each end (the centred rolling test
+    already stops steady_len/2 short of a transition; the moving average spreads it by `smooth`).
+    """
+    st = st or Settings()
+    t = sig["t"]
+    fs = _fs(t)
+    om_s, F_s = _smoothed(sig, st)
+    steady, n = _steady_mask(sig, mech, st, om_s, F_s)
+    T_f = friction_torque(sig, mech)
+    faults = _fault_times(events)
+    out = WindowSet([], Counter(), "signals")
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], steady.astype(np.int8), [0]))))
+    # the centred rolling test already ends a run steady_len/2 before a transition; cut the
+    # smoothing length on top (the moving average spreads the transition by that much)
+    cut = max(1, int(round(st.smooth * fs)))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if (b - a) / fs < st.min_duration:
+            continue  # not a candidate at all: short steady blips are everywhere in a transient
+        w, why = _stats(sig, T_f, om_s, F_s, a + cut + int(round(st.settle * fs)), b - cut, mech, st,
+                        "signals", faults)
+        if w is None:
+            out.rejected[why] += 1
+        else:
+            out.windows.append(w)
+    return _reject_outliers(out, st)
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """[a, b) of the longest run of True in mask ((0, 0) when none)."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    if edges.size == 0:
+        return 0, 0
+    lens = edges[1::2] - edges[::2]
+    k = int(np.argmax(lens))
+    return int(edges[2 * k]), int(edges[2 * k + 1])
+
+
+def _steady_mask(sig, mech: Mech, st: Settings, om_s, F_s) -> tuple[np.ndarray, int]:
+    """Per-sample steadiness of speed and rack force (see `windows_from_signals`); (mask, n)."""
+    fs = _fs(sig["t"])
+    n = max(3, int(round(st.steady_len * fs)))
+    om_m = uniform_filter1d(om_s, n, mode="nearest")
+    F_m = uniform_filter1d(F_s, n, mode="nearest")
+    sd_om, sd_F = _rolling_std(om_s, n), _rolling_std(F_s, n)
+    moving = np.abs(om_m) >= st.omega_min
+    # the noise floor of the steadiness statistic (its low quantile over the moving part of the log):
+    # a tolerance below what noise alone produces would split every window
+    floor_om = float(np.quantile(sd_om[moving], 0.1)) if moving.any() else 0.0
+    floor_F = float(np.quantile(sd_F[moving], 0.1)) if moving.any() else 0.0
+    steady = (
+        moving
+        & (sd_om <= np.maximum(st.omega_rel_tol * np.abs(om_m) + st.omega_abs_tol, 4.0 * floor_om))
+        & (sd_F <= np.maximum(st.F_rel_tol * np.abs(F_m) + st.F_abs_tol, 4.0 * floor_F))
+    )
+    if "x_r" in sig:
+        steady &= np.abs(sig["x_r"]) <= (1.0 - st.x_r_margin) * mech.x_r_max
+    return steady, n
+
+
+def find_windows(sig: dict[str, np.ndarray], events: list[dict] | None, mech: Mech,
+                 st: Settings | None = None, log: str = "") -> WindowSet:
+    """Windows from events when the log has `measure` steps, otherwise from the signals alone."""
+    for name in REQUIRED + ("t",):
+        if name not in sig:
+            raise EpsrigError(f"{log or 'log'}: signal '{name}' missing (friction fit needs "
+                              f"{', '.join(REQUIRED)})")
+    has_measure = any(e.get("kind") == "step" and (e.get("params") or {}).get("phase") == "measure"
+                      for e in events or ())
+    ws = windows_from_events(sig, events, mech, st) if has_measure else windows_from_signals(
+        sig, mech, st, events)
+    for w in ws.windows:
+        w.log = log
+    return ws
+
+
+def read_log(path: Path | str, names=REQUIRED, optional=OPTIONAL):
+    """Read the signals a fit needs from a log (Interface 1): (signals, events, metadata).
+
+    Raises EpsrigError naming the missing signal and the ones the log has.
+    """
+    from epsrig.logfile import LogReader
+
+    r = LogReader(path)
+    have = set(r.signal_names())
+    missing = [s for s in names if s not in have]
+    if missing:
+        raise EpsrigError(f"{path}: signal(s) {', '.join(missing)} missing (log has "
+                          f"{', '.join(sorted(have)) or 'no signals'})")
+    sig = r.signals(list(names) + [s for s in optional if s in have])
+    sig = fill_gaps({k: np.asarray(v, float) for k, v in sig.items()}, path)
+    return sig, list(r.events or []), dict(r.metadata or {})
+
+
+def fill_gaps(sig: dict[str, np.ndarray], source="log") -> dict[str, np.ndarray]:
+    """Signals are NaN until a stream's first message (and across a dropout): interpolate over them
+    (held at the ends). A signal with no finite sample at all is an error naming it."""
+    t = sig["t"]
+    out = {"t": t}
+    for k, v in sig.items():
+        if k == "t":
+            continue
+        ok = np.isfinite(v)
+        if ok.all():
+            out[k] = v
+        elif not ok.any():
+            raise EpsrigError(f"{source}: signal '{k}' has no finite sample")
+        else:
+            out[k] = np.interp(t, t[ok], v[ok])
+    return out
+
+
+def is_dynamic(metadata: dict) -> bool:
+    """True for a log of a dynamic procedure (sweeps, steps): no static-map windows expected."""
+    return str(metadata.get("procedure", "")) in DYNAMIC_PROCEDURES
+
+
+def log_windows(path: Path | str, mech: Mech, st: Settings | None = None) -> tuple[WindowSet, dict]:
+    """Read one log and find its measuring windows: (WindowSet, metadata)."""
+    sig, events, meta = read_log(path)
+    return find_windows(sig, events, mech, st, log=str(path)), meta
+
