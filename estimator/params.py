@@ -72,12 +72,76 @@ class EffectEntry(Section):
     file: str | None = None  # user-defined effect file, when not built in
 
 
+# ---------------------------------------------------------------------------------------------------
+# [estimator] section (issue 5): settings of the rack-force estimator of paper Fig. 8.
+class Adaptation(Section):
+    """Error-injection friction adaptation (paper "Error Injection", Fig. 13), `[estimator.adaptation]`.
+
+    The k0 integrators run only when every condition holds: |omega_rot| in [omega_min, omega_max]
+    (small but non-zero speed), |T_sen| <= T_sen_max (low column torque), |x_r| = |phi_rot/i_APA| <=
+    x_r_max (centre position, rack force assumed zero) and sign(omega_rot) == sign(z) (gross sliding, no
+    hysteresis branch). dk0/dt = sign(omega_rot) * (T_in - T_f_hat) / tau, T_in = T_1m - J_1m*domega.
+    """
+
+    enable: bool = False
+    tau: Q("s", gt=0) = 0.5                  # adaptation time constant (1/g_k of Fig. 13)
+    omega_min: Q("rad/s", ge=0) = 1.0        # lower speed bound: the rotor must be sliding
+    omega_max: Q("rad/s", gt=0) = 40.0       # upper speed bound: "small speed"
+    T_sen_max: Q("Nm", gt=0) = 1.0           # low column torque (paper: T_sen < 1 Nm)
+    x_r_max: Q("m", gt=0) = 0.005            # centre position window
+    k0_min: Q("Nm", ge=0) = 0.0              # clamp of the adapted offsets
+    k0_max: Q("Nm", gt=0) = 1.0
+
+
+class EstimatorSettings(Section):
+    """`[estimator]`: the rack-force estimator of paper Fig. 8 - friction compensation (FC, eq. 2-4),
+    linear disturbance observer (LDO, eq. 6-11), output filter and time synchronisation. SI units;
+    strings with units are accepted ("0.2 rad/s", "2 ms").
+
+    The noise terms set the steady-state Kalman gain of the LDO (the paper's LQE). Defaults come from
+    the reference rig's sensors (config/rig.sim.toml [sim.sensors]), see docs/sections/60-estimator.md:
+      sigma_phi   = sqrt(noise^2 + LSB^2/12) of the resolver angle, LSB = 2 pi/(3 * 2^12) -> 2.5e-4 rad
+      sigma_omega = ECU speed-estimate noise 0.1 rad/s (LSB 0.01 rad/s negligible)
+      sigma_T     = T_em noise 3 mNm (+ i_pi/i_APA * T_sen noise 0.5 mNm) plus unmodelled torque: the
+                    friction-model error (~8 mNm) and the 1-mass residual of the compliant plant
+                    (~7.5 mNm = 18 N / i_APA), together ~12 mNm
+      q_dF        <= F_amp^2 * omega_max^3 ~ 9e9 N^2/s^3 for the 750 N, 4 Hz validation excitation;
+                    3e8 chosen on simulated sweeps (order 2)
+    Standstill set-points are ~4 sigma of the observer speed / acceleration noise at standstill
+    (0.054 rad/s and 3.3 rad/s^2 at accel_cutoff = 10 Hz).
+    """
+
+    fs: Q("Hz", gt=0) = 1000.0               # sample rate the observer is discretised for
+    friction_source: str = "auto"            # T_fs from "linear" (eq. 3), "map" (2Q friction_map), "auto"
+    friction_speed: str = "observer"         # speed into FC: "measured" omega_rot (paper), LDO "observer"
+                                             # omega estimate, or "angle" (rate of the LDO angle)
+    dead_zone: Q("rad/s", ge=0) = 0.3        # |speed| below this feeds 0 speed to eq. (2a)
+    creep_play: Q("rad", ge=0) = 3e-4        # inside the dead zone eq. (2a) sees the rate of a play
+                                             # of this half width on the angle (real creep); 0 = off
+    SP_A: Q("rad/s", ge=0) = 0.5             # eq. (4): standstill speed set-point
+    SP_B: Q("rad/s^2", ge=0) = 20.0          # eq. (4): standstill acceleration set-point
+    accel_cutoff: Q("Hz", gt=0) = 10.0       # low-pass of the numerical speed derivative (eq. 4)
+    output_cutoff: Q("Hz", ge=0) = 0.0       # first-order low-pass on F_r_hat; 0 = off
+    sigma_phi: Q("rad", gt=0) = 2.5e-4       # std of the phi_rot measurement noise (R)
+    sigma_omega: Q("rad/s", gt=0) = 0.1      # std of the omega_rot measurement noise (R)
+    sigma_T: Q("Nm", ge=0) = 0.012           # std of the input torque noise per sample (Q via B_d)
+    disturbance_order: int = Field(2, ge=1, le=2)  # eq. (8): 1 = constant (A_d = 0), 2 = with rate
+    q_F: Q("N^2/s", gt=0) = 1e3              # spectral density of the rack-force random walk
+    q_dF: Q("N^2/s^3", ge=0) = 3e8           # order 2: spectral density of the rack-force rate walk
+    output_lead: Q("s", ge=0, le=0.05) = 0.002  # sync of F_r_hat with the load cell: the ECU signal
+                                             # filter delay (2 ms on the reference rig); order 2 only
+    delay_torque: Q("s", ge=0, le=0.2) = 0.0  # delay applied to T_sen, T_em (sync to the speed path)
+    delay_speed: Q("s", ge=0, le=0.2) = 0.0   # delay applied to omega_rot, phi_rot (sync to torques)
+    adaptation: Adaptation = Adaptation()
+
+
 class EpsParams(Section):
     mechanics: Mechanics = Mechanics()
     friction: StaticFriction = StaticFriction()
     lugre: LuGre = LuGre()
     friction_map: FrictionMap | None = None
     effects: list[EffectEntry] = []
+    estimator: EstimatorSettings = EstimatorSettings()
     # free-form provenance written by `epsrig fit` (source logs, ci95, rmse, ...)
     fit: dict = {}
 
@@ -85,3 +149,4 @@ class EpsParams(Section):
 def load_params(path: Path | str, overrides: list[str] | None = None) -> EpsParams:
     """Load and validate a params file (config/eps.toml or one written by `epsrig fit`)."""
     return load_toml(path, EpsParams, overrides)
+

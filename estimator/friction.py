@@ -1,0 +1,245 @@
+"""Friction model of the estimator: static level T_fs (paper eq. 3 or the measured 2Q map of Fig. 4)
+and the dynamic LuGre model (eq. 2) with speed-dependent bristle damping (eq. 2c).
+
+All kernels are numba-compiled (`cache=True`) and shared by the online estimator, the offline
+whole-log run and identification (dev F fits sigma0, sigma1_0, omega_sigma1 by simulation-error
+minimisation through `lugre_run` / `lugre_kernel`).
+
+Packed friction vector `fp` (float64[FP_LEN], built by `friction_vector`):
+    [k0_pos, k0_neg, kw_pos, kw_neg, kr_pos, kr_neg, sigma0, sigma1_0, omega_sigma1, sigma2, use_map]
+2Q map arrays (built by `friction_maps`): `om_grid` (n,), `F_grid` (m,), `T_pos`, `T_neg` (n, m):
+magnitudes of T_fs at |omega_rot| x |F_r| for omega_rot >= 0 / < 0; bilinear interpolation, held
+constant outside the grid.
+
+Bristle update (eq. 2a) for a speed omega held constant over one step dt is solved exactly:
+    a = |omega| sigma0 / T_fs,  z_ss = omega / a = sign(omega) T_fs / sigma0,
+    z(t+dt) = z_ss + (z(t) - z_ss) exp(-a dt)
+which is unconditionally stable (at rotor speeds of 100 rad/s a*dt exceeds 4 at 1 kHz, where explicit
+Euler diverges) and exact for piecewise-constant speed. The output (eq. 2d) uses the mean bristle rate
+over the step, zdot = (z(t+dt) - z(t)) / dt (exact mean of the sigma1 term; the same convention as the
+simulator's plant):  T_f = sigma0 z(t+dt) + sigma1(omega) zdot + sigma2 omega.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# indices of the packed friction vector
+FP_K0P, FP_K0N, FP_KWP, FP_KWN, FP_KRP, FP_KRN = 0, 1, 2, 3, 4, 5
+FP_S0, FP_S10, FP_WS1, FP_S2, FP_USE_MAP = 6, 7, 8, 9, 10
+FP_LEN = 11
+FP_NAMES = ("k0_pos", "k0_neg", "kw_pos", "kw_neg", "kr_pos", "kr_neg",
+            "sigma0", "sigma1_0", "omega_sigma1", "sigma2")
+
+_T_FS_MIN = 1e-9  # Nm, guards the division in eq. (2a)
+
+
+# ---------------------------------------------------------------------------------------------------
+# compiled scalar kernels
+@njit(cache=True, inline="always")
+def _interp_index(x, grid):
+    """Cell index i and weight w so that value = (1-w)*g[i] + w*g[i+1]; held outside the grid."""
+    n = grid.shape[0]
+    if n == 1 or x <= grid[0]:
+        return 0, 0.0
+    if x >= grid[n - 1]:
+        return n - 2, 1.0
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if grid[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo, (x - grid[lo]) / (grid[lo + 1] - grid[lo])
+
+
+@njit(cache=True, inline="always")
+def bilinear(x, y, xg, yg, T):
+    """Bilinear interpolation of table T[i, j] at grid xg[i], yg[j]; constant beyond the edges."""
+    i, wx = _interp_index(x, xg)
+    j, wy = _interp_index(y, yg)
+    if xg.shape[0] == 1 and yg.shape[0] == 1:
+        return T[0, 0]
+    if xg.shape[0] == 1:
+        return (1.0 - wy) * T[0, j] + wy * T[0, j + 1]
+    if yg.shape[0] == 1:
+        return (1.0 - wx) * T[i, 0] + wx * T[i + 1, 0]
+    return ((1.0 - wx) * ((1.0 - wy) * T[i, j] + wy * T[i, j + 1])
+            + wx * ((1.0 - wy) * T[i + 1, j] + wy * T[i + 1, j + 1]))
+
+
+@njit(cache=True, inline="always")
+def t_fs_linear(omega, F, k0p, k0n, kwp, kwn, krp, krn):
+    """Eq. (3), scalar: T_fs = k0± + kw±|omega| + kr±|F| (+ for omega >= 0), floored at 1e-9 Nm."""
+    if omega >= 0.0:
+        T = k0p + kwp * abs(omega) + krp * abs(F)
+    else:
+        T = k0n + kwn * abs(omega) + krn * abs(F)
+    return T if T > _T_FS_MIN else _T_FS_MIN
+
+
+@njit(cache=True)
+def t_fs(omega, F, fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg):
+    """Static friction level T_fs(omega_rot, F_r) > 0 (Nm): eq. (3) or the 2Q map.
+
+    k0p / k0n are the offsets in use (they differ from fp when the adaptation of Fig. 13 runs); with
+    the map, the adapted offset shifts the whole table of that direction by (k0 - fp[k0]).
+    """
+    if fp[FP_USE_MAP] > 0.5:
+        aw = abs(omega)
+        aF = abs(F)
+        if omega >= 0.0:
+            T = bilinear(aw, aF, om_grid, F_grid, T_pos) + (k0p - fp[FP_K0P])
+        else:
+            T = bilinear(aw, aF, om_grid, F_grid, T_neg) + (k0n - fp[FP_K0N])
+        return T if T > _T_FS_MIN else _T_FS_MIN
+    return t_fs_linear(omega, F, k0p, k0n, fp[FP_KWP], fp[FP_KWN], fp[FP_KRP], fp[FP_KRN])
+
+
+@njit(cache=True, inline="always")
+def lugre_update(z, omega, Tfs, sigma0, sigma1_0, omega_sigma1, sigma2, dt):
+    """One exact bristle step of eq. (2a) at constant omega and T_fs; returns (z_new, T_f) (eq. 2d)."""
+    a = abs(omega) * sigma0 / Tfs
+    adt = a * dt
+    if adt < 1e-12:
+        z_new = z + omega * dt
+    else:
+        z_ss = omega / a
+        z_new = z_ss + (z - z_ss) * math.exp(-adt)
+    zdot = (z_new - z) / dt
+    r2 = (omega / omega_sigma1) ** 2
+    T = sigma0 * z_new + sigma2 * omega
+    if r2 < 60.0:              # eq. (2c); beyond, sigma1 < 1e-26 sigma1_0: the term is below rounding
+        T += sigma1_0 * math.exp(-r2) * zdot
+    return z_new, T
+
+
+@njit(cache=True)
+def lugre_step(z, omega, Tfs, fp, dt):
+    """`lugre_update` with the parameters from the packed vector fp."""
+    return lugre_update(z, omega, Tfs, fp[FP_S0], fp[FP_S10], fp[FP_WS1], fp[FP_S2], dt)
+
+
+@njit(cache=True)
+def lugre_kernel(omega, F_r, dt, fp, z0, om_grid, F_grid, T_pos, T_neg, T_f, z):
+    """Whole-array LuGre run (eq. 2 with T_fs of eq. 3 / map): fills T_f[k] and z[k]; returns final z."""
+    zk = z0
+    k0p, k0n = fp[FP_K0P], fp[FP_K0N]
+    kwp, kwn, krp, krn = fp[FP_KWP], fp[FP_KWN], fp[FP_KRP], fp[FP_KRN]
+    s0, s10, ws1, s2 = fp[FP_S0], fp[FP_S10], fp[FP_WS1], fp[FP_S2]
+    use_map = fp[FP_USE_MAP] > 0.5
+    for k in range(omega.shape[0]):
+        if use_map:
+            Tfs = t_fs(omega[k], F_r[k], fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg)
+        else:
+            Tfs = t_fs_linear(omega[k], F_r[k], k0p, k0n, kwp, kwn, krp, krn)
+        zk, T_f[k] = lugre_update(zk, omega[k], Tfs, s0, s10, ws1, s2, dt)
+        z[k] = zk
+    return zk
+
+
+# ---------------------------------------------------------------------------------------------------
+# Python-side packing and array functions
+_EMPTY1 = np.zeros(1)
+_EMPTY2 = np.zeros((1, 1))
+
+
+def friction_vector(params, source: str = "auto", **overrides: float) -> np.ndarray:
+    """Pack EpsParams (friction, lugre, friction_map presence) into fp; `overrides` by FP_NAMES."""
+    fr, lg = params.friction, params.lugre
+    vals = {"k0_pos": fr.k0_pos, "k0_neg": fr.k0_neg, "kw_pos": fr.kw_pos, "kw_neg": fr.kw_neg,
+            "kr_pos": fr.kr_pos, "kr_neg": fr.kr_neg, "sigma0": lg.sigma0, "sigma1_0": lg.sigma1_0,
+            "omega_sigma1": lg.omega_sigma1, "sigma2": lg.sigma2}
+    for k, v in overrides.items():
+        if k not in vals:
+            raise KeyError(f"unknown friction parameter {k!r} (known: {', '.join(FP_NAMES)})")
+        vals[k] = float(v)
+    fp = np.zeros(FP_LEN)
+    for i, name in enumerate(FP_NAMES):
+        fp[i] = vals[name]
+    fp[FP_USE_MAP] = 1.0 if _use_map(params, source) else 0.0
+    return fp
+
+
+def _use_map(params, source: str) -> bool:
+    if source == "linear":
+        return False
+    if source == "map":
+        if params.friction_map is None:
+            from epsrig.errors import EpsrigError
+
+            raise EpsrigError("friction_source = 'map' but the params file has no [friction_map]")
+        return True
+    if source == "auto":
+        return params.friction_map is not None
+    from epsrig.errors import EpsrigError
+
+    raise EpsrigError(f"estimator.friction_source: {source!r} is not 'linear', 'map' or 'auto'")
+
+
+def friction_maps(params, source: str = "auto"):
+    """(om_grid, F_grid, T_pos, T_neg) float64 arrays of the 2Q map, or 1-element dummies when unused."""
+    if not _use_map(params, source):
+        return _EMPTY1, _EMPTY1, _EMPTY2, _EMPTY2
+    m = params.friction_map
+    om, F = np.asarray(m.omega, float), np.asarray(m.F, float)
+    Tp, Tn = np.asarray(m.T_pos, float), np.asarray(m.T_neg, float)
+    o1, o2 = np.argsort(om), np.argsort(F)
+    return (np.ascontiguousarray(om[o1]), np.ascontiguousarray(F[o2]),
+            np.ascontiguousarray(Tp[o1][:, o2]), np.ascontiguousarray(Tn[o1][:, o2]))
+
+
+def static_friction_linear(omega, F_r, k0_pos, k0_neg, kw_pos, kw_neg, kr_pos, kr_neg):
+    """Paper eq. (3): T_fs = k0± + kw±|omega_rot| + kr±|F_r| (+ for omega_rot >= 0). Arrays broadcast."""
+    omega = np.asarray(omega, float)
+    F = np.abs(np.asarray(F_r, float))
+    aw = np.abs(omega)
+    return np.where(omega >= 0.0, k0_pos + kw_pos * aw + kr_pos * F, k0_neg + kw_neg * aw + kr_neg * F)
+
+
+def static_friction(omega, F_r, params, source: str = "auto") -> np.ndarray:
+    """T_fs (Nm, > 0) from params: the 2Q map (bilinear, per direction) or eq. (3). Arrays broadcast."""
+    om_b, F_b = np.broadcast_arrays(np.asarray(omega, float), np.asarray(F_r, float))
+    fp = friction_vector(params, source)
+    maps = friction_maps(params, source)
+    out = np.empty(om_b.shape)
+    _t_fs_array(om_b.ravel(), F_b.ravel(), fp, *maps, out.reshape(-1))
+    return out
+
+
+@njit(cache=True)
+def _t_fs_array(omega, F, fp, om_grid, F_grid, T_pos, T_neg, out):
+    for k in range(omega.shape[0]):
+        out[k] = t_fs(omega[k], F[k], fp, fp[FP_K0P], fp[FP_K0N], om_grid, F_grid, T_pos, T_neg)
+
+
+def lugre_run(omega, F_r, params, dt: float, *, z0: float = 0.0, source: str = "auto",
+              return_z: bool = False, **overrides: float):
+    """LuGre friction torque T_f (Nm) for a speed record omega (rad/s) and rack force F_r (N).
+
+    `params`: EpsParams, or an already packed fp vector (then the linear eq. 3 is used unless
+    fp[use_map] is set and the map arrays are passed via `maps=`). `overrides`: any of FP_NAMES, e.g.
+    `lugre_run(w, F, p, 1e-3, sigma0=5.0, sigma1_0=0.05)` for simulation-error fits (dev F).
+    For the tightest loop, pack once with `friction_vector` and call `lugre_kernel` directly.
+    """
+    maps = overrides.pop("maps", None)
+    if isinstance(params, np.ndarray):
+        fp = params.astype(float).copy()
+        for k, v in overrides.items():
+            fp[FP_NAMES.index(k)] = float(v)
+        if maps is None:
+            fp[FP_USE_MAP] = 0.0
+            maps = (_EMPTY1, _EMPTY1, _EMPTY2, _EMPTY2)
+    else:
+        fp = friction_vector(params, source, **overrides)
+        maps = friction_maps(params, source)
+    omega = np.ascontiguousarray(omega, dtype=float)
+    F = np.ascontiguousarray(np.broadcast_to(np.asarray(F_r, float), omega.shape))
+    T_f = np.empty_like(omega)
+    z = np.empty_like(omega)
+    lugre_kernel(omega, F, float(dt), fp, float(z0), *maps, T_f, z)
+    return (T_f, z) if return_z else T_f
