@@ -17,9 +17,12 @@ Sections (all SI; a string with a unit such as "75 mm" is accepted, see `epsrig.
 J_1m reduction (paper eq. 1b): J_1m = m_r/i_APA^2 + (i_ti/i_APA)^2 J_wh + J_rot + J_ba/i_be^2.
 The defaults are picked so that every term is an exact decimal:
     m_r/i_APA^2          = 2.88 / 2400^2             = 5.0e-7
-    (i_ti/i_APA)^2 J_wh  = (12/2400)^2 * 0.8         = 2.0e-5
+    (i_ti/i_APA)^2 J_wh  = (12/2400)^2 * 0.04        = 1.0e-6
     J_ba/i_be^2          = 2.5e-4 / 2.5^2            = 4.0e-5
-    J_rot                =                             7.15e-5
+    J_rot                =                             9.05e-5
+On the rig the linear motor pushes the tie rod through the load cell; there are no road wheels, so the
+mass between load cell and rack is only tie rod + clevis (m_t = i_ti^2 J_wh = 5.76 kg, tie-rod mode
+sqrt(c_ti/m_t)/2pi = 148 Hz, far above the 10 Hz band of the 1-mass model).
     J_1m                 =                             1.32e-4 kg m^2
 (`PlantSection.J_1m()` computes it; `tests/test_sim_plant.py` checks it.)
 """
@@ -53,13 +56,13 @@ class PlantSection(Section):
     i_APA: Q("rad/m", gt=0) = 2400.0         # rack to rotor ratio = i_be * i_sc
     i_be: Q("1", gt=0) = 2.5                 # belt ratio (rotor turns per ball-screw turn)
     J_ba: Q("kg m^2", gt=0) = 2.5e-4         # ball-screw nut + big pulley
-    J_rot: Q("kg m^2", gt=0) = 7.15e-5       # rotor + small pulley
+    J_rot: Q("kg m^2", gt=0) = 9.05e-5       # rotor + small pulley
     c_be: Q("Nm/rad", gt=0) = 300.0          # belt stiffness, referred to the rotor
     b_be: Q("Nms/rad", ge=0) = 0.015         # belt damping, referred to the rotor
     c_sc: Q("N/m", gt=0) = 5.0e7             # ball gear axial stiffness
     b_sc: Q("Ns/m", ge=0) = 1200.0           # ball gear axial damping
     i_ti: Q("rad/m", gt=0) = 12.0            # tie-rod ratio (road-wheel angle per rack travel)
-    J_wh: Q("kg m^2", gt=0) = 0.8            # road wheels (or rig tie-rod fixture) about steering axis
+    J_wh: Q("kg m^2", gt=0) = 0.04           # tie rods + load-cell clevis about the steering axis (rig: no road wheels)
     c_ti: Q("N/m", gt=0) = 5.0e6             # tie-rod joint stiffness (rack to tie rod)
     b_ti: Q("Ns/m", ge=0) = 2400.0           # tie-rod joint damping
     T_l: Q("s", ge=0, le=0.01) = 5.0e-4      # motor delay time (current loop / PWM dead time)
