@@ -1,0 +1,593 @@
+"""The Rig plug (Interface 3): the only thing the procedure engine touches.
+
+    from rig.config import load_rig
+    from rig.rig import open_rig, Command
+    rig = open_rig(load_rig("sim"), seed=0, faults=[("ecu_silent", 3.0)], realtime=False)
+    rig.start()
+    while ...:
+        rd = rig.read()                       # Reading (latest decoded values, ages, faults)
+        rig.send(Command(True, 0.5, LM_FORCE, -800.0, ROBOT_VELOCITY, 1.0))
+        rig.advance()                         # one tick
+    t_safe = rig.safe_state()                 # blocks (advancing ticks) until safe, <= 20 ms
+    frames, chunks = rig.drain_raw()
+    rig.close()
+
+One tick (``advance``), the same code for the simulated and the real rig:
+
+1. the latest ``Command`` goes to the drivers: override frame (E2E), RPDOs, then one SYNC per
+   drives bus (the SYNC producer is the tick);
+2. simulated rig only: ``World.step`` (emulators read those frames, plant physics, emulators send
+   sensor frames / TPDOs / DATA frames);
+3. the clock ticks: virtual (lockstep, no sleeping) or monotonic (sleeps to the next deadline);
+4. every bus is pumped (``recv(timeout=0)`` until empty) and each frame dispatched by id to its
+   driver; frames of canopen services (SDO, NMT/heartbeat, EMCY) go to ``canopen.Network.notify``;
+   the load-cell port is read (in the simulation, until every byte the emulator wrote arrived: a
+   lockstep barrier, so the result never depends on pty timing);
+5. supervision: heartbeat consumer timeouts.
+
+Start-up (``start``): NMT, PDO configuration and the CiA 402 state machine use canopen's blocking
+SDO client.  In the lockstep simulation every frame the rig sends triggers ``World.service()`` at
+once (``LockstepBus.after_send``), so an SDO request is answered before canopen waits for it:
+start-up is synchronous, single-threaded and deterministic.  Waits that need time to pass (boot-up,
+tare) step whole ticks.  On hardware (and with ``sim_bus="python-can"``) a background thread pumps
+the buses during start-up only; the tick loop never uses threads.
+
+Time: ``Reading.t`` is rig time since the end of ``start()`` (t = 0 of the run and of
+``--fault KIND@SECONDS``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import os
+import select
+import threading
+import time
+from dataclasses import dataclass, field
+
+import can
+import canopen
+
+from epsrig.errors import EpsrigError
+from rig.cia402 import CST, PP, PV, Cia402Drive
+from rig.clock import MonotonicClock, VirtualClock
+from rig.config import RigConfig, config_file
+from rig.ecu import EcuClient, RigFault
+from rig.loadcell import LoadcellClient
+
+log = logging.getLogger("rig")
+
+#: Command.lm_mode
+LM_OFF, LM_FORCE, LM_POSITION = 0, 1, 2
+#: Command.robot_mode
+ROBOT_FREE, ROBOT_VELOCITY, ROBOT_POSITION = 0, 1, 2
+STREAMS = ("ecu", "loadcell", "linear_motor", "steering_robot")
+NAN = math.nan
+
+_uid = itertools.count(1)
+
+
+@dataclass(slots=True)
+class Command:
+    """What the actuators should do from the next tick on (SI units, rig sign conventions).
+
+    override_enable / T_override: EPS motor torque override (Nm, motor side, + drives +omega_rot).
+    lm_mode: LM_OFF (power stage off), LM_FORCE (cyclic force F_lm, N, + pushes the rack to +x_r),
+        LM_POSITION (profile position to x_lm, m).
+    robot_mode: ROBOT_FREE (released, wheel free), ROBOT_VELOCITY (profile velocity omega_sw,
+        rad/s), ROBOT_POSITION (profile position to delta_sw, rad).
+    """
+
+    override_enable: bool = False
+    T_override: float = 0.0
+    lm_mode: int = LM_OFF
+    F_lm: float = 0.0
+    robot_mode: int = ROBOT_FREE
+    omega_sw: float = 0.0
+    x_lm: float = NAN
+    delta_sw: float = NAN
+
+    LM_OFF = LM_OFF
+    LM_FORCE = LM_FORCE
+    LM_POSITION = LM_POSITION
+
+
+@dataclass(slots=True)
+class Reading:
+    """Latest decoded values (NaN until first received) and the rig's supervision state.
+
+    age[stream]: seconds since the stream's last valid update ('ecu': both sensor frames,
+    'loadcell', 'linear_motor', 'steering_robot': every-SYNC TPDOs, 'ecu_status': the 10 ms
+    status frame); heartbeat_age[drive] likewise.
+    faults: fault messages (``RigFault``: .source, .kind, .detail, str()) new since the last read.
+    safe: True while the rig is latched in the safe state and every device confirmed it.
+    """
+
+    t: float
+    T_sen: float
+    T_em: float
+    omega_rot: float
+    phi_rot: float
+    temp: float
+    F_r: float
+    x_r: float
+    delta_sw: float
+    omega_sw: float
+    age: dict
+    override_active: bool
+    ecu_fault_bits: int
+    drive_state: dict
+    estop: bool
+    faults: list
+    heartbeat_age: dict = field(default_factory=dict)
+    override_state: int = 0
+    F_lm_actual: float = NAN
+    safe: bool = False
+
+
+class _RigNetwork(canopen.Network):
+    """canopen Network without a notifier thread; frames go out through the rig's recorder."""
+
+    def __init__(self, bus, tx):
+        super().__init__(bus)
+        self._tx = tx
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        self._tx(can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=can_id > 0x7FF,
+                             is_remote_frame=remote, check=False))
+
+
+def open_bus(name: str, b, channel: str | None = None) -> can.BusABC:
+    """python-can bus for config table [buses.<name>] (any interface python-can knows)."""
+    kw = dict(b.options)
+    if b.fd:
+        kw["fd"] = True
+        if b.data_bitrate:
+            kw["data_bitrate"] = int(b.data_bitrate)
+    try:
+        return can.Bus(interface=b.interface, channel=channel or b.channel, bitrate=int(b.bitrate), **kw)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as e:
+        raise EpsrigError(f"rig config [buses.{name}]: cannot open python-can interface "
+                          f"{b.interface!r} channel {b.channel!r}: {e}") from None
+
+
+class Rig:
+    def __init__(self, cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
+                 sim_bus: str = "lockstep"):
+        self.cfg = cfg
+        self.sim = cfg.kind == "sim"
+        fs = float(cfg.fs)
+        self.dt = 1.0 / fs
+        self.clock = MonotonicClock(fs) if (realtime or not self.sim) else VirtualClock(fs)
+        self.faults: list[RigFault] = []
+        self._n_read_faults = 0
+        self._raw_can: list | None = [] if cfg.log_raw else None
+        self._raw_serial: list | None = [] if cfg.log_raw else None
+        self.world = None
+        used = {cfg.ecu.bus, cfg.linear_motor.bus, cfg.steering_robot.bus}
+        self._closed = False
+        if self.sim:
+            from rig.sim.bus import LockstepBus
+            from rig.sim.world import World
+
+            uid = f"{os.getpid()}.{next(_uid)}"
+            channels = {n: f"{cfg.buses[n].channel}#{uid}" for n in used}
+            if sim_bus == "lockstep":
+                def mk(ch):
+                    return LockstepBus(ch, clock=self.clock)
+            else:
+                def mk(ch):
+                    return can.Bus(interface="virtual", channel=ch, preserve_timestamps=False)
+            self.buses = {n: mk(channels[n]) for n in used}
+            self.world = World(cfg, seed, faults or [], channels, self.clock, bus_factory=mk)
+            self.world.driver_buses = self.buses
+            port = self.world.loadcell_port if cfg.loadcell.port == "auto" else cfg.loadcell.port
+        else:
+            if faults:
+                raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
+            self.buses = {}
+            try:
+                for n in sorted(used):
+                    self.buses[n] = open_bus(n, cfg.buses[n])
+            except EpsrigError:
+                for b in self.buses.values():
+                    b.shutdown()
+                raise
+            if cfg.loadcell.port == "auto":
+                raise EpsrigError("rig config loadcell.port: give the serial device (e.g. /dev/ttyUSB0)")
+            port = cfg.loadcell.port
+        self.ecu = EcuClient(self.buses[cfg.ecu.bus], cfg.ecu, config_file(cfg.ecu.dbc, "ecu.dbc"),
+                             self.clock, tx=self._sender(cfg.ecu.bus), faults=self.faults)
+        self.ecu.T_limit = cfg.limits.T_override_max
+        self.networks: dict[str, _RigNetwork] = {}
+        for dcfg in (cfg.linear_motor, cfg.steering_robot):
+            if dcfg.bus not in self.networks:
+                self.networks[dcfg.bus] = _RigNetwork(self.buses[dcfg.bus], self._sender(dcfg.bus))
+        self.lm = Cia402Drive("linear_motor", "linear_motor", self.networks[cfg.linear_motor.bus],
+                              cfg.linear_motor, config_file(cfg.linear_motor.eds, "linear_motor.eds"),
+                              self.clock, self.faults, tx=self._sender(cfg.linear_motor.bus))
+        self.robot = Cia402Drive("steering_robot", "steering_robot", self.networks[cfg.steering_robot.bus],
+                                 cfg.steering_robot,
+                                 config_file(cfg.steering_robot.eds, "steering_robot.eds"),
+                                 self.clock, self.faults, tx=self._sender(cfg.steering_robot.bus))
+        self.loadcell = LoadcellClient(cfg.loadcell, port, self.clock, self.faults)
+        if cfg.log_raw:
+            self.loadcell.raw = []
+        self._build_dispatch()
+        self.cmd = Command()
+        self.t0 = 0.0
+        self.started = False
+        self._safe = False
+        self._safe_t0 = NAN
+        self._safe_F0 = 0.0
+        self._F_sent = 0.0
+        self.stats = {"unknown_frames": 0, "error_frames": 0, "handler_errors": 0, "send_ignored": 0}
+        self._lock = threading.RLock()
+        self._bg: threading.Thread | None = None
+        self._bg_stop = False
+
+    # ---- buses ----------------------------------------------------------------------------------
+    def _sender(self, bus_name: str):
+        bus = self.buses[bus_name]
+        raw = self._raw_can
+        clock = self.clock
+
+        def tx(msg: can.Message) -> None:
+            bus.send(msg)
+            if raw is not None:
+                raw.append((bus_name, clock.now() - self.t0, msg.arbitration_id, msg.is_extended_id,
+                            msg.data, False))
+        return tx
+
+    def _build_dispatch(self) -> None:
+        cfg = self.cfg
+        self._pumps = []
+        for name, bus in self.buses.items():
+            table: dict = {}
+            parts = []
+            if cfg.ecu.bus == name:
+                parts.append(self.ecu.handlers())
+            for d in (self.lm, self.robot):
+                if d.cfg.bus == name:
+                    parts.append(d.handlers())
+            for p in parts:
+                clash = set(table) & set(p)
+                if clash:
+                    raise EpsrigError(f"rig config [buses.{name}]: CAN id 0x{min(clash):X} used by two devices")
+                table.update(p)
+            net = self.networks.get(name)
+            self._pumps.append((name, bus, table, net, self.ecu if cfg.ecu.bus == name else None))
+
+    def _pump(self) -> None:
+        t = self.clock.now()
+        raw = self._raw_can
+        t_rel = t - self.t0
+        for name, bus, table, net, ecu in self._pumps:
+            recv = bus.recv
+            while True:
+                msg = recv(0)
+                if msg is None:
+                    break
+                aid = msg.arbitration_id
+                if raw is not None:
+                    raw.append((name, t_rel, aid, msg.is_extended_id, msg.data, True))
+                try:
+                    if msg.is_error_frame:
+                        self._on_error_frame(name, msg, t)
+                        continue
+                    h = table.get(aid)
+                    if h is not None:
+                        h(msg, t)
+                    elif net is not None and aid in net.subscribers:
+                        net.notify(aid, msg.data, t)
+                    else:
+                        self.stats["unknown_frames"] += 1
+                        if ecu is not None:
+                            ecu.on_unknown(msg, t)
+                        log.debug("bus %s: unknown frame id 0x%X", name, aid)
+                except Exception as e:  # noqa: BLE001 - a malformed frame must never stop the rig
+                    self.stats["handler_errors"] += 1
+                    log.warning("bus %s: frame 0x%X not handled: %s: %s", name, aid, type(e).__name__, e)
+
+    def _on_error_frame(self, name: str, msg, t: float) -> None:
+        self.stats["error_frames"] += 1
+        key = f"error:{name}"
+        if key not in self.__dict__.setdefault("_err_reported", set()):
+            self._err_reported.add(key)
+            busoff = msg.arbitration_id & 0x040
+            detail = (f"CAN bus '{name}': controller bus-off" if busoff
+                      else f"CAN bus '{name}': error frame (class 0x{msg.arbitration_id:X})")
+            log.warning(detail)
+            self.faults.append(RigFault(t, name, "bus_off" if busoff else "bus_error", detail))
+
+    def _poll_serial(self, t: float) -> None:
+        lc = self.loadcell
+        lc.poll(t)
+        if self.world is not None:
+            want = self.world.lc.bytes_written
+            end = None
+            while lc.bytes_read < want and lc.fd >= 0:
+                if end is None:
+                    end = time.monotonic() + 0.2
+                elif time.monotonic() > end:
+                    log.warning("loadcell: pty did not deliver %d bytes", want - lc.bytes_read)
+                    break
+                select.select([lc.fd], [], [], 0.002)
+                lc.poll(t)
+
+    # ---- start-up -------------------------------------------------------------------------------
+    def _service_now(self) -> None:
+        if self._in_service:
+            return
+        self._in_service = True
+        try:
+            self.world.service()
+            self._pump()
+        finally:
+            self._in_service = False
+
+    def _wait_until(self, pred, timeout: float, what: str) -> None:
+        if self._bg is None:  # lockstep: deterministic, ticks of rig time
+            n = max(1, int(math.ceil(timeout / self.dt)))
+            for _ in range(n + 1):
+                self._service_now()
+                self._poll_serial(self.clock.now())
+                if pred():
+                    return
+                self._cycle()
+            raise EpsrigError(f"{what} (within {timeout:.3g} s)")
+        end = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                self.loadcell.poll(self.clock.now())
+                if pred():
+                    return
+            if time.monotonic() > end:
+                raise EpsrigError(f"{what} (within {timeout:.3g} s)")
+            time.sleep(0.001)
+
+    def _bg_loop(self) -> None:
+        while not self._bg_stop:
+            with self._lock:
+                # full ticks: override frames (enable off), SYNC once the drives run, bus pumping;
+                # the monotonic clock paces them on hardware, the simulated world runs along
+                self._cycle()
+            time.sleep(0.0002)
+
+    def start(self) -> None:
+        """NMT, drives to OPERATION ENABLED, load-cell stream on (tared), ECU alive."""
+        if self.started:
+            return
+        self._in_service = False
+        lockstep = self.world is not None and hasattr(next(iter(self.buses.values())), "after_send")
+        if lockstep:
+            for b in self.buses.values():
+                b.after_send = self._service_now
+        else:
+            self._bg_stop = False
+            self._bg = threading.Thread(target=self._bg_loop, name="rig-startup-pump", daemon=True)
+            self._bg.start()
+        try:
+            self.loadcell.open()
+            self.lm.configure(self._wait_until)
+            self.robot.configure(self._wait_until)
+            self.loadcell.start(self._wait_until)
+            self._wait_until(lambda: self.ecu.t_sensors > -math.inf, 0.1 + self.cfg.ecu.status_timeout,
+                             "ECU: no sensor frames")
+            self._wait_until(lambda: self.lm.t_update > -math.inf and self.robot.t_update > -math.inf,
+                             0.1, "drives: no TPDOs after NMT start")
+        finally:
+            if lockstep:
+                for b in self.buses.values():
+                    b.after_send = None
+            else:
+                self._bg_stop = True
+                self._bg.join(2.0)
+                self._bg = None
+        self.t0 = self.clock.now()
+        if self.world is not None:
+            self.world.t_run0 = self.t0
+        if self._raw_can is not None:
+            self._raw_can.clear()  # start-up traffic is not part of the run log
+        if self.loadcell.raw is not None:
+            self.loadcell.raw.clear()
+        if isinstance(self.clock, MonotonicClock):
+            self.clock.lateness.clear()
+        self.started = True
+
+    # ---- the tick -------------------------------------------------------------------------------
+    def send(self, cmd: Command) -> None:
+        """The command for the next tick (ignored, and counted, while latched in the safe state)."""
+        if self._safe:
+            self.stats["send_ignored"] += 1
+            return
+        self.cmd = cmd
+
+    def _apply(self, t: float) -> None:
+        cmd = self.cmd
+        if self._safe:
+            ramp = self.cfg.limits.safe_ramp_time
+            k = max(0.0, 1.0 - (t - self._safe_t0 + self.dt) / ramp)
+            F = self._safe_F0 * k
+            self.ecu.set_override(False, 0.0)
+            self.lm.command(F != 0.0, CST, F)
+            self.robot.quick_stop(True)
+            self._F_sent = F
+            return
+        self.ecu.set_override(cmd.override_enable, cmd.T_override)
+        m = cmd.lm_mode
+        if m == LM_FORCE:
+            self.lm.command(True, CST, cmd.F_lm)
+            self._F_sent = cmd.F_lm
+        elif m == LM_POSITION:
+            self.lm.command(True, PP, 0.0, position=cmd.x_lm)
+            self._F_sent = NAN
+        else:
+            self.lm.command(False, CST, 0.0)
+            self._F_sent = 0.0
+        r = cmd.robot_mode
+        if r == ROBOT_VELOCITY:
+            self.robot.command(True, PV, cmd.omega_sw)
+        elif r == ROBOT_POSITION:
+            self.robot.command(True, PP, 0.0, position=cmd.delta_sw)
+        else:
+            self.robot.command(False, PV, 0.0)
+
+    def _cycle(self) -> None:
+        t = self.clock.now()
+        # the serial link: what the amplifier sent during the previous tick (one tick of transport
+        # latency, like a USB-serial adapter; the pty's kernel work has had a tick to finish)
+        self._poll_serial(t)
+        if self.started:  # during start-up the drives hold OPERATION ENABLED with zero set-points
+            self._apply(t)
+        self.ecu.transmit(t)
+        self.lm.transmit(t)
+        self.robot.transmit(t)
+        for name, net in self.networks.items():
+            try:
+                net.send_message(net.sync.cob_id, b"")  # SYNC producer: one per tick
+            except can.CanError as e:
+                key = f"sync:{name}"
+                if key not in self.__dict__.setdefault("_err_reported", set()):
+                    self._err_reported.add(key)
+                    self.faults.append(RigFault(t, name, "bus_off", f"cannot send SYNC on '{name}': {e}"))
+        if self.world is not None:
+            self.world.step(t)
+        self.clock.tick()
+        self._pump()
+        t1 = self.clock.now()
+        if self.world is None:
+            self.loadcell.poll(t1)  # hardware: take what is there now as well
+        raw = self._raw_can
+        if raw is not None and len(raw) > 200000:  # nobody drains: keep memory bounded
+            self.stats["raw_dropped"] = self.stats.get("raw_dropped", 0) + len(raw)
+            raw.clear()
+        hb = self.cfg.watchdogs.heartbeat
+        self.lm.check_heartbeat(t1, hb)
+        self.robot.check_heartbeat(t1, hb)
+
+    def advance(self) -> None:
+        """One engine tick (see module docstring)."""
+        if not self.started:
+            raise EpsrigError("rig: advance() before start()")
+        self._cycle()
+
+    def read(self) -> Reading:
+        now = self.clock.now()
+        ecu, lm, robot, lc = self.ecu, self.lm, self.robot, self.loadcell
+        new = self.faults[self._n_read_faults:]
+        self._n_read_faults = len(self.faults)
+        return Reading(
+            now - self.t0, ecu.T_sen, ecu.T_em, ecu.omega_rot, ecu.phi_rot, ecu.temp, lc.F_r,
+            lm.position, robot.position, robot.velocity,
+            {"ecu": now - ecu.t_sensors, "loadcell": now - lc.t_update, "linear_motor": now - lm.t_update,
+             "steering_robot": now - robot.t_update, "ecu_status": now - ecu.t_status},
+            ecu.override_state == 1, ecu.fault_bits, {"linear_motor": lm.state, "steering_robot": robot.state},
+            lm.interlock or robot.interlock, new,
+            {"linear_motor": now - lm.t_heartbeat, "steering_robot": now - robot.t_heartbeat},
+            ecu.override_state, lm.torque, self._safe and self.is_safe())
+
+    # ---- safe state -----------------------------------------------------------------------------
+    def is_safe(self) -> bool:
+        """Every device confirmed the safe state, or cannot be reached and protects itself
+        (ECU: its override timeout; drives: their SYNC watchdog) - see docs."""
+        now = self.clock.now()
+        cfg = self.cfg
+        # ECU: its status frame confirms the release, or - no valid status since the release was
+        # sent - the ECU's own override timeout has passed (it either got our enable=0 frames, or
+        # it got nothing and left override by itself)
+        st = self.ecu.t_status
+        ecu_ok = (st >= self._safe_t0 and self.ecu.override_state != 1) or (
+            st < self._safe_t0 and now - self._safe_t0 >= cfg.ecu.override_timeout - 1e-9)
+        lm = self.lm
+        lm_stale = now - lm.t_update > lm.cfg.sync_watchdog + 0.002
+        lm_ok = lm_stale or (self._F_sent == 0.0 and (abs(lm.torque) < 0.01 * lm.cfg.rated_torque
+                                                        or (lm.state != "OPERATION ENABLED"
+                                                            and not math.isfinite(lm.torque))))
+        r = self.robot
+        r_stale = now - r.t_update > r.cfg.sync_watchdog + 0.002
+        # robot: quick stop acknowledged (set-point ramped to zero, holding standstill); the wheel
+        # itself settles with the robot's velocity loop (its speed stays in the log)
+        r_ok = r_stale or r.state != "OPERATION ENABLED"
+        return ecu_ok and lm_ok and r_ok
+
+    def safe_state(self, timeout: float = 0.05) -> float:
+        """Override released, LM force ramped to zero (``limits.safe_ramp_time``), robot stopped
+        (quick stop on its quick-stop deceleration).  Latches (later ``send`` is ignored), advances
+        ticks until every device confirmed it (or `timeout`), returns the rig time reached.
+        ``timeout=0`` only latches: the caller keeps ticking (and logging) until ``Reading.safe``."""
+        if not self._safe:
+            self._safe = True
+            self._safe_t0 = self.clock.now()
+            F = self._F_sent if math.isfinite(self._F_sent) else (self.lm.torque if math.isfinite(
+                self.lm.torque) else 0.0)
+            self._safe_F0 = F
+        if not self.started or timeout <= 0:  # latch only: the caller ticks and watches Reading.safe
+            return self.clock.now() - self.t0
+        n = int(math.ceil(timeout / self.dt - 1e-9))
+        for _ in range(n):
+            self._cycle()
+            if self.is_safe():
+                break
+        else:
+            log.warning("rig: safe state not confirmed within %.0f ms", timeout * 1e3)
+        return self.clock.now() - self.t0
+
+    # ---- raw frames, close ----------------------------------------------------------------------
+    def drain_raw(self) -> tuple[list, list]:
+        """(can_frames, serial_chunks) since the last call: frames as (bus, t, arbitration_id,
+        is_extended, data, is_rx); chunks as (device, t, data) with device 'loadcell' (received)
+        or 'loadcell_tx' (sent)."""
+        frames: list = []
+        if self._raw_can is not None:
+            frames, self._raw_can[:] = list(self._raw_can), []
+        chunks: list = []
+        raw = self.loadcell.raw
+        if raw:
+            t0 = self.t0
+            chunks = [("loadcell" if rx else "loadcell_tx", t - t0, d) for t, d, rx in raw]
+            raw.clear()
+        return frames, chunks
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.started and not self._safe:
+                self.safe_state()
+        except Exception as e:  # noqa: BLE001 - closing must not mask the run's result
+            log.warning("rig: safe state at close failed: %s", e)
+        self.loadcell.close()
+        for b in self.buses.values():
+            try:
+                b.shutdown()
+            except Exception:  # noqa: BLE001
+                pass
+        if self.world is not None:
+            self.world.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
+             sim_bus: str = "lockstep") -> Rig:
+    """The rig of config `cfg`: the simulated world (kind 'sim') or the real buses (kind 'lab').
+
+    faults: [("ecu_silent", 3.0), ...] or ["ecu_silent@3.0", ...] (simulated rig only).
+    realtime: pace the ticks with the monotonic clock (always on for kind 'lab').
+    sim_bus: 'lockstep' (fast in-process bus, default) or 'python-can' (python-can VirtualBus,
+        slower; start-up then uses the background pump thread like hardware)."""
+    if not isinstance(cfg, RigConfig):
+        raise EpsrigError("open_rig: cfg must be a RigConfig (use rig.config.load_rig)")
+    if faults:
+        from rig.sim.faults import parse_fault
+
+        faults = [parse_fault(f) for f in faults]
+    return Rig(cfg, seed=seed, faults=faults, realtime=realtime, sim_bus=sim_bus)

@@ -1,0 +1,116 @@
+"""In-process CAN bus for the lockstep simulated rig (a python-can ``BusABC``).
+
+The simulated rig's buses are configured as python-can interface ``virtual``.  python-can's own
+``VirtualBus`` deep-copies every frame and takes a queue lock per receiver (~6.5 us per send,
+~1.3 us per empty ``recv(0)``, measured), which alone would eat most of a 100 us tick budget at
+~10 frames per tick.  ``LockstepBus`` has the same semantics for a single-threaded lockstep world
+- every frame sent on a channel is queued, in send order, on every *other* endpoint of that
+channel - but shares the (never mutated) ``can.Message`` and uses plain deques (<1 us per frame).
+``rig.sim_bus = "python-can"`` (see ``rig.rig.open_rig``) switches back to python-can's
+VirtualBus to cross-check the drivers against the stock interface.
+
+Bus-level faults (``rig/sim/faults.py``): ``set_bus_off()`` puts one endpoint (the rig PC's
+controller) in bus-off: its sends raise ``can.CanOperationError`` like socketcan's ENOBUFS /
+ENETDOWN, it receives nothing, and one error frame (``CAN_ERR_BUSOFF``, arbitration id 0x040 as
+socketcan reports it) is queued for it.
+
+``after_send`` (optional callable) runs after each send; the rig uses it during start-up so that a
+blocking SDO request of canopen's client is answered synchronously by the emulator (see
+``rig.rig.Rig.start``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import can
+
+_channels: dict[str, list[LockstepBus]] = {}
+
+CAN_ERR_BUSOFF = 0x040
+
+
+class LockstepBus(can.BusABC):
+    """In-process CAN endpoint; `clock` (optional) stamps frames with rig time."""
+
+    def __init__(self, channel: str = "lockstep", clock=None, receive_own_messages: bool = False, **kwargs):
+        self.channel_info = f"lockstep:{channel}"
+        self._channel = str(channel)
+        self.clock = clock
+        self.receive_own_messages = receive_own_messages
+        self._q: deque[can.Message] = deque()
+        self.is_bus_off = False
+        self.accept: frozenset | None = None  # hardware acceptance filter (CAN ids), None = all
+        self.after_send = None
+        self._peers = _channels.setdefault(self._channel, [])
+        self._peers.append(self)
+        self._is_shutdown = False
+        super().__init__(channel=channel, **kwargs)
+
+    # python-can API -------------------------------------------------------------------------------
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self.is_bus_off:
+            raise can.CanOperationError("bus-off: CAN controller is in bus-off state", 105)
+        if self.clock is not None:
+            msg.timestamp = self.clock.now()
+        aid = msg.arbitration_id
+        for peer in self._peers:
+            if peer is self and not self.receive_own_messages:
+                continue
+            if not peer.is_bus_off and (peer.accept is None or aid in peer.accept):
+                peer._q.append(msg)
+        if self.after_send is not None:
+            self.after_send()
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        q = self._q
+        if q:
+            return q.popleft()
+        if not timeout:
+            return None
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            time.sleep(0.0005)
+            if q:
+                return q.popleft()
+        return None
+
+    def _recv_internal(self, timeout):
+        return self.recv(timeout), False
+
+    def set_accept(self, ids) -> None:
+        """Acceptance filter like a CAN controller's: only these ids are queued (None = all)."""
+        self.accept = None if ids is None else frozenset(ids)
+
+    def pending(self) -> int:
+        return len(self._q)
+
+    def shutdown(self) -> None:
+        if self._is_shutdown:
+            return
+        self._is_shutdown = True
+        try:
+            self._peers.remove(self)
+        except ValueError:
+            pass
+        if not self._peers:
+            _channels.pop(self._channel, None)
+        super().shutdown()
+
+    # faults ---------------------------------------------------------------------------------------
+    def set_bus_off(self) -> None:
+        if self.is_bus_off:
+            return
+        self._q.clear()
+        self._q.append(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, data=bytes(8),
+                                   timestamp=self.clock.now() if self.clock else 0.0))
+        self.is_bus_off = True
+
+    @property
+    def state(self) -> can.BusState:
+        return can.BusState.ERROR if self.is_bus_off else can.BusState.ACTIVE
+
+    @state.setter
+    def state(self, new_state) -> None:
+        pass

@@ -1,0 +1,145 @@
+"""Emulated load-cell amplifier on a pseudo-terminal pair (protocol: ``rig/loadcell_protocol.py``).
+
+``os.openpty()`` gives a master/slave pair; the emulator owns the master, the driver opens the
+slave *path* (``slave_path``, e.g. ``/dev/pts/7``) with pyserial exactly like a USB-serial
+adapter.  Per tick the emulator reads and answers commands, and while streaming emits DATA frames
+at the configured rate from the plant's measured load-cell force (``Plant.measure()["F_r"]``).
+
+The amplifier models: tare (average of the next n samples, subtracted from then on), rate limited
+by the line (``rate * 12 bytes * 10 bit`` must fit the baud rate, else the SET_RATE is refused),
+overload status bit, sample counter.  Fault injection: ``dropout`` (the amplifier goes quiet: no
+frames, no answers) and ``garbage`` (random bytes - seeded - interleaved with and inside frames,
+like a noisy line).
+"""
+
+from __future__ import annotations
+
+import os
+import tty
+
+import numpy as np
+
+from rig import loadcell_protocol as P
+
+
+class LoadcellEmulator:
+    def __init__(self, baudrate: int, overload: float, seed: int = 0):
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        tty.setraw(self.master)
+        os.set_blocking(self.master, False)
+        self.slave_path = os.ttyname(self.slave)
+        self.baudrate = int(baudrate)
+        self.overload = float(overload)
+        self.parser = P.FrameParser()
+        self.rate = 1000.0
+        self.streaming = False
+        self.seq = 0
+        self.n_due = 0.0
+        self.tare_offset = 0.0
+        self.tared = False
+        self.tare_n = 0
+        self.tare_acc: list[float] = []
+        self.bytes_written = 0
+        self.rng = np.random.default_rng(np.random.PCG64(seed ^ 0x10AD))
+        self.dropout = False
+        self.garbage_until = -1.0
+        self._closed = False
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            for fd in (self.master, self.slave):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+    def _write(self, data: bytes) -> None:
+        try:
+            n = os.write(self.master, data)
+        except (BlockingIOError, OSError):
+            return
+        self.bytes_written += n
+
+    def _ack(self, cmd: int, result: int) -> None:
+        self._write(P.encode_frame(P.ACK, bytes((cmd, result))))
+
+    def process_rx(self, t: float) -> None:
+        try:
+            data = os.read(self.master, 4096)
+        except (BlockingIOError, OSError):
+            return
+        if self.dropout:
+            return
+        for ftype, payload in self.parser.feed(data):
+            if ftype == P.TARE:
+                n = int.from_bytes(payload, "little") or 64
+                self.tare_n = n
+                self.tare_acc = []
+                self._ack(ftype, P.ACK_OK)
+            elif ftype == P.SET_RATE:
+                r = int.from_bytes(payload, "little")
+                if 1 <= r <= 2000 and r * P.DATA_FRAME_BYTES * 10 <= self.baudrate:
+                    self.rate = float(r)
+                    self._ack(ftype, P.ACK_OK)
+                else:
+                    self._ack(ftype, P.ACK_BAD_PARAM)
+            elif ftype == P.START:
+                if not self.streaming:
+                    self.n_due = 0.0
+                self.streaming = True
+                self._ack(ftype, P.ACK_OK)
+            elif ftype == P.STOP:
+                self.streaming = False
+                self._ack(ftype, P.ACK_OK)
+            elif ftype == P.INFO_REQ:
+                off = int(round(self.tare_offset * 1000.0))
+                self._write(P.encode_frame(P.INFO, int(self.rate).to_bytes(2, "little")
+                                           + bytes((int(self.streaming),))
+                                           + off.to_bytes(4, "little", signed=True) + b"\x01"))
+                self._ack(ftype, P.ACK_OK)
+            else:
+                self._ack(ftype, P.ACK_UNKNOWN)
+
+    def transmit(self, t: float, F_meas: float, dt: float) -> None:
+        """Emit the DATA frames due in this tick (rate / fs per tick, accumulated)."""
+        if self.dropout:
+            return
+        if self.tare_n:
+            self.tare_acc.append(F_meas)
+            if len(self.tare_acc) >= self.tare_n:
+                self.tare_offset = sum(self.tare_acc) / len(self.tare_acc)
+                self.tare_n = 0
+                self.tared = True
+        if not self.streaming:
+            self._garbage(t)
+            return
+        self.n_due += self.rate * dt
+        out = b""
+        while self.n_due >= 1.0 - 1e-9:
+            self.n_due -= 1.0
+            F = F_meas - self.tare_offset
+            status = ((P.ST_OVERLOAD if abs(F_meas) > self.overload else 0)
+                      | (P.ST_TARED if self.tared else 0) | (P.ST_TARING if self.tare_n else 0))
+            out += P.encode_data(self.seq, F, status)
+            self.seq = (self.seq + 1) & 0xFFFF
+        if out:
+            if t < self.garbage_until:
+                out = self._corrupt(out)
+            self._write(out)
+        else:
+            self._garbage(t)
+
+    def _garbage(self, t: float) -> None:
+        if t < self.garbage_until:
+            self._write(self._corrupt(b""))
+
+    def _corrupt(self, frame: bytes) -> bytes:
+        """Random bytes before, inside and after the frame (a noisy line)."""
+        rng = self.rng
+        g = rng.integers(0, 256, size=int(rng.integers(4, 24)), dtype=np.uint8).tobytes()
+        if not frame:
+            return g
+        k = int(rng.integers(0, len(frame)))
+        return g[:4] + frame[:k] + g[4:] + frame[k:]

@@ -1,0 +1,101 @@
+"""Protocol building blocks: E2E CRC/counter, DBC codecs, load-cell framing (no simulation)."""
+
+from __future__ import annotations
+
+import random
+
+import cantools
+import pytest
+from crccheck.crc import Crc8Autosar
+
+from epsrig.config import config_dir
+from rig import loadcell_protocol as P
+from rig.e2e import CounterCheck, codecs_from_dbc, crc8_autosar, e2e_check, e2e_crc, e2e_protect
+
+DBC = config_dir() / "eps_ecu.dbc"
+
+
+def test_crc8_matches_crccheck():
+    rng = random.Random(1)
+    for n in (1, 7, 8, 12):
+        for _ in range(50):
+            data = bytes(rng.randrange(256) for _ in range(n))
+            assert crc8_autosar(data) == Crc8Autosar.calc(data)
+    # E2E CRC = CRC over bytes 1..7 then the DataID
+    frame = bytearray(rng.randrange(256) for _ in range(8))
+    assert e2e_crc(frame, 0xA1) == Crc8Autosar.calc(bytes(frame[1:]) + b"\xa1")
+
+
+def test_e2e_protect_and_check():
+    f = bytearray(8)
+    f[2:4] = b"\x12\x34"
+    e2e_protect(f, 5, 161)
+    assert f[1] & 0x0F == 5 and e2e_check(f, 161)
+    assert not e2e_check(f, 162)  # right layout, wrong message (DataID)
+    g = bytearray(f)
+    g[3] ^= 0x01
+    assert not e2e_check(g, 161)
+    assert not e2e_check(f[:7], 161)
+
+
+def test_counter_check_rejects_repeats_and_counts_gaps():
+    cc = CounterCheck()
+    assert cc.accept(3) and not cc.accept(3) and cc.accept(4)
+    assert cc.accept(7) and cc.lost == 2 and cc.repeated == 1
+    assert cc.accept(0)  # wrap 7 -> 0 skips 8 values
+    assert cc.lost == 2 + 8
+
+
+def test_dbc_is_cantools_readable_and_codec_matches_cantools():
+    db = cantools.database.load_file(str(DBC))
+    names = {m.name for m in db.messages}
+    assert {"EPS_Sensors1", "EPS_Sensors2", "EPS_OverrideCmd", "EPS_Status"} <= names
+    codecs = codecs_from_dbc(DBC)
+    rng = random.Random(2)
+    for m in db.messages:
+        c = codecs[m.name]
+        for _ in range(30):
+            vals = {}
+            for s in m.signals:
+                lo, hi = s.minimum, s.maximum
+                if s.scale == 1 and s.offset == 0:
+                    vals[s.name] = rng.randint(int(lo), int(hi))
+                else:
+                    raw = rng.randint(int(round((lo - s.offset) / s.scale)), int(round((hi - s.offset) / s.scale)))
+                    vals[s.name] = raw * s.scale + s.offset
+            fast = c.encode_dict(vals)
+            ref = m.encode(vals, scaling=True, strict=False)
+            assert bytes(fast) == ref, m.name
+            dec = c.decode_dict(fast)
+            ref_dec = m.decode(ref, decode_choices=False)
+            for k, v in ref_dec.items():
+                assert dec[k] == pytest.approx(v, abs=1e-9), (m.name, k)
+
+
+def test_codec_saturates_out_of_range():
+    c = codecs_from_dbc(DBC)["EPS_Sensors1"]
+    d = c.decode_dict(c.encode(0, 0, 1e6, -1e6, 0.0))
+    assert d["T_sen"] == pytest.approx(32.767) and d["T_em"] == pytest.approx(-16.384)
+
+
+def test_loadcell_parser_resyncs_after_garbage():
+    p = P.FrameParser()
+    frames = [P.encode_data(i, 100.0 + i, P.ST_TARED) for i in range(5)]
+    garbage = bytes([0xA5, 0x5A, 0x81, 0x07, 1, 2, 3]) + bytes(range(40)) + b"\xa5"
+    stream = frames[0] + garbage + frames[1] + frames[2][:5] + b"\x00\x11" + frames[3] + frames[4]
+    out = []
+    for k in range(0, len(stream), 5):  # arbitrary chunking
+        out += p.feed(stream[k:k + 5])
+    seqs = [P.decode_data(pl)[0] for t, pl in out if t == P.DATA]
+    assert seqs == [0, 1, 3, 4]  # frame 2 was cut by garbage, the rest is recovered
+    assert p.garbage_bytes > 40
+    seq, F, st = P.decode_data(out[-1][1])
+    assert F == pytest.approx(104.0) and st == P.ST_TARED
+
+
+def test_loadcell_parser_rejects_bad_crc():
+    p = P.FrameParser()
+    f = bytearray(P.encode_data(1, 5.0, 0))
+    f[6] ^= 0xFF
+    assert p.feed(bytes(f)) == [] and p.crc_errors == 1
+    assert len(p.feed(P.encode_frame(P.ACK, bytes((P.TARE, P.ACK_OK))))) == 1
