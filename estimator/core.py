@@ -12,7 +12,10 @@ Per sample k (signals as read at tick k):
     (|omega_rot| < dead_zone -> 0: the bristle state z does not drift on speed noise at standstill);
     the load in T_fs is the previous rack-force estimate (or the measured F_r in friction mode);
  5. standstill limiter eq. (4): if |omega_rot| < SP_A and |domega_rot| < SP_B:
-    T_f = sign(T_f) min(|T_f|, |T_1m|);
+    T_f = sign(T_f) min(|T_f|, |T_1m|); debounced (extension): only once the rotor has moved and the
+    window has then held for `standstill_dwell` (a stick at a slow reversal, or while the load builds
+    up at the start, is shorter); during that standstill the bristle state is frozen
+    (`standstill_freeze`: real creep at constant load does not drift F_r_hat). dwell 0 = eq. (4);
  6. compensated input T_1m,c = T_1m - T_f_hat - T_extra (eq. 5b; T_extra = effect terms, Nm, motor
     side, same sign convention as T_f: J_1m domega = T_1m - F_r/i_APA - T_f - T_extra);
  7. LDO: x^-_k = A_d x_{k-1} + B_d u_{k-1}; x_k = x^-_k + K (y_k - C x^-_k) (eq. 11, discrete);
@@ -55,7 +58,9 @@ C_ADAPT, C_TAU, C_AOMIN, C_AOMAX, C_ATSEN, C_AXR, C_K0MIN, C_K0MAX = 13, 14, 15,
 C_LEAD = 21        # output lead (s), order-2 disturbance model only
 C_DZA = 23         # half width of the creep play on the angle inside the dead zone (rad, 0 = off)
 C_WSRC = 22        # speed of the friction path: 0 measured omega_rot, 1 observer omega, 2 observer angle rate
-C_AD = 24          # 16 entries, row-major A_d (4 x 4)
+C_DWELL = 24       # standstill dwell (samples): the eq. (4) window must hold this long before the limiter acts
+C_FREEZE = 25      # 1: bristles frozen (no creep play) while the debounced standstill holds
+C_AD = 26          # 16 entries, row-major A_d (4 x 4)
 C_BD = C_AD + 16   # 4
 C_K = C_BD + 4     # 8, row-major K (4 x 2)
 C_FP = C_K + 8     # FP_LEN
@@ -64,8 +69,10 @@ C_MAP = C_FP + FP_LEN  # n_om, n_F, om grid, F grid, T_pos (n*m), T_neg (n*m)
 # ---- state vector layout ------------------------------------------------------------------------
 S_PHI, S_OMEGA, S_D, S_Z, S_U, S_OMEGA_PREV, S_ACC, S_FOUT = 0, 1, 2, 3, 4, 5, 6, 7
 S_INIT, S_K, S_FFB, S_HEAD, S_K0P, S_K0N, S_DD, S_PHI_PREV, S_PLAY = 8, 9, 10, 11, 12, 13, 20, 21, 22
+S_STILL = 23       # samples the eq. (4) standstill window has held without a break (debounce counter)
+S_MOVED = 24       # 1 once the friction-path speed has left the standstill window (|w| >= SP_A)
 S_LAST = 14        # 6 entries: last valid T_sen, T_em, omega, phi, F_meas, T_extra
-S_RING = 24        # 4 * NRING: T_sen, T_em, omega, phi
+S_RING = 26        # 4 * NRING: T_sen, T_em, omega, phi
 NRING = 256        # power of two (index masks)
 ST_LEN = S_RING + 4 * NRING
 
@@ -215,11 +222,24 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
     # model sees the rate of a play operator (backlash of half width creep_play) on the observer
     # angle, which ignores angle noise inside the band but passes real displacement (pre-sliding:
     # z ~ displacement). Outside the dead zone the play is reset onto the angle.
+    if abs(w) < cfg[C_SPA] and abs(acc) < cfg[C_SPB]:
+        st[S_STILL] += 1.0
+    else:
+        st[S_STILL] = 0.0
+        if abs(w) >= cfg[C_SPA]:
+            st[S_MOVED] = 1.0
+    if cfg[C_DWELL] > 0.0:
+        still = st[S_STILL] > cfg[C_DWELL] and st[S_MOVED] > 0.5
+    else:
+        still = st[S_STILL] > 0.0
     om_fm = w
     play = st[S_PLAY]
     if init:
         play = x0
-    if abs(w) < cfg[C_DZ]:
+    if still and cfg[C_FREEZE] > 0.5:
+        om_fm = 0.0
+        play = x0
+    elif abs(w) < cfg[C_DZ]:
         om_fm = 0.0
         dlt = cfg[C_DZA]
         if dlt > 0.0:
@@ -243,10 +263,14 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
                                cfg[f + FP_S2], dt)
     st[S_Z] = z
 
-    # 7. standstill limiter, eq. (4)
+    # 7. standstill limiter, eq. (4), debounced (`still` above): it acts only once the rotor has moved
+    #    and the window |w| < SP_A, |dw| < SP_B has then held for `standstill_dwell` (C_DWELL samples;
+    #    0 = eq. (4) as printed). Sticks at sine reversals (0.1-0.5 s) and the load build-up at the start
+    #    of a run are shorter / come before any motion; there friction holds a changing load and
+    #    |T_f| > |T_1m| is real. A true standstill (Fig. 12) lasts seconds.
     Tf = Tf_model
     lim = 0.0
-    if abs(w) < cfg[C_SPA] and abs(acc) < cfg[C_SPB]:
+    if still:
         lim = 1.0
         aT = abs(T1m)
         if abs(Tf) > aT:
@@ -388,6 +412,8 @@ def build_config(params, fs: float | None = None, fc: bool = True, mode: str = "
     head[C_DZA] = s.creep_play
     head[C_SPA] = s.SP_A
     head[C_SPB] = s.SP_B
+    head[C_DWELL] = s.standstill_dwell * fs
+    head[C_FREEZE] = 1.0 if s.standstill_freeze else 0.0
     head[C_A_ACC] = _lp_alpha(s.accel_cutoff, fs)
     head[C_A_OUT] = _lp_alpha(s.output_cutoff, fs)
     head[C_IPA] = me.i_APA

@@ -106,7 +106,10 @@ class EstimatorSettings(Section):
                     friction-model error (~8 mNm) and the 1-mass residual of the compliant plant
                     (~7.5 mNm = 18 N / i_APA), together ~12 mNm
       q_dF        <= F_amp^2 * omega_max^3 ~ 9e9 N^2/s^3 for the 750 N, 4 Hz validation excitation;
-                    3e8 chosen on simulated sweeps (order 2)
+                    1e9 chosen on simulated sweeps (order 2)
+    Standstill: the limiter of eq. (4) (and the bristle freeze) acts only after the SP_A/SP_B window
+    has held for standstill_dwell (0.6 s) following motion, so that slow reversals and the start of a
+    run, where the load still changes in stick, are not cut (docs/sections/60-estimator.md).
     Standstill set-points are ~4 sigma of the observer speed / acceleration noise at standstill
     (0.054 rad/s and 3.3 rad/s^2 at accel_cutoff = 10 Hz).
     """
@@ -120,6 +123,11 @@ class EstimatorSettings(Section):
                                              # of this half width on the angle (real creep); 0 = off
     SP_A: Q("rad/s", ge=0) = 0.5             # eq. (4): standstill speed set-point
     SP_B: Q("rad/s^2", ge=0) = 20.0          # eq. (4): standstill acceleration set-point
+    standstill_dwell: Q("s", ge=0, le=10.0) = 0.6  # extension of eq. (4): the limiter acts only once
+                                             # the rotor has moved and the SP_A/SP_B window has then held
+                                             # this long (0 + standstill_freeze = false: eq. (4) as printed)
+    standstill_freeze: bool = True           # while that standstill holds, also freeze the bristle
+                                             # state z (no creep play): F_r_hat does not drift
     accel_cutoff: Q("Hz", gt=0) = 10.0       # low-pass of the numerical speed derivative (eq. 4)
     output_cutoff: Q("Hz", ge=0) = 0.0       # first-order low-pass on F_r_hat; 0 = off
     sigma_phi: Q("rad", gt=0) = 2.5e-4       # std of the phi_rot measurement noise (R)
@@ -127,7 +135,7 @@ class EstimatorSettings(Section):
     sigma_T: Q("Nm", ge=0) = 0.012           # std of the input torque noise per sample (Q via B_d)
     disturbance_order: int = Field(2, ge=1, le=2)  # eq. (8): 1 = constant (A_d = 0), 2 = with rate
     q_F: Q("N^2/s", gt=0) = 1e3              # spectral density of the rack-force random walk
-    q_dF: Q("N^2/s^3", ge=0) = 3e8           # order 2: spectral density of the rack-force rate walk
+    q_dF: Q("N^2/s^3", ge=0) = 1e9           # order 2: spectral density of the rack-force rate walk
     output_lead: Q("s", ge=0, le=0.05) = 0.002  # sync of F_r_hat with the load cell: the ECU signal
                                              # filter delay (2 ms on the reference rig); order 2 only
     delay_torque: Q("s", ge=0, le=0.2) = 0.0  # delay applied to T_sen, T_em (sync to the speed path)

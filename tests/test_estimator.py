@@ -282,13 +282,62 @@ def test_limiter_and_dead_zone_at_standstill():
     sig["phi_rot"][:200] = -20.0 * DT * np.arange(200)
     sig["phi_rot"][200:] += sig["phi_rot"][199]
     out = estimate_log_arrays(params(friction_speed="measured"), sig)
-    still = slice(800, None)
+    still = slice(1500, None)       # after the standstill dwell (0.6 s) of the debounced limiter
     assert np.all(out["limiter"][still] == 1.0)
     assert np.all(np.abs(out["T_f_hat"][still]) <= np.abs(out["T_1m"][still]) + 1e-15)
     assert np.ptp(out["z"][still]) < 1e-9
     off = estimate_log_arrays(params(friction_speed="measured", dead_zone=0.0, SP_A=0.0), sig)
     assert np.ptp(off["z"][still]) > 1e-5          # without the dead zone z wanders on the noise
     assert np.max(np.abs(off["T_f_hat"][250:]) - np.abs(off["T_1m"][250:])) > 0.05  # not limited
+
+
+def _first(mask) -> int:
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else -1
+
+
+def test_standstill_dwell_debounces_the_limiter():
+    """Extension of eq. (4): the limiter (and the bristle freeze) acts only after the rotor has moved
+    and the SP_A/SP_B window has then held for `standstill_dwell`; a slow reversal that crosses the
+    window faster is not limited; dwell 0 is eq. (4) as printed."""
+    n = 3000
+    sig = {"T_sen": np.zeros(n), "T_em": np.full(n, 0.02), "omega_rot": np.zeros(n), "phi_rot": np.zeros(n)}
+    sig["omega_rot"][:200] = -20.0
+    sig["phi_rot"][:200] = -20.0 * DT * np.arange(200)
+    sig["phi_rot"][200:] = sig["phi_rot"][199]
+    raw = estimate_log_arrays(params(friction_speed="measured", standstill_dwell=0.0), sig)["limiter"]
+    deb = estimate_log_arrays(params(friction_speed="measured", standstill_dwell=0.25), sig)["limiter"]
+    i0 = _first(raw[200:] > 0.5) + 200
+    assert 200 < i0 < 400
+    assert _first(deb[200:] > 0.5) + 200 == i0 + 250          # exactly the dwell later, then held
+    assert np.all(deb[i0 + 250:] == 1.0)
+    # slow reversal: omega from +2 to -2 rad/s at 10 rad/s^2 crosses |omega| < 0.5 in 100 ms
+    t = np.arange(n) * DT
+    w = np.clip(2.0 - 10.0 * (t - 1.0), -2.0, 2.0)
+    rev = {"T_sen": np.zeros(n), "T_em": np.full(n, 0.02), "omega_rot": w, "phi_rot": np.cumsum(w) * DT}
+    lim0 = estimate_log_arrays(params(friction_speed="measured", standstill_dwell=0.0), rev)["limiter"]
+    lim1 = estimate_log_arrays(params(friction_speed="measured"), rev)["limiter"]
+    assert 80 <= lim0[500:].sum() <= 120 and lim1.sum() == 0
+    # never moved since the start: no latch with a dwell (the load may still change in stick)
+    rest = {k: np.zeros(n) for k in ("T_sen", "T_em", "omega_rot", "phi_rot")}
+    assert estimate_log_arrays(params(), rest)["limiter"].sum() == 0
+    assert estimate_log_arrays(params(standstill_dwell=0.0), rest)["limiter"][50:].min() == 1.0
+
+
+def test_standstill_freeze_stops_creep_following():
+    """While the debounced standstill holds, standstill_freeze keeps z constant although the angle
+    creeps beyond the creep play; without the freeze the play passes the creep into z."""
+    n = 4000
+    sig = {"T_sen": np.zeros(n), "T_em": np.full(n, 0.05), "omega_rot": np.zeros(n), "phi_rot": np.zeros(n)}
+    sig["omega_rot"][:200] = -20.0
+    sig["phi_rot"][:200] = -20.0 * DT * np.arange(200)
+    sig["phi_rot"][200:] = sig["phi_rot"][199] + 0.004 * DT * np.arange(n - 200)   # 4 mrad/s creep
+    fr = estimate_log_arrays(params(), sig)
+    lo = estimate_log_arrays(params(standstill_freeze=False), sig)
+    late = slice(1500, None)
+    assert np.all(fr["limiter"][late] == 1.0)
+    assert np.ptp(fr["z"][late]) == 0.0
+    assert np.ptp(lo["z"][late]) > 1e-3
 
 
 def test_smoother_beats_causal(synth):

@@ -49,7 +49,13 @@ def sweep(sine_sweep_log):
 
 
 def test_sine_sweep_accuracy_with_and_without_fc(sweep):
-    """750 N, 0-4 Hz sweep: RMS error with FC, >= 3x larger without it, causal / smoother <= 1.5."""
+    """750 N, 0-4 Hz sweep at the DEFAULT settings: RMS error with FC <= 3 % of 750 N (issue 5),
+    >= 3x larger without FC, causal / RTS smoother <= 1.5.
+
+    Tolerances are the issue's acceptance figures themselves, not loosened: measured 14.2 N (1.9 %),
+    x20, 1.38 on this log (docs/sections/60-estimator.md); 14.0 N with another seed and 14.1 N on the
+    30-s default sweep, so the 22.5 N bound fails only on a real regression (e.g. the undebounced
+    eq. (4) limiter of the previous defaults: 31.4 N)."""
     s, m = sweep
     assert m.sum() > 1000
     fc = estimate_log_arrays(EpsParams(), s, fc=True, smoother=True)
@@ -59,10 +65,20 @@ def test_sine_sweep_accuracy_with_and_without_fc(sweep):
     e_sm = rms(fc["F_r_smooth"][m] - s["F_r"][m])
     print(f"\nsine-sweep: rms with FC {e_fc:.1f} N ({100 * e_fc / F_AMP:.2f} % of 750 N), without "
           f"{e_no:.1f} N (x{e_no / e_fc:.1f}), smoother {e_sm:.1f} N, causal/smoother {e_fc / e_sm:.2f}")
-    # issue target 3 % (22.5 N) is not reached on this plant (see the docs section); guard what is
-    assert e_fc <= 0.065 * F_AMP
+    assert e_fc <= 0.03 * F_AMP
     assert e_no >= 3.0 * e_fc
     assert e_fc / e_sm <= 1.5
+
+
+def test_sine_sweep_undebounced_limiter_is_worse(sweep):
+    """Why `standstill_dwell` exists: eq. (4) as printed (limiter at once, also in the first stick
+    phase of the sweep, where the load changes while the rack sticks) cuts real friction; the
+    debounced default is clearly better on the same log."""
+    s, m = sweep
+    e_def = rms(estimate_log_arrays(EpsParams(), s)["F_r_hat"][m] - s["F_r"][m])
+    e_raw = rms(estimate_log_arrays(settings(standstill_dwell=0.0, standstill_freeze=False), s)["F_r_hat"][m] - s["F_r"][m])
+    print(f"\nsine-sweep: default {e_def:.1f} N, limiter without dwell {e_raw:.1f} N")
+    assert e_raw > 1.3 * e_def
 
 
 def test_sine_sweep_online_log_matches_offline(sine_sweep_log):
@@ -104,26 +120,34 @@ def drift_per_hold(F, t, holds, t0=1.5, T=5.0):
 
 
 def test_step_standstill_drift_fig12(long_step):
-    """Paper Fig. 12: with the dead zone and the limiter of eq. (4) F_r_hat settles at standstill;
-    without them it drifts (speed noise integrated by the LuGre bristle state)."""
+    """Paper Fig. 12 at the DEFAULT settings: with the dead zone and the (debounced) limiter of eq. (4)
+    F_r_hat drifts <= 5 N over 5 s at standstill (issue 5, every hold, loaded or not); without them
+    (dead_zone = 0, SP_A = 0) it drifts visibly (speed noise and creep integrated by the bristle state).
+
+    5 N is the issue's figure (measured 0.6-0.7 N per hold). "Visibly" = the worst hold drifts more
+    than 5x the 5-N bound (measured ~150 N). The mean standstill error bound (40 N) is ~4x the worst
+    measured offset (-8.9..10.8 N, two seeds): the bristle state frozen at the stop keeps the offset of
+    the last sliding state (Fig. 12 shows that too); it guards against a frozen wrong branch (~160 N)."""
     s, holds, levels = long_step
     t = s["t"]
-    paper = settings(friction_speed="measured", dead_zone=0.5, creep_play=0.0)
-    none = settings(friction_speed="measured", dead_zone=0.0, SP_A=0.0, creep_play=0.0)
-    d_ext = drift_per_hold(estimate_log_arrays(paper, s)["F_r_hat"], t, holds)
-    d_no = drift_per_hold(estimate_log_arrays(none, s)["F_r_hat"], t, holds)
+    none = settings(dead_zone=0.0, SP_A=0.0)
     default = estimate_log_arrays(EpsParams(), s)["F_r_hat"]
     d_def = drift_per_hold(default, t, holds)
+    d_no = drift_per_hold(estimate_log_arrays(none, s)["F_r_hat"], t, holds)
     e_def = [float(np.mean(default[(t > h + 1.5) & (t < h + 6.5)] - s["F_r"][(t > h + 1.5) & (t < h + 6.5)]))
              for h in holds]
     d_meas = drift_per_hold(s["F_r"], t, holds)
-    print(f"\nstep levels {levels}: drift over 5 s per hold (N): with DZ+limiter {np.round(d_ext, 1)}, "
-          f"without {np.round(d_no, 1)}, default (creep play) {np.round(d_def, 1)} with mean error "
-          f"{np.round(e_def, 1)}; load cell {np.round(d_meas, 1)}")
-    loaded = np.array([abs(L) > 0 for L in levels])
-    assert np.all(d_ext[loaded] <= 5.0)              # settles at standstill under load
-    assert np.max(d_no) > 5 * max(5.0, np.max(d_ext[loaded]))   # visibly drifting without them
-    assert np.all(np.abs(e_def) < 40.0)               # default: small standstill offset
+    paper = estimate_log_arrays(settings(friction_speed="measured", dead_zone=0.5, creep_play=0.0,
+                                         standstill_dwell=0.0, standstill_freeze=False), s)["F_r_hat"]
+    d_paper = drift_per_hold(paper, t, holds)
+    print(f"\nstep levels {levels}: drift over 5 s per hold (N): default (DZ + debounced limiter) "
+          f"{np.round(d_def, 1)} with mean error {np.round(e_def, 1)}; without DZ + limiter "
+          f"{np.round(d_no, 1)}; paper eq. (4) configuration {np.round(d_paper, 1)}; load cell "
+          f"{np.round(d_meas, 1)}")
+    assert np.all(d_meas < 2.0)                       # the load really is constant in the windows
+    assert np.all(d_def <= 5.0)                       # settles at standstill, loaded and unloaded
+    assert np.max(d_no) > 5 * 5.0                     # visibly drifting without them
+    assert np.all(np.abs(e_def) < 40.0)               # small standstill offset
 
 
 def test_error_injection_adaptation_converges_on_plant():
