@@ -1,0 +1,47 @@
+"""Procedures run by the engine: parameters (validated) + a plan of steps (issue 4).
+
+`PROCEDURES` maps each name (`epsrig run NAME`) to its class; `get(name)` gives an instance or a
+one-line error listing the known names; `load_params(name, overrides)` reads
+`config/procedures/<name>.toml` and applies `--set` overrides, validated the same way.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from epsrig.config import config_dir, load_toml, validate
+from epsrig.errors import EpsrigError
+
+from .base import Procedure, ProcedureParams
+from .dynamic import FreqResponse, SineSweep, StepForce
+from .preload_id import PreloadId
+from .torque_injection import TorqueInjection
+
+PROCEDURES: dict[str, type[Procedure]] = {
+    c.name: c for c in (PreloadId, SineSweep, StepForce, FreqResponse, TorqueInjection)
+}
+
+
+def get(name: str) -> Procedure:
+    try:
+        return PROCEDURES[name]()
+    except KeyError:
+        raise EpsrigError(f"unknown procedure {name!r} (known: {', '.join(PROCEDURES)})") from None
+
+
+def params_file(name: str) -> Path:
+    return config_dir() / "procedures" / f"{name}.toml"
+
+
+def load_params(name: str, overrides: list[str] | None = None) -> ProcedureParams:
+    """Parameters of procedure `name`: its TOML file (when present) plus `--set` overrides."""
+    proc = get(name)
+    path = params_file(name)
+    if path.exists():
+        return load_toml(path, proc.Params, overrides)
+    from epsrig.config import apply_overrides
+
+    return validate(apply_overrides({}, overrides), proc.Params, f"procedure {name} (with --set)")
+
+
+__all__ = ["PROCEDURES", "Procedure", "ProcedureParams", "get", "load_params", "params_file"]

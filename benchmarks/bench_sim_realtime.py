@@ -1,0 +1,47 @@
+"""`sim_realtime_factor` and `realtime_lateness_p99_ms` (issue 4).
+
+* `sim_realtime_factor`: a 60 s sine sweep through the full stack (drivers, simulated devices and
+  plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep: seconds of
+  rig time per second of wall time. Target >= 10 (the peer).
+* `realtime_lateness_p99_ms`: the same sweep with `--realtime` (monotonic clock, 1 kHz): p99 of the
+  tick start lateness against its deadline. Target <= 1 ms (the peer), and no watchdog trip (the run
+  must complete).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+
+def _sweep(tmp: Path, T: float, realtime: bool, tag: str):
+    from procedures.engine import run_procedure
+
+    return run_procedure("sine-sweep", sets=[f"T_sweep={T - 1.0}", "t_pre=0.5", "t_post=0.5", "t_fade=0.25"],
+                         path=tmp / f"{tag}.mcap", live=False, progress=False, realtime=realtime)
+
+
+def run(quick: bool = False) -> dict:
+    T = 10.0 if quick else 60.0
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        _sweep(tmp, 2.0, False, "warmup")
+        lock = _sweep(tmp, T, False, "lockstep")
+        rt = _sweep(tmp, T, True, "realtime")
+    factor = lock.stats["rig_s"] / lock.stats["wall_s"]
+    p99 = rt.stats.get("clock_lateness_ms_p99", rt.stats["lateness_ms_p99"])
+    return {
+        "sim_realtime_factor": {"value": round(factor, 2), "unit": "x", "peer": "target 10",
+                                "ratio": round(factor / 10.0, 3),
+                                "completed": lock.code == 0},
+        "realtime_lateness_p99_ms": {"value": round(p99, 4), "unit": "ms", "peer": "target 1 ms",
+                                     "ratio": round(p99 / 1.0, 3), "completed": rt.code == 0,
+                                     "exit_reason": rt.reason,
+                                     "max_ms": round(rt.stats.get("lateness_ms_max", float("nan")), 3)},
+    }
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(quick=False), indent=1))

@@ -1,0 +1,93 @@
+"""`epsrig run PROCEDURE`: run a procedure on the simulated or the real rig and log it to MCAP."""
+
+from __future__ import annotations
+
+import argparse
+
+from epsrig.errors import EpsrigError
+
+HELP = """\
+Runs a procedure (see `epsrig procedures`) through the engine: read sensors, online estimator,
+control law, safety layer, rig.send, log, live view, once per tick. Prints the path of the MCAP log
+on stdout. On a fault or abort the rig goes to the safe state, the log is closed with the reason,
+and the exit code is non-zero (3 fault, 130 SIGINT, 143 SIGTERM) with a one-line reason on stderr.
+
+--set KEY=VALUE (repeatable; VALUE may carry a unit, "60 mm"):
+  KEY                a procedure parameter, e.g. t_measure=0.5, preloads=[0,1000], seed=3
+  rig.KEY            the rig config, e.g. rig.limits.x_r_soft=60mm
+  params.KEY         the EPS params file (--params), e.g. params.friction.k0_pos=0.07
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help="run a procedure on the rig (simulated or real), log to MCAP",
+                       description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("procedure", metavar="PROCEDURE", help="preload-id, sine-sweep, step, freq-response, "
+                   "torque-injection")
+    p.add_argument("--rig", default="sim", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    p.add_argument("--params", default=None, metavar="P",
+                   help="EPS params file for the online estimator (default config/eps.toml)")
+    p.add_argument("--out", default=None, metavar="DIR", help="folder for the log (default logs/)")
+    p.add_argument("--log", default=None, metavar="FILE.mcap", help="exact log path (overrides --out)")
+    p.add_argument("--realtime", action="store_true", help="run the simulated rig on the wall clock")
+    p.add_argument("--rt-priority", type=int, default=20, metavar="N",
+                   help="SCHED_FIFO priority of the tick loop in realtime runs (default 20; 0 = off; "
+                   "needs CAP_SYS_NICE, else ignored)")
+    p.add_argument("--no-live", action="store_true", help="no rerun live view")
+    p.add_argument("--viewer", action="store_true", help="spawn a rerun viewer even without $DISPLAY")
+    p.add_argument("--dry-run", action="store_true",
+                   help="validate the parameters against the rig limits, print the plan and its "
+                   "duration; touches no bus")
+    p.add_argument("--json", action="store_true", help="with --dry-run: the plan as JSON; else a JSON "
+                   "summary of the run (path, exit reason, results) on stdout instead of the path")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--fault", dest="faults", action="append", default=[], metavar="KIND@SECONDS",
+                   help="inject a fault into the simulated rig (ecu_silent, ecu_bad_crc, drive_fault, "
+                   "loadcell_dropout, loadcell_garbage, estop, bus_off, end_stop)")
+    p.set_defaults(func=handler)
+
+
+def handler(args) -> int:
+    from epsrig.cli import emit_json, say
+    from procedures.engine import describe_plan, parse_faults, plan_duration, prepare, run_procedure
+
+    faults = parse_faults(args.faults)
+    if args.dry_run:
+        prep = prepare(args.procedure, sets=args.sets, rig=args.rig, params_path=args.params)
+        total = plan_duration(prep.steps)
+        worst = plan_duration(prep.steps, worst=True)
+        if args.json:
+            emit_json({"procedure": args.procedure, "params": prep.params.model_dump(),
+                       "duration": total, "duration_max": worst, "n_steps": len(prep.steps), "fs": prep.fs,
+                       "problems": prep.problems, "limits": prep.limits.__dict__,
+                       "steps": describe_plan(prep.steps)})
+        else:
+            import sys
+
+            out = sys.stdout
+            more = f" (at most {worst:.1f} s: some steps end on a condition)" if worst > total else ""
+            print(f"{args.procedure}: {len(prep.steps)} steps, {total:.1f} s of rig time at "
+                  f"{prep.fs:.0f} Hz{more}", file=out)
+            for s in describe_plan(prep.steps):
+                cond = f" (ends on condition, at most {s['max_duration']:.3f} s)" if s["ends_on_condition"] else ""
+                print(f"  {s['t_start']:9.3f} s  {s['duration']:7.3f} s  {s['phase']:<8} {s['name']}{cond}",
+                      file=out)
+            for pr in prep.problems:
+                say(f"problem: {pr}")
+        if prep.problems:
+            raise EpsrigError(f"{args.procedure}: {prep.problems[0]}" + (
+                f" [+{len(prep.problems) - 1} more]" if len(prep.problems) > 1 else ""))
+        return 0
+    live = False if args.no_live else None
+    res = run_procedure(args.procedure, sets=args.sets, rig=args.rig, out=args.out, path=args.log,
+                        params_path=args.params, realtime=args.realtime, live=live,
+                        spawn=True if args.viewer else None, faults=faults, rt_priority=args.rt_priority)
+    if args.json:
+        emit_json({"path": str(res.path), "code": res.code, "exit_reason": res.reason,
+                   "t_fault": res.t_fault, "t_safe": res.t_safe, "results": res.results,
+                   "stats": {k: v for k, v in res.stats.items() if k != "exception"}})
+    else:
+        print(res.path, flush=True)
+    if res.code != 0:
+        raise EpsrigError(f"{args.procedure}: {res.reason} (log: {res.path})", exit_code=res.code)
+    return 0

@@ -1,0 +1,289 @@
+"""The safety layer: the only path from a control law to `rig.send` (issue 4, item 3).
+
+Every tick the engine hands the layer the latest `Reading` and the control law's `Demand`. The layer
+
+1. checks the *inputs*: e-stop, new fault messages of the drivers, ECU fault bits, drive states,
+   the age of every input stream (watchdogs; the drives' heartbeats are streams too), measured rack
+   position against the soft limits, measured rack force and steering-wheel speed against their limits,
+   and the force tracking of the linear motor (F_r ~ -F_lm in force mode: a runaway is a fault);
+2. checks the *demand*: non-finite values are a fault (a broken control law), then every actuator
+   command is clamped to its configured limit and slew-rate limited against the previous command.
+
+A violated input limit, a stale stream or a broken law latches a `Fault`: from then on the layer only
+lets the safe command through (override released, linear-motor force ramped down at its slew limit,
+steering robot stopped), and the engine starts the rig's safe-state sequence in the same tick.
+Clamping (saturating) an actuator command is not a fault: it is counted per channel and the first
+clamp per channel is reported so that the engine can log a `limit` event.
+
+The layer works on plain data (`Demand`, any object with the `Reading` attributes), so it is unit-
+and property-tested without a rig; `SafetyLimits.from_rig_config` maps the rig's configured limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+#: linear-motor modes of a `Demand` (mapped to the rig's Command in the engine)
+LM_OFF = 0  # drive disabled / no force
+LM_FORCE = 1  # cyclic force (torque) mode, F_lm is the set-point
+#: steering-robot modes (Interface 2)
+ROBOT_FREE = 0  # released, wheel free
+ROBOT_VELOCITY = 1  # velocity loop on omega_sw
+
+#: input streams that have watchdogs; each must be present in `Reading.age`
+STREAMS = ("ecu", "loadcell", "linear_motor", "steering_robot")
+
+
+@dataclass
+class Demand:
+    """What a control law asks the actuators for in one tick (SI units).
+
+    override_enable/T_override: EPS motor torque override (Nm, motor side; + drives +omega_rot).
+    lm_mode/F_lm: linear-motor mode and force on the rack (N, + pushes the rack to +x_r).
+    robot_mode/omega_sw: steering-robot mode and steering-wheel speed set-point (rad/s).
+    """
+
+    override_enable: bool = False
+    T_override: float = 0.0
+    lm_mode: int = LM_OFF
+    F_lm: float = 0.0
+    robot_mode: int = ROBOT_FREE
+    omega_sw: float = 0.0
+
+    def copy(self) -> Demand:
+        return Demand(self.override_enable, self.T_override, self.lm_mode, self.F_lm, self.robot_mode,
+                      self.omega_sw)
+
+
+@dataclass
+class SafetyLimits:
+    """Configured limits of the rig (SI). Commands are clamped to these; measured values beyond the
+    `*_trip` limits and stale streams are faults."""
+
+    x_r_soft: float = 0.070  # m, |x_r| beyond this is a fault (rack travel is +-0.075 m)
+    F_r_max: float = 5000.0  # N, |F_r| measured beyond this is a fault
+    T_override_max: float = 4.0  # Nm, |T_override| command clamp
+    F_lm_max: float = 4000.0  # N, |F_lm| command clamp
+    omega_sw_max: float = 6.0  # rad/s, |omega_sw| command clamp
+    omega_sw_trip: float = 12.0  # rad/s, |omega_sw| measured beyond this is a fault
+    dT_override_max: float = 200.0  # Nm/s, override torque slew-rate limit
+    dF_lm_max: float = 50000.0  # N/s, linear-motor force slew-rate limit
+    domega_sw_max: float = 100.0  # rad/s^2, steering-robot speed slew-rate limit
+    F_lm_track_max: float = 1000.0  # N, |F_r + F_lm sent| beyond this for `track_ticks` = fault
+    track_ticks: int = 5  # ticks (the LM force loop and the load cell lag a few ms behind the command)
+    watchdog: dict[str, float] = field(
+        default_factory=lambda: {"ecu": 0.010, "loadcell": 0.010, "linear_motor": 0.010,
+                                 "steering_robot": 0.010})  # s, max age of each input stream
+
+    def problems(self) -> list[str]:
+        """Inconsistent limits (one line each)."""
+        out = []
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "watchdog":
+                out += [f"watchdog.{k} must be > 0 s (got {w})" for k, w in v.items() if not w > 0]
+            elif not (isinstance(v, int | float) and v > 0 and math.isfinite(v)):  # noqa: SIM114
+                out.append(f"{f.name} must be a finite number > 0 (got {v})")
+        return out
+
+    @classmethod
+    def from_rig_config(cls, cfg: Any) -> SafetyLimits:
+        """Map `RigConfig.limits` / `RigConfig.watchdogs` (dev C's model) to the layer's limits.
+
+        Field names are looked up by their meaning, so a rig config may spell them its own way
+        (e.g. `x_r_soft` or `x_r_soft_max`); missing ones keep the defaults above.
+        """
+        lim = getattr(cfg, "limits", cfg)
+        out = cls()
+        aliases = {
+            "x_r_soft": ("x_r_soft", "x_r_soft_max", "x_r_max", "rack_soft_limit"),
+            "F_r_max": ("F_r_max", "rack_force_max", "F_r"),
+            "T_override_max": ("T_override_max", "override_torque_max", "T_override"),
+            "F_lm_max": ("F_lm_max", "lm_force_max", "F_lm"),
+            "omega_sw_max": ("omega_sw_max", "steering_speed_max", "omega_sw"),
+            "omega_sw_trip": ("omega_sw_trip", "omega_sw_fault"),
+            "dT_override_max": ("dT_override_max", "T_override_rate", "T_override_slew",
+                                "override_slew_max"),
+            "dF_lm_max": ("dF_lm_max", "F_lm_rate", "F_lm_slew", "lm_slew_max"),
+            "domega_sw_max": ("domega_sw_max", "omega_sw_rate", "omega_sw_slew", "robot_slew_max"),
+            "F_lm_track_max": ("F_lm_track_max", "F_lm_tracking_max"),
+        }
+        found_trip = False
+        for name, keys in aliases.items():
+            for k in keys:
+                v = getattr(lim, k, None)
+                if isinstance(v, int | float) and not isinstance(v, bool):
+                    setattr(out, name, float(v))
+                    found_trip |= name == "omega_sw_trip"
+                    break
+        if not found_trip:
+            out.omega_sw_trip = 2.0 * out.omega_sw_max
+        wd = getattr(cfg, "watchdogs", None) or getattr(cfg, "watchdog", None)
+        if wd is not None:
+            items = wd.items() if isinstance(wd, dict) else (
+                (k, getattr(wd, k)) for k in type(wd).model_fields) if hasattr(type(wd), "model_fields") else ()
+            for k, v in items:
+                if isinstance(v, int | float) and not isinstance(v, bool):
+                    stream = k.removesuffix("_timeout").removesuffix("_s")
+                    if stream in STREAMS:
+                        out.watchdog[stream] = float(v)
+        return out
+
+
+@dataclass
+class Fault:
+    """A latched fault: `kind` is a short machine name, `detail` one line for the user."""
+
+    t: float
+    kind: str
+    detail: str
+    params: dict = field(default_factory=dict)
+
+
+class SafetyLayer:
+    """Checks inputs, clamps and slew-limits commands; latches the first fault.
+
+    `filter(rd, demand)` returns the command to send (a new `Demand`); `fault` is set (and stays set)
+    after any violation. `clamped` counts clamped ticks per channel, `new_clamps` lists the channels
+    clamped for the first time in the last call (for `limit` events).
+    """
+
+    CHANNELS = ("T_override", "F_lm", "omega_sw")
+
+    def __init__(self, limits: SafetyLimits, dt: float, drive_names: tuple[str, ...] = ()):
+        bad = limits.problems()
+        if bad:
+            raise ValueError("safety limits: " + "; ".join(bad))
+        self.lim = limits
+        self.dt = float(dt)
+        self.drive_names = drive_names
+        self.fault: Fault | None = None
+        self.prev = Demand()
+        self.clamped = dict.fromkeys(self.CHANNELS, 0)
+        self.new_clamps: list[str] = []
+        self.armed_watchdogs = True
+        self._track = 0
+
+    # ---- inputs --------------------------------------------------------------------------------
+    def check_inputs(self, rd: Any) -> Fault | None:
+        """The first violated input condition of this reading, or None."""
+        t = float(rd.t)
+        if getattr(rd, "estop", False):
+            return Fault(t, "estop", "emergency stop pressed")
+        msgs = getattr(rd, "faults", None) or ()
+        if msgs:
+            m = msgs[0]
+            text = m if isinstance(m, str) else getattr(m, "detail", None) or str(m)
+            kind = getattr(m, "kind", None) or "rig_fault"
+            return Fault(t, str(kind), str(text))
+        bits = getattr(rd, "ecu_fault_bits", 0) or 0
+        if bits:
+            return Fault(t, "ecu_fault", f"EPS ECU reports fault bits 0x{int(bits):X}")
+        for name, state in (getattr(rd, "drive_state", None) or {}).items():
+            s = str(getattr(state, "name", state)).upper().replace(" ", "_")
+            if "FAULT" in s and "NO_FAULT" not in s:
+                return Fault(t, "drive_fault", f"drive {name} is in state {s}", {"drive": name})
+        if self.armed_watchdogs:
+            age = getattr(rd, "age", None) or {}
+            for stream, timeout in self.lim.watchdog.items():
+                a = age.get(stream, math.inf)
+                if not a <= timeout:  # also NaN / inf: never received
+                    return Fault(t, "watchdog", f"no data from {stream} for {a * 1e3:.1f} ms "
+                                 f"(watchdog {timeout * 1e3:.0f} ms)", {"stream": stream, "age": a})
+        x_r = float(rd.x_r)
+        if abs(x_r) > self.lim.x_r_soft:
+            return Fault(t, "x_r_limit", f"rack position x_r = {x_r * 1e3:.1f} mm beyond the soft limit "
+                         f"+-{self.lim.x_r_soft * 1e3:.1f} mm", {"x_r": x_r})
+        F_r = float(rd.F_r)
+        if abs(F_r) > self.lim.F_r_max:
+            return Fault(t, "F_r_limit", f"rack force F_r = {F_r:.0f} N beyond the limit "
+                         f"+-{self.lim.F_r_max:.0f} N", {"F_r": F_r})
+        w = float(rd.omega_sw)
+        if abs(w) > self.lim.omega_sw_trip:
+            return Fault(t, "omega_sw_limit", f"steering-wheel speed omega_sw = {w:.2f} rad/s beyond "
+                         f"+-{self.lim.omega_sw_trip:.2f} rad/s", {"omega_sw": w})
+        # force tracking of the linear motor: the load cell sits between LM and tie rod, so in force
+        # mode F_r ~ -F_lm (eq. 1d sign); a large lasting deviation is a runaway or a broken force loop
+        p = self.prev
+        if p.lm_mode == LM_FORCE and math.isfinite(F_r):
+            dev = F_r + p.F_lm
+            self._track = self._track + 1 if abs(dev) > self.lim.F_lm_track_max else 0
+            if self._track >= self.lim.track_ticks:
+                return Fault(t, "lm_tracking", f"rack force F_r = {F_r:.0f} N does not follow the linear-motor "
+                             f"command {-p.F_lm:.0f} N (deviation beyond {self.lim.F_lm_track_max:.0f} N)",
+                             {"F_r": F_r, "F_lm": p.F_lm})
+        else:
+            self._track = 0
+        return None
+
+    # ---- commands ------------------------------------------------------------------------------
+    def _limit(self, name: str, want: float, prev: float, vmax: float, rate: float) -> float:
+        v = min(max(want, -vmax), vmax)
+        step = rate * self.dt
+        v = min(max(v, prev - step), prev + step)
+        if v != want:
+            if self.clamped[name] == 0:
+                self.new_clamps.append(name)
+            self.clamped[name] += 1
+        return v
+
+    def safe_command(self) -> Demand:
+        """The command held after a fault: override released, LM force ramped down at its slew
+        limit, steering robot stopped (velocity 0 at its slew limit, then released)."""
+        p = self.prev
+        step_F = self.lim.dF_lm_max * self.dt
+        F = 0.0 if abs(p.F_lm) <= step_F else p.F_lm - math.copysign(step_F, p.F_lm)
+        step_w = self.lim.domega_sw_max * self.dt
+        w = 0.0 if abs(p.omega_sw) <= step_w else p.omega_sw - math.copysign(step_w, p.omega_sw)
+        robot = ROBOT_VELOCITY if (p.robot_mode == ROBOT_VELOCITY and w != 0.0) else ROBOT_FREE
+        lm = LM_FORCE if F != 0.0 else LM_OFF
+        out = Demand(False, 0.0, lm, F, robot, w if robot == ROBOT_VELOCITY else 0.0)
+        self.prev = out
+        return out
+
+    def filter(self, rd: Any, want: Demand) -> Demand:
+        """One tick: the command that may be sent for `want` given reading `rd`."""
+        self.new_clamps = []
+        if self.fault is None:
+            self.fault = self.check_inputs(rd)
+        if self.fault is None:
+            bad = [n for n in self.CHANNELS if not math.isfinite(float(getattr(want, n)))]
+            if bad:
+                self.fault = Fault(float(rd.t), "control_law", f"control law demanded a non-finite "
+                                   f"{bad[0]} ({getattr(want, bad[0])})")
+        if self.fault is not None:
+            return self.safe_command()
+        p, lim = self.prev, self.lim
+        en = bool(want.override_enable)
+        T = self._limit("T_override", float(want.T_override) if en else 0.0,
+                        p.T_override if p.override_enable else 0.0, lim.T_override_max,
+                        lim.dT_override_max)
+        lm = LM_FORCE if want.lm_mode == LM_FORCE else LM_OFF
+        F = self._limit("F_lm", float(want.F_lm) if lm == LM_FORCE else 0.0, p.F_lm, lim.F_lm_max,
+                        lim.dF_lm_max)
+        if lm == LM_OFF and F != 0.0:
+            lm = LM_FORCE  # switching off: keep force mode while the force ramps down
+        robot = ROBOT_VELOCITY if want.robot_mode == ROBOT_VELOCITY else ROBOT_FREE
+        w = self._limit("omega_sw", float(want.omega_sw) if robot == ROBOT_VELOCITY else 0.0,
+                        p.omega_sw, lim.omega_sw_max, lim.domega_sw_max)
+        if robot == ROBOT_FREE and w != 0.0:
+            robot = ROBOT_VELOCITY  # releasing: brake the wheel speed down first
+        out = Demand(en, T, lm, F, robot, w)
+        self.prev = out
+        return out
+
+    def within_limits(self, cmd: Demand, prev: Demand) -> bool:
+        """True when `cmd` respects every command limit and slew rate relative to `prev`
+        (used by tests and as a last assertion before the bus)."""
+        lim, eps = self.lim, 1e-9
+        pT = prev.T_override if prev.override_enable else 0.0
+        T = cmd.T_override if cmd.override_enable else 0.0
+        ok = abs(T) <= lim.T_override_max + eps and abs(cmd.F_lm) <= lim.F_lm_max + eps
+        ok &= abs(cmd.omega_sw) <= lim.omega_sw_max + eps
+        if cmd.override_enable:
+            ok &= abs(T - pT) <= lim.dT_override_max * self.dt * (1 + 1e-9) + eps
+        ok &= abs(cmd.F_lm - prev.F_lm) <= lim.dF_lm_max * self.dt * (1 + 1e-9) + eps
+        ok &= abs(cmd.omega_sw - prev.omega_sw) <= lim.domega_sw_max * self.dt * (1 + 1e-9) + eps
+        return bool(ok)

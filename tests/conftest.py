@@ -1,0 +1,117 @@
+"""Session fixtures that produce simulated rig logs for everyone's tests (dev D).
+
+    def test_something(sim_log):
+        path = sim_log("sine-sweep", T_sweep=6.0, seed=2)      # MCAP path, made once per session
+        r = LogReader(path)
+
+    def test_other(preload_log, sine_sweep_log, step_log, freq_response_log, torque_injection_log):
+        ...                                                     # the SHORT presets below
+
+    def test_fault(sim_run):
+        res = sim_run("step", faults=[("estop", 1.0)])         # procedures.engine.RunResult
+        res.path, res.code, res.reason, res.t_fault, res.t_safe
+
+Keyword arguments are procedure parameters (`--set` keys, values as Python numbers/lists/strings);
+`sets=[...]` passes raw `--set` strings (e.g. "rig.limits.x_r_soft=0.05"), `faults=[(kind, t)]`
+injects simulator faults, `params=PATH` picks the EPS params file of the online estimator. Runs go
+through `procedures.engine.run_procedure` in-process (lockstep virtual clock, no live view), exactly
+what `epsrig run` does, and are cached per session by their arguments in a session temp folder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+#: short but realistic parameter sets (seconds of rig time, not minutes); same physics as the defaults
+SHORT: dict[str, dict] = {
+    # 3 preloads x 2 speeds x both directions, one repetition: ~20 s of rig time
+    "preload-id": {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1,
+                   "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0},
+    # 0-4 Hz in 8 s at the paper's 750 N
+    "sine-sweep": {"T_sweep": 8.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5},
+    # four levels with standstill phases
+    "step": {"levels": [1000.0, 0.0, -1000.0, 0.0], "t_hold": 1.5, "t_pre": 0.5, "t_post": 0.5},
+    # 0-8 Hz in 10 s, amplitude ramp to 4 Nm
+    "freq-response": {"T_sweep": 10.0, "t_pre": 0.5, "t_post": 0.5},
+    # one injection per direction
+    "torque-injection": {"reps": 2, "t_center": 0.6},
+}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+class _SimLogs:
+    def __init__(self, root: Path):
+        self.root = root
+        self.cache: dict = {}
+
+    def run(self, procedure: str, *, sets: list[str] | tuple = (), faults=(), params: str | None = None,
+            **kw):
+        from procedures.engine import run_procedure
+
+        set_list = [f"{k}={_toml_value(v)}" for k, v in sorted(kw.items())] + list(sets)
+        key = (procedure, tuple(set_list), tuple(tuple(f) for f in faults), params)
+        if key not in self.cache:
+            path = self.root / f"{procedure}-{len(self.cache):03d}.mcap"
+            self.cache[key] = run_procedure(procedure, sets=set_list, path=path, live=False, progress=False,
+                                            faults=[tuple(f) for f in faults], params_path=params)
+        return self.cache[key]
+
+
+@pytest.fixture(scope="session")
+def _sim_logs(tmp_path_factory) -> _SimLogs:
+    return _SimLogs(tmp_path_factory.mktemp("sim_logs"))
+
+
+@pytest.fixture(scope="session")
+def sim_run(_sim_logs):
+    """Factory: `sim_run(procedure, faults=(), sets=(), params=None, **params)` → RunResult."""
+    return _sim_logs.run
+
+
+@pytest.fixture(scope="session")
+def sim_log(_sim_logs):
+    """Factory: `sim_log(procedure, **params)` → path of a completed simulated run's MCAP log
+    (fails the test when the run did not complete)."""
+    def make(procedure: str, **kw) -> Path:
+        res = _sim_logs.run(procedure, **kw)
+        if res.code != 0 and not kw.get("faults"):
+            pytest.fail(f"simulated {procedure} run did not complete: {res.reason}")
+        return res.path
+    return make
+
+
+@pytest.fixture(scope="session")
+def preload_log(sim_log) -> Path:
+    return sim_log("preload-id", **SHORT["preload-id"])
+
+
+@pytest.fixture(scope="session")
+def sine_sweep_log(sim_log) -> Path:
+    return sim_log("sine-sweep", **SHORT["sine-sweep"])
+
+
+@pytest.fixture(scope="session")
+def step_log(sim_log) -> Path:
+    return sim_log("step", **SHORT["step"])
+
+
+@pytest.fixture(scope="session")
+def freq_response_log(sim_log) -> Path:
+    return sim_log("freq-response", **SHORT["freq-response"])
+
+
+@pytest.fixture(scope="session")
+def torque_injection_log(sim_log) -> Path:
+    return sim_log("torque-injection", **SHORT["torque-injection"])
