@@ -206,9 +206,13 @@ class Engine:
         if w is None:
             return
         if frames:
-            wc = w.write_can
-            for bus, t, aid, ext, data, rx in frames:
-                wc(bus, t, aid, ext, data, rx)
+            batch = getattr(w, "write_can_batch", None)
+            if batch is not None:  # one call per tick, same records as write_can per frame
+                batch(frames)
+            else:
+                wc = w.write_can
+                for bus, t, aid, ext, data, rx in frames:
+                    wc(bus, t, aid, ext, data, rx)
         if chunks:
             ws = w.write_serial
             for dev, t, data in chunks:

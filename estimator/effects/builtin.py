@@ -303,7 +303,7 @@ OFFSET = Effect(
     equation="T_extra = r T_sen_offset  (the measured T_1m is too large by this; a T_em offset c "
              "is the same term with T_sen_offset = c / r)",
     params=[
-        Param("T_sen_offset", "Nm", 0.0, "+-0.5", doc="torque-sensor offset (steering-column side)"),
+        Param("T_sen_offset", "Nm", 0.0, "+-0.5", bounds=(-1.0, 1.0), doc="torque-sensor offset (steering-column side)"),
     ],
     uses=("T_sen", "T_em"),
     hint="the residual is a constant torque in both directions: a torque-sensor offset",

@@ -1,0 +1,52 @@
+"""`epsrig compare LOG... --params P [--params P2] [--report DIR] [--json]` (issue 7)."""
+
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("compare", help="model against measurement: friction and rack-force errors by regime",
+                       description="Friction model vs friction measured through the torque balance (eq. 1d) "
+                                   "and estimated vs measured rack force, sliced by regime, with residual "
+                                   "whiteness. Two --params files: before/after side by side.")
+    p.add_argument("logs", nargs="+", metavar="LOG")
+    p.add_argument("--params", action="append", required=True, metavar="PARAMS.toml",
+                   help="params file (repeat once for before/after)")
+    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
+    p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
+                   help="ECU signal filter delay the load cell lacks (s, default 0.002)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=handler)
+
+
+def handler(args) -> int:
+    from epsrig.cli import emit_json, say
+    from estimator.params import load_params
+    from identification import compare as C
+    from identification import effect_fit
+
+    if args.ecu_delay is not None:
+        effect_fit.ECU_DELAY = float(args.ecu_delay)
+    plist = [(str(p), load_params(p)) for p in args.params]
+    doc = C.compare(args.logs, plist)
+    if args.report:
+        say(f"report: {C.write_report(doc, args.report)}")
+    if args.json:
+        from epsrig.commands.fit import finite_json
+
+        emit_json(finite_json(C.strip_series(doc)))
+        return 0
+    say(f"{'log':28s} {'params':24s} {'T_f rmse':>10s} {'fit %':>7s} {'F_r rmse':>9s} {'fit %':>7s} {'max':>8s}")
+    for r in doc["summary"]:
+        say(f"{r['log'][:28]:28s} {r['params'][-24:]:24s} {r['friction_rmse']:10.4f} {r['friction_fit_pct']:7.1f} "
+            f"{r['rack_force_rmse']:9.1f} {r['rack_force_fit_pct']:7.1f} {r['rack_force_max_abs']:8.1f}")
+    for L in doc["logs"]:
+        m = L["models"][0]
+        top = sorted(m["slices"]["friction"], key=lambda s: -s["share"] / max(s["fraction_of_time"], 1e-9))[:5]
+        say(f"\n{L['log']}: where the friction model fails ({m['params']})")
+        for s in top:
+            say(f"  {s['regime']:28s} {s['slice']:22s} rmse {s['rmse']:.4f} Nm  {100 * s['share']:5.1f} % of error "
+                f"in {100 * s['fraction_of_time']:5.1f} % of time")
+        w = m["whiteness"]["friction"]
+        say(f"  residual ACF: {100 * w['acf_outside']:.0f} % of lags outside the 99 % band "
+            f"({'white' if w['white'] else 'not white'})")
+    return 0

@@ -1,0 +1,50 @@
+"""`epsrig diagnose LOG... --params P [--effect-file F] [--report DIR] [--json]` (issue 7)."""
+
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("diagnose", help="which physical effect is missing from the model",
+                       description="Refit the model with each candidate effect, compare held-out residuals "
+                                   "(blocked cross-validation in time, paired t-test with Bonferroni and a "
+                                   "minimum error reduction) and name the effect to add, or 'none'.")
+    p.add_argument("logs", nargs="+", metavar="LOG")
+    p.add_argument("--params", required=True, metavar="PARAMS.toml")
+    p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
+                   help="user-defined effects to include as candidates (repeatable)")
+    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
+    p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
+                   help="ECU signal filter delay the load cell lacks (s, default 0.002)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=handler)
+
+
+def handler(args) -> int:
+    from epsrig.cli import emit_json, say
+    from estimator.params import load_params
+    from identification import effect_fit
+    from identification.diagnose import diagnose
+
+    if args.ecu_delay is not None:
+        effect_fit.ECU_DELAY = float(args.ecu_delay)
+    params = load_params(args.params)
+    logs = [effect_fit.read_log(p, params) for p in args.logs]
+    doc = diagnose(logs, params, effect_files=args.effect_file)
+    if args.report:
+        from identification.diagnose import write_report
+
+        doc["report"] = str(write_report(doc, logs, args.report))
+        say(f"report: {doc['report']}")
+    doc.pop("_residual", None)
+    if args.json:
+        from epsrig.commands.fit import finite_json
+
+        emit_json(finite_json(doc))
+        return 0
+    say(f"baseline held-out residual RMS {doc['baseline']['rmse']:.4f} Nm (nrmse {doc['baseline']['nrmse']:.3f})")
+    say(f"{'effect':22s} {'reduction':>9s} {'p':>9s} significant")
+    for r in doc["effects"]:
+        say(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} {'yes' if r['significant'] else 'no'}")
+    say("signals: " + ", ".join(f"{s['name']} {100 * s['explained']:.0f}%" for s in doc["signals"][:6]))
+    say(f"verdict: {doc['verdict']}\n{doc['explanation']}")
+    return 0

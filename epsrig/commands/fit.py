@@ -1,0 +1,436 @@
+"""`epsrig fit friction|lugre|frf`: identification from logs (issue 6; README section 70).
+
+    epsrig fit friction LOG... [--params P] [--out PARAMS.toml] [--report DIR] [--json] [--per-log]
+    epsrig fit lugre LOG... --params P [--out PARAMS.toml] [--report DIR] [--json]
+    epsrig fit frf LOG... [--params P] [--out PARAMS.toml] [--report DIR] [--json]
+
+A written params file starts from `--params` (or `config/eps.toml`), replaces what was fitted, records
+the provenance under `[fit.<what>]` and is validated by `estimator.params.EpsParams` before it is
+written, so it is always a valid `--params` file.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from epsrig.errors import EpsrigError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("fit", help="fit the friction model, LuGre parameters or plant response from logs",
+                       description="Offline identification from logs: the 2Q static friction map and "
+                       "its eq. (3) linear approximation (friction), the LuGre dynamic parameters "
+                       "(lugre), the plant frequency response and J_1m (frf).")
+    fsub = p.add_subparsers(title="what", metavar="WHAT", parser_class=type(p))
+
+    pf = fsub.add_parser("friction", help="2Q static map + eq. (3) six parameters with 95 %% CIs",
+                         description="Fit the static friction map (paper Fig. 4) and its linear "
+                         "approximation eq. (3) from constant-speed preload logs. Windows come from "
+                         "procedure events, or from the signals alone for imported logs. Dynamic logs "
+                         "(sweeps) are left out of the static map with a note.")
+    _common(pf)
+    pf.add_argument("--per-log", action="store_true",
+                    help="fit each log on its own (in parallel over the cores) and print a table")
+    pf.add_argument("--jobs", type=int, default=0, help="worker processes for --per-log (0: all cores)")
+    pf.add_argument("--with", dest="with_effects", action="append", default=[], metavar="EFFECT",
+                    help="add a model effect (see `epsrig effects`), fitted jointly with eq. (3); repeatable")
+    pf.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
+                    help="user-defined effects for --with (repeatable)")
+    pf.set_defaults(func=_friction)
+
+    pl = fsub.add_parser("lugre", help="LuGre sigma0, sigma1_0, omega_sigma1 from dynamic logs",
+                         description="Fit the LuGre parameters (eq. 2) by simulation-error minimisation "
+                         "over the estimator's compiled friction model, on sine-sweep or presliding logs; "
+                         "the static part comes from --params.")
+    _common(pl, params_required=True)
+    pl.add_argument("--fit", default="sigma0,sigma1_0,omega_sigma1",
+                    help="comma-separated LuGre parameters to fit (default: all three)")
+    pl.set_defaults(func=_lugre)
+
+    pq = fsub.add_parser("frf", help="plant frequency response (H1, coherence) and J_1m",
+                         description="Frequency response of freq-response logs (H1 estimate and "
+                         "coherence), compared with the 1-mass and 2-mass models, and a fit of J_1m.")
+    _common(pq)
+    pq.add_argument("--coh-min", type=float, default=0.9, help="coherence threshold for the J_1m fit")
+    pq.set_defaults(func=_frf)
+
+    def _no_what(args) -> int:
+        p.print_help(sys.stderr)
+        return 2
+
+    p.set_defaults(func=_no_what)
+
+
+def _common(p, params_required: bool = False) -> None:
+    p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log(s); several logs of one unit are pooled")
+    p.add_argument("--params", required=params_required, metavar="P",
+                   help="params file to start from (default config/eps.toml)")
+    p.add_argument("--out", metavar="PARAMS.toml", help="write the fitted params file here")
+    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+
+
+# ---------------------------------------------------------------------------------------------------
+# params files
+def base_params(path: str | None):
+    """The validated params to start from: `--params` or config/eps.toml. The returned model
+    carries the file's own table as `_doc` (see `params_doc_of`)."""
+    from epsrig.config import config_dir, read_toml
+    from estimator.params import load_params
+
+    path = path or (config_dir() / "eps.toml")
+    params = load_params(path)
+    object.__setattr__(params, "_epsrig_doc", read_toml(path))
+    return params
+
+
+def params_doc_of(params) -> dict:
+    """The table a written params file starts from: the input file's own keys (not every default
+    of the schema, so that a written file stays valid when defaults or optional sections of other
+    parts change), else the model's explicitly set fields."""
+    import copy
+
+    doc = getattr(params, "_epsrig_doc", None)
+    if doc is None:
+        doc = params.model_dump(exclude_unset=True)
+    return copy.deepcopy(doc)
+
+
+def _strip_none(o: Any) -> Any:
+    if isinstance(o, dict):
+        return {k: _strip_none(v) for k, v in o.items() if v is not None}
+    if isinstance(o, list):
+        return [_strip_none(v) for v in o if v is not None]
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    return o
+
+
+def write_params(path: str | Path, doc: dict) -> Path:
+    """Validate `doc` against EpsParams and write it as TOML (tomli_w)."""
+    import tomli_w
+
+    from epsrig.config import validate
+    from estimator.params import EpsParams
+
+    doc = _strip_none(doc)
+    validate(doc, EpsParams, str(path))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        f.write(b"# written by `epsrig fit`; a valid --params file (estimator/params.py EpsParams)\n")
+        tomli_w.dump(doc, f)
+    return path
+
+
+def finite_json(o: Any) -> Any:
+    """Replace NaN/inf (not valid JSON) by None, recursively; numpy values become Python ones."""
+    import math
+
+    if isinstance(o, dict):
+        return {k: finite_json(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [finite_json(v) for v in o]
+    if hasattr(o, "tolist"):
+        return finite_json(o.tolist())
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+def _note(notes: list[str], msg: str, quiet: bool = False) -> None:
+    notes.append(msg)
+    if not quiet:
+        from epsrig.cli import say
+
+        say(f"note: {msg}")
+
+
+# ---------------------------------------------------------------------------------------------------
+# fit friction
+def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = False):
+    """Measuring windows of every static log; dynamic logs are returned apart (for effect fits).
+
+    Returns (windows, per_log_info, dynamic_paths)."""
+    from identification.segments import is_dynamic, log_windows
+
+    windows, info, dynamic = [], [], []
+    for path in paths:
+        if not Path(path).exists():
+            raise EpsrigError(f"{path}: no such log file")
+        ws, meta = log_windows(path, mech)
+        proc = meta.get("procedure", "")
+        if is_dynamic(meta) or (not ws.windows and not ws.rejected and proc not in ("preload-id", "")):
+            dynamic.append(path)
+            _note(notes, f"{path}: dynamic log ({proc or 'no constant-speed windows'}) left out of the "
+                  "static map", quiet)
+            continue
+        rej = ", ".join(f"{v} {k}" for k, v in sorted(ws.rejected.items()))
+        info.append({"log": str(path), "source": ws.source, "windows": len(ws.windows),
+                     "rejected": dict(ws.rejected)})
+        if rej:
+            _note(notes, f"{path}: {len(ws.windows)} windows ({ws.source}), rejected: {rej}", quiet=True)
+        windows += ws.windows
+    return windows, info, dynamic
+
+
+def fit_friction_logs(paths: list[str], params, quiet: bool = False) -> dict:
+    """The pooled friction fit: windows, eq. (3) fit, static map. Returns a context dict with the
+    JSON document (`doc`), the params-file dict (`params_doc`) and the pieces (for reports and for
+    effect fits: `windows`, `fit`, `map`, `dynamic`, `params`)."""
+    from identification.linear_fit import fit_linear
+    from identification.segments import Mech
+    from identification.static_map import build_static_map
+
+    mech = Mech.from_params(params)
+    notes: list[str] = []
+    windows, info, dynamic = collect_windows(paths, mech, notes, quiet)
+    if not windows:
+        n_rej = sum(sum(i["rejected"].values()) for i in info)
+        why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
+        raise EpsrigError(f"no usable measuring window in {len(paths)} log(s) ({len(dynamic)} dynamic, "
+                          f"{n_rej} candidate windows rejected{': ' + why if why else ''})")
+    fit = fit_linear(windows)
+    notes += fit.notes
+    smap = build_static_map(windows, fit)
+    p = fit.params
+    clipped = {k: v for k, v in p.items() if v < 0}
+    for k in clipped:
+        notes.append(f"{k} = {p[k]:.3g} < 0 (not significant: CI {fit.ci95[k]}): written as 0")
+    p_out = {k: max(v, 0.0) for k, v in p.items()}
+    doc = {"params": p_out, "ci95": fit.ci95, "rmse": fit.rmse, "se": fit.se,
+           "metrics": fit.metrics(), "n_windows": len(windows), "logs": info,
+           "dynamic_logs": [str(d) for d in dynamic], "notes": notes}
+    params_doc = params_doc_of(params)
+    params_doc["friction"] = dict(p_out)
+    params_doc["friction_map"] = smap.to_params()
+    params_doc.setdefault("fit", {})
+    params_doc["fit"]["friction"] = {"logs": [str(x) for x in paths], "rmse": fit.rmse,
+                                     "n_windows": len(windows), "ci95": fit.ci95}
+    return {"doc": doc, "params_doc": params_doc, "windows": windows, "fit": fit, "map": smap,
+            "dynamic": dynamic, "params": params, "notes": notes}
+
+
+def _friction(args) -> int:
+    from epsrig.cli import emit_json, say
+
+    params = base_params(args.params)
+    if args.per_log:
+        return _friction_per_log(args, params)
+    ctx = fit_friction_logs(args.logs, params, quiet=args.json)
+    # -- model effects (issue 7, identification/effect_fit.py) plug in here: they take `ctx`
+    #    (windows, dynamic logs, baseline fit) and extend ctx["doc"] and ctx["params_doc"].
+    if getattr(args, "with_effects", None):
+        from identification.effect_fit import extend_fit_context
+
+        ctx = extend_fit_context(ctx, args.logs, args.with_effects, args.effect_file)
+    doc = ctx["doc"]
+    if args.out:
+        write_params(args.out, ctx["params_doc"])
+        doc["out"] = str(args.out)
+    if args.report:
+        from identification.report import friction_report
+
+        doc["report"] = str(friction_report(args.report, ctx["windows"], ctx["fit"], ctx["map"]))
+    if args.json:
+        emit_json(finite_json(doc))
+    else:
+        _print_friction(doc, say)
+    return 0
+
+
+def _print_friction(doc: dict, say) -> None:
+    units = {"k0": "Nm", "kw": "Nms/rad", "kr": "Nm/N"}
+    for i in doc["logs"]:
+        rej = ", ".join(f"{v} {k}" for k, v in sorted(i["rejected"].items()))
+        say(f"{i['log']}: {i['windows']} windows from {i['source']}" + (f"; rejected: {rej}" if rej else ""))
+    say(f"eq. (3) from {doc['n_windows']} windows, rmse {doc['rmse']:.4g} Nm")
+    for k, v in doc["params"].items():
+        lo, hi = doc["ci95"][k]
+        say(f"  {k:7s} = {v:11.4e} {units.get(k[:2], ''):8s} 95 % CI [{lo:.4e}, {hi:.4e}]")
+    for k in ("out", "report"):
+        if k in doc:
+            say(f"{k}: {doc[k]}")
+
+
+def _fit_one(path: str, params_json: str) -> dict:
+    """Worker of --per-log: one log, one fit (runs in a child process)."""
+    import json
+
+    from epsrig.config import validate
+    from estimator.params import EpsParams
+
+    doc = json.loads(params_json)
+    params = validate(doc, EpsParams, "params")
+    object.__setattr__(params, "_epsrig_doc", doc)
+    try:
+        ctx = fit_friction_logs([path], params, quiet=True)
+    except EpsrigError as e:
+        return {"log": path, "error": str(e)}
+    d = ctx["doc"]
+    return {"log": path, "params": d["params"], "ci95": d["ci95"], "rmse": d["rmse"],
+            "n_windows": d["n_windows"], "params_doc": ctx["params_doc"]}
+
+
+def _friction_per_log(args, params) -> int:
+    import json
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    from epsrig.cli import emit_json, say
+
+    pj = json.dumps(_strip_none(params_doc_of(params)))
+    jobs = args.jobs or os.cpu_count() or 1
+    jobs = max(1, min(jobs, len(args.logs)))
+    rows: dict[str, dict] = {}
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        futs = {ex.submit(_fit_one, str(p), pj): str(p) for p in args.logs}
+        for fut in tqdm(as_completed(futs), total=len(futs), desc="fit friction", unit="log",
+                        file=sys.stderr, disable=None):
+            rows[futs[fut]] = fut.result()
+    ordered = [rows[str(p)] for p in args.logs]
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        for r in ordered:
+            if "params_doc" in r:
+                r["out"] = str(write_params(out / (Path(r["log"]).stem + ".toml"), r["params_doc"]))
+    for r in ordered:
+        r.pop("params_doc", None)
+    n_bad = sum("error" in r for r in ordered)
+    if args.json:
+        emit_json(finite_json({"logs": ordered, "failed": n_bad}))
+    else:
+        names = ("k0_pos", "k0_neg", "kw_pos", "kw_neg", "kr_pos", "kr_neg")
+        w = max(12, *(len(Path(r["log"]).name) for r in ordered))
+        say(f"{'log':{w}s} {'win':>4s} " + " ".join(f"{k:>10s}" for k in names) + f" {'rmse':>9s}")
+        for r in ordered:
+            name = Path(r["log"]).name
+            if "error" in r:
+                say(f"{name:{w}s} error: {r['error']}")
+                continue
+            say(f"{name:{w}s} {r['n_windows']:4d} " + " ".join(f"{r['params'][k]:10.3e}" for k in names)
+                + f" {r['rmse']:9.2e}")
+    if n_bad == len(ordered):
+        raise EpsrigError(f"no log could be fitted ({n_bad} of {len(ordered)} failed; first: "
+                          f"{ordered[0]['error']})")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------------
+# fit lugre
+def _lugre(args) -> int:
+    from epsrig.cli import emit_json, say
+    from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
+    from identification.segments import REQUIRED, Mech, read_log
+
+    params = base_params(args.params)
+    mech = Mech.from_params(params)
+    names = [n.strip() for n in args.fit.split(",") if n.strip()]
+    bad = [n for n in names if n not in LUGRE_NAMES]
+    if bad or not names:
+        raise EpsrigError(f"--fit: {', '.join(bad) or '(empty)'} not among {', '.join(LUGRE_NAMES)}")
+    data, notes = [], []
+    for path in args.logs:
+        if not Path(path).exists():
+            raise EpsrigError(f"{path}: no such log file")
+        sig, events, meta = read_log(path, REQUIRED)
+        proc = meta.get("procedure", "")
+        if proc == "preload-id":
+            notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
+        data.append(prepare(sig, mech, t_range=dynamic_t_range(events)))
+    fit = fit_lugre(data, params, names)
+    notes += fit.notes
+    doc = {"params": fit.params, "ci95": fit.ci95, "rmse": fit.rmse, "rmse_start": fit.rmse_start,
+           "fixed": fit.fixed, "n_samples": fit.n, "tau_int": fit.tau_int, "nfev": fit.nfev,
+           "notes": notes}
+    if args.out:
+        pd = params_doc_of(params)
+        pd.setdefault("lugre", {}).update(fit.params)
+        pd.setdefault("fit", {})["lugre"] = {"logs": [str(x) for x in args.logs], "rmse": fit.rmse,
+                                             "ci95": fit.ci95}
+        write_params(args.out, pd)
+        doc["out"] = str(args.out)
+    if args.report:
+        from identification.report import lugre_report
+
+        doc["report"] = str(lugre_report(args.report, fit))
+    if args.json:
+        emit_json(finite_json(doc))
+    else:
+        say(f"LuGre fit on {fit.n} samples: rmse {fit.rmse:.4g} Nm (start {fit.rmse_start:.4g} Nm)")
+        for k, v in fit.params.items():
+            lo, hi = fit.ci95[k]
+            say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
+        for n in notes:
+            say(f"note: {n}")
+        for k in ("out", "report"):
+            if k in doc:
+                say(f"{k}: {doc[k]}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------------
+# fit frf
+def _frf(args) -> int:
+    import numpy as np
+
+    from epsrig.cli import emit_json, say
+    from identification.frf import FRF_OPTIONAL, FRF_REQUIRED, analyse
+    from identification.lugre_fit import dynamic_t_range
+    from identification.segments import Mech, read_log
+
+    params = base_params(args.params)
+    mech = Mech.from_params(params)
+    results = []
+    for path in args.logs:
+        if not Path(path).exists():
+            raise EpsrigError(f"{path}: no such log file")
+        sig, events, meta = read_log(path, FRF_REQUIRED, FRF_OPTIONAL)
+        try:
+            results.append(analyse(sig, mech, t_range=dynamic_t_range(events), coh_min=args.coh_min))
+        except EpsrigError as e:
+            raise EpsrigError(f"{path}: {e}") from None
+    # pool: inverse-variance weighted J_1m over the logs
+    Js = np.array([r.J_1m for r in results])
+    hw = np.array([(r.ci95_J[1] - r.ci95_J[0]) / 2 for r in results])
+    w = 1.0 / np.maximum(hw, 1e-30) ** 2
+    J = float(np.sum(w * Js) / np.sum(w))
+    h = float(1.0 / np.sqrt(np.sum(w)))
+    r0 = results[0]
+    doc = {"params": {"J_1m": J}, "ci95": {"J_1m": [J - h, J + h]},
+           "J_1m_nominal": params.mechanics.J_1m,
+           "b_eq": r0.b_eq, "k_eq": r0.k_eq, "k_lm": r0.k_lm, "d_lm": r0.d_lm, "column": r0.column,
+           "bins_used": int(r0.used.sum()), "fit_rel_rmse": r0.fit_rmse,
+           "model_error": {k: r0.model_error(k) for k in r0.models},
+           "per_log": [{"log": str(p), "J_1m": r.J_1m, "ci95": r.ci95_J} for p, r in
+                       zip(args.logs, results, strict=True)],
+           "notes": [n for r in results for n in r.notes]}
+    if args.out:
+        pd = params_doc_of(params)
+        pd.setdefault("mechanics", {})["J_1m"] = J
+        pd.setdefault("fit", {})["frf"] = {"logs": [str(x) for x in args.logs], "ci95_J_1m": [J - h, J + h]}
+        write_params(args.out, pd)
+        doc["out"] = str(args.out)
+    if args.report:
+        from identification.report import frf_report
+
+        doc["report"] = str(frf_report(args.report, results[0], params.mechanics.J_1m))
+    if args.json:
+        emit_json(finite_json(doc))
+    else:
+        say(f"J_1m = {J:.4e} kg m^2, 95 % CI [{J - h:.4e}, {J + h:.4e}] (nominal "
+            f"{params.mechanics.J_1m:.4e}); {int(r0.used.sum())} coherent bins")
+        for k, v in doc["model_error"].items():
+            say(f"  {k} model: median |H| error {100 * v:.1f} %")
+        for n in doc["notes"]:
+            say(f"note: {n}")
+        for k in ("out", "report"):
+            if k in doc:
+                say(f"{k}: {doc[k]}")
+    return 0
+

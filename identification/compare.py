@@ -1,0 +1,397 @@
+"""Model against measurement (issue 7, `epsrig compare`).
+
+For each log and each params file:
+  * friction: the model (LuGre eq. 2 with the eq. 3 / 2Q-map static level, driven by the measured
+    omega_rot and F_r, plus the effects' T_extra) against the friction measured through the torque
+    balance, eq. (1d): T_f,meas = T_1m - F_r/i_APA - J_1m domega_rot/dt;
+  * rack force: the offline estimator (paper Fig. 8, with the effects) F_r_hat against F_r.
+Metrics: RMSE, NRMSE fit % as MATLAB `compare` (100 (1 - |y - y_hat| / |y - mean(y)|)), max error.
+Where it fails: the error sliced by regime, each slice's share of the total squared error, the worst
+time windows; residual whiteness (autocorrelation with its 99 % band +-2.576/sqrt(N)) and the
+cross-correlation with each input, as MATLAB `resid`. Evaluation is on blocks of BLOCK samples
+(block means: a zero-phase low-pass that removes sensor noise) of valid samples (no missing signal,
+away from the end stops).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
+
+from .effect_fit import BLOCK, LogData, measured_friction, read_log
+
+Z99 = 2.576
+CCF_INPUTS = ("T_sen", "T_em", "omega_rot", "F_r", "x_r", "temp")
+
+
+def metrics(y: np.ndarray, yhat: np.ndarray) -> dict:
+    y, yhat = np.asarray(y, float), np.asarray(yhat, float)
+    ok = np.isfinite(y) & np.isfinite(yhat)
+    y, yhat = y[ok], yhat[ok]
+    if not len(y):
+        return {"rmse": math.nan, "nrmse": math.nan, "fit_pct": math.nan, "max_abs": math.nan, "n": 0}
+    e = y - yhat
+    rmse = float(np.sqrt(np.mean(e * e)))
+    dev = float(np.linalg.norm(y - y.mean()))
+    fit = 100.0 * (1.0 - float(np.linalg.norm(e)) / dev) if dev > 0 else math.nan
+    sd = float(np.std(y))
+    return {"rmse": rmse, "nrmse": rmse / sd if sd > 0 else math.nan, "fit_pct": fit,
+            "max_abs": float(np.max(np.abs(e))), "bias": float(np.mean(e)), "n": int(len(y))}
+
+
+# ---------------------------------------------------------------------------------------------------
+def sweep_frequency(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Instantaneous frequency (Hz) of an oscillating signal from its rising zero crossings (with a
+    hysteresis of 10 % of its spread); NaN where not oscillating."""
+    x = np.asarray(x, float) - np.nanmedian(x)
+    h = 0.1 * np.nanstd(x)
+    f = np.full(len(x), np.nan)
+    if not h > 0:
+        return f
+    state, ups = 0, []
+    for i in range(len(x)):
+        if state <= 0 and x[i] > h:
+            if state < 0:
+                ups.append(i)
+            state = 1
+        elif state >= 0 and x[i] < -h:
+            state = -1
+    for a, b in zip(ups[:-1], ups[1:], strict=False):
+        if t[b] > t[a]:
+            f[a:b] = 1.0 / (t[b] - t[a])
+    return f
+
+
+def best_angle_order(phi: np.ndarray, e: np.ndarray, max_order: int = 60) -> tuple[int, float]:
+    """Order n (periods per rotor revolution) whose cos/sin(n phi) explains most of e, and the share."""
+    ss = float(e @ e)
+    best, bf = 1, 0.0
+    if not ss > 0:
+        return best, bf
+    for n in range(1, max_order + 1):
+        c, s = np.cos(n * phi), np.sin(n * phi)
+        A = np.column_stack([c, s])
+        th, *_ = np.linalg.lstsq(A, e, rcond=None)
+        r = e - A @ th
+        f = 1.0 - float(r @ r) / ss
+        if f > bf:
+            best, bf = n, f
+    return best, bf
+
+
+def regimes(b: dict, procedure: str = "") -> list[tuple[str, str, np.ndarray]]:
+    """(family, slice label, mask) over block-level signals `b` (omega_rot, F_r, x_r, phi_rot,
+    domega, t, temp, freq)."""
+    out: list[tuple[str, str, np.ndarray]] = []
+    w = b["omega_rot"]
+    aw = np.abs(w)
+    out += [("speed direction", "omega_rot >= 0", w >= 0), ("speed direction", "omega_rot < 0", w < 0)]
+    for lab, lo, hi in (("standstill |w| < 0.5", 0, 0.5), ("low 0.5-3 rad/s", 0.5, 3), ("mid 3-15 rad/s", 3, 15),
+                        ("high > 15 rad/s", 15, np.inf)):
+        out.append(("speed", lab, (aw >= lo) & (aw < hi)))
+    aF = np.abs(b["F_r"])
+    for lo, hi in ((0, 250), (250, 1000), (1000, 2000), (2000, np.inf)):
+        out.append(("load |F_r|", f"{lo:.0f}-{hi:.0f} N" if math.isfinite(hi) else f"> {lo:.0f} N",
+                    (aF >= lo) & (aF < hi)))
+    x = b.get("x_r")
+    if x is not None:
+        xm = b.get("x_r_max", 0.075)
+        edges = np.array([-1, -0.5, -0.15, -0.02, 0.02, 0.15, 0.5, 1.0]) * xm
+        edges[0], edges[-1] = -np.inf, np.inf
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            lab = f"{lo * 1e3:.0f}..{hi * 1e3:.0f} mm".replace("-inf", "<").replace("inf", ">")
+            out.append(("rack position", lab, (x >= lo) & (x < hi)))
+    if "phi_phase" in b:
+        ph = b["phi_phase"]
+        n = b.get("phi_order", 1)
+        for k in range(8):
+            lo, hi = 2 * np.pi * k / 8, 2 * np.pi * (k + 1) / 8
+            out.append((f"rotor-angle phase (order {n})", f"{k * 45}-{(k + 1) * 45} deg", (ph >= lo) & (ph < hi)))
+    a = np.abs(b["domega"])
+    for lo, hi in ((0, 20), (20, 200), (200, 2000), (2000, np.inf)):
+        out.append(("acceleration |domega|", f"{lo}-{hi} rad/s^2" if math.isfinite(hi) else f"> {lo} rad/s^2",
+                    (a >= lo) & (a < hi)))
+    t = b["t"]
+    if len(t):
+        q = np.quantile(t, [0, 0.25, 0.5, 0.75, 1.0])
+        for k in range(4):
+            m = (t >= q[k]) & ((t < q[k + 1]) if k < 3 else (t <= q[k + 1]))
+            out.append(("time", f"{q[k]:.0f}-{q[k + 1]:.0f} s", m))
+    temp = b.get("temp")
+    if temp is not None and np.all(np.isfinite(temp)) and np.ptp(temp) > 0.2:
+        q = np.quantile(temp, [0, 1 / 3, 2 / 3, 1.0])
+        for k in range(3):
+            m = (temp >= q[k]) & ((temp < q[k + 1]) if k < 2 else (temp <= q[k + 1]))
+            out.append(("temperature", f"{q[k]:.1f}-{q[k + 1]:.1f} degC", m))
+    f = b.get("freq")
+    if f is not None and np.isfinite(f).mean() > 0.3:
+        for lo, hi in ((0, 0.5), (0.5, 1), (1, 2), (2, 3), (3, 4), (4, np.inf)):
+            out.append(("frequency band", f"{lo}-{hi} Hz" if math.isfinite(hi) else f"> {lo} Hz",
+                        np.isfinite(f) & (f >= lo) & (f < hi)))
+    return out
+
+
+def slice_table(e: np.ndarray, regs) -> list[dict]:
+    e = np.nan_to_num(np.asarray(e, float))
+    tot = float(e @ e) or 1.0
+    rows = []
+    for fam, lab, m in regs:
+        n = int(m.sum())
+        if not n:
+            continue
+        em = e[m]
+        rows.append({"regime": fam, "slice": lab, "n": n, "fraction_of_time": n / len(e),
+                     "rmse": float(np.sqrt(np.mean(em * em))), "bias": float(em.mean()),
+                     "share": float(em @ em) / tot})
+    return rows
+
+
+def worst_windows(t: np.ndarray, e: np.ndarray, win: float = 1.0, k: int = 5) -> list[dict]:
+    if len(t) < 2:
+        return []
+    e = np.nan_to_num(e)
+    edges = np.arange(t[0], t[-1] + win, win)
+    idx = np.digitize(t, edges) - 1
+    nb = len(edges)
+    ss = np.bincount(idx, e * e, minlength=nb)
+    cnt = np.bincount(idx, minlength=nb)
+    rms = np.sqrt(ss / np.maximum(cnt, 1))
+    order = [i for i in np.argsort(-rms) if cnt[i] > 0][:k]
+    tot = float(e @ e) or 1.0
+    return [{"t0": float(edges[i]), "t1": float(edges[i] + win), "rms": float(rms[i]),
+             "share": float(ss[i]) / tot} for i in sorted(order, key=lambda i: -rms[i])]
+
+
+def acf(e: np.ndarray, maxlag: int) -> np.ndarray:
+    e = np.nan_to_num(e - np.nanmean(e))
+    d = float(e @ e)
+    n = len(e)
+    if not d > 0:
+        return np.zeros(maxlag + 1)
+    return np.array([float(e[: n - k] @ e[k:]) / d for k in range(maxlag + 1)])
+
+
+def ccf(e: np.ndarray, x: np.ndarray, maxlag: int) -> np.ndarray:
+    """Normalised cross-correlation r_ex(k) for k = -maxlag..maxlag (x leading e for k > 0)."""
+    e = np.nan_to_num(e - np.nanmean(e))
+    x = np.nan_to_num(x - np.nanmean(x))
+    d = math.sqrt(float(e @ e) * float(x @ x))
+    n = len(e)
+    out = np.zeros(2 * maxlag + 1)
+    if not d > 0:
+        return out
+    for i, k in enumerate(range(-maxlag, maxlag + 1)):
+        out[i] = float(e[k:] @ x[: n - k]) / d if k >= 0 else float(e[: n + k] @ x[-k:]) / d
+    return out
+
+
+def whiteness(e: np.ndarray, inputs: dict[str, np.ndarray], maxlag: int = 40) -> dict:
+    n = int(np.isfinite(e).sum())
+    band = Z99 / math.sqrt(max(n, 1))
+    a = acf(e, maxlag)
+    out = {"band99": band, "lags": maxlag, "acf": a.tolist(),
+           "acf_outside": float(np.mean(np.abs(a[1:]) > band)), "white": bool(np.mean(np.abs(a[1:]) > band) <= 0.05),
+           "ccf": {}}
+    for k, x in inputs.items():
+        if x is None or not np.all(np.isfinite(x)) or np.ptp(x) == 0:
+            continue
+        c = ccf(e, x, maxlag)
+        out["ccf"][k] = {"ccf": c.tolist(), "max_abs": float(np.max(np.abs(c))),
+                         "outside": float(np.mean(np.abs(c) > band))}
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+def _blocks_of(mask: np.ndarray) -> np.ndarray:
+    n = len(mask) // BLOCK
+    idx = np.arange(n * BLOCK).reshape(n, BLOCK)
+    return idx[mask[idx].all(axis=1)] if n else idx
+
+
+def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
+    """(T_f model, T_f measured) at full rate for one log and one params set (effects included)."""
+    from estimator.friction import lugre_run
+
+    sig = lg.sig
+    p2 = apply_effect_params(params)
+    src = params.estimator.friction_source
+    T_lugre = lugre_run(np.nan_to_num(sig["omega_rot"]), np.nan_to_num(sig["F_r"]), p2, sig["dt"], source=src)
+    # the model's terms (as fitted); effects that act through parameters (inertia_error -> J_1m)
+    # enter through the measured side instead
+    by_term = params.model_copy(update={"effects": [e for e, (eff, _) in zip(params.effects, entries_of(params),
+                                                                           strict=True)
+                                                    if eff.update_params_fn is None]})
+    T_extra = effect_terms(by_term, sig, F_r=np.nan_to_num(sig["F_r"]), estimator=False, causal=False)
+    meas = measured_friction({**sig, "J_1m": p2.mechanics.J_1m})
+    return T_lugre + T_extra, meas
+
+
+def compare_one(lg: LogData, params, label: str = "") -> dict:
+    sig = lg.sig
+    Tm, Tmeas = model_friction(lg, params)
+    blocks = _blocks_of(lg.valid_full)
+    agg = (lambda x: np.asarray(x, float)[blocks].mean(axis=1)) if len(blocks) else (lambda x: np.zeros(0))
+    fr_meas, fr_mod = agg(Tmeas), agg(Tm)
+    e_f = fr_meas - fr_mod
+    sl = _blocks_of(lg.sliding_full)
+    fr_sl = metrics(np.asarray(Tmeas)[sl].mean(axis=1), np.asarray(Tm)[sl].mean(axis=1)) if len(sl) else {}
+    # the estimator sees what it sees online: the ECU signals and the rig's x_r / temp (no F_r)
+    est = estimate_with_effects(params, {k: sig[k] for k in ("t", "T_sen", "T_em", "omega_rot", "phi_rot",
+                                                           "x_r", "temp", "delta_sw", "omega_sw") if k in sig})
+    F_hat = np.asarray(est["F_r_hat"], float)
+    F = np.asarray(sig["F_r"], float)
+    rack = metrics(F[lg.valid_full], F_hat[lg.valid_full])
+    e_F = agg(F) - agg(F_hat)
+    b = {k: agg(sig[k]) for k in ("t", "omega_rot", "F_r", "domega", "phi_rot") if k in sig}
+    if "x_r" in sig:
+        b["x_r"] = agg(sig["x_r"])
+    b["x_r_max"] = sig["x_r_max"]
+    if "temp" in sig:
+        b["temp"] = agg(sig["temp"])
+    if "sine" in lg.procedure or "sweep" in lg.procedure:
+        b["freq"] = agg(sweep_frequency(sig["t"], np.nan_to_num(F)))
+    if len(e_f) > 20:
+        n_ord, _ = best_angle_order(b["phi_rot"], e_f - e_f.mean())
+        b["phi_order"] = n_ord
+        b["phi_phase"] = np.mod(n_ord * b["phi_rot"], 2 * np.pi)
+    regs = regimes(b, lg.procedure)
+    inputs = {k: b.get(k) if k in b else (agg(sig[k]) if k in sig else None) for k in CCF_INPUTS}
+    return {
+        "params": label,
+        "friction": metrics(fr_meas, fr_mod),
+        "friction_sliding": fr_sl,
+        "rack_force": rack,
+        "slices": {"friction": slice_table(e_f, regs), "rack_force": slice_table(e_F, regs)},
+        "worst_windows": {"friction": worst_windows(b["t"], e_f), "rack_force": worst_windows(b["t"], e_F)},
+        "whiteness": {"friction": whiteness(e_f, inputs), "rack_force": whiteness(e_F, inputs)},
+        "_series": {"t": b["t"], "T_f_meas": fr_meas, "T_f_model": fr_mod, "F_r": agg(F), "F_r_hat": agg(F_hat),
+                    "signals": {k: v for k, v in b.items() if isinstance(v, np.ndarray)}},
+    }
+
+
+def compare(log_paths: list[str], params_list: list[tuple[str, object]]) -> dict:
+    """`epsrig compare`: one entry per log, one model per params file (before/after side by side)."""
+    out = {"logs": []}
+    base = params_list[0][1]
+    for path in log_paths:
+        lg = read_log(path, base)
+        models = [compare_one(lg, p, label) for label, p in params_list]
+        out["logs"].append({"log": str(path), "procedure": lg.procedure,
+                            "duration": float(lg.sig["t"][-1] - lg.sig["t"][0]) if len(lg.sig["t"]) else 0.0,
+                            "models": models})
+    out["summary"] = summary(out)
+    return out
+
+
+def summary(doc: dict) -> list[dict]:
+    rows = []
+    for L in doc["logs"]:
+        for m in L["models"]:
+            rows.append({"log": Path(L["log"]).name, "params": m["params"],
+                         "friction_rmse": m["friction"]["rmse"], "friction_fit_pct": m["friction"]["fit_pct"],
+                         "rack_force_rmse": m["rack_force"]["rmse"], "rack_force_fit_pct": m["rack_force"]["fit_pct"],
+                         "rack_force_max_abs": m["rack_force"]["max_abs"]})
+    return rows
+
+
+def strip_series(doc: dict) -> dict:
+    """The JSON document without the plotting series."""
+    import copy
+
+    d = copy.copy(doc)
+    d["logs"] = [{**L, "models": [{k: v for k, v in m.items() if not k.startswith("_")} for m in L["models"]]}
+                 for L in doc["logs"]]
+    return d
+
+
+def write_report(doc: dict, out_dir: str | Path) -> Path:
+    """PNG plots and one self-contained HTML page (images embedded) for a `compare` document:
+    summary (before/after) table, regime tables, overlays with the worst windows marked, residual
+    against each signal, ACF/CCF."""
+    import base64
+    import html
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = ["<html><head><meta charset='utf-8'><title>epsrig compare</title><style>body{font-family:sans-serif}"
+             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}</style></head><body>",
+             "<h1>Model against measurement</h1><h2>Before / after</h2><table><tr><th>log</th><th>params</th>"
+             "<th>T_f RMSE (Nm)</th><th>fit %</th><th>F_r RMSE (N)</th><th>fit %</th><th>max (N)</th></tr>"]
+    for r in doc["summary"]:
+        parts.append(f"<tr><td>{html.escape(r['log'])}</td><td>{html.escape(r['params'])}</td>"
+                     f"<td>{r['friction_rmse']:.4f}</td><td>{r['friction_fit_pct']:.1f}</td>"
+                     f"<td>{r['rack_force_rmse']:.1f}</td><td>{r['rack_force_fit_pct']:.1f}</td>"
+                     f"<td>{r['rack_force_max_abs']:.1f}</td></tr>")
+    parts.append("</table>")
+
+    def img(fig, name):
+        path = out / name
+        fig.savefig(path, dpi=90, bbox_inches="tight")
+        plt.close(fig)
+        parts.append(f"<p><img src='data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}'></p>")
+
+    for li, L in enumerate(doc["logs"]):
+        parts.append(f"<h2>{html.escape(L['log'])} ({html.escape(L['procedure'])})</h2>")
+        fig, ax = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+        for m in L["models"]:
+            s = m["_series"]
+            ax[0].plot(s["t"], s["T_f_model"], lw=0.7, label=f"model {Path(m['params']).name}")
+            ax[1].plot(s["t"], s["F_r_hat"], lw=0.7, label=f"F_r_hat {Path(m['params']).name}")
+        s0 = L["models"][0]["_series"]
+        ax[0].plot(s0["t"], s0["T_f_meas"], "k", lw=0.5, label="measured (eq. 1d)")
+        ax[1].plot(s0["t"], s0["F_r"], "k", lw=0.5, label="F_r")
+        for w in L["models"][0]["worst_windows"]["friction"]:
+            ax[0].axvspan(w["t0"], w["t1"], color="r", alpha=0.15)
+        for w in L["models"][0]["worst_windows"]["rack_force"]:
+            ax[1].axvspan(w["t0"], w["t1"], color="r", alpha=0.15)
+        ax[0].set_ylabel("T_f (Nm)")
+        ax[1].set_ylabel("F_r (N)")
+        ax[1].set_xlabel("t (s)")
+        ax[0].legend(fontsize=7)
+        ax[1].legend(fontsize=7)
+        img(fig, f"log{li}_overlay.png")
+        for m in L["models"]:
+            parts.append(f"<h3>{html.escape(m['params'])}: friction error by regime</h3><table><tr><th>regime</th>"
+                         "<th>slice</th><th>time %</th><th>RMSE (Nm)</th><th>bias</th><th>share of error %</th></tr>")
+            for r in m["slices"]["friction"]:
+                parts.append(f"<tr><td>{html.escape(r['regime'])}</td><td>{html.escape(r['slice'])}</td>"
+                             f"<td>{100 * r['fraction_of_time']:.1f}</td><td>{r['rmse']:.4f}</td>"
+                             f"<td>{r['bias']:.4f}</td><td>{100 * r['share']:.1f}</td></tr>")
+            parts.append("</table>")
+        m = L["models"][0]
+        s = m["_series"]
+        e = s["T_f_meas"] - s["T_f_model"]
+        sigs = {k: v for k, v in s["signals"].items() if k in ("omega_rot", "F_r", "x_r", "phi_rot", "domega", "temp", "t")}
+        fig, axs = plt.subplots(1, len(sigs), figsize=(3 * len(sigs), 2.6), sharey=True)
+        for a, (k, v) in zip(np.atleast_1d(axs), sigs.items(), strict=False):
+            a.plot(v, e, ".", ms=1)
+            a.set_xlabel(k)
+        np.atleast_1d(axs)[0].set_ylabel("friction residual (Nm)")
+        img(fig, f"log{li}_resid_vs_signals.png")
+        w = m["whiteness"]["friction"]
+        fig, ax = plt.subplots(1, 2, figsize=(11, 3))
+        ax[0].bar(range(len(w["acf"])), w["acf"], width=0.6)
+        ax[0].axhline(w["band99"], color="r", ls="--")
+        ax[0].axhline(-w["band99"], color="r", ls="--")
+        ax[0].set_title("residual ACF (99 % band)")
+        for k, c in w["ccf"].items():
+            lags = np.arange(-w["lags"], w["lags"] + 1)
+            ax[1].plot(lags, c["ccf"], lw=0.8, label=k)
+        ax[1].axhline(w["band99"], color="r", ls="--")
+        ax[1].axhline(-w["band99"], color="r", ls="--")
+        ax[1].legend(fontsize=7)
+        ax[1].set_title("cross-correlation with inputs")
+        img(fig, f"log{li}_acf_ccf.png")
+    parts.append("</body></html>")
+    page = out / "report.html"
+    page.write_text("\n".join(parts))
+    return page

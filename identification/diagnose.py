@@ -1,0 +1,292 @@
+"""Which physical effect is missing? (issue 7, `epsrig diagnose`)
+
+For every candidate effect of the library (and user effect files) the model "baseline + effect" is
+refitted (`identification.effect_fit`, eq. 3 gains and effect parameters jointly; non-linear
+parameters searched on their grids within each training set) on training data and its residual is measured on held-out data, by blocked
+cross-validation in time: every log is cut into K_FOLDS contiguous stretches; fold k holds out the
+k-th stretch of every log and trains on the rest. The baseline (eq. 3 plus the effects already in the
+params file) is refitted the same way, so both sides see the same data.
+
+Significance (stated in the README): for each candidate the per-fold held-out mean squared errors
+of baseline and candidate form K_FOLDS paired log ratios d_k = ln(MSE_base,k / MSE_eff,k) (scale-free,
+so folds with little signal count as much as folds with a lot); a one-sided
+paired t-test (H0: mean d <= 0, df = K_FOLDS - 1) at level ALPHA / M (Bonferroni over the M
+candidates), AND a minimum effect size: the pooled held-out error reduction
+1 - sqrt(SSE_eff / SSE_base) must be at least MIN_REDUCTION and the held-out RMS it removes at least
+MIN_ABS (0.5 mNm, half the resolution of the reported motor torque). All must hold; otherwise the verdict is
+"none". The size threshold guards against structure every real plant has beyond the 1-mass model
+(compliance, sensor filters), which a large data set makes statistically "significant" however small.
+
+Signals: the held-out baseline residual is regressed on each logged or derived signal by a binned mean
+per speed direction (rotor angle: the best harmonic order), again cross-validated; `explained` is the
+held-out fraction of residual variance removed, so a signal no effect uses still shows up.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+from estimator.effects import entries_of, library
+
+from .compare import best_angle_order, regimes, slice_table
+from .effect_fit import LogData, Problem
+
+K_FOLDS = 10
+ALPHA = 0.05
+MIN_REDUCTION = 0.25
+#: Nm  the held-out residual RMS the effect removes must also exceed this (about half the resolution
+#:     of the reported motor torque, 1 mNm = 2.4 N of rack force): below it the model is adequate
+MIN_ABS = 0.5e-3
+SIGNALS = ("omega_rot", "abs_omega", "F_r", "abs_F", "x_r", "phi_rot", "T_sen", "T_em", "dT_em", "dT_sen",
+           "domega", "temp", "t", "delta_sw", "omega_sw")
+
+
+def _folds(prob: Problem, k: int) -> np.ndarray:
+    f = np.zeros(len(prob.y), int)
+    for i in range(len(prob.logs)):
+        m = prob.log_id == i
+        n = int(m.sum())
+        f[m] = np.minimum((np.arange(n) * k) // max(n, 1), k - 1)
+    return f
+
+
+def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, k: int):
+    """Held-out residual (per row) and per-fold SSE/count for a model."""
+    res = np.full(len(prob.y), np.nan)
+    sse = np.zeros(k)
+    cnt = np.zeros(k)
+    for j in range(k):
+        test = folds == j
+        if not test.any():
+            continue
+        train = ~test
+        fr = prob.fit(effects, rows=train, refine=False)
+        r = prob.residual(fr)
+        res[test] = r[test]
+        sse[j] = float(r[test] @ r[test])
+        cnt[j] = test.sum()
+    return res, sse, cnt
+
+
+def _binned_cv(x: np.ndarray, sgn: np.ndarray, e: np.ndarray, folds: np.ndarray, k: int, nb: int = 12) -> float:
+    ok = np.isfinite(x)
+    if ok.mean() < 0.9 or np.ptp(x[ok]) == 0:
+        return 0.0
+    x = np.where(ok, x, np.nanmedian(x))
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, nb + 1)))
+    if len(edges) < 3:
+        return 0.0
+    cell = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2) * 2 + (sgn > 0)
+    ncell = 2 * (len(edges) - 1)
+    pred = np.zeros(len(e))
+    for j in range(k):
+        te = folds == j
+        tr = ~te
+        s = np.bincount(cell[tr], e[tr], minlength=ncell)
+        c = np.bincount(cell[tr], minlength=ncell)
+        mean = np.where(c > 0, s / np.maximum(c, 1), 0.0)
+        pred[te] = mean[cell[te]]
+    tot = float(e @ e)
+    r = e - pred
+    return max(0.0, 1.0 - float(r @ r) / tot) if tot > 0 else 0.0
+
+
+def _angle_cv(phi: np.ndarray, e: np.ndarray, folds: np.ndarray, k: int) -> tuple[float, int]:
+    n, _ = best_angle_order(phi, e)
+    A = np.column_stack([np.cos(n * phi), np.sin(n * phi)])
+    pred = np.zeros(len(e))
+    for j in range(k):
+        te = folds == j
+        th, *_ = np.linalg.lstsq(A[~te], e[~te], rcond=None)
+        pred[te] = A[te] @ th
+    tot = float(e @ e)
+    r = e - pred
+    return (max(0.0, 1.0 - float(r @ r) / tot) if tot > 0 else 0.0), n
+
+
+def rank_signals(prob: Problem, e: np.ndarray, folds: np.ndarray, k: int) -> list[dict]:
+    out = []
+    sgn = np.concatenate([lg.agg(lg.sig["u"]) for lg in prob.logs])
+    ok = np.isfinite(e)
+    for name in SIGNALS:
+        if not all(name in lg.sig for lg in prob.logs):
+            continue
+        x = np.concatenate([lg.agg(lg.sig[name]) for lg in prob.logs])
+        if name == "phi_rot":
+            ex, n = _angle_cv(x[ok], e[ok], folds[ok], k)
+            out.append({"name": name, "explained": ex, "how": f"periodic, order {n} per rotor revolution"})
+        else:
+            out.append({"name": name, "explained": _binned_cv(x[ok], sgn[ok], e[ok], folds[ok], k),
+                        "how": "binned mean per speed direction"})
+    out.sort(key=lambda d: -d["explained"])
+    return out
+
+
+def _where(prob: Problem, e: np.ndarray) -> list[dict]:
+    b = {}
+    for name in ("t", "omega_rot", "F_r", "domega", "phi_rot", "x_r", "temp"):
+        if all(name in lg.sig for lg in prob.logs):
+            b[name] = np.concatenate([lg.agg(lg.sig[name]) for lg in prob.logs])
+    b["x_r_max"] = prob.logs[0].sig["x_r_max"]
+    ok = np.isfinite(e)
+    b = {k: (v[ok] if isinstance(v, np.ndarray) else v) for k, v in b.items()}
+    rows = slice_table(e[ok], regimes(b))
+    # concentration: share of error per share of time
+    for r in rows:
+        r["concentration"] = r["share"] / max(r["fraction_of_time"], 1e-9)
+    return rows
+
+
+def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[dict], lib) -> str:
+    cand = [r for r in where if r["fraction_of_time"] >= 0.03 and r["regime"] not in ("time",)]
+    hot = max(cand, key=lambda r: r["concentration"]) if cand else None
+    hot_txt = (f"The residual is largest in the slice '{hot['regime']}: {hot['slice']}' "
+               f"({100 * hot['share']:.0f} % of the squared error in {100 * hot['fraction_of_time']:.0f} % of the time)"
+               if hot else "The residual shows no regime concentration")
+    top = sig_rank[0] if sig_rank else None
+    sig_txt = (f"; the signal that explains most of it is {top['name']} ({100 * top['explained']:.0f} %)"
+               if top and top["explained"] > 0.02 else "")
+    if verdict == "none":
+        b = (f" The best candidate, `{best['name']}`, removes only {100 * best['error_reduction']:.0f} % on "
+             f"held-out data (p = {best['p_value']:.2g}), below the significance and size thresholds."
+             if best else "")
+        return f"{hot_txt}{sig_txt}. No library effect is significant: the model is adequate for these logs.{b}"
+    eff = lib[verdict]
+    return (f"{hot_txt}{sig_txt}: {eff.hint}. Adding `{verdict}` removes "
+            f"{100 * best['error_reduction']:.0f} % of it on held-out data.")
+
+
+def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
+             k: int = K_FOLDS, alpha: float = ALPHA, min_reduction: float = MIN_REDUCTION) -> dict:
+    keep = [e.name for e, _ in entries_of(params)]
+    files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
+    lib = library(files)
+    cands = [c for c in (candidates or list(lib)) if c not in keep]
+    prob = Problem(logs, lib)
+    folds = _folds(prob, k)
+    e0, sse0, cnt = cv_model(prob, keep, folds, k)
+    base_fit = prob.fit(keep)
+    y = prob.y
+    rmse0 = float(np.sqrt(np.nansum(e0 ** 2) / max(np.isfinite(e0).sum(), 1)))
+    M = max(len(cands), 1)
+    rows = []
+    for c in cands:
+        _, sse1, _ = cv_model(prob, keep + [c], folds, k)
+        used = cnt > 0
+        d = np.log(np.maximum(sse0[used], 1e-300) / np.maximum(sse1[used], 1e-300))
+        red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
+        if len(d) > 1 and np.std(d, ddof=1) > 0:
+            tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(len(d))))
+            p = float(stats.t.sf(tstat, len(d) - 1))
+        else:
+            tstat, p = (math.inf, 0.0) if np.mean(d) > 0 else (0.0, 1.0)
+        full = prob.fit(keep + [c])
+        rows.append({"name": c, "error_reduction": float(red), "p_value": p, "t": tstat,
+                     "folds_improved": int((d > 0).sum()), "folds": int(len(d)),
+                     "rms_removed": float(rmse0 - math.sqrt(sse1.sum() / cnt.sum())) if cnt.sum() else 0.0,
+                     "significant": bool(p < alpha / M and red >= min_reduction and
+                                         rmse0 - math.sqrt(sse1.sum() / max(cnt.sum(), 1)) >= MIN_ABS),
+                     "params": full.effect_params.get(c, {}),
+                     "rmse_heldout": float(math.sqrt(sse1.sum() / cnt.sum())) if cnt.sum() else math.nan,
+                     "summary": lib[c].summary})
+    rows.sort(key=lambda r: (-int(r["significant"]), -r["error_reduction"]))
+    sig = [r for r in rows if r["significant"]]
+    verdict = sig[0]["name"] if sig else "none"
+    srank = rank_signals(prob, np.nan_to_num(e0), folds, k)
+    where = _where(prob, e0)
+    sd = float(np.std(y))
+    doc = {
+        "baseline": {"rmse": rmse0, "nrmse": rmse0 / sd if sd > 0 else math.nan,
+                     "rmse_in_sample": base_fit.rmse, "effects": keep,
+                     "params": {kk: base_fit.values[kk] for kk in base_fit.values}},
+        "effects": rows,
+        "signals": srank,
+        "verdict": verdict,
+        "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib),
+        "test": {"method": "blocked CV in time, one-sided paired t-test over folds, Bonferroni",
+                 "folds": k, "alpha": alpha, "bonferroni_m": M, "min_error_reduction": min_reduction,
+                 "min_rms_removed": MIN_ABS},
+        "where": sorted(where, key=lambda r: -r["concentration"])[:12],
+        "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(len(y))},
+    }
+    doc["_residual"] = {"t": prob.t, "log_id": prob.log_id, "e": e0, "y": y}
+    return doc
+
+
+def write_report(doc: dict, logs: list[LogData], out_dir):
+    """PNG plots (held-out error reduction per effect, signals ranking, residual against the top
+    signals) and one self-contained HTML page with the verdict and the tables."""
+    import base64
+    import html
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = ["<html><head><meta charset='utf-8'><title>epsrig diagnose</title><style>body{font-family:sans-serif}"
+             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}</style></head><body>",
+             f"<h1>Diagnose: verdict <code>{html.escape(doc['verdict'])}</code></h1>",
+             f"<p>{html.escape(doc['explanation'])}</p>",
+             f"<p>Baseline held-out residual RMS {doc['baseline']['rmse']:.4g} Nm. Test: "
+             f"{html.escape(doc['test']['method'])}, folds {doc['test']['folds']}, alpha {doc['test']['alpha']} / "
+             f"{doc['test']['bonferroni_m']}, minimum error reduction {doc['test']['min_error_reduction']}, "
+             f"minimum RMS removed {doc['test']['min_rms_removed']} Nm.</p>",
+             "<table><tr><th>effect</th><th>error reduction</th><th>p</th><th>folds improved</th>"
+             "<th>significant</th><th>params</th></tr>"]
+    for r in doc["effects"]:
+        ps = ", ".join(f"{k}={v:.4g}" for k, v in r["params"].items())
+        parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{100 * r['error_reduction']:.1f} %</td>"
+                     f"<td>{r['p_value']:.2g}</td><td>{r['folds_improved']}/{r['folds']}</td>"
+                     f"<td>{'yes' if r['significant'] else 'no'}</td><td>{html.escape(ps)}</td></tr>")
+    parts.append("</table>")
+
+    def img(fig, name):
+        path = out / name
+        fig.savefig(path, dpi=90, bbox_inches="tight")
+        plt.close(fig)
+        parts.append(f"<p><img src='data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}'></p>")
+
+    fig, ax = plt.subplots(1, 2, figsize=(12, 3.5))
+    ax[0].barh([r["name"] for r in doc["effects"]][::-1], [r["error_reduction"] for r in doc["effects"]][::-1],
+               color=["tab:green" if r["significant"] else "tab:gray" for r in doc["effects"]][::-1])
+    ax[0].axvline(doc["test"]["min_error_reduction"], color="r", ls="--")
+    ax[0].set_xlabel("held-out error reduction")
+    sg = doc["signals"][:10]
+    ax[1].barh([s["name"] for s in sg][::-1], [s["explained"] for s in sg][::-1])
+    ax[1].set_xlabel("share of the residual explained (held out)")
+    img(fig, "effects_signals.png")
+    res = doc.get("_residual")
+    if res is not None and logs:
+        e = res["e"]
+        top = [s["name"] for s in doc["signals"][:4]]
+        fig, axs = plt.subplots(1, len(top), figsize=(3.2 * len(top), 2.8), sharey=True)
+        for a, name in zip(np.atleast_1d(axs), top, strict=False):
+            x = np.concatenate([lg.agg(lg.sig[name]) for lg in logs if len(lg.y)])
+            if len(x) == len(e):
+                a.plot(x, e, ".", ms=1)
+            a.set_xlabel(name)
+        np.atleast_1d(axs)[0].set_ylabel("held-out residual (Nm)")
+        img(fig, "residual_vs_signals.png")
+        fig, ax = plt.subplots(figsize=(12, 3))
+        for i in np.unique(res["log_id"]):
+            m = res["log_id"] == i
+            ax.plot(res["t"][m], e[m], lw=0.6, label=Path(logs[int(i)].name).name)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("residual (Nm)")
+        ax.legend(fontsize=7)
+        img(fig, "residual_time.png")
+    parts.append("<h2>Where</h2><table><tr><th>regime</th><th>slice</th><th>time %</th><th>share of error %</th></tr>")
+    for r in doc["where"]:
+        parts.append(f"<tr><td>{html.escape(r['regime'])}</td><td>{html.escape(r['slice'])}</td>"
+                     f"<td>{100 * r['fraction_of_time']:.1f}</td><td>{100 * r['share']:.1f}</td></tr>")
+    parts.append("</table></body></html>")
+    page = out / "report.html"
+    page.write_text("\n".join(parts))
+    return page

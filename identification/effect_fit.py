@@ -1,0 +1,471 @@
+"""Joint fit of the baseline friction (paper eq. 3) and model effects (issue 7).
+
+Data. Every log gives the friction measured through the torque balance, paper eq. (1d) solved for T_f:
+
+    T_f,meas = T_1m - F_r / i_APA - J_1m * domega_rot/dt,     T_1m = T_em + (i_pi/i_APA) T_sen (eq. 1a)
+
+The model is `T_f,meas = u+ T_fs+ + u- T_fs- + sum(T_extra of the effects)` with T_fs± of eq. (3) and
+u the friction direction (`estimator.effects.derive`). Only samples in gross sliding are used: the
+rotor has turned at least TRAVEL_MIN and TRAVEL_ZSS presliding angles T_fs/sigma0 (eq. 2a) since
+the last speed reversal, so the LuGre bristle state has settled (to exp(-5) < 1 %) and eq. (3) holds; samples near a rack
+end stop or with a missing signal are dropped. Signals and regressors are averaged over blocks of
+BLOCK samples (a zero-phase low-pass that commutes with the linear model) to cut sensor noise.
+
+Fit. Parameters linear in the model (the six eq. 3 gains, most effect amplitudes) are solved by bounded
+linear least squares (eq. 3 gains >= 0); non-linear ones (e.g. the Stribeck speed, the ripple order,
+the lash width) by a grid search and a bounded 1-D refinement around the best grid point, each trial
+solving the linear part again (variable projection). 95 % intervals of the linear parameters come from
+the least-squares covariance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import lsq_linear, minimize_scalar
+
+from epsrig.errors import EpsrigError
+from estimator.effects import Effect, derive, entries_of, library
+
+BLOCK = 8              # samples per averaging block (8 ms at 1 kHz)
+LOWPASS = 15.0         # Hz   zero-phase low-pass (2nd-order Butterworth, forward-backward) before
+                       #      the blocks: the 1-mass model of eq. (1) holds below ~10 Hz (paper Fig. 5)
+EDGE = 0.04            # s    sliding stretches are shortened by this at both ends (filter support)
+#: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that
+#: the load cell does not have; F_r and x_r are delayed by it so that eq. (1d) combines one instant.
+#: A property of the ECU (reference ECU: 2 ms); override with `ECU_DELAY` / the commands' --ecu-delay.
+ECU_DELAY = 2.0e-3
+TRAVEL_MIN = 0.25     # rad   rotor travel since the last reversal before a sample counts as sliding
+TRAVEL_ZSS = 5.0      # 1     ... and at least this many presliding angles T_fs/sigma0 (eq. 2a)
+RIDGE = 1e-4           # relative ridge on the effect parameters (see Problem.solve)
+BASE_NAMES = ("k0_pos", "kw_pos", "kr_pos", "k0_neg", "kw_neg", "kr_neg")
+NEEDED = ("T_sen", "T_em", "omega_rot", "F_r")
+OPTIONAL = ("phi_rot", "x_r", "temp", "delta_sw", "omega_sw")
+
+
+def base_columns(sig: dict) -> dict[str, np.ndarray]:
+    """Regressors of eq. (3): T_f = u+ (k0+ + kw+|w| + kr+|F|) + u- (k0- + kw-|w| + kr-|F|)."""
+    up, un, aw, aF = sig["u_pos"], sig["u_neg"], sig["abs_omega"], sig["abs_F"]
+    return {"k0_pos": up, "kw_pos": up * aw, "kr_pos": up * aF,
+            "k0_neg": un, "kw_neg": un * aw, "kr_neg": un * aF}
+
+
+def travel_since_reversal(omega: np.ndarray, dt: float) -> np.ndarray:
+    """Rotor angle (rad) turned since the last sign change of omega_rot."""
+    s = np.sign(omega)
+    inc = np.abs(omega) * dt
+    cs = np.cumsum(inc)
+    change = np.ones(len(omega), bool)
+    change[1:] = s[1:] != s[:-1]
+    start = np.maximum.accumulate(np.where(change, np.arange(len(omega)), 0))
+    return cs - cs[start] + inc[start]
+
+
+@dataclass
+class LogData:
+    """One log prepared for fitting: derived signals at full rate and the sliding blocks."""
+
+    name: str
+    procedure: str
+    sig: dict
+    y_full: np.ndarray            # T_f,meas (Nm) at full rate
+    valid_full: np.ndarray        # samples usable for any comparison
+    sliding_full: np.ndarray      # samples in gross sliding
+    blocks: np.ndarray            # (nb, BLOCK) sample indices of the sliding blocks
+    y: np.ndarray                 # block means of y_full
+    t_blk: np.ndarray
+
+    def agg(self, x: np.ndarray, smooth: bool = True) -> np.ndarray:
+        """Block means of a full-rate series (low-passed first: a linear operation, so it commutes
+        with the linear-in-parameters model)."""
+        x = np.asarray(x, float)
+        if x.ndim == 0 or x.shape[0] != self.y_full.shape[0]:
+            x = np.broadcast_to(x, self.y_full.shape)
+        if smooth and LOWPASS and len(x) > 30:
+            x = _lowpass(np.nan_to_num(x), self.sig["dt"])
+        return x[self.blocks].mean(axis=1)
+
+
+def _lowpass(x: np.ndarray, dt: float) -> np.ndarray:
+    from scipy.signal import butter, sosfiltfilt
+
+    wn = LOWPASS * 2.0 * dt
+    if not 0 < wn < 1:
+        return x
+    sos = butter(2, wn, output="sos")
+    return sosfiltfilt(sos, x)
+
+
+def _erode(mask: np.ndarray, k: int) -> np.ndarray:
+    """Drop k samples at both ends of every True stretch."""
+    if k <= 0 or not mask.any():
+        return mask
+    from scipy.ndimage import binary_erosion
+
+    return binary_erosion(mask, structure=np.ones(2 * k + 1, bool), border_value=0)
+
+
+def measured_friction(sig: dict) -> np.ndarray:
+    """Eq. (1d) solved for T_f with the measured F_r (Nm, motor side)."""
+    return sig["T_1m"] - sig["F_r"] / sig["i_APA"] - sig["J_1m"] * sig["domega"]
+
+
+def align(signals: dict, ecu_delay: float) -> dict:
+    """Delay the load-cell-side signals (F_r, x_r) by the ECU filter delay (linear interpolation)."""
+    if not ecu_delay:
+        return signals
+    t = np.asarray(signals["t"], float)
+    out = dict(signals)
+    for k in ("F_r", "x_r"):
+        if k in out:
+            v = np.asarray(out[k], float)
+            out[k] = np.interp(t - ecu_delay, t, v, left=v[0] if len(v) else 0.0)
+    return out
+
+
+def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = None) -> LogData:
+    """Derive the signals of one log and find its gross-sliding blocks (see module docstring)."""
+    for k in NEEDED:
+        if k not in signals:
+            raise EpsrigError(f"{name or 'log'}: signal {k} missing (compare/diagnose need {', '.join(NEEDED)})")
+    signals = align(signals, ECU_DELAY if ecu_delay is None else ecu_delay)
+    mech = params.mechanics
+    sig = derive(signals, mech, causal=False, params=params)
+    n = len(sig["t"])
+    y = measured_friction(sig)
+    valid = np.isfinite(y)
+    for k in NEEDED:
+        valid &= np.isfinite(np.asarray(signals[k], float))
+    if "x_r" in signals:
+        xr = np.asarray(signals["x_r"], float)
+        valid &= ~(np.abs(xr) > 0.95 * mech.x_r_max)
+    trav = travel_since_reversal(np.nan_to_num(sig["omega_rot"]), sig["dt"])
+    zss = sig["T_fs_ref"] / params.lugre.sigma0
+    sliding = valid & (trav > np.maximum(TRAVEL_MIN, TRAVEL_ZSS * zss)) & (sig["abs_omega"] > 0.05)
+    use = _erode(sliding, int(round(EDGE / sig["dt"])))
+    nb = n // BLOCK
+    idx = np.arange(nb * BLOCK).reshape(nb, BLOCK)
+    ok = use[idx].all(axis=1) if nb else np.zeros(0, bool)
+    blocks = idx[ok]
+    lg = LogData(name, procedure, sig, y, valid, sliding, blocks, np.zeros(0),
+                 sig["t"][blocks].mean(axis=1) if len(blocks) else np.zeros(0))
+    lg.y = lg.agg(y) if len(blocks) else np.zeros(0)
+    return lg
+
+
+def read_log(path: str | Path, params, ecu_delay: float | None = None) -> LogData:
+    from epsrig.logfile import LogReader
+
+    r = LogReader(path)
+    have = set(r.signal_names())
+    missing = [k for k in NEEDED if k not in have]
+    if missing:
+        raise EpsrigError(f"{path}: signal(s) {', '.join(missing)} missing (need {', '.join(NEEDED)})")
+    names = list(NEEDED) + [k for k in OPTIONAL if k in have]
+    sig = r.signals(names)
+    proc = str((r.metadata or {}).get("procedure", ""))
+    return prepare(sig, params, name=str(path), procedure=proc, ecu_delay=ecu_delay)
+
+
+# ---------------------------------------------------------------------------------------------------
+@dataclass
+class FitResult:
+    effects: list[str]
+    values: dict[str, float]                    # all parameters (base + "effect.param")
+    ci95: dict[str, float]
+    rmse: float
+    n: int
+    effect_params: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+class Problem:
+    """Stacked sliding blocks of several logs with cached regressor columns."""
+
+    def __init__(self, logs: list[LogData], lib: dict[str, Effect]):
+        self.logs = [lg for lg in logs if len(lg.y)]
+        if not self.logs:
+            raise EpsrigError("no usable sliding samples in the logs (the rotor never turned "
+                              f"{TRAVEL_MIN} rad in one direction with all of {', '.join(NEEDED)} valid)")
+        self.lib = lib
+        self.y = np.concatenate([lg.y for lg in self.logs])
+        self.log_id = np.concatenate([np.full(len(lg.y), i) for i, lg in enumerate(self.logs)])
+        self.t = np.concatenate([lg.t_blk for lg in self.logs])
+        cols = [base_columns(lg.sig) for lg in self.logs]
+        self.B = np.column_stack([np.concatenate([lg.agg(c[k]) for lg, c in zip(self.logs, cols, strict=True)])
+                                  for k in BASE_NAMES])
+        self._cache: dict = {}
+        self.fixed: dict[str, dict[str, float]] = {}
+        for name, eff in lib.items():
+            if eff.fixed_params:
+                allsig = {k: np.concatenate([lg.sig[k] for lg in self.logs]) for k in ("t", "theta")}
+                self.fixed[name] = eff.init_fixed(allsig)
+
+    def eff_cols(self, name: str, nl: dict[str, float]) -> tuple[list[str], np.ndarray]:
+        key = (name, tuple(sorted(nl.items())))
+        if key in self._cache:
+            return self._cache[key]
+        eff = self.lib[name]
+        full = {**eff.defaults(), **self.fixed.get(name, {}), **nl}
+        lin = [p.name for p in eff.linear_params]
+        if eff.columns_fn is not None and lin:
+            per = [eff.columns(lg.sig, full) for lg in self.logs]
+            M = np.column_stack([np.concatenate([lg.agg(c[k]) for lg, c in zip(self.logs, per, strict=True)])
+                                 for k in lin])
+        else:
+            lin = []
+            M = np.zeros((len(self.y), 0))
+        out = (lin, M)
+        if len(self._cache) > 4000:
+            self._cache.clear()
+        self._cache[key] = out
+        return out
+
+    def eff_offset(self, name: str, p: dict[str, float]) -> np.ndarray:
+        """Term of an effect without linear columns (a user term_fn), block-averaged."""
+        eff = self.lib[name]
+        full = {**eff.defaults(), **self.fixed.get(name, {}), **p}
+        return np.concatenate([lg.agg(eff.term(lg.sig, full)) for lg in self.logs])
+
+    # -- one linear solve ----------------------------------------------------------------------------
+    def design(self, effects: list[str], nl: dict[str, dict[str, float]]):
+        names = list(BASE_NAMES)
+        mats = [self.B]
+        offset = np.zeros(len(self.y))
+        lo = [0.0] * len(BASE_NAMES)
+        hi = [np.inf] * len(BASE_NAMES)
+        for e in effects:
+            eff = self.lib[e]
+            lin, M = self.eff_cols(e, nl.get(e, {}))
+            if eff.columns_fn is None:
+                offset = offset + self.eff_offset(e, nl.get(e, {}))
+            names += [f"{e}.{k}" for k in lin]
+            mats.append(M)
+            for k in lin:
+                b = next(p.bounds for p in eff.params if p.name == k)
+                lo.append(b[0])
+                hi.append(b[1])
+        return names, np.column_stack(mats), offset, np.array(lo), np.array(hi)
+
+    def solve(self, effects, nl, rows=None):
+        """Bounded linear least squares on scaled columns: an active-set solve on the normal
+        equations (small p x p system), scipy's bounded-variable least squares if it does not settle."""
+        names, A, off, lo, hi = self.design(effects, nl)
+        rows = np.ones(len(self.y), bool) if rows is None else rows
+        Ar, yr = A[rows], self.y[rows] - off[rows]
+        sc = np.sqrt(np.mean(Ar * Ar, axis=0))
+        sc[~(sc > 0)] = 1.0
+        As = Ar / sc
+        G = As.T @ As
+        # a small ridge on the effect parameters (columns scaled to unit RMS): directions the data
+        # cannot determine (e.g. a torque offset against k0+/k0- in pure sliding) stay at zero
+        # instead of taking arbitrary values; identifiable parameters shrink by ~RIDGE
+        ie = np.arange(len(BASE_NAMES), G.shape[0])
+        G[ie, ie] += RIDGE * len(yr)
+        th = _box_lsq(G, As.T @ yr, lo * sc, hi * sc)
+        if th is None:
+            th = lsq_linear(As, yr, bounds=(lo * sc, hi * sc), method="bvls", lsmr_tol="auto").x
+        return names, th / sc, A, off
+
+    def sse(self, effects, nl, rows=None, eval_rows=None):
+        names, theta, A, off = self.solve(effects, nl, rows)
+        er = np.ones(len(self.y), bool) if eval_rows is None else eval_rows
+        r = self.y[er] - off[er] - A[er] @ theta
+        return float(r @ r), names, theta
+
+    # -- full fit with the non-linear search -------------------------------------------------------
+    def fit_nl(self, effects: list[str], rows=None, refine: bool = True) -> dict[str, dict[str, float]]:
+        nl: dict[str, dict[str, float]] = {}
+        for e in effects:
+            eff = self.lib[e]
+            nl[e] = {p.name: float(p.init) for p in eff.nonlinear_params}
+        searchable = [(e, p) for e in effects for p in self.lib[e].nonlinear_params]
+        if not searchable:
+            return nl
+        for _sweep in range(2 if len(searchable) > 1 else 1):
+            for e, p in searchable:
+                def cost(v, e=e, p=p):
+                    trial = {k: dict(d) for k, d in nl.items()}
+                    trial[e][p.name] = float(round(v)) if p.integer else float(v)
+                    return self.sse(effects, trial, rows)[0]
+                grid = list(p.grid) or list(_default_grid(p))
+                costs = [cost(v) for v in grid]
+                i = int(np.argmin(costs))
+                best, bestc = grid[i], costs[i]
+                if refine and not p.integer and len(grid) > 1:
+                    a = grid[max(i - 1, 0)]
+                    b = grid[min(i + 1, len(grid) - 1)]
+                    a, b = max(a, p.bounds[0]), min(b, p.bounds[1])
+                    if b > a:
+                        r = minimize_scalar(cost, bounds=(a, b), method="bounded",
+                                            options={"xatol": 1e-3 * (b - a), "maxiter": 25})
+                        if r.fun < bestc:
+                            best = float(r.x)
+                nl[e][p.name] = float(round(best)) if p.integer else float(best)
+        return nl
+
+    def fit(self, effects: list[str], rows=None, refine: bool = True) -> FitResult:
+        """Joint fit; `refine=False` searches the non-linear parameters on their grids only (cheap:
+        the grid columns are cached, used inside cross-validation)."""
+        nl = self.fit_nl(effects, rows, refine)
+        names, theta, A, off = self.solve(effects, nl, rows)
+        rr = np.ones(len(self.y), bool) if rows is None else rows
+        r = self.y[rr] - off[rr] - A[rr] @ theta
+        n, k = int(rr.sum()), len(theta)
+        s2 = float(r @ r) / max(n - k, 1)
+        Ar = A[rr]
+        try:
+            cov = s2 * np.linalg.pinv(Ar.T @ Ar)
+            ci = 1.96 * np.sqrt(np.clip(np.diag(cov), 0, None))
+        except np.linalg.LinAlgError:
+            ci = np.full(k, np.nan)
+        values = dict(zip(names, (float(v) for v in theta), strict=True))
+        cis = dict(zip(names, (float(v) for v in ci), strict=True))
+        ep: dict[str, dict[str, float]] = {}
+        for e in effects:
+            d = {**self.fixed.get(e, {}), **nl.get(e, {})}
+            for nm, v in values.items():
+                if nm.startswith(e + "."):
+                    d[nm.split(".", 1)[1]] = v
+            ep[e] = d
+            for pn, pv in nl.get(e, {}).items():
+                values[f"{e}.{pn}"] = pv
+        return FitResult(list(effects), values, cis, float(np.sqrt(np.mean(r * r))) if n else math.nan, n, ep)
+
+    def residual(self, fr: FitResult) -> np.ndarray:
+        nl = {e: {p.name: fr.effect_params[e][p.name] for p in self.lib[e].nonlinear_params} for e in fr.effects}
+        names, A, off, _, _ = self.design(fr.effects, nl)
+        theta = np.array([fr.values[k] for k in names])
+        return self.y - off - A @ theta
+
+
+def _box_lsq(G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, iters: int = 60):
+    """min 0.5 x'Gx - b'x subject to lo <= x <= hi by an active-set method (Lawson-Hanson style:
+    step back to the first bound that is hit, release bounds whose gradient points inwards)."""
+    p = len(b)
+    ridge = 1e-12 * (np.trace(G) / max(p, 1) + 1e-300)
+    x = np.clip(np.zeros(p), lo, hi)
+    act = np.zeros(p, bool)
+    for _ in range(iters):
+        F = ~act
+        z = x.copy()
+        if F.any():
+            rhs = b[F] - G[np.ix_(F, act)] @ x[act]
+            GF = G[np.ix_(F, F)] + ridge * np.eye(int(F.sum()))
+            try:
+                z[F] = np.linalg.solve(GF, rhs)
+            except np.linalg.LinAlgError:
+                z[F] = np.linalg.lstsq(GF, rhs, rcond=1e-10)[0]
+        viol = F & ((z < lo - 1e-15) | (z > hi + 1e-15))
+        if viol.any():
+            d = z - x
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tl = np.where(viol & (z < lo), (lo - x) / d, np.inf)
+                th = np.where(viol & (z > hi), (hi - x) / d, np.inf)
+            t = float(np.nanmin(np.minimum(tl, th)))
+            t = min(max(t, 0.0), 1.0)
+            x = x + t * d
+            with np.errstate(invalid="ignore"):
+                hit = F & ((x <= np.where(np.isfinite(lo), lo + 1e-14 * (1 + np.abs(lo)), -np.inf))
+                           | (x >= np.where(np.isfinite(hi), hi - 1e-14 * (1 + np.abs(hi)), np.inf)))
+            x = np.clip(x, lo, hi)
+            act |= hit
+            continue
+        x = z
+        g = G @ x - b
+        rel = act & (((x <= lo) & (g < 0)) | ((x >= hi) & (g > 0)))
+        if not rel.any():
+            return x
+        i = int(np.argmax(np.where(rel, np.abs(g), -1)))
+        act[i] = False
+    return None
+
+
+def _default_grid(p) -> np.ndarray:
+    lo, hi = p.bounds
+    if p.integer:
+        return np.arange(max(1, int(lo)), int(min(hi, 60)) + 1, dtype=float)
+    if math.isfinite(lo) and math.isfinite(hi) and lo > 0:
+        return np.geomspace(lo, hi, 12)
+    c = abs(p.init) or 1.0
+    return np.linspace(-4 * c, 4 * c, 13)
+
+
+# ---------------------------------------------------------------------------------------------------
+def resolve_effects(names: list[str], effect_files=()) -> dict[str, Effect]:
+    lib = library(list(effect_files))
+    for n in names:
+        if n not in lib:
+            raise EpsrigError(f"unknown effect {n!r} (known: {', '.join(sorted(lib))}; see `epsrig effects`)")
+    return lib
+
+
+def params_with_fit(params, fr: FitResult, lib: dict[str, Effect], sources: list[str] | None = None):
+    """EpsParams with the jointly fitted eq. (3) gains and `[[effects]]` entries."""
+    from estimator.params import EffectEntry
+
+    fric = params.friction.model_copy(update={k: max(0.0, fr.values[k]) for k in BASE_NAMES})
+    ents = []
+    for e in fr.effects:
+        src = lib[e].source
+        ents.append(EffectEntry(name=e, params={k: float(v) for k, v in fr.effect_params[e].items()},
+                                file=None if src == "built-in" else src))
+    est = params.estimator.model_copy(update={"friction_source": "linear"})
+    fit = dict(params.fit or {})
+    fit.update({"effect_fit": {"effects": fr.effects, "rmse": fr.rmse, "n_blocks": fr.n,
+                               "ci95": fr.ci95, "logs": list(sources or [])}})
+    return params.model_copy(update={"friction": fric, "effects": ents, "estimator": est, "fit": fit})
+
+
+def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=()):
+    """Fit eq. (3) + `effects` jointly on the prepared logs; returns (new EpsParams, FitResult).
+
+    Effects already recorded in `params.effects` are kept and refitted too."""
+    keep = [e.name for e, _ in entries_of(params)]
+    files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
+    allnames = keep + [e for e in effects if e not in keep]
+    lib = resolve_effects(allnames, files)
+    prob = Problem(logs, lib)
+    fr = prob.fit(allnames)
+    return params_with_fit(params, fr, lib, [lg.name for lg in logs]), fr
+
+
+def fit_friction_with_effects(log_paths: list[str], params, effects: list[str], effect_files=()) -> tuple:
+    """Hook for `epsrig fit friction LOG... --with EFFECT [--effect-file F]` (dev F's command).
+
+    Returns (EpsParams with the effects, json-able doc per the `fit --json` contract)."""
+    logs = [read_log(p, params) for p in log_paths]
+    newp, fr = fit_effects(logs, params, effects, effect_files)
+    doc = {"params": dict(fr.values),
+           "ci95": fr.ci95, "rmse": fr.rmse,
+           "effects": [{"name": e, "params": fr.effect_params[e]} for e in fr.effects],
+           "note": "joint fit over the gross-sliding samples of all logs (static and dynamic)"}
+    # the contract's flat keys: base names plus "<effect>.<param>" (also under "effects")
+    return newp, doc
+
+
+def extend_fit_context(ctx: dict, log_paths: list[str], effects: list[str], effect_files=()) -> dict:
+    """`epsrig fit friction ... --with EFFECT`: dev F's fit context (`ctx` of
+    epsrig.commands.fit.fit_friction_logs) extended by the joint fit of eq. (3) + the effects over
+    the gross-sliding samples of all logs (static and dynamic). Updates ctx["doc"] (params with
+    "<effect>.<param>" keys, ci95 as [lo, hi], rmse, effects) and ctx["params_doc"] ([[effects]])."""
+    from epsrig.config import validate
+    from estimator.params import EpsParams
+
+    start = validate(ctx["params_doc"], EpsParams, "fit friction")
+    logs = [read_log(p, start) for p in log_paths]
+    newp, fr = fit_effects(logs, start, effects, effect_files)
+    doc = ctx["doc"]
+    doc["static_fit"] = {"params": dict(doc["params"]), "ci95": doc.get("ci95"), "rmse": doc.get("rmse")}
+    doc["params"] = {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()}
+    doc["ci95"] = {k: [fr.values[k] - h, fr.values[k] + h] for k, h in fr.ci95.items()}
+    doc["rmse"] = fr.rmse
+    doc["effects"] = [{"name": e, "params": fr.effect_params[e]} for e in fr.effects]
+    doc.setdefault("notes", []).append(
+        f"effects {', '.join(fr.effects)}: eq. (3) refitted jointly with them on {fr.n} gross-sliding "
+        f"blocks of all {len(logs)} log(s) (static and dynamic)")
+    ctx["params_doc"] = newp.model_dump()
+    ctx["effect_fit"] = fr
+    return ctx
