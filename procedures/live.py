@@ -11,6 +11,8 @@ MCAP log is the record, the live view is best effort); a lockstep run (`lossless
 
 Entities (timeline `t`, seconds of rig time):
   rack_force/F_r, rack_force/F_r_hat            measured and estimated rack force (N)
+  residual/F_r_minus_F_r_hat                     residual of the current model (params + effects) (N),
+                                                 derived in the live-view process: costs the tick nothing
   friction/T_f_hat                              estimated friction torque (Nm, motor side)
   speed/omega_rot, speed/omega_sw               rotor and steering-wheel speed (rad/s)
   torque/T_sen, torque/T_em                     column and motor torque (Nm)
@@ -48,6 +50,9 @@ ENTITIES: dict[str, str] = {
     "omega_sw_cmd": "command/omega_sw_cmd",
 }
 NAMES = tuple(ENTITIES)
+#: derived entity: measured minus estimated rack force with the run's current model
+RESIDUAL = "residual/F_r_minus_F_r_hat"
+_I_FR, _I_FR_HAT = NAMES.index("F_r"), NAMES.index("F_r_hat")
 _HDR = struct.Struct("<cI")  # kind (b"D" data / b"E" event / b"Q" quit), payload length
 _MAX_PENDING = 512 * 1024  # bytes queued for the live-view process before batches are dropped
 _MAX_PENDING_LOSSLESS = 64 << 20  # bytes queued before a lockstep run waits for the live view
@@ -177,6 +182,7 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
     rec.send_recording_name(name)
     for key, path in ENTITIES.items():
         rec.log(path, rr.SeriesLines(names=key), static=True)
+    rec.log(RESIDUAL, rr.SeriesLines(names="F_r - F_r_hat"), static=True)
     rec.log("markers/step", rr.SeriesPoints(names="step", markers="up", marker_sizes=4), static=True)
     rec.log("markers/fault", rr.SeriesPoints(names="fault", markers="cross", marker_sizes=8), static=True)
     inp = sys.stdin.buffer
@@ -197,6 +203,9 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
             times = [rr.TimeColumn("t", duration=t)]
             for j, path in enumerate(paths):
                 rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=vals[:, j].copy()))
+            # "watch the error fall": the residual of the model this run estimates with
+            res = vals[:, _I_FR] - vals[:, _I_FR_HAT]
+            rec.send_columns(RESIDUAL, indexes=times, columns=rr.Scalars.columns(scalars=res))
         elif kind == b"E":
             ev = json.loads(payload)
             rec.set_time("t", duration=ev["t"])

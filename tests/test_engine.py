@@ -170,7 +170,8 @@ def test_live_view_writes_rrd(tmp_path):
         v = subprocess.run([str(rerun), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=60)
         assert v.returncode == 0, v.stderr
         pr = subprocess.run([str(rerun), "rrd", "print", str(rrd)], capture_output=True, text=True, timeout=60)
-        for entity in ("rack_force/F_r_hat", "friction/T_f_hat", "command/F_lm", "events"):
+        for entity in ("rack_force/F_r_hat", "friction/T_f_hat", "command/F_lm", "residual/F_r_minus_F_r_hat",
+                       "events"):
             assert entity in pr.stdout, entity
 
 
