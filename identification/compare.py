@@ -312,10 +312,11 @@ def write_report(doc: dict, out_dir: str | Path) -> Path:
     """PNG plots and one self-contained HTML page (images embedded) for a `compare` document:
     summary (before/after) table, regime tables, overlays with the worst windows marked, residual
     against each signal, ACF/CCF."""
-    import base64
     import html
 
     import matplotlib
+
+    from .report import save_figure
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -334,10 +335,7 @@ def write_report(doc: dict, out_dir: str | Path) -> Path:
     parts.append("</table>")
 
     def img(fig, name):
-        path = out / name
-        fig.savefig(path, dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        parts.append(f"<p><img src='data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}'></p>")
+        parts.append(f"<p><img src='data:image/png;base64,{save_figure(fig, out, name, dpi=90)[1]}'></p>")
 
     for li, L in enumerate(doc["logs"]):
         parts.append(f"<h2>{html.escape(L['log'])} ({html.escape(L['procedure'])})</h2>")

@@ -17,6 +17,13 @@ MIN_ABS (0.5 mNm, half the resolution of the reported motor torque). All must ho
 "none". The size threshold guards against structure every real plant has beyond the 1-mass model
 (compliance, sensor filters), which a large data set makes statistically "significant" however small.
 
+Observations: the rows come in two kinds (`Problem.kind`): the friction balance in gross sliding and
+the zero check of preload-id (r T_sen at rest with the wheel free, true value zero). Both sides are
+scored on each kind separately (folds are contiguous stretches within each log and kind); a candidate
+is tested on every kind where it predicts something (sliding: all; zero check: effects with
+`rest_columns_fn`), M counts these (candidate, kind) tests, and its reported figures are those of the
+kind where it reduces the held-out error most (`evidence`).
+
 Signals: the held-out baseline residual is regressed on each logged or derived signal by a binned mean
 per speed direction (rotor angle: the best harmonic order), again cross-validated; `explained` is the
 held-out fraction of residual variance removed, so a signal no effect uses still shows up.
@@ -40,6 +47,7 @@ MIN_REDUCTION = 0.25
 #: Nm  the held-out residual RMS the effect removes must also exceed this (about half the resolution
 #:     of the reported motor torque, 1 mNm = 2.4 N of rack force): below it the model is adequate
 MIN_ABS = 0.5e-3
+KINDS = ("sliding", "zero check")
 SIGNALS = ("omega_rot", "abs_omega", "F_r", "abs_F", "x_r", "phi_rot", "T_sen", "T_em", "dT_em", "dT_sen",
            "domega", "temp", "t", "delta_sw", "omega_sw")
 
@@ -47,17 +55,18 @@ SIGNALS = ("omega_rot", "abs_omega", "F_r", "abs_F", "x_r", "phi_rot", "T_sen", 
 def _folds(prob: Problem, k: int) -> np.ndarray:
     f = np.zeros(len(prob.y), int)
     for i in range(len(prob.logs)):
-        m = prob.log_id == i
-        n = int(m.sum())
-        f[m] = np.minimum((np.arange(n) * k) // max(n, 1), k - 1)
+        for g in range(len(KINDS)):
+            m = (prob.log_id == i) & (prob.kind == g)
+            n = int(m.sum())
+            f[m] = np.minimum((np.arange(n) * k) // max(n, 1), k - 1)
     return f
 
 
 def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, k: int):
-    """Held-out residual (per row) and per-fold SSE/count for a model."""
+    """Held-out residual (per row) and per-kind, per-fold SSE/count (arrays (len(KINDS), k))."""
     res = np.full(len(prob.y), np.nan)
-    sse = np.zeros(k)
-    cnt = np.zeros(k)
+    sse = np.zeros((len(KINDS), k))
+    cnt = np.zeros((len(KINDS), k))
     for j in range(k):
         test = folds == j
         if not test.any():
@@ -66,8 +75,10 @@ def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, k: int):
         fr = prob.fit(effects, rows=train, refine=False)
         r = prob.residual(fr)
         res[test] = r[test]
-        sse[j] = float(r[test] @ r[test])
-        cnt[j] = test.sum()
+        for g in range(len(KINDS)):
+            tg = test & (prob.kind == g)
+            sse[g, j] = float(r[tg] @ r[tg])
+            cnt[g, j] = tg.sum()
     return res, sse, cnt
 
 
@@ -140,7 +151,8 @@ def _where(prob: Problem, e: np.ndarray) -> list[dict]:
     return rows
 
 
-def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[dict], lib) -> str:
+def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[dict], lib,
+            rest: dict | None = None) -> str:
     cand = [r for r in where if r["fraction_of_time"] >= 0.03 and r["regime"] not in ("time",)]
     hot = max(cand, key=lambda r: r["concentration"]) if cand else None
     hot_txt = (f"The residual is largest in the slice '{hot['regime']}: {hot['slice']}' "
@@ -155,8 +167,32 @@ def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[d
              if best else "")
         return f"{hot_txt}{sig_txt}. No library effect is significant: the model is adequate for these logs.{b}"
     eff = lib[verdict]
+    if best and best.get("evidence") == KINDS[1] and rest:
+        return (f"In the zero check (at rest, steering wheel released, no force) the torque sensor reads "
+                f"{rest['T_sen_mean']:+.3f} Nm where the column carries no torque: {eff.hint}. Adding "
+                f"`{verdict}` removes {100 * best['error_reduction']:.0f} % of the held-out zero-check "
+                f"residual.")
     return (f"{hot_txt}{sig_txt}: {eff.hint}. Adding `{verdict}` removes "
             f"{100 * best['error_reduction']:.0f} % of it on held-out data.")
+
+
+def _score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray) -> dict:
+    """Held-out comparison of one (candidate, kind): error reduction, paired t-test over the folds,
+    RMS removed (per-fold SSE and counts of one kind)."""
+    used = cnt > 0
+    d = np.log(np.maximum(sse0[used], 1e-300) / np.maximum(sse1[used], 1e-300))
+    red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
+    if len(d) > 1 and np.std(d, ddof=1) > 0:
+        tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(len(d))))
+        p = float(stats.t.sf(tstat, len(d) - 1))
+    else:
+        tstat, p = (math.inf, 0.0) if len(d) and np.mean(d) > 0 else (0.0, 1.0)
+    n = cnt.sum()
+    rmse0 = math.sqrt(sse0.sum() / n) if n else 0.0
+    rmse1 = math.sqrt(sse1.sum() / n) if n else math.nan
+    return {"error_reduction": float(red), "p_value": p, "t": tstat, "folds_improved": int((d > 0).sum()),
+            "folds": int(len(d)), "rms_removed": float(rmse0 - rmse1) if n else 0.0,
+            "rmse_heldout": float(rmse1), "rmse_baseline": float(rmse0), "blocks": int(n)}
 
 
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
@@ -169,61 +205,72 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     folds = _folds(prob, k)
     e0, sse0, cnt = cv_model(prob, keep, folds, k)
     base_fit = prob.fit(keep)
-    y = prob.y
-    rmse0 = float(np.sqrt(np.nansum(e0 ** 2) / max(np.isfinite(e0).sum(), 1)))
-    M = max(len(cands), 1)
+    ns = prob.n_slide
+    y = prob.y[:ns]
+    rmse0 = float(np.sqrt(np.nansum(e0[:ns] ** 2) / max(np.isfinite(e0[:ns]).sum(), 1)))
+    has = cnt.sum(axis=1) > 0
+
+    def kinds_of(c: str) -> list[int]:
+        # sliding: every effect; zero check: only effects that predict the reading at rest
+        return [g for g in range(len(KINDS)) if has[g] and (g == 0 or lib[c].rest_columns_fn is not None)]
+
+    M = max(sum(len(kinds_of(c)) for c in cands), 1)
     rows = []
     for c in cands:
         _, sse1, _ = cv_model(prob, keep + [c], folds, k)
-        used = cnt > 0
-        d = np.log(np.maximum(sse0[used], 1e-300) / np.maximum(sse1[used], 1e-300))
-        red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
-        if len(d) > 1 and np.std(d, ddof=1) > 0:
-            tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(len(d))))
-            p = float(stats.t.sf(tstat, len(d) - 1))
-        else:
-            tstat, p = (math.inf, 0.0) if np.mean(d) > 0 else (0.0, 1.0)
+        by = {KINDS[g]: _score(sse0[g], sse1[g], cnt[g]) for g in kinds_of(c)}
+        for sc in by.values():
+            sc["significant"] = bool(sc["p_value"] < alpha / M and sc["error_reduction"] >= min_reduction
+                                     and sc["rms_removed"] >= MIN_ABS)
+        ev = max(by, key=lambda g: (by[g]["significant"], by[g]["error_reduction"])) if by else KINDS[0]
+        best = by.get(ev) or _score(sse0[0], sse0[0], cnt[0])
         full = prob.fit(keep + [c])
-        rows.append({"name": c, "error_reduction": float(red), "p_value": p, "t": tstat,
-                     "folds_improved": int((d > 0).sum()), "folds": int(len(d)),
-                     "rms_removed": float(rmse0 - math.sqrt(sse1.sum() / cnt.sum())) if cnt.sum() else 0.0,
-                     "significant": bool(p < alpha / M and red >= min_reduction and
-                                         rmse0 - math.sqrt(sse1.sum() / max(cnt.sum(), 1)) >= MIN_ABS),
-                     "params": full.effect_params.get(c, {}),
-                     "rmse_heldout": float(math.sqrt(sse1.sum() / cnt.sum())) if cnt.sum() else math.nan,
-                     "summary": lib[c].summary})
+        rows.append({"name": c, "error_reduction": best["error_reduction"], "p_value": best["p_value"],
+                     "t": best["t"], "folds_improved": best["folds_improved"], "folds": best["folds"],
+                     "rms_removed": best["rms_removed"], "significant": bool(best.get("significant", False)),
+                     "params": full.effect_params.get(c, {}), "rmse_heldout": best["rmse_heldout"],
+                     "evidence": ev, "by_kind": by, "summary": lib[c].summary})
     rows.sort(key=lambda r: (-int(r["significant"]), -r["error_reduction"]))
     sig = [r for r in rows if r["significant"]]
     verdict = sig[0]["name"] if sig else "none"
-    srank = rank_signals(prob, np.nan_to_num(e0), folds, k)
-    where = _where(prob, e0)
+    srank = rank_signals(prob, np.nan_to_num(e0[:ns]), folds[:ns], k)
+    where = _where(prob, e0[:ns])
     sd = float(np.std(y))
+    rest = None
+    if has[1]:
+        yr = prob.y[ns:]
+        rest = {"blocks": int(len(yr)), "reading_mean": float(np.mean(yr)),
+                "T_sen_mean": float(np.mean(yr) / prob.logs[0].sig["r"]),
+                "rmse": float(np.sqrt(np.nansum(e0[ns:] ** 2) / max(np.isfinite(e0[ns:]).sum(), 1)))}
     doc = {
         "baseline": {"rmse": rmse0, "nrmse": rmse0 / sd if sd > 0 else math.nan,
                      "rmse_in_sample": base_fit.rmse, "effects": keep,
-                     "params": {kk: base_fit.values[kk] for kk in base_fit.values}},
+                     "params": {kk: base_fit.values[kk] for kk in base_fit.values},
+                     "zero_check": rest},
         "effects": rows,
         "signals": srank,
         "verdict": verdict,
-        "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib),
+        "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest),
         "test": {"method": "blocked CV in time, one-sided paired t-test over folds, Bonferroni",
                  "folds": k, "alpha": alpha, "bonferroni_m": M, "min_error_reduction": min_reduction,
                  "min_rms_removed": MIN_ABS},
         "where": sorted(where, key=lambda r: -r["concentration"])[:12],
-        "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(len(y))},
+        "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
+                 "zero_check_blocks": int(len(prob.y) - ns)},
     }
-    doc["_residual"] = {"t": prob.t, "log_id": prob.log_id, "e": e0, "y": y}
+    doc["_residual"] = {"t": prob.t[:ns], "log_id": prob.log_id[:ns], "e": e0[:ns], "y": y}
     return doc
 
 
 def write_report(doc: dict, logs: list[LogData], out_dir):
     """PNG plots (held-out error reduction per effect, signals ranking, residual against the top
     signals) and one self-contained HTML page with the verdict and the tables."""
-    import base64
     import html
     from pathlib import Path
 
     import matplotlib
+
+    from .report import save_figure
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -248,10 +295,7 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
     parts.append("</table>")
 
     def img(fig, name):
-        path = out / name
-        fig.savefig(path, dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        parts.append(f"<p><img src='data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}'></p>")
+        parts.append(f"<p><img src='data:image/png;base64,{save_figure(fig, out, name, dpi=90)[1]}'></p>")
 
     fig, ax = plt.subplots(1, 2, figsize=(12, 3.5))
     ax[0].barh([r["name"] for r in doc["effects"]][::-1], [r["error_reduction"] for r in doc["effects"]][::-1],

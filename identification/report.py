@@ -29,10 +29,10 @@ def _plt():
     return plt
 
 
-def _save(fig, outdir: Path, name: str) -> tuple[str, str]:
-    """Save PNG and return (file name, base64 data)."""
+def save_figure(fig, outdir: Path, name: str, dpi: int = 110) -> tuple[str, str]:
+    """Save a figure as PNG in `outdir`, close it, return (file name, base64 data) for embedding."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     data = buf.getvalue()
     (outdir / name).write_bytes(data)
     _plt().close(fig)
@@ -95,7 +95,7 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
     axes[0].set_ylabel("T_fs (Nm)")
     fig.colorbar(sc, ax=axes, label="|omega_rot| (rad/s)")
     images.append(("Measured window levels (points, bars: sample spread) and eq. (3) fit (lines per "
-                   "speed); paper Fig. 4 / Fig. 7", *_save(fig, out, "friction_map.png")))
+                   "speed); paper Fig. 4 / Fig. 7", *save_figure(fig, out, "friction_map.png")))
 
     # residuals
     r = y - fit.predict(om, F)
@@ -109,7 +109,7 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("residual (mNm)")
     axes[0].legend()
-    images.append(("Window residuals of the eq. (3) fit", *_save(fig, out, "friction_residuals.png")))
+    images.append(("Window residuals of the eq. (3) fit", *save_figure(fig, out, "friction_residuals.png")))
 
     # map cells
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
@@ -124,7 +124,7 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
     axes[0].set_ylabel("T_fs (Nm)")
     axes[1].legend(fontsize=7)
     images.append(("2Q static map cells (mean, spread) as stored in [friction_map]",
-                   *_save(fig, out, "friction_cells.png")))
+                   *save_figure(fig, out, "friction_cells.png")))
 
     # parameters with CIs (relative to the estimate)
     names = list(fit.params)
@@ -137,7 +137,7 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
     ax.set_xticks(range(len(names)), names)
     ax.set_ylabel("estimate / itself, 95 % CI")
     ax.grid(alpha=0.3)
-    images.append(("Relative 95 % confidence intervals", *_save(fig, out, "friction_ci.png")))
+    images.append(("Relative 95 % confidence intervals", *save_figure(fig, out, "friction_ci.png")))
 
     rows = [[k, fit.params[k], fit.ci95[k][0], fit.ci95[k][1], fit.se[k]] for k in names]
     met = fit.metrics()
@@ -161,14 +161,14 @@ def lugre_report(outdir, fit, title: str = "LuGre dynamic friction identificatio
     ax.set_ylabel("T_f (Nm)")
     ax.legend()
     ax.grid(alpha=0.3)
-    images.append(("Friction torque: measured against simulated", *_save(fig, out, "lugre_time.png")))
+    images.append(("Friction torque: measured against simulated", *save_figure(fig, out, "lugre_time.png")))
     res = fit.T_meas - fit.T_model
     fig, ax = plt.subplots(figsize=(11, 2.8))
     ax.plot(fit.t, res * 1e3, lw=0.6)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("residual (mNm)")
     ax.grid(alpha=0.3)
-    images.append(("Simulation-error residual", *_save(fig, out, "lugre_residual.png")))
+    images.append(("Simulation-error residual", *save_figure(fig, out, "lugre_residual.png")))
     rows = [[k, v, fit.ci95[k][0], fit.ci95[k][1]] for k, v in fit.params.items()]
     rows += [[k, v, "fixed", ""] for k, v in fit.fixed.items()]
     sections = [("Parameters (eq. 2)", _table(["parameter", "value", "CI low", "CI high"], rows)),
@@ -203,7 +203,7 @@ def frf_report(outdir, res, J_nominal: float | None = None, title: str = "Plant 
     for a in axes:
         a.grid(alpha=0.3)
     images.append(("Bode plot of the plant with the 1-mass and 2-mass models (paper Fig. 5)",
-                   *_save(fig, out, "frf_bode.png")))
+                   *save_figure(fig, out, "frf_bode.png")))
     fig, ax = plt.subplots(figsize=(9, 3.5))
     u = res.used
     w = 2 * np.pi * f[u]
@@ -217,7 +217,7 @@ def frf_report(outdir, res, J_nominal: float | None = None, title: str = "Plant 
     ax.legend()
     ax.grid(alpha=0.3)
     images.append(("Inverse 1-mass response (net torque -> omega_rot) and the J_1m fit",
-                   *_save(fig, out, "frf_inertia.png")))
+                   *save_figure(fig, out, "frf_inertia.png")))
     rows = [["J_1m (kg m^2)", res.J_1m, res.ci95_J[0], res.ci95_J[1]],
             ["b_eq (Nms/rad)", res.b_eq, "", ""], ["k_eq (Nm/rad)", res.k_eq, "", ""],
             ["k_lm (N/m)", res.k_lm, "", ""], ["d_lm (Ns/m)", res.d_lm, "", ""]]
