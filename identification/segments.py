@@ -10,9 +10,11 @@ rack preload. In such a window the 1-mass balance of paper eq. (1d) gives the fr
 Windows come from the procedure events when the log has them (Interface 5: a `step` event with
 `phase = "measure"` opens a window that lasts until the next `step` event), otherwise from the
 signals alone (imported CSV/MDF/MAT logs): stretches where the smoothed speed and the smoothed rack
-force are both steady. Either way, transients are trimmed and windows that are too short, not at
-constant speed or preload, at standstill, reversing, near a rack end stop or overlapping a fault
-are discarded (each rejection is counted by reason).
+force are both steady. Either way, transients are trimmed by the same rule (a window starts once
+the signals have been steady for `settle`, an event window is clipped to that settled stretch), so
+that a log and its CSV export give (nearly) the same samples, and windows that are too short, not
+at constant speed or preload, at standstill, reversing, near a rack end stop or overlapping a
+fault are discarded (each rejection is counted by reason).
 """
 
 from __future__ import annotations
@@ -66,8 +68,9 @@ class Settings:
     x_r_margin: float = 0.03       # 1      reject when |x_r| > (1 - margin) * x_r_max
     smooth: float = 0.05           # s      moving-average length for the steadiness tests
     steady_len: float = 0.2        # s      rolling window of the signal-only steadiness test
-    settle: float = 0.0            # s      signal-only windows: extra cut after reaching steady speed
-    recover_partial: bool = False  # event windows not steady throughout: keep their steady stretch
+    settle: float = 0.2            # s      both routes: a window starts only after speed and force have
+                                   #        been steady (the rolling test) for smooth + settle
+    recover_partial: bool = False  # event windows not steady throughout: keep their settled stretch
                                    # (off: such short post-breakaway stretches bias the CIs slightly)
     n_batches: int = 10            # batch means for the standard error of a window mean
 
@@ -210,7 +213,7 @@ def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Me
     faults = _fault_times(events)
     T_f = friction_torque(sig, mech)
     om_s, F_s = _smoothed(sig, st)
-    steady, n_st = _steady_mask(sig, mech, st, om_s, F_s)
+    runs = _settled_runs(_steady_mask(sig, mech, st, om_s, F_s)[0], st, _fs(t))
     out = WindowSet([], Counter(), "events")
     for k, e in enumerate(steps):
         p = e.get("params") or {}
@@ -224,16 +227,17 @@ def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Me
             tb = min(tb, float(later[0]) - st.trim)
         i0, i1 = np.searchsorted(t, ta), np.searchsorted(t, tb, side="right")
         w, why = _stats(sig, T_f, om_s, F_s, i0, i1, mech, st, "events", np.array([]))
-        if w is None and st.recover_partial and why in ("speed not constant", "preload not constant", "speed reverses",
-                                 "standstill"):
-            # the speed reached its target late in the window (e.g. breaking away from a reversal
-            # under high load): keep the longest steady stretch inside the window, if long enough
-            a, b = _longest_run(steady[i0:i1])
-            if b > a:
-                a2 = i0 + a + (n_st // 2 if a > 0 else 0)
-                b2 = i0 + b - (n_st // 2 if i0 + b < i1 else 0)
-                w, why2 = _stats(sig, T_f, om_s, F_s, a2, b2, mech, st, "events", np.array([]))
-                why = why if w is None else why2
+        if w is not None or (st.recover_partial and why in (
+                "speed not constant", "preload not constant", "speed reverses", "standstill")):
+            # the same stationarity trimming as windows_from_signals: keep the part of the window
+            # inside a settled steady stretch (after a reversal the speed or the friction may still
+            # be settling when the procedure opens the window; recover_partial: the speed reached its
+            # target late in the window, e.g. breaking away from a reversal under high load)
+            a2, b2 = _clip_to_runs(runs, i0, i1)
+            w2, why2 = _stats(sig, T_f, om_s, F_s, a2, b2, mech, st, "events", np.array([]))
+            if w2 is None and why2 == "too short":
+                why2 = "not settled"
+            w, why = w2, (why2 if w is not None or w2 is not None else why)
         if w is None:
             out.rejected[why] += 1
             continue
@@ -281,26 +285,19 @@ def windows_from_signals(sig: dict[str, np.ndarray], mech: Mech, st: Settings | 
     The speed and force are smoothed over `smooth`; a sample is steady when the rolling standard
     deviation (over `steady_len`, centred) of both is within the tolerances, the speed is not at
     standstill and the rack is not near an end stop. Runs of steady samples longer than
-    `min_duration` become windows after `smooth` is cut from each end (the centred rolling test
-    already stops steady_len/2 short of a transition; the moving average spreads it by `smooth`).
+    `min_duration` become windows after `smooth` + `settle` is cut from the start and `smooth` from
+    the end (`_settled_runs`; the same trimming clips the event windows).
     """
     st = st or Settings()
     t = sig["t"]
     fs = _fs(t)
     om_s, F_s = _smoothed(sig, st)
-    steady, n = _steady_mask(sig, mech, st, om_s, F_s)
+    steady, _ = _steady_mask(sig, mech, st, om_s, F_s)
     T_f = friction_torque(sig, mech)
     faults = _fault_times(events)
     out = WindowSet([], Counter(), "signals")
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], steady.astype(np.int8), [0]))))
-    # the centred rolling test already ends a run steady_len/2 before a transition; cut the
-    # smoothing length on top (the moving average spreads the transition by that much)
-    cut = max(1, int(round(st.smooth * fs)))
-    for a, b in zip(edges[::2], edges[1::2], strict=True):
-        if (b - a) / fs < st.min_duration:
-            continue  # not a candidate at all: short steady blips are everywhere in a transient
-        w, why = _stats(sig, T_f, om_s, F_s, a + cut + int(round(st.settle * fs)), b - cut, mech, st,
-                        "signals", faults)
+    for a, b in _settled_runs(steady, st, fs):
+        w, why = _stats(sig, T_f, om_s, F_s, a, b, mech, st, "signals", faults)
         if w is None:
             out.rejected[why] += 1
         else:
@@ -308,14 +305,36 @@ def windows_from_signals(sig: dict[str, np.ndarray], mech: Mech, st: Settings | 
     return _reject_outliers(out, st)
 
 
-def _longest_run(mask: np.ndarray) -> tuple[int, int]:
-    """[a, b) of the longest run of True in mask ((0, 0) when none)."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    if edges.size == 0:
-        return 0, 0
-    lens = edges[1::2] - edges[::2]
-    k = int(np.argmax(lens))
-    return int(edges[2 * k]), int(edges[2 * k + 1])
+def _settled_runs(steady: np.ndarray, st: Settings, fs: float) -> list[tuple[int, int]]:
+    """[a, b) of the settled part of every run of steady samples at least `min_duration` long.
+
+    The centred rolling test already ends a run steady_len/2 before a transition; `smooth` is cut at
+    both ends on top (the moving average spreads the transition by that much) and `settle` more at
+    the start: after the speed transient (acceleration, a reversal's torsion-bar wind-up and
+    breakaway) the speed loop and the friction need a moment to become stationary. The settle cut
+    stops where it would leave less than `min_duration` (short procedure presets: the last
+    `min_duration` of the run is kept). Shorter runs are no candidates at all: short steady blips
+    are everywhere in a transient."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], steady.astype(np.int8), [0]))))
+    cut = max(1, int(round(st.smooth * fs)))
+    lead = cut + int(round(st.settle * fs))
+    keep = int(math.ceil(st.min_duration * fs)) + 1  # samples of the shortest usable window
+    out = []
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if (b - a) / fs >= st.min_duration:
+            # the settle cut never leaves less than min_duration of a run that has it
+            out.append((int(a) + min(lead, max(cut, int(b) - cut - keep - int(a))), int(b) - cut))
+    return out
+
+
+def _clip_to_runs(runs: list[tuple[int, int]], i0: int, i1: int) -> tuple[int, int]:
+    """The largest overlap of [i0, i1) with one of the settled runs ((i0, i0) when none)."""
+    best = (i0, i0)
+    for a, b in runs:
+        lo, hi = max(a, i0), min(b, i1)
+        if hi - lo > best[1] - best[0]:
+            best = (lo, hi)
+    return best
 
 
 def _steady_mask(sig, mech: Mech, st: Settings, om_s, F_s) -> tuple[np.ndarray, int]:

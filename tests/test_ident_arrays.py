@@ -94,7 +94,9 @@ def test_event_windows_and_fit_recover_truth():
     assert ws.source == "events"
     assert len(ws.windows) == 48 and not ws.rejected
     w = ws.windows[0]
-    assert w.omega_target == pytest.approx(2.0) and w.count > 800
+    # 1 s measure step minus the 0.05 s trims, clipped to the settled stretch (the synthetic ramp runs
+    # straight into the measure step: `settle` = 0.2 s after the rolling test reports steady)
+    assert w.omega_target == pytest.approx(2.0) and 650 < w.count < 900
     assert abs(w.omega - 2.0) < 0.05
     fit = fit_linear(ws.windows)
     for k, v in TRUTH.items():
@@ -183,7 +185,7 @@ def test_static_map_from_targets_and_clusters():
     fit = fit_linear(ws)
     m = build_static_map(ws, fit)
     assert list(m.omega) == [2.0, 10.0, 40.0] and list(m.F) == [0.0, 1000.0, 2000.0, 3000.0]
-    assert m.count["pos"].min() > 1500  # two reps of ~1 s
+    assert m.count["pos"].min() > 1200  # two reps of ~0.65 s (1 s steps, trimmed and settled)
     truth = T_fs(np.array([[o] * 4 for o in m.omega]), np.array([list(m.F)] * 3))
     assert np.allclose(m.T["pos"], truth, atol=0.006)
     # from the signals alone (no targets): clustering gives the same grid shape

@@ -2,9 +2,10 @@
 the preload-id profile: the physics and sensor models of the simulated rig without the CAN/driver
 stack, so that the 10-seed confidence-interval study costs about a second per seed.
 
-The profile is the default `preload-id` plan (procedures/preload_id.py: 5 preloads x 5 speeds x 2
+The profile is the default `preload-id` grid (procedures/preload_id.py: 5 preloads x 5 speeds x 2
 repetitions x both directions, 1 s preload ramps, 0.2 s accel, 0.3 s settle, 0.8 s measure, 0.2 s
-brake): the EPS motor compensates the preload (T_em demand = F_preload / i_APA), the linear motor
+brake; open loop, so the settle step is fixed rather than waiting for the speed as the procedure
+does: after reversals at 2 and 5 rad/s under load the measure window still holds the breakaway): the EPS motor compensates the preload (T_em demand = F_preload / i_APA), the linear motor
 holds it (F_lm = -F_preload), the steering robot holds omega_sw = omega_rot * i_pi / i_APA. Truth is
 the simulator's own config (`[sim.friction]` of config/rig.sim.toml via rig.sim.config).
 """
@@ -100,28 +101,31 @@ def test_plant_preload_accuracy_and_ci_coverage_10_seeds(cfg, profile):
 
 
 def check_agreement(f_sg, f_ev, rel=0.02):
-    """Signal-only fit against event fit: every parameter within 2 %, except that kw_neg (the
-    smallest term: 0.27 % of the friction at 40 rad/s; its 95 % CI is about +-5 %) may differ by the
-    sampling noise of the two different window sets (the signal windows also hold the settle time
-    and some post-breakaway stretches), bounded by 0.6 of its CI half-width (8 seeds: <= 0.57);
-    the fitted friction level over the measured grid within 2 % everywhere."""
+    """Signal-only fit against event fit: every parameter within 2 % (issue 6), and the fitted
+    friction level over the measured grid within 2 % everywhere. kw_neg is the sensitive one (the
+    smallest term: 0.27 % of the friction at 40 rad/s, 95 % CI about +-5 %): it only agrees because
+    both routes trim the same settled stretches (20 seeds: <= 1.7 %)."""
     for k in PARAM_NAMES:
-        if k == "kw_neg":
-            half = (f_ev.ci95[k][1] - f_ev.ci95[k][0]) / 2
-            assert abs(f_sg.params[k] - f_ev.params[k]) <= max(rel * f_ev.params[k], 0.6 * half), k
-        else:
-            assert f_sg.params[k] == pytest.approx(f_ev.params[k], rel=rel), k
+        assert f_sg.params[k] == pytest.approx(f_ev.params[k], rel=rel), k
     om = np.concatenate([f_ev.pos.X[:, 1], -f_ev.neg.X[:, 1]])
     F = np.concatenate([f_ev.pos.X[:, 2], f_ev.neg.X[:, 2]])
     assert np.allclose(f_sg.predict(om, F), f_ev.predict(om, F), rtol=rel)
 
 
 def test_plant_signal_windows_agree_with_event_windows(cfg, profile):
-    """Segments found from the signals alone give the event fit within 2 %."""
+    """Segments found from the signals alone give the event fit within 2 %: every accepted event
+    window is also a signal window with the very same samples (the same settle trimming in both
+    routes). Of the windows the events reject after reversals at 2 and 5 rad/s (fixed open-loop
+    schedule: the breakaway falls inside the measure step), the signals keep only the last
+    0.25-0.3 s of a few post-breakaway stretches (stationary there: no friction trend)."""
     sig, ev = run_plant(cfg, profile, 11)
     ev_ws = windows_from_events(sig, ev, Mech())
     sg_ws = windows_from_signals(sig, Mech())
-    assert len(sg_ws.windows) >= 0.9 * len(ev_ws.windows)
+    ev_idx = {(w.i0, w.i1) for w in ev_ws.windows}
+    assert ev_idx <= {(w.i0, w.i1) for w in sg_ws.windows}
+    extra = [w for w in sg_ws.windows if (w.i0, w.i1) not in ev_idx]
+    assert len(extra) <= 0.15 * len(ev_idx), (sg_ws.rejected, ev_ws.rejected)
+    assert all(abs(w.omega) < 6.0 and w.count < 0.3 * FS for w in extra), extra
     check_agreement(fit_linear(sg_ws.windows), fit_linear(ev_ws.windows))
 
 

@@ -66,12 +66,8 @@ def test_fit_friction_csv_roundtrip_agrees(default_preload_log, capsys, tmp_path
     ev = fit_json(["fit", "friction", str(default_preload_log)], capsys)
     sg = fit_json(["fit", "friction", str(imp)], capsys)
     assert sg["logs"][0]["source"] == "signals"
-    for k in PARAM_NAMES:
-        if k == "kw_neg":  # smallest term: sampling noise of the two window sets (see test_ident_plant)
-            half = (ev["ci95"][k][1] - ev["ci95"][k][0]) / 2
-            assert abs(sg["params"][k] - ev["params"][k]) <= max(0.02 * ev["params"][k], 0.6 * half)
-        else:
-            assert sg["params"][k] == pytest.approx(ev["params"][k], rel=0.02), k
+    for k in PARAM_NAMES:  # issue 6: within 2 %, all six (both routes trim the same settled stretches)
+        assert sg["params"][k] == pytest.approx(ev["params"][k], rel=0.02), (k, sg["params"][k], ev["params"][k])
 
 
 def test_fit_friction_short_preset_and_report(preload_log, capsys, tmp_path):
