@@ -11,6 +11,13 @@ the last speed reversal, so the LuGre bristle state has settled (to exp(-5) < 1 
 end stop or with a missing signal are dropped. Signals and regressors are averaged over blocks of
 BLOCK samples (a zero-phase low-pass that commutes with the linear model) to cut sensor noise.
 
+Zero check. A preload-id run starts with a `zero` step (procedures/preload_id.py): at rest with the
+steering wheel released, the override off and no linear-motor force, the column carries no torque, so
+the true T_sen is zero and the reading r T_sen (motor side, r = i_pi/i_APA) is the sensor's offset.
+Those samples (after REST_LEAD, with the rotor and wheel at rest) give extra "rest" rows
+y = r T_sen whose baseline prediction is zero; only effects with `rest_columns_fn` (torque_offset)
+predict anything there. They pin the offset, which in gross sliding is a mere shift of k0+ against k0-.
+
 Fit. Parameters linear in the model (the six eq. 3 gains, most effect amplitudes) are solved by bounded
 linear least squares (eq. 3 gains >= 0); non-linear ones (e.g. the Stribeck speed, the ripple order,
 the lash width) by a grid search and a bounded 1-D refinement around the best grid point, each trial
@@ -44,6 +51,9 @@ RIDGE = 1e-4           # relative ridge on the effect parameters (see Problem.so
 BASE_NAMES = ("k0_pos", "kw_pos", "kr_pos", "k0_neg", "kw_neg", "kr_neg")
 NEEDED = ("T_sen", "T_em", "omega_rot", "F_r")
 OPTIONAL = ("phi_rot", "x_r", "temp", "delta_sw", "omega_sw")
+REST_LEAD = 0.2        # s      zero-check samples count from this long after the `zero` step starts
+REST_OMEGA = 0.5       # rad/s  ... while the low-passed |omega_rot| stays below this (rotor at rest)
+REST_OMEGA_SW = 0.05   # rad/s  ... and the low-passed |omega_sw| below this (wheel at rest)
 
 
 def base_columns(sig: dict) -> dict[str, np.ndarray]:
@@ -77,6 +87,10 @@ class LogData:
     blocks: np.ndarray            # (nb, BLOCK) sample indices of the sliding blocks
     y: np.ndarray                 # block means of y_full
     t_blk: np.ndarray
+    #: zero-check blocks (rest, wheel free, see the module docstring) and their reading r*T_sen (Nm)
+    rest_blocks: np.ndarray = field(default_factory=lambda: np.zeros((0, BLOCK), int))
+    y_rest: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    t_rest: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def agg(self, x: np.ndarray, smooth: bool = True) -> np.ndarray:
         """Block means of a full-rate series (low-passed first: a linear operation, so it commutes
@@ -87,6 +101,43 @@ class LogData:
         if smooth and LOWPASS and len(x) > 30:
             x = _lowpass(np.nan_to_num(x), self.sig["dt"])
         return x[self.blocks].mean(axis=1)
+
+    def agg_rest(self, x: np.ndarray) -> np.ndarray:
+        """Block means of a full-rate series over the zero-check blocks (no filter: a short window)."""
+        x = np.asarray(x, float)
+        if x.ndim == 0 or x.shape[0] != self.y_full.shape[0]:
+            x = np.broadcast_to(x, self.y_full.shape)
+        return x[self.rest_blocks].mean(axis=1) if len(self.rest_blocks) else np.zeros(0)
+
+
+def zero_windows(events) -> list[tuple[float, float]]:
+    """(t_start, t_end) of the `zero` steps (Interface 5: a step lasts until the next step event)."""
+    steps = sorted((float(e["t"]), (e.get("params") or {}).get("phase")) for e in (events or [])
+                   if e.get("kind") == "step")
+    out = []
+    for i, (t0, ph) in enumerate(steps):
+        if ph == "zero":
+            out.append((t0, steps[i + 1][0] if i + 1 < len(steps) else math.inf))
+    return out
+
+
+def _rest_blocks(signals: dict, sig: dict, valid: np.ndarray, events) -> np.ndarray:
+    wins = zero_windows(events)
+    t = sig["t"]
+    n = len(t)
+    if not wins or n < BLOCK:
+        return np.zeros((0, BLOCK), int)
+    m = np.zeros(n, bool)
+    for t0, t1 in wins:
+        m |= (t >= t0 + REST_LEAD) & (t < t1)
+    m &= valid & np.isfinite(np.asarray(signals["T_sen"], float))
+    m &= np.abs(_lowpass(np.nan_to_num(sig["omega_rot"]), sig["dt"])) < REST_OMEGA
+    if "omega_sw" in signals:
+        wsw = np.asarray(signals["omega_sw"], float)
+        m &= np.isfinite(wsw) & (np.abs(_lowpass(np.nan_to_num(wsw), sig["dt"])) < REST_OMEGA_SW)
+    nb = n // BLOCK
+    idx = np.arange(nb * BLOCK).reshape(nb, BLOCK)
+    return idx[m[idx].all(axis=1)]
 
 
 def _lowpass(x: np.ndarray, dt: float) -> np.ndarray:
@@ -126,8 +177,10 @@ def align(signals: dict, ecu_delay: float) -> dict:
     return out
 
 
-def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = None) -> LogData:
-    """Derive the signals of one log and find its gross-sliding blocks (see module docstring)."""
+def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = None,
+            events=None) -> LogData:
+    """Derive the signals of one log and find its gross-sliding blocks and, with the log's `events`,
+    its zero-check blocks (see module docstring)."""
     for k in NEEDED:
         if k not in signals:
             raise EpsrigError(f"{name or 'log'}: signal {k} missing (compare/diagnose need {', '.join(NEEDED)})")
@@ -153,6 +206,10 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     lg = LogData(name, procedure, sig, y, valid, sliding, blocks, np.zeros(0),
                  sig["t"][blocks].mean(axis=1) if len(blocks) else np.zeros(0))
     lg.y = lg.agg(y) if len(blocks) else np.zeros(0)
+    lg.rest_blocks = _rest_blocks(signals, sig, valid, events)
+    if len(lg.rest_blocks):
+        lg.y_rest = lg.agg_rest(sig["r"] * np.nan_to_num(sig["T_sen"]))
+        lg.t_rest = sig["t"][lg.rest_blocks].mean(axis=1)
     return lg
 
 
@@ -167,7 +224,7 @@ def read_log(path: str | Path, params, ecu_delay: float | None = None) -> LogDat
     names = list(NEEDED) + [k for k in OPTIONAL if k in have]
     sig = r.signals(names)
     proc = str((r.metadata or {}).get("procedure", ""))
-    return prepare(sig, params, name=str(path), procedure=proc, ecu_delay=ecu_delay)
+    return prepare(sig, params, name=str(path), procedure=proc, ecu_delay=ecu_delay, events=r.events)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -190,11 +247,18 @@ class Problem:
             raise EpsrigError("no usable sliding samples in the logs (the rotor never turned "
                               f"{TRAVEL_MIN} rad in one direction with all of {', '.join(NEEDED)} valid)")
         self.lib = lib
-        self.y = np.concatenate([lg.y for lg in self.logs])
-        self.log_id = np.concatenate([np.full(len(lg.y), i) for i, lg in enumerate(self.logs)])
-        self.t = np.concatenate([lg.t_blk for lg in self.logs])
+        # rows: the sliding blocks of all logs (kind 0), then the zero-check blocks (kind 1)
+        self.n_slide = int(sum(len(lg.y) for lg in self.logs))
+        self.y = np.concatenate([lg.y for lg in self.logs] + [lg.y_rest for lg in self.logs])
+        self.log_id = np.concatenate([np.full(len(lg.y), i) for i, lg in enumerate(self.logs)]
+                                     + [np.full(len(lg.y_rest), i) for i, lg in enumerate(self.logs)])
+        self.t = np.concatenate([lg.t_blk for lg in self.logs] + [lg.t_rest for lg in self.logs])
+        self.kind = np.zeros(len(self.y), int)
+        self.kind[self.n_slide:] = 1
+        n_rest = len(self.y) - self.n_slide
         cols = [base_columns(lg.sig) for lg in self.logs]
-        self.B = np.column_stack([np.concatenate([lg.agg(c[k]) for lg, c in zip(self.logs, cols, strict=True)])
+        self.B = np.column_stack([np.concatenate([lg.agg(c[k]) for lg, c in zip(self.logs, cols, strict=True)]
+                                                 + [np.zeros(n_rest)])
                                   for k in BASE_NAMES])
         self._cache: dict = {}
         self.fixed: dict[str, dict[str, float]] = {}
@@ -214,6 +278,12 @@ class Problem:
             per = [eff.columns(lg.sig, full) for lg in self.logs]
             M = np.column_stack([np.concatenate([lg.agg(c[k]) for lg, c in zip(self.logs, per, strict=True)])
                                  for k in lin])
+            rest = [eff.rest_columns(lg.sig, full) if len(lg.y_rest) else {} for lg in self.logs]
+            R = np.column_stack([np.concatenate([lg.agg_rest(c[k]) if k in c else np.zeros(len(lg.y_rest))
+                                                 for lg, c in zip(self.logs, rest, strict=True)]
+                                                + [np.zeros(0)])
+                                 for k in lin])
+            M = np.vstack([M, R])
         else:
             lin = []
             M = np.zeros((len(self.y), 0))
@@ -227,7 +297,8 @@ class Problem:
         """Term of an effect without linear columns (a user term_fn), block-averaged."""
         eff = self.lib[name]
         full = {**eff.defaults(), **self.fixed.get(name, {}), **p}
-        return np.concatenate([lg.agg(eff.term(lg.sig, full)) for lg in self.logs])
+        return np.concatenate([lg.agg(eff.term(lg.sig, full)) for lg in self.logs]
+                              + [np.zeros(len(self.y) - self.n_slide)])
 
     # -- one linear solve ----------------------------------------------------------------------------
     def design(self, effects: list[str], nl: dict[str, dict[str, float]]):

@@ -8,6 +8,12 @@ steering robot holds a constant steering-wheel speed omega_sw = omega_rot * i_pi
 turns at the target omega_rot. In that state eq. (1d) with domega = 0 leaves the friction
 T_f = T_1m - F_r / i_APA, which `identification` reads from the `measure` windows.
 
+Zero check first (`t_zero` > 0): a `zero` step at rest with the steering wheel released, the
+override off and no linear-motor force. The wheel is free, so the column carries only the wheel's own
+inertia and bearing drag, both zero at rest (plant: J_sw domega_sw = T_robot - T_tb - b_sw omega_sw
+with T_robot = 0), and the torsion bar is untwisted: the true T_sen is zero and what the sensor reads
+is its offset (the `torque_offset` effect of `identification.effect_fit` is fitted on these samples).
+
 Per preload: ramp (LM and override together, robot holding still), then for every speed and
 repetition a `+` pass and a `-` pass (each: accelerate, settle, measure, brake; the two passes bring
 the rack back to where it started), then a `return` to the rack centre. A settle step lasts at least
@@ -25,7 +31,7 @@ from pydantic import Field, model_validator
 from epsrig.config import Q
 
 from .base import Mech, Procedure, ProcedureParams, Step, Tick, smooth_ramp
-from .safety import LM_FORCE, ROBOT_VELOCITY, SafetyLimits
+from .safety import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY, SafetyLimits
 
 
 class PreloadIdParams(ProcedureParams):
@@ -34,6 +40,7 @@ class PreloadIdParams(ProcedureParams):
     omega_rot: list[float] = Field([2.0, 5.0, 10.0, 20.0, 40.0], min_length=1,
                                    json_schema_extra={"unit": "rad/s"})  # rad/s magnitudes
     reps: int = Field(2, ge=1, le=100)  # repetitions of each (preload, speed) pair
+    t_zero: Q("s", ge=0, le=60) = 1.0  # initial sensor zero check at rest (wheel free, no force); 0 = none
     t_preload_ramp: Q("s", gt=0, le=60) = 1.0  # ramp of LM force and compensation to a new preload
     t_accel: Q("s", gt=0, le=10) = 0.2  # speed ramp up to omega_rot
     t_settle: Q("s", ge=0, le=10) = 0.3  # min. constant-speed time before the measuring window
@@ -61,6 +68,14 @@ def _hold_preload(F_preload: float):
     return law
 
 
+def _release(k: Tick) -> None:
+    """Everything off: override released, no linear-motor force, steering wheel free."""
+    c = k.cmd
+    c.override_enable, c.T_override = False, 0.0
+    c.lm_mode, c.F_lm = LM_OFF, 0.0
+    c.robot_mode, c.omega_sw = ROBOT_FREE, 0.0
+
+
 class PreloadId(Procedure):
     name = "preload-id"
     title = "constant-speed friction identification under rack preload (2Q static map)"
@@ -69,6 +84,8 @@ class PreloadId(Procedure):
 
     def plan(self, p: PreloadIdParams, mech: Mech) -> list[Step]:
         steps: list[Step] = []
+        if p.t_zero > 0:
+            steps.append(Step("zero check", "zero", p.t_zero, _release, {"F_preload": 0.0}))
         F_prev = 0.0
         for F in p.preloads:
             def ramp_law(k: Tick, F0=F_prev, F1=F, T=p.t_preload_ramp):

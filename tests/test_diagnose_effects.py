@@ -1,7 +1,8 @@
 """Issue 7 acceptance on the simulated rig (full stack: engine, drivers, emulators, plant):
 for each hidden simulator effect, on a preload-id run plus a sine-sweep run, `diagnose` names the
 effect with error_reduction >= 0.5, and after adding it the friction-model RMSE and the rack-force RMS
-error fall; with no hidden effect (several seeds) the verdict is "none".
+error fall; with no hidden effect (several seeds) the verdict is "none". A torque-sensor offset is
+found in preload-id's zero check (at rest, wheel released, no force: the true T_sen is zero).
 
 Effects that these two procedures cannot separate (see docs/sections/80-compare-diagnose-effects.md
 for the figures and the procedure that would) are checked for the weaker property that matters most:
@@ -47,7 +48,11 @@ CASES = {
 VALIDATION_LOG = {"position_friction": 0}
 #: not separable on these preload-id + sine-sweep runs with the logged signals (figures and the
 #: separating procedure in the README section and the issue notes)
-NOT_SEPARABLE = {"stribeck", "backlash", "torque_offset"}
+NOT_SEPARABLE = {"stribeck", "backlash"}
+#: effects that act on the sensor reading only: while sliding a T_sen offset is exactly a shift of k0+
+#: against k0- (the baseline absorbs it, the sliding friction fit is unchanged); the preload-id zero
+#: check (at rest, wheel free, true T_sen = 0) identifies it
+SENSOR_ONLY = {"torque_offset"}
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +102,12 @@ def test_hidden_effect_is_named(name, sim_log, base_params):
     assert val_a["friction"]["rmse"] < val_b["friction"]["rmse"]
     assert val_a["rack_force"]["rmse"] < val_b["rack_force"]["rmse"]
     # both runs together: the friction in gross sliding (where eq. 3 holds) is modelled better
-    assert _pooled(pre_a, sw_a) < _pooled(pre_b, sw_b)
+    if name in SENSOR_ONLY:
+        assert best["evidence"] == "zero check", best
+        assert _pooled(pre_a, sw_a) <= 1.01 * _pooled(pre_b, sw_b)
+        assert abs(after.effects[0].params["T_sen_offset"] - 0.15) < 0.02, after.effects[0].params
+    else:
+        assert _pooled(pre_a, sw_a) < _pooled(pre_b, sw_b)
 
 
 def _pooled(*models) -> float:
@@ -112,6 +122,9 @@ def test_no_hidden_effect_gives_none(seed, sim_log, base_params):
     assert doc["verdict"] == "none", [(r["name"], r["error_reduction"], r["p_value"]) for r in doc["effects"]]
     # the contract shape
     assert set(doc) >= {"baseline", "effects", "signals", "verdict"}
+    # the preload-id zero check was found and reads no offset
+    z = doc["baseline"]["zero_check"]
+    assert z is not None and z["blocks"] >= 50 and abs(z["T_sen_mean"]) < 0.01, z
     assert set(doc["baseline"]) >= {"rmse", "nrmse"}
     for r in doc["effects"]:
         assert set(r) >= {"name", "error_reduction", "significant", "params"}

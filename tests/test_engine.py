@@ -131,7 +131,7 @@ def test_cli_dry_run_touches_nothing(tmp_path):
     steps = get("preload-id").plan(load_params("preload-id"), Mech())
     assert doc["duration"] == pytest.approx(plan_duration(steps)) and doc["problems"] == []
     assert doc["duration_max"] == pytest.approx(plan_duration(steps, worst=True))
-    assert doc["n_steps"] == len(steps) and doc["steps"][0]["phase"] == "ramp"
+    assert doc["n_steps"] == len(steps) and [s["phase"] for s in doc["steps"][:2]] == ["zero", "ramp"]
     assert list(tmp_path.iterdir()) == []
     p = _cli("run", "preload-id", "--dry-run")
     assert p.returncode == 0 and f"{plan_duration(steps):.1f} s of rig time" in p.stdout

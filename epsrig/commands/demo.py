@@ -11,7 +11,8 @@ from __future__ import annotations
 import random
 
 #: effects the preload-id + sine-sweep pair reveals (see docs/sections/80-compare-diagnose-effects.md)
-DEMO_EFFECTS = ("rotor_angle_ripple", "load_quadratic", "inertia_error", "position_friction", "signal_delay")
+DEMO_EFFECTS = ("rotor_angle_ripple", "load_quadratic", "inertia_error", "position_friction", "signal_delay",
+                "torque_offset")
 PRELOAD = {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[2.0, 5.0, 20.0]", "reps": "1",
            "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}
 SWEEP = {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"}

@@ -16,8 +16,17 @@ from .core import Effect, Param
 # stribeck
 
 
+#: exponent of the gross-sliding gate |u|^m of the Stribeck term. In LuGre (eq. 2a) the level g(omega)
+#: enters only through the bristle saturation, dz/dt = omega - sigma0 |omega| z / g(omega): right after
+#: a reversal the bristles deflect elastically (friction sigma0 z, independent of g) and the raised
+#: level shows only as z nears saturation, |u| -> 1. With u = 1 - 2 exp(-s/z_ss) after a reversal
+#: (s: travel), |u|^8 is 0.43 at 3 and 0.9 at 5 presliding angles: the same gross-sliding criterion as
+#: the fit's sliding samples (effect_fit.TRAVEL_ZSS = 5), where the gate is 1.
+STRIBECK_GATE = 8
+
+
 def _stribeck_cols(sig, nl):
-    e = np.exp(-(sig["abs_omega"] / max(nl["omega_s"], 1e-6)) ** 2)
+    e = np.exp(-(sig["abs_omega"] / max(nl["omega_s"], 1e-6)) ** 2) * np.abs(sig["u"]) ** STRIBECK_GATE
     return {"dTs_pos": sig["u_pos"] * e, "dTs_neg": sig["u_neg"] * e}
 
 
@@ -28,8 +37,11 @@ STRIBECK = Effect(
          "built up, so the contacts are in boundary lubrication and the friction is higher than at "
          "speed; as speed grows the level falls to the Coulomb value. The paper found this "
          "Stribeck rise small and neglected it (T_s = T_c in eq. 2b); this effect puts it back as a "
-         "rise dTs (per direction) that decays with the Stribeck speed omega_s."),
-    equation="T_extra = (u+ dTs_pos + u- dTs_neg) * exp(-(omega_rot / omega_s)^2)   [eq. 2b: T_s - T_c]",
+         "rise dTs (per direction) that decays with the Stribeck speed omega_s. As in LuGre (eq. 2a) "
+         "the raised level acts only once the bristles have deflected to saturation after a "
+         "reversal (gate |u|^8), not in presliding, where the friction is the bristle spring."),
+    equation="T_extra = (u+ dTs_pos + u- dTs_neg) * exp(-(omega_rot / omega_s)^2) * |u|^8   [eq. 2b: T_s - T_c; "
+             "|u|^8: the raised level acts once the bristles saturate, not in presliding]",
     params=[
         Param("dTs_pos", "Nm", 0.0, "0.01..0.1", doc="static-minus-Coulomb level, omega_rot >= 0"),
         Param("dTs_neg", "Nm", 0.0, "0.01..0.1", doc="static-minus-Coulomb level, omega_rot < 0"),
@@ -298,8 +310,9 @@ OFFSET = Effect(
     doc=("A torsion-bar sensor that reads a non-zero torque with no torque applied (zero drift of "
          "the bridge amplifier, a mounting preload) or a motor-torque estimate with a current "
          "offset biases T_1m by a constant. While sliding it looks exactly like a shift of k0+ "
-         "against k0-, so it separates from the baseline only where the rotor is not sliding "
-         "in one direction, e.g. at standstill or during presliding."),
+         "against k0-, so it is identified by the zero check of preload-id: at rest with the "
+         "steering wheel released, the override off and no linear-motor force the column carries "
+         "no torque, so the sensor reads its offset (the baseline predicts zero there)."),
     equation="T_extra = r T_sen_offset  (the measured T_1m is too large by this; a T_em offset c "
              "is the same term with T_sen_offset = c / r)",
     params=[
@@ -308,6 +321,8 @@ OFFSET = Effect(
     uses=("T_sen", "T_em"),
     hint="the residual is a constant torque in both directions: a torque-sensor offset",
     columns_fn=_offset_cols,
+    # zero check: the reading r * T_sen at rest with the wheel free is r * T_sen_offset
+    rest_columns_fn=_offset_cols,
 )
 
 BUILTIN: list[Effect] = [STRIBECK, POSITION_FRICTION, RIPPLE, DELAY, DRIFT, LOAD_QUADRATIC, INERTIA,

@@ -77,6 +77,11 @@ class Effect:
     #: to its inputs before the observer (e.g. signal_delay predicts a late omega_rot forward)
     signals_fn: Callable | None = None
     init_fixed_fn: Callable | None = None
+    #: rest_columns(sig, nl) -> {linear param name: array}: what the effect adds to the zero reading
+    #: r * T_sen (Nm, motor side) at rest with the wheel released and no external torque (the
+    #: preload-id `zero` step), where the true value is zero; None: the effect does not show there
+    #: (a friction-level term is carried by the then indeterminate static friction)
+    rest_columns_fn: Callable | None = None
     source: str = "built-in"
     extra: dict = field(default_factory=dict)
 
@@ -106,6 +111,13 @@ class Effect:
         if self.columns_fn is None:
             return {}
         cols = self.columns_fn(sig, nl)
+        n = len(sig["t"])
+        return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
+
+    def rest_columns(self, sig: dict, nl: dict[str, float]) -> dict[str, np.ndarray]:
+        if self.rest_columns_fn is None:
+            return {}
+        cols = self.rest_columns_fn(sig, nl)
         n = len(sig["t"])
         return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
 
