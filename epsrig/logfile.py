@@ -38,6 +38,7 @@ at 0), used by Foxglove's timeline.
 from __future__ import annotations
 
 import datetime as _dt
+import itertools
 import json
 import math
 import mmap
@@ -71,6 +72,7 @@ CAN_DATA_MAX = 64
 DEFAULT_COMPRESSION = "none"  # measured in benchmarks/bench_log_read.py: zstd reads 2.5x slower
 DEFAULT_CHUNK_SIZE = 4 << 20  # bytes of uncompressed message records per chunk (upper bound)
 FLUSH_INTERVAL = 0.5  # s of log time between forced chunk writes (crash safety)
+SETTLE_N = 64  # deferred online records moved into a channel's chunk buffer at a time
 
 CAN_SCHEMA = (
     "float64 t\nuint32 id\nbool is_extended\nbool is_rx\nuint8 dlc\nuint8[64] data\n"
@@ -87,6 +89,8 @@ EVENT_SCHEMA = {
     },
     "required": ["t", "kind"],
 }
+
+_SERIAL_HEAD = struct.Struct("<BQHIQQ4sdI")  # message record header + CDR header + t + data length
 
 _REC_HDR_FIELDS = [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("lt", "<u8"),
                    ("pt", "<u8")]
@@ -268,6 +272,12 @@ class _WChan:
     idx_sorted: bool = True
     seq: int = 0
     count: int = 0
+    # online writes are deferred: records and their log times are collected in lists and moved
+    # into buf/idx SETTLE_N at a time (_settle), so neither a tick nor a flush pays much for it;
+    # pend_bytes counts their bytes
+    pend: list = field(default_factory=list)
+    pend_lt: list = field(default_factory=list)
+    pend_bytes: int = 0
 
 
 class LogWriter:
@@ -408,22 +418,42 @@ class LogWriter:
         return ch
 
     def _append(self, ch: _WChan, lt: int, rec: bytes) -> None:
-        if ch.n_buf == 0:
-            ch.lt_min = ch.lt_max = lt
-        else:
-            ch.lt_min = min(ch.lt_min, lt)
-            ch.lt_max = max(ch.lt_max, lt)
-        if lt < ch.lt_last:
-            ch.idx_sorted = False
-        ch.lt_last = lt
-        ch.idx += struct.pack("<QQ", lt, len(ch.buf))
-        ch.buf += rec
-        ch.n_buf += 1
+        ch.pend.append(rec)
+        ch.pend_lt.append(lt)
+        ch.pend_bytes += len(rec)
         ch.seq = (ch.seq + 1) & 0xFFFFFFFF
         ch.count += 1
-        if len(ch.buf) >= self._chunk_size:
+        if len(ch.buf) + ch.pend_bytes >= self._chunk_size:
             self._write_chunk(ch)
+        elif len(ch.pend_lt) >= SETTLE_N:
+            self._settle(ch)
         self._maybe_flush(lt)
+
+    def _settle(self, ch: _WChan) -> None:
+        """Move the deferred records of ``ch`` into its chunk buffer and message index (the same
+        bytes as appending them one by one)."""
+        lts = ch.pend_lt
+        if not lts:
+            return
+        recs = ch.pend
+        n = len(lts)
+        lo, hi = min(lts), max(lts)
+        if ch.n_buf == 0:
+            ch.lt_min, ch.lt_max = lo, hi
+        else:
+            ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
+        if ch.idx_sorted and (lts[0] < ch.lt_last or lts != sorted(lts)):
+            ch.idx_sorted = False
+        ch.lt_last = lts[-1]
+        pairs = [0] * (2 * n)  # (log_time, offset) pairs of the message index, built in C loops
+        pairs[0::2] = lts
+        pairs[1::2] = itertools.accumulate(map(len, recs[:-1]), initial=len(ch.buf))
+        ch.idx += struct.pack(f"<{2 * n}Q", *pairs)
+        ch.buf += b"".join(recs)
+        ch.n_buf += n
+        ch.pend = []
+        ch.pend_lt = []
+        ch.pend_bytes = 0
 
     def _maybe_flush(self, lt: int) -> None:
         if self._last_flush_lt is None or lt < self._last_flush_lt:
@@ -433,6 +463,8 @@ class LogWriter:
             self._last_flush_lt = lt
 
     def _write_chunk(self, ch: _WChan) -> None:
+        if ch.pend_lt:
+            self._settle(ch)
         if ch.n_buf == 0:
             return
         data = bytes(ch.buf)
@@ -487,16 +519,33 @@ class LogWriter:
         ch = self._chans.get(topic)
         if ch is None or ch.kind != "signals":
             raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        lt = self._ns(t)
+        x = (t - self._origin) * 1e9  # self._ns(t), inline: this runs several times per tick
+        lt = int(round(x)) if x > 0 and math.isfinite(x) else 0
+        st = ch.st
         try:
-            rec = ch.st.pack(OP_MESSAGE, ch.st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, t, *values)
+            rec = st.pack(OP_MESSAGE, st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, t, *values)
         except struct.error:
             vals = [float("nan") if v is None else float(v) for v in values]
             if len(vals) != len(ch.fields):
                 raise EpsrigError(f"{self.path}: {topic} has {len(ch.fields)} signals "
                                   f"{ch.fields}, got {len(vals)} values") from None
-            rec = ch.st.pack(OP_MESSAGE, ch.st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, float(t), *vals)
-        self._append(ch, lt, rec)
+            rec = st.pack(OP_MESSAGE, st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, float(t), *vals)
+        # self._append(ch, lt, rec), inline
+        ch.pend.append(rec)
+        ch.pend_lt.append(lt)
+        ch.pend_bytes += st.size
+        ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+        ch.count += 1
+        if len(ch.buf) + ch.pend_bytes >= self._chunk_size:
+            self._write_chunk(ch)
+        elif len(ch.pend_lt) >= SETTLE_N:
+            self._settle(ch)
+        last = self._last_flush_lt
+        if last is None or lt < last:
+            self._last_flush_lt = lt
+        elif lt - last >= self._flush_interval * 1e9:
+            self.flush()
+            self._last_flush_lt = lt
 
     def write_block(self, topic: str, t: Any, values: Any) -> None:
         """Many samples at once: ``t`` (n,), ``values`` a (n, k) array in the channel's name order, a
@@ -527,6 +576,7 @@ class LogWriter:
             cols = [arr[:, j] for j in range(k)]
         if any(len(c) != n for c in cols):
             raise EpsrigError(f"{self.path}: write_block {topic}: values and t differ in length")
+        self._settle(ch)
         rec = np.empty(n, dtype=ch.rec)
         rec["op"] = OP_MESSAGE
         rec["len"] = ch.rec.itemsize - 9
@@ -576,13 +626,58 @@ class LogWriter:
                          int(arbitration_id), bool(is_extended), bool(is_rx), len(data), data)
         self._append(ch, lt, rec)
 
+    def write_can_batch(self, frames: Iterable[tuple]) -> None:
+        """Many raw CAN frames ``(bus, t, arbitration_id, is_extended, data, is_rx)`` at once: the
+        same records as calling write_can for each in order, with less per-frame work (the engine
+        logs each tick's frames this way)."""
+        chans = self._chans
+        origin = self._origin
+        chunk_size = self._chunk_size
+        flush_ns = self._flush_interval * 1e9
+        isfinite = math.isfinite
+        t_prev = lt = None
+        bus_prev = ch = None
+        for bus, t, aid, ext, data, rx in frames:
+            if bus != bus_prev:
+                ch = chans.get(f"/can/{bus}")
+                if ch is None:
+                    ch = self._can_chan(bus)
+                bus_prev = bus
+                pack, size, cid = ch.st.pack, ch.st.size, ch.id
+            if type(data) is not bytes and type(data) is not bytearray:  # struct packs both as is
+                data = bytes(data)
+            n = len(data)
+            if n > CAN_DATA_MAX:
+                raise EpsrigError(f"{self.path}: CAN frame 0x{aid:x} on {bus}: {n} data bytes")
+            if t != t_prev:
+                x = (t - origin) * 1e9
+                lt = int(round(x)) if x > 0 and isfinite(x) else 0
+                t_prev = t
+            # '?' packs the truth value, like bool(); ints and floats need no conversion
+            ch.pend.append(pack(OP_MESSAGE, size - 9, cid, ch.seq, lt, lt, CDR_LE, float(t),
+                                aid if type(aid) is int else int(aid), ext, rx, n, data))
+            ch.pend_lt.append(lt)
+            ch.pend_bytes += size
+            ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+            ch.count += 1
+            if len(ch.buf) + ch.pend_bytes >= chunk_size:
+                self._write_chunk(ch)
+            elif len(ch.pend_lt) >= SETTLE_N:
+                self._settle(ch)
+            last = self._last_flush_lt
+            if last is None or lt < last:
+                self._last_flush_lt = lt
+            elif lt - last >= flush_ns:
+                self.flush()
+                self._last_flush_lt = lt
+
     def write_serial(self, device: str, t: float, data: bytes) -> None:
         """One raw chunk of bytes received from (or sent to) a serial device, ``/serial/<device>``."""
-        ch = self._serial_chan(device)
+        ch = self._chans.get(f"/serial/{device}") or self._serial_chan(device)
         data = bytes(data)
         lt = self._ns(t)
-        payload = CDR_LE + struct.pack("<dI", float(t), len(data)) + data
-        rec = struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), ch.id, ch.seq, lt, lt) + payload
+        n = len(data)
+        rec = _SERIAL_HEAD.pack(OP_MESSAGE, 38 + n, ch.id, ch.seq, lt, lt, CDR_LE, float(t), n) + data
         self._append(ch, lt, rec)
 
     def write_event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:

@@ -165,6 +165,7 @@ class SafetyLayer:
         self.new_clamps: list[str] = []
         self.armed_watchdogs = True
         self._track = 0
+        self._state_norm: dict[str, str] = {}  # drive state text -> normalised (per-tick cache)
 
     # ---- inputs --------------------------------------------------------------------------------
     def check_inputs(self, rd: Any) -> Fault | None:
@@ -181,8 +182,13 @@ class SafetyLayer:
         bits = getattr(rd, "ecu_fault_bits", 0) or 0
         if bits:
             return Fault(t, "ecu_fault", f"EPS ECU reports fault bits 0x{int(bits):X}")
+        norm = self._state_norm
         for name, state in (getattr(rd, "drive_state", None) or {}).items():
-            s = str(getattr(state, "name", state)).upper().replace(" ", "_")
+            s = norm.get(state) if type(state) is str else None
+            if s is None:
+                s = str(getattr(state, "name", state)).upper().replace(" ", "_")
+                if type(state) is str and len(norm) < 64:  # the drives' few state names
+                    norm[state] = s
             if "FAULT" in s and "NO_FAULT" not in s:
                 return Fault(t, "drive_fault", f"drive {name} is in state {s}", {"drive": name})
         if self.armed_watchdogs:

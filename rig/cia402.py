@@ -238,7 +238,10 @@ class Cia402Drive:
     def t_update(self) -> float:
         """Rig time of the last update of the every-SYNC TPDOs (the stream age of this drive)."""
         t = self.t_tpdo
-        return min(t[n] for n in self._cyclic)
+        c = self._cyclic
+        if len(c) == 1:  # the usual layout: one every-SYNC TPDO (no generator per read)
+            return t[c[0]]
+        return min([t[n] for n in c])
 
     @property
     def interlock(self) -> bool:

@@ -87,13 +87,31 @@ class _LockstepNmt(NmtSlave):
 
 
 class _Pdo:
-    __slots__ = ("cob_id", "trans", "entries", "fmt", "n", "last", "getters")
+    __slots__ = ("cob_id", "trans", "entries", "fmt", "n", "last", "getters", "encode")
 
     def __init__(self, cob_id, trans, entries, fmt):
         self.cob_id, self.trans, self.entries, self.fmt = cob_id, trans, entries, fmt
         self.n = 0
         self.last = None
         self.getters = ()
+        self.encode = None
+
+
+def _tpdo_encoder(pack, getters):
+    """``pack(*[g() for g in getters])`` as one closure (a TPDO is encoded every tick)."""
+    if len(getters) == 1:
+        (g0,) = getters
+        return lambda: pack(g0())
+    if len(getters) == 2:
+        g0, g1 = getters
+        return lambda: pack(g0(), g1())
+    if len(getters) == 3:
+        g0, g1, g2 = getters
+        return lambda: pack(g0(), g1(), g2())
+    if len(getters) == 4:
+        g0, g1, g2, g3 = getters
+        return lambda: pack(g0(), g1(), g2(), g3())
+    return lambda: pack(*[g() for g in getters])
 
 
 class DriveEmulator:
@@ -272,6 +290,7 @@ class DriveEmulator:
                     self.rpdos[p.cob_id] = p
                 else:
                     p.getters = tuple(self._getter(i, s) for i, s in entries)
+                    p.encode = _tpdo_encoder(p.fmt.pack, p.getters)
                     self.tpdos.append(p)
         self._set_filter()
 
@@ -596,10 +615,10 @@ class DriveEmulator:
                 p.n += 1
                 if p.n >= p.trans:
                     p.n = 0
-                    send(p.cob_id, p.fmt.pack(*[g() for g in p.getters]))
+                    send(p.cob_id, p.encode())
         for p in self.tpdos:
             if p.trans >= 254:
-                data = p.fmt.pack(*[g() for g in p.getters])
+                data = p.encode()
                 if data != p.last:
                     p.last = data
                     send(p.cob_id, data)

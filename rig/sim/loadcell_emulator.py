@@ -15,6 +15,7 @@ like a noisy line).
 from __future__ import annotations
 
 import os
+import select
 import tty
 
 import numpy as np
@@ -28,6 +29,10 @@ class LoadcellEmulator:
         tty.setraw(self.slave)
         tty.setraw(self.master)
         os.set_blocking(self.master, False)
+        # readiness check before the per-tick read: the driver sends commands rarely, and a
+        # poll(0) is cheaper than a read that fails with EAGAIN (an exception per tick)
+        self._rx_poll = select.poll()
+        self._rx_poll.register(self.master, select.POLLIN)
         self.slave_path = os.ttyname(self.slave)
         self.baudrate = int(baudrate)
         self.overload = float(overload)
@@ -66,6 +71,8 @@ class LoadcellEmulator:
         self._write(P.encode_frame(P.ACK, bytes((cmd, result))))
 
     def process_rx(self, t: float) -> None:
+        if not self._rx_poll.poll(0):  # nothing to read (errors/hang-up also show up here)
+            return
         try:
             data = os.read(self.master, 4096)
         except (BlockingIOError, OSError):
