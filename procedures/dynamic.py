@@ -187,7 +187,7 @@ class StepForce(Procedure):
 class FreqResponseParams(SpringDamper):
     k_spring: Q("N/m", gt=0) = 100000.0  # N/m  stiffness of the LM spring (rack side)
     d_damper: Q("Ns/m", ge=0) = 12000.0  # Ns/m damping of the LM damper (rack side, zeta ~ 0.7)
-    T_amp: Q("Nm", gt=0) = 1.0  # Nm  torque amplitude, motor side (paper: 0..4 Nm, see docs)
+    T_amp: Q("Nm", gt=0) = 4.0  # Nm  torque amplitude, motor side (paper Fig. 5: 0..4 Nm)
     amplitude: str = Field("ramp", pattern="^(ramp|constant)$")
     # "ramp": the amplitude grows linearly with the sweep from 0 to T_amp (the paper's "0..4 Nm from
     # 0 Hz - 8 Hz"), so the spring force at low frequency stays small; "constant": T_amp throughout
