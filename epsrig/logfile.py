@@ -1076,30 +1076,28 @@ class LogReader:
         return {n: np.array(arr[n]) for n in names}
 
     # -- public API ----------------------------------------------------------------------------------
+    def _merged_metadata(self, record: str) -> dict[str, Any]:
+        """Every Metadata record called `record` merged in file order, values JSON-decoded."""
+        out: dict[str, Any] = {}
+        for name, meta in self._meta_records:
+            if name == record:
+                out.update({k: _loads(v) for k, v in meta.items()})
+        return out
+
     @property
     def metadata(self) -> dict[str, Any]:
         """The run metadata (every ``run`` Metadata record merged in order; values JSON-decoded)."""
-        out: dict[str, Any] = {}
-        for name, meta in self._meta_records:
-            if name == "run":
-                out.update({k: _loads(v) for k, v in meta.items()})
-        return out
+        return self._merged_metadata("run")
 
     @property
     def exit_reason(self) -> str | None:
         """Why the run ended (``completed``, ``abort: ...``, ...), None if the log was not closed."""
-        for name, meta in self._meta_records:
-            if name == "run_end" and "exit_reason" in meta:
-                return _loads(meta["exit_reason"])
-        return None
+        return self.run_end.get("exit_reason")
 
     @property
     def run_end(self) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for name, meta in self._meta_records:
-            if name == "run_end":
-                out.update({k: _loads(v) for k, v in meta.items()})
-        return out
+        """What the writer recorded on close (``run_end`` records: exit reason, counts, ...)."""
+        return self._merged_metadata("run_end")
 
     @property
     def events(self) -> list[dict]:
