@@ -89,6 +89,15 @@ def _quiet(name: str, T: float, p: SpringDamper, lm_law=None) -> Step:
 
 
 # ---------------------------------------------------------------------------------------------------
+def _check_sweep(p):
+    """Shared check of the chirp parameters of sine-sweep and freq-response."""
+    if p.f1 <= p.f0:
+        raise ValueError(f"f1 ({p.f1} Hz) must be above f0 ({p.f0} Hz)")
+    if 2 * p.t_fade > p.T_sweep:
+        raise ValueError("t_fade: fade-in and fade-out together must fit into T_sweep")
+    return p
+
+
 class SineSweepParams(SpringDamper):
     F_amp: Q("N", gt=0) = 750.0  # N   amplitude of the rack force sweep (paper: 750)
     f0: Q("Hz", ge=0) = 0.0  # Hz  start frequency
@@ -98,11 +107,7 @@ class SineSweepParams(SpringDamper):
 
     @model_validator(mode="after")
     def _check(self):
-        if self.f1 <= self.f0:
-            raise ValueError(f"f1 ({self.f1} Hz) must be above f0 ({self.f0} Hz)")
-        if 2 * self.t_fade > self.T_sweep:
-            raise ValueError("t_fade: fade-in and fade-out together must fit into T_sweep")
-        return self
+        return _check_sweep(self)
 
 
 class SineSweep(Procedure):
@@ -198,11 +203,7 @@ class FreqResponseParams(SpringDamper):
 
     @model_validator(mode="after")
     def _check(self):
-        if self.f1 <= self.f0:
-            raise ValueError(f"f1 ({self.f1} Hz) must be above f0 ({self.f0} Hz)")
-        if 2 * self.t_fade > self.T_sweep:
-            raise ValueError("t_fade: fade-in and fade-out together must fit into T_sweep")
-        return self
+        return _check_sweep(self)
 
     def amp(self, t: float) -> float:
         env = fade(t, self.T_sweep, self.t_fade)
