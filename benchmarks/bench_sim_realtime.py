@@ -3,6 +3,10 @@
 * `sim_realtime_factor`: a 60 s sine sweep through the full stack (drivers, simulated devices and
   plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep: seconds of
   rig time per second of wall time. Target >= 10 (the peer).
+* `loadcell_pty_us`: the kernel floor of the lockstep load-cell link - one 12-byte DATA frame
+  written to the pty master and read from the slave (opened with pyserial, like the driver) with
+  ~100 us of other work in between, as in a tick - against the 100 us a tick may take for a factor
+  of 10 (ratio = the share of that budget the pty takes before any Python runs).
 * `realtime_lateness_p99_ms`: the same sweep with `--realtime` (monotonic clock, 1 kHz): p99 of the
   tick start lateness against its deadline. Target <= 1 ms (the peer), and no watchdog trip (the run
   must complete).
@@ -21,6 +25,44 @@ def _sweep(tmp: Path, T: float, realtime: bool, tag: str):
                          path=tmp / f"{tag}.mcap", live=False, progress=False, realtime=realtime)
 
 
+def _pty_us(n: int) -> float:
+    import os
+    import time
+    import tty
+
+    import serial
+
+    m, s = os.openpty()
+    tty.setraw(m)
+    tty.setraw(s)
+    port = serial.Serial(os.ttyname(s), 460800, timeout=0)
+    fd = port.fileno()
+    frame = bytes(12)
+    pc = time.perf_counter
+    cost = 0.0
+    try:
+        for _ in range(n):
+            a = pc()
+            os.write(m, frame)
+            b = pc()
+            end = b + 100e-6
+            while pc() < end:  # the rest of a tick
+                pass
+            c = pc()
+            got = 0
+            while got < len(frame):
+                try:
+                    got += len(os.read(fd, 4096))
+                except BlockingIOError:
+                    pass
+            cost += (b - a) + (pc() - c)
+    finally:
+        port.close()
+        os.close(m)
+        os.close(s)
+    return cost / n * 1e6
+
+
 def run(quick: bool = False) -> dict:
     T = 10.0 if quick else 60.0
     with tempfile.TemporaryDirectory() as d:
@@ -30,7 +72,10 @@ def run(quick: bool = False) -> dict:
         rt = _sweep(tmp, T, True, "realtime")
     factor = lock.stats["rig_s"] / lock.stats["wall_s"]
     p99 = rt.stats.get("clock_lateness_ms_p99", rt.stats["lateness_ms_p99"])
+    pty = _pty_us(500 if quick else 3000)
     return {
+        "loadcell_pty_us": {"value": round(pty, 2), "unit": "us/tick", "peer": "100 us tick budget at 10x",
+                            "ratio": round(pty / 100.0, 3)},
         "sim_realtime_factor": {"value": round(factor, 2), "unit": "x", "peer": "target 10",
                                 "ratio": round(factor / 10.0, 3),
                                 "completed": lock.code == 0},

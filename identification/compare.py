@@ -22,7 +22,7 @@ import numpy as np
 
 from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
 
-from .effect_fit import BLOCK, LogData, measured_friction, read_log
+from .effect_fit import BLOCK, ECU_DELAY, LogData, measured_friction, read_log
 
 Z99 = 2.576
 CCF_INPUTS = ("T_sen", "T_em", "omega_rot", "F_r", "x_r", "temp")
@@ -273,12 +273,14 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
     }
 
 
-def compare(log_paths: list[str], params_list: list[tuple[str, object]]) -> dict:
-    """`epsrig compare`: one entry per log, one model per params file (before/after side by side)."""
+def compare(log_paths: list[str], params_list: list[tuple[str, object]],
+            ecu_delay: float | None = ECU_DELAY) -> dict:
+    """`epsrig compare`: one entry per log, one model per params file (before/after side by side);
+    `ecu_delay` (s, None = ECU_DELAY): the ECU filter delay F_r is aligned by (effect_fit.align)."""
     out = {"logs": []}
     base = params_list[0][1]
     for path in log_paths:
-        lg = read_log(path, base)
+        lg = read_log(path, base, ecu_delay=ecu_delay)
         models = [compare_one(lg, p, label) for label, p in params_list]
         out["logs"].append({"log": str(path), "procedure": lg.procedure,
                             "duration": float(lg.sig["t"][-1] - lg.sig["t"][0]) if len(lg.sig["t"]) else 0.0,

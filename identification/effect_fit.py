@@ -43,7 +43,8 @@ LOWPASS = 15.0         # Hz   zero-phase low-pass (2nd-order Butterworth, forwar
 EDGE = 0.04            # s    sliding stretches are shortened by this at both ends (filter support)
 #: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that
 #: the load cell does not have; F_r and x_r are delayed by it so that eq. (1d) combines one instant.
-#: A property of the ECU (reference ECU: 2 ms); override with `ECU_DELAY` / the commands' --ecu-delay.
+#: A property of the ECU (reference ECU: 2 ms). Only the default of the `ecu_delay=` arguments
+#: (read_log, prepare, compare, fit_effects...; the commands' --ecu-delay): never assign to it.
 ECU_DELAY = 2.0e-3
 TRAVEL_MIN = 0.25     # rad   rotor travel since the last reversal before a sample counts as sliding
 TRAVEL_ZSS = 5.0      # 1     ... and at least this many presliding angles T_fs/sigma0 (eq. 2a)
@@ -177,14 +178,15 @@ def align(signals: dict, ecu_delay: float) -> dict:
     return out
 
 
-def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = None,
+def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = ECU_DELAY,
             events=None) -> LogData:
     """Derive the signals of one log and find its gross-sliding blocks and, with the log's `events`,
-    its zero-check blocks (see module docstring)."""
+    its zero-check blocks (see module docstring). `ecu_delay` (s): the ECU filter delay F_r and x_r
+    are shifted by (`align`); None means the reference ECU_DELAY."""
     for k in NEEDED:
         if k not in signals:
             raise EpsrigError(f"{name or 'log'}: signal {k} missing (compare/diagnose need {', '.join(NEEDED)})")
-    signals = align(signals, ECU_DELAY if ecu_delay is None else ecu_delay)
+    signals = align(signals, ECU_DELAY if ecu_delay is None else float(ecu_delay))
     mech = params.mechanics
     sig = derive(signals, mech, causal=False, params=params)
     n = len(sig["t"])
@@ -213,7 +215,8 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     return lg
 
 
-def read_log(path: str | Path, params, ecu_delay: float | None = None) -> LogData:
+def read_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
+    """Read one log and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
     from epsrig.logfile import LogReader
 
     r = LogReader(path)
@@ -503,11 +506,12 @@ def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=()
     return params_with_fit(params, fr, lib, [lg.name for lg in logs]), fr
 
 
-def fit_friction_with_effects(log_paths: list[str], params, effects: list[str], effect_files=()) -> tuple:
+def fit_friction_with_effects(log_paths: list[str], params, effects: list[str], effect_files=(),
+                              ecu_delay: float | None = ECU_DELAY) -> tuple:
     """Hook for `epsrig fit friction LOG... --with EFFECT [--effect-file F]` (dev F's command).
 
     Returns (EpsParams with the effects, json-able doc per the `fit --json` contract)."""
-    logs = [read_log(p, params) for p in log_paths]
+    logs = [read_log(p, params, ecu_delay=ecu_delay) for p in log_paths]
     newp, fr = fit_effects(logs, params, effects, effect_files)
     doc = {"params": dict(fr.values),
            "ci95": fr.ci95, "rmse": fr.rmse,
@@ -517,7 +521,8 @@ def fit_friction_with_effects(log_paths: list[str], params, effects: list[str], 
     return newp, doc
 
 
-def extend_fit_context(ctx: dict, log_paths: list[str], effects: list[str], effect_files=()) -> dict:
+def extend_fit_context(ctx: dict, log_paths: list[str], effects: list[str], effect_files=(),
+                       ecu_delay: float | None = ECU_DELAY) -> dict:
     """`epsrig fit friction ... --with EFFECT`: dev F's fit context (`ctx` of
     epsrig.commands.fit.fit_friction_logs) extended by the joint fit of eq. (3) + the effects over
     the gross-sliding samples of all logs (static and dynamic). Updates ctx["doc"] (params with
@@ -526,7 +531,7 @@ def extend_fit_context(ctx: dict, log_paths: list[str], effects: list[str], effe
     from estimator.params import EpsParams
 
     start = validate(ctx["params_doc"], EpsParams, "fit friction")
-    logs = [read_log(p, start) for p in log_paths]
+    logs = [read_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
     newp, fr = fit_effects(logs, start, effects, effect_files)
     doc = ctx["doc"]
     doc["static_fit"] = {"params": dict(doc["params"]), "ci95": doc.get("ci95"), "rmse": doc.get("rmse")}

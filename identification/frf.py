@@ -15,6 +15,20 @@ That is linear in (b, J_1m, k): real part gives b, imaginary part J_1m and k, by
 the bins with coherence above a threshold, weighted by coherence / (1 - coherence) (the inverse of the
 relative variance of an H1 estimate), with a 95 % interval from the residual scatter.
 
+Refusals (statistics of the fit; `analyse` raises EpsrigError, `epsrig fit frf` names the log):
+- fewer than MIN_BINS coherent bins: J_1m and k come from the imaginary parts (two parameters) and
+  the outlier clip scales by the MAD of the residuals; with 8 bins the residual keeps >= 6 degrees
+  of freedom (Student t_0.975 <= 2.45, against 4.30 with 2 left at the former minimum of 4) and the
+  MAD rests on 8 residuals instead of 4 (a scale from 4 points cannot single out an outlier).
+- a 95 % interval of J_1m wider than +-J_CI_REL_MAX of the estimate: the residual scatter says the
+  coherent bins do not follow the 1-mass model, so the estimate cannot be trusted. This, not the
+  bin count, is what tells a too-short sweep on the full simulated rig: 0-8 Hz in 10 s (18 bins) or
+  15 s (28 bins) give J_1m = 2.7e-4 kg m^2 (2x the plant's 1.32e-4) with +-18..21 %, because the
+  bins above ~5.5 Hz that deviate from the 1-mass response (dropped as outliers from a 20 s or
+  40 s sweep: J_1m 1.29e-4 +-0.6 %, 1.35e-4 +-2.3 %) pull the weighted fit so far that none of them
+  exceeds the clip; a 10 s sweep on the bare plant (17 bins) is accurate (1.24e-4, +-2.7 %).
+  The limit of 10 % lies between the accepted (<= 2.7 %) and the wrong (>= 18 %) fits.
+
 Models compared (Fig. 5):
 - 1-mass (fully condensed, the paper's "1ms"): all masses on the motor side, J_c = J_1m +
   (i_pi / i_APA)^2 J_sw, linear-motor spring-damper k_lm, d_lm on the rack (fitted from F_r against
@@ -40,6 +54,10 @@ from .segments import Mech, domega_dt
 
 FRF_REQUIRED = ("T_em", "T_sen", "omega_rot", "F_r")
 FRF_OPTIONAL = ("x_r", "phi_rot", "delta_sw", "omega_sw")
+#: fewest coherent bins for the J_1m fit (see the module docstring: degrees of freedom, MAD clip)
+MIN_BINS = 8
+#: largest relative half-width of the 95 % interval of J_1m that is reported (module docstring)
+J_CI_REL_MAX = 0.10
 
 
 @dataclass
@@ -156,8 +174,10 @@ def model_2mass(f, J_1m, b, k_lm, d_lm, col: dict, mech: Mech):
 
 
 def analyse(sig: dict[str, np.ndarray], mech: Mech, t_range=None, nperseg: int | None = None,
-            coh_min: float = 0.9, f_band=(0.3, 8.0), col_params: dict | None = None) -> FrfResult:
-    """Frequency response, J_1m fit and model responses from a freq-response record."""
+            coh_min: float = 0.9, f_band=(0.3, 8.0), col_params: dict | None = None,
+            ci_rel_max: float = J_CI_REL_MAX) -> FrfResult:
+    """Frequency response, J_1m fit and model responses from a freq-response record; refuses (EpsrigError)
+    with fewer than MIN_BINS coherent bins or a 95 % interval of J_1m wider than +-ci_rel_max."""
     for k in FRF_REQUIRED:
         if k not in sig:
             raise EpsrigError(f"signal '{k}' missing (frequency response needs {', '.join(FRF_REQUIRED)})")
@@ -180,16 +200,24 @@ def analyse(sig: dict[str, np.ndarray], mech: Mech, t_range=None, nperseg: int |
     H1m = Hp / np.where(np.abs(Hru) > 0, Hru, np.inf)
     coh = np.minimum(cp, cru)
     used = (f >= f_band[0]) & (f <= f_band[1]) & (coh >= coh_min) & np.isfinite(H1m) & (np.abs(H1m) > 0)
-    if used.sum() < 4:
+    if used.sum() < MIN_BINS:
         raise EpsrigError(f"only {int(used.sum())} frequency bins with coherence >= {coh_min} in "
-                          f"{f_band[0]}-{f_band[1]} Hz (need >= 4): not a freq-response log?")
+                          f"{f_band[0]}-{f_band[1]} Hz (need >= {MIN_BINS}): not a freq-response log, "
+                          f"or the sweep is too short (record a longer T_sweep)")
     wgt = np.clip(coh[used], 0, 0.999) / (1 - np.clip(coh[used], 0, 0.999))
     b, J, k, cov, rel, dof, keep = fit_inverse_1m(f[used], H1m[used], wgt)
     n_out = int((~keep).sum())
+    n_coh = int(used.sum())
     used_idx = np.flatnonzero(used)
     used[used_idx[~keep]] = False
     qt = stats.t.ppf(0.975, dof)
     hJ = qt * float(np.sqrt(max(cov[0, 0], 0.0)))
+    if not (J > 0 and hJ <= ci_rel_max * J):
+        width = f"+-{100 * hJ / abs(J):.0f} %" if J else "unbounded"
+        raise EpsrigError(f"J_1m not determined: {J:.3e} kg m^2 with a 95 % interval of {width} (limit "
+                          f"+-{100 * ci_rel_max:.0f} %) from {int(keep.sum())} of {n_coh} coherent "
+                          f"bins, the response does not follow the 1-mass model (eq. 1d); record a longer "
+                          f"sweep (T_sweep, default 40 s)")
     k_lm, d_lm = _lm_spring(sig, mech)
     col = col_params or _column(sig, mech)
     res = FrfResult(f=f, H_plant=Hp, coh_plant=cp, H_1m=H1m, coh_1m=coh, used=used, J_1m=J,

@@ -34,7 +34,7 @@ SHORT: dict[str, dict] = {
     "sine-sweep": {"T_sweep": 8.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5},
     # four levels with standstill phases
     "step": {"levels": [1000.0, 0.0, -1000.0, 0.0], "t_hold": 1.5, "t_pre": 0.5, "t_post": 0.5},
-    # the default 40 s sweep at the paper's 4 Nm: a 10 s sweep at 4 Nm leaves too few coherent FRF bins
+    # the default 40 s sweep at the paper's 4 Nm: `fit frf` refuses a 10-15 s sweep (J_1m interval +-20 %)
     "freq-response": {"t_pre": 0.5, "t_post": 0.5},
     # one injection per direction
     "torque-injection": {"reps": 2, "t_center": 0.6},

@@ -2,38 +2,31 @@
 
 from __future__ import annotations
 
+from epsrig.commands._model_args import add_model_args, ecu_delay, emit_finite_json
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("compare", help="model against measurement: friction and rack-force errors by regime",
                        description="Friction model vs friction measured through the torque balance (eq. 1d) "
                                    "and estimated vs measured rack force, sliced by regime, with residual "
                                    "whiteness. Two --params files: before/after side by side.")
-    p.add_argument("logs", nargs="+", metavar="LOG")
     p.add_argument("--params", action="append", required=True, metavar="PARAMS.toml",
                    help="params file (repeat once for before/after)")
-    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
-    p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
-                   help="ECU signal filter delay the load cell lacks (s, default 0.002)")
-    p.add_argument("--json", action="store_true")
+    add_model_args(p)
     p.set_defaults(func=handler)
 
 
 def handler(args) -> int:
-    from epsrig.cli import emit_json, say
+    from epsrig.cli import say
     from estimator.params import load_params
     from identification import compare as C
-    from identification import effect_fit
 
-    if args.ecu_delay is not None:
-        effect_fit.ECU_DELAY = float(args.ecu_delay)
     plist = [(str(p), load_params(p)) for p in args.params]
-    doc = C.compare(args.logs, plist)
+    doc = C.compare(args.logs, plist, ecu_delay=ecu_delay(args))
     if args.report:
         say(f"report: {C.write_report(doc, args.report)}")
     if args.json:
-        from epsrig.commands.fit import finite_json
-
-        emit_json(finite_json(C.strip_series(doc)))
+        emit_finite_json(C.strip_series(doc))
         return 0
     say(f"{'log':28s} {'params':24s} {'T_f rmse':>10s} {'fit %':>7s} {'F_r rmse':>9s} {'fit %':>7s} {'max':>8s}")
     for r in doc["summary"]:

@@ -2,33 +2,30 @@
 
 from __future__ import annotations
 
+from epsrig.commands._model_args import add_model_args, ecu_delay, emit_finite_json
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("diagnose", help="which physical effect is missing from the model",
                        description="Refit the model with each candidate effect, compare held-out residuals "
                                    "(blocked cross-validation in time, paired t-test with Bonferroni and a "
                                    "minimum error reduction) and name the effect to add, or 'none'.")
-    p.add_argument("logs", nargs="+", metavar="LOG")
     p.add_argument("--params", required=True, metavar="PARAMS.toml")
     p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
                    help="user-defined effects to include as candidates (repeatable)")
-    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
-    p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
-                   help="ECU signal filter delay the load cell lacks (s, default 0.002)")
-    p.add_argument("--json", action="store_true")
+    add_model_args(p)
     p.set_defaults(func=handler)
 
 
 def handler(args) -> int:
-    from epsrig.cli import emit_json, say
+    from epsrig.cli import say
     from estimator.params import load_params
     from identification import effect_fit
     from identification.diagnose import diagnose
 
-    if args.ecu_delay is not None:
-        effect_fit.ECU_DELAY = float(args.ecu_delay)
     params = load_params(args.params)
-    logs = [effect_fit.read_log(p, params) for p in args.logs]
+    d = ecu_delay(args)
+    logs = [effect_fit.read_log(p, params, ecu_delay=d) for p in args.logs]
     doc = diagnose(logs, params, effect_files=args.effect_file)
     if args.report:
         from identification.diagnose import write_report
@@ -37,9 +34,7 @@ def handler(args) -> int:
         say(f"report: {doc['report']}")
     doc.pop("_residual", None)
     if args.json:
-        from epsrig.commands.fit import finite_json
-
-        emit_json(finite_json(doc))
+        emit_finite_json(doc)
         return 0
     say(f"baseline held-out residual RMS {doc['baseline']['rmse']:.4f} Nm (nrmse {doc['baseline']['nrmse']:.3f})")
     say(f"{'effect':22s} {'reduction':>9s} {'p':>9s} significant")

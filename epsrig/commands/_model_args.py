@@ -1,0 +1,37 @@
+"""Options shared by `epsrig compare` and `epsrig diagnose` (issue 7).
+
+Not a command: the leading underscore keeps epsrig/cli.py's discovery (`epsrig/commands/*.py` with
+`add_parser`) from loading it. No heavy imports here, so that `epsrig --help` stays fast.
+"""
+
+from __future__ import annotations
+
+#: s, shown in the --ecu-delay help; must equal identification.effect_fit.ECU_DELAY (a test checks it;
+#: not imported here because that module pulls in numpy/scipy)
+ECU_DELAY_HELP_DEFAULT = 0.002
+
+
+def add_model_args(p) -> None:
+    """The LOG positional and --report, --ecu-delay, --json, after the command's own options
+    (the order of the help text)."""
+    p.add_argument("logs", nargs="+", metavar="LOG")
+    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
+    p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
+                   help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
+    p.add_argument("--json", action="store_true")
+
+
+def ecu_delay(args) -> float:
+    """--ecu-delay (s), or the reference ECU's identification.effect_fit.ECU_DELAY when not given;
+    passed down explicitly (read_log(..., ecu_delay=...)), no module state is changed."""
+    from identification.effect_fit import ECU_DELAY
+
+    return ECU_DELAY if args.ecu_delay is None else float(args.ecu_delay)
+
+
+def emit_finite_json(doc) -> None:
+    """--json: one JSON document on stdout, NaN/inf as null."""
+    from epsrig.cli import emit_json
+    from epsrig.commands.fit import finite_json
+
+    emit_json(finite_json(doc))

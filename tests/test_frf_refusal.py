@@ -1,0 +1,71 @@
+"""`fit frf` refuses a record it cannot fit J_1m from (identification/frf.py, "Refusals"): too few
+coherent bins, or a J_1m whose 95 % interval is wider than +-J_CI_REL_MAX (a too-short sweep on the
+simulated rig); one line naming the log, the bin count and a longer sweep."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from epsrig.cli import main
+from epsrig.errors import EpsrigError
+from identification.frf import J_CI_REL_MAX, MIN_BINS, analyse
+from identification.segments import Mech
+
+MECH = Mech()
+
+
+@pytest.fixture(scope="module")
+def linear_1mass():
+    """Linear 1-mass plant (eq. 1d with viscous friction) on a spring-damper load, 0.1-8 Hz chirp."""
+    from scipy.signal import chirp
+
+    fs, J, b, k_lm, d_lm, i = 1000.0, MECH.J_1m, 2e-3, 1e5, 6000.0, MECH.i_APA
+    t = np.arange(0, 20, 1 / fs)
+    T_em = chirp(t, 0.1, t[-1], 8.0)
+    x = np.zeros(2)
+    out = np.zeros((t.size, 3))
+    h = 1e-4
+    for n in range(t.size):
+        for _ in range(10):
+            Fr = (k_lm * x[0] + d_lm * x[1]) / i
+            x[1] += (T_em[n] - Fr / i - b * x[1]) / J * h
+            x[0] += x[1] * h
+        out[n] = x[0], x[1], (k_lm * x[0] + d_lm * x[1]) / i
+    rng = np.random.default_rng(3)
+    return {"t": t, "T_em": T_em + rng.normal(0, 0.003, t.size), "T_sen": rng.normal(0, 0.01, t.size),
+            "omega_rot": out[:, 1] + rng.normal(0, 0.1, t.size), "F_r": out[:, 2], "x_r": out[:, 0] / i,
+            "phi_rot": out[:, 0]}
+
+
+def test_linear_plant_is_accepted_and_tight(linear_1mass):
+    res = analyse(linear_1mass, MECH)
+    assert res.J_1m == pytest.approx(MECH.J_1m, rel=0.05)
+    half = (res.ci95_J[1] - res.ci95_J[0]) / 2
+    assert half < J_CI_REL_MAX * res.J_1m
+    assert res.used.sum() >= MIN_BINS
+
+
+def test_too_few_bins_refused(linear_1mass):
+    # 2.0-3.2 Hz holds 6 coherent bins (0.2 Hz resolution): enough for the former minimum of 4
+    with pytest.raises(EpsrigError, match=rf"only [4-7] frequency bins with coherence .*need >= {MIN_BINS}.*T_sweep"):
+        analyse(linear_1mass, MECH, f_band=(2.0, 3.2))
+
+
+def test_wide_interval_refused(linear_1mass):
+    res = analyse(linear_1mass, MECH)
+    rel = (res.ci95_J[1] - res.ci95_J[0]) / 2 / res.J_1m
+    with pytest.raises(EpsrigError, match=r"J_1m not determined: .* from \d+ of \d+ coherent bins.*longer sweep"):
+        analyse(linear_1mass, MECH, ci_rel_max=0.5 * rel)
+    assert analyse(linear_1mass, MECH, ci_rel_max=2.0 * rel).J_1m == pytest.approx(res.J_1m)
+
+
+def test_short_sim_sweep_refused_with_one_line(sim_log, capsys):
+    """0-8 Hz in 10 s on the full simulated rig: J_1m came out 2x the plant's (2.7e-4 against 1.32e-4)
+    with a +-20 % interval; now refused (the default 40 s sweep: test_ident_sim.test_fit_frf_inertia)."""
+    path = sim_log("freq-response", T_sweep=10.0, t_pre=0.5, t_post=0.5)
+    code = main(["fit", "frf", str(path)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert str(path) in err and "coherent bins" in err and "T_sweep" in err, err
