@@ -553,8 +553,10 @@ class LogWriter:
         n = len(frames)
         buses, ts, aids, exts, datas, rxs = zip(*frames, strict=True)
         lens = np.fromiter(map(len, datas), dtype=np.int64, count=n)
-        if int(lens.max()) > CAN_DATA_MAX:
+        if int(lens.max()) > CAN_DATA_MAX:  # store the others, then report the first bad one
             k = int(np.argmax(lens > CAN_DATA_MAX))
+            self._can_rows = [f for f, ln in zip(frames, lens.tolist(), strict=True) if ln <= CAN_DATA_MAX]
+            self._settle_can()
             raise EpsrigError(f"{self.path}: CAN frame 0x{int(aids[k]):x} on {buses[k]}: {int(lens[k])} data bytes")
         # payload (CanFrame, CDR): t f8 @0, id u4 @8, is_extended @12, is_rx @13, dlc @14, data @15
         pay = np.zeros((n, 15 + CAN_DATA_MAX), dtype=np.uint8)

@@ -364,3 +364,87 @@ def test_writer_rejects_bad_channels(tmp_path):
     w.write("/signals", 0.0, (None,))  # None is logged as NaN
     w.close()
     assert np.isnan(LogReader(tmp_path / "w.mcap").signals(["T_sen"])["T_sen"][0])
+
+
+def test_batched_online_writes_give_the_records_of_single_writes(tmp_path):
+    """write_can_batch (collected, numpy-encoded 1024 frames at a time) and write (256 samples at a
+    time) store byte for byte the records of write_can / write_block: ids, flags, lengths 0-64,
+    sequence numbers, log times, on two buses interleaved, across several batches and chunks."""
+    from epsrig import logfile
+
+    rng = np.random.default_rng(7)
+    n = 2 * logfile.CAN_ROWS_N + 37
+    frames = []
+    for i in range(n):
+        k = int(rng.choice([0, 1, 2, 8, 8, 8, 64]))
+        frames.append(("ecu" if rng.random() < 0.4 else "drives", i * 1.25e-4, int(rng.integers(0, 1 << 29)),
+                       bool(rng.random() < 0.3), bytearray(rng.integers(0, 256, k, dtype=np.uint8).tobytes()),
+                       bool(rng.random() < 0.5)))
+    t = np.arange(700) * 1e-3
+    vals = np.column_stack([np.sin(t), t, -t, t * t, 1000.0 + t])
+    vals[5, 2] = np.nan
+    kw = {"chunk_size": 150_000}  # several chunks per channel
+    with LogWriter(tmp_path / "single.mcap", **kw) as w:
+        w.add_signals("/signals", NAMES)
+        for f in frames:
+            w.write_can(*f)
+        w.write_block("/signals", t, vals)
+    with LogWriter(tmp_path / "batched.mcap", **kw) as w:
+        w.add_signals("/signals", NAMES)
+        for i in range(0, n, 7):  # the engine hands over one tick's frames at a time
+            w.write_can_batch(frames[i:i + 7])
+        for i in range(len(t)):
+            row = [float(x) for x in vals[i]]
+            if i == 5:
+                row[2] = None  # stored as NaN
+            w.write("/signals", float(t[i]), row)
+    a, b = LogReader(tmp_path / "single.mcap"), LogReader(tmp_path / "batched.mcap")
+    for bus in ("ecu", "drives"):
+        fa, fb = a.can_frames(bus), b.can_frames(bus)
+        assert len(fa) == sum(f[0] == bus for f in frames)
+        assert fa.tobytes() == fb.tobytes()
+    sa, sb = a.signals(), b.signals()
+    for name in ["t", *NAMES]:
+        assert np.array_equal(sa[name], sb[name], equal_nan=True)
+    assert np.isnan(sb["omega_rot"][5])
+    # the raw Message records (header: channel, sequence, log time) are the same too
+    for topic in ("/can/ecu", "/can/drives", "/signals"):
+        ra = [(m.sequence, m.log_time, m.data) for _s, c, m in make_reader(open(tmp_path / "single.mcap", "rb"))
+              .iter_messages(topics=[topic])]
+        rb = [(m.sequence, m.log_time, m.data) for _s, c, m in make_reader(open(tmp_path / "batched.mcap", "rb"))
+              .iter_messages(topics=[topic])]
+        assert ra == rb and len(ra) > 0
+
+
+def test_batched_writes_fail_with_the_channel_named(tmp_path):
+    with LogWriter(tmp_path / "bad.mcap") as w:
+        w.add_signals("/signals", NAMES)
+        with pytest.raises(EpsrigError, match=r"/signals has 5 signals"):
+            w.write("/signals", 0.0, [1.0, 2.0])
+        with pytest.raises(EpsrigError, match=r"/signals: a value is not a number"):
+            w.write("/signals", 0.0, [1.0, 2.0, "x", 4.0, 5.0])
+        w.write("/signals", 0.0, [1.0, 2.0, 3.0, 4.0, 5.0])  # the failed rows left nothing behind
+        w.write_can_batch([("ecu", 0.0, 0x11, False, b"\x01", True), ("ecu", 0.0, 0x10, False, bytes(65), True),
+                           ("ecu", 0.001, 0x12, False, b"\x02", True)])
+        with pytest.raises(EpsrigError, match=r"CAN frame 0x10 on ecu: 65 data bytes"):
+            w.flush()
+    r = LogReader(tmp_path / "bad.mcap")
+    assert len(r.signals()["t"]) == 1
+    assert list(r.can_frames("ecu")["id"]) == [0x11, 0x12]  # the good frames of the batch are kept
+
+
+def test_idle_encodes_pending_work_in_small_pieces(tmp_path):
+    with LogWriter(tmp_path / "idle.mcap") as w:
+        w.add_signals("/signals", NAMES)
+        for i in range(200):
+            w.write("/signals", i * 1e-3, _values(i * 1e-3))
+            w.write_can_batch([("ecu", i * 1e-3, 0x100, False, b"\x01\x02", False)])
+        ch = w._chans["/signals"]
+        assert len(ch.rows_t) == 200 and len(w._can_rows) == 200
+        w.idle(min_frames=128, min_rows=64)
+        assert len(ch.rows_t) == 0 and len(w._can_rows) == 0
+        w.write("/signals", 0.2, _values(0.2))
+        w.idle(min_frames=128, min_rows=64)  # below the minimum: nothing to do yet
+        assert len(ch.rows_t) == 1
+    r = LogReader(tmp_path / "idle.mcap")
+    assert len(r.signals()["t"]) == 201 and len(r.can_frames("ecu")) == 200
