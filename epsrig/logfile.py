@@ -71,6 +71,10 @@ OP_SUMMARY_OFFSET, OP_DATA_END = 0x0E, 0x0F
 MSG_HDR = 31  # opcode u8 + length u64 + channel_id u16 + sequence u32 + log_time u64 + publish_time u64
 CAN_DATA_MAX = 64
 DEFAULT_COMPRESSION = "none"  # measured in benchmarks/bench_log_read.py: zstd reads 2.5x slower
+#: raw CAN frames and serial chunks: zstd by default. A CanFrame record is 114 bytes for ~8 bytes of
+#: payload (the zero-padded 64-byte data field), so these chunks shrink ~10x and make up most of an
+#: uncompressed run log; they are read rarely (debugging, re-decoding), signals stay uncompressed.
+DEFAULT_RAW_COMPRESSION = "zstd"
 DEFAULT_CHUNK_SIZE = 4 << 20  # bytes of uncompressed message records per chunk (upper bound)
 FLUSH_INTERVAL = 0.5  # s of log time between forced chunk writes (crash safety)
 SETTLE_N = 64  # deferred online records moved into a channel's chunk buffer at a time
@@ -291,7 +295,9 @@ class LogWriter:
     """Write an epsrig run log (MCAP).  Also a context manager (close on exit; exit_reason
     "completed", or "error: ..." / "interrupted" when the block raised).
 
-    ``compression``: "none" (default: fastest to read, see benchmarks/bench_log_read.py) or "zstd".
+    ``compression``: "none" (default: fastest to read, see benchmarks/bench_log_read.py) or "zstd",
+    for signal and event channels; ``raw_compression`` the same for raw CAN and serial channels
+    (default "zstd", see DEFAULT_RAW_COMPRESSION).
     ``chunk_size``: upper bound in bytes of one chunk's uncompressed records.  ``flush_interval``:
     all pending chunks are written and the file flushed at least this often in log time (s).  ``log_time_origin``: subtracted from ``t`` before it
     becomes the MCAP log_time (imports with negative times).
@@ -300,12 +306,14 @@ class LogWriter:
     def __init__(self, path: str | os.PathLike, metadata: Mapping[str, Any] | None = None, *,
                  compression: str = DEFAULT_COMPRESSION, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_interval: float = FLUSH_INTERVAL, zstd_level: int = 1,
-                 log_time_origin: float = 0.0):
-        if compression not in ("zstd", "none", ""):
-            raise EpsrigError(f"{path}: unknown log compression {compression!r} (zstd or none)")
+                 log_time_origin: float = 0.0, raw_compression: str = DEFAULT_RAW_COMPRESSION):
+        for c in (compression, raw_compression):
+            if c not in ("zstd", "none", ""):
+                raise EpsrigError(f"{path}: unknown log compression {c!r} (zstd or none)")
         self.path = Path(path)
         self._compression = "" if compression in ("none", "") else "zstd"
-        if self._compression:
+        self._raw_compression = "" if raw_compression in ("none", "") else "zstd"
+        if self._compression or self._raw_compression:
             import zstandard
 
             self._zc = zstandard.ZstdCompressor(level=zstd_level)
@@ -601,9 +609,10 @@ class LogWriter:
         if not ch.idx_sorted:
             a = np.frombuffer(bytes(idx), dtype="<u8").reshape(-1, 2)
             idx = a[np.argsort(a[:, 0], kind="stable")].tobytes()
-        comp = self._zc.compress(data) if self._compression else data
+        method = self._raw_compression if ch.kind in ("can", "serial") else self._compression
+        comp = self._zc.compress(data) if method else data
         crc = zlib.crc32(data)
-        body_head = (struct.pack("<QQQI", ch.lt_min, ch.lt_max, len(data), crc) + _pstr(self._compression)
+        body_head = (struct.pack("<QQQI", ch.lt_min, ch.lt_max, len(data), crc) + _pstr(method)
                      + struct.pack("<Q", len(comp)))
         head = struct.pack("<BQ", OP_CHUNK, len(body_head) + len(comp)) + body_head
         chunk_start = self._emit(head)
@@ -615,7 +624,7 @@ class LogWriter:
             OP_CHUNK_INDEX,
             struct.pack("<QQQQ", ch.lt_min, ch.lt_max, chunk_start, chunk_len)
             + struct.pack("<I", 10) + struct.pack("<HQ", ch.id, mi_start)
-            + struct.pack("<Q", len(mi)) + _pstr(self._compression)
+            + struct.pack("<Q", len(mi)) + _pstr(method)
             + struct.pack("<QQ", len(comp), len(data))))
         self._stats_chunk(ch)
         ch.buf = bytearray()

@@ -448,3 +448,35 @@ def test_idle_encodes_pending_work_in_small_pieces(tmp_path):
         assert len(ch.rows_t) == 1
     r = LogReader(tmp_path / "idle.mcap")
     assert len(r.signals()["t"]) == 201 and len(r.can_frames("ecu")) == 200
+
+
+@pytest.mark.parametrize("raw", ["zstd", "none"])
+def test_raw_frames_compressed_signals_not(tmp_path, raw):
+    p = tmp_path / f"c_{raw}.mcap"
+    with LogWriter(p, raw_compression=raw) as w:
+        w.add_signals("/signals", NAMES)
+        for i in range(3000):
+            t = i * 1e-3
+            w.write("/signals", t, _values(t))
+            w.write_can_batch([("ecu", t, 0x101, False, (i % 256).to_bytes(1, "little") * 8, True)])
+    with open(p, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.id: c.topic for c in summary.channels.values()}
+        kinds = {}
+        for ci in summary.chunk_indexes:
+            for cid in ci.message_index_offsets:
+                kinds.setdefault(topics[cid], set()).add(ci.compression)
+        assert sum(1 for _ in reader.iter_messages(topics=["/can/ecu"])) == 3000
+    assert kinds["/signals"] == {""}
+    assert kinds["/can/ecu"] == ({"zstd"} if raw == "zstd" else {""})
+    r = LogReader(p)
+    assert len(r.can_frames("ecu")) == 3000 and len(r.signals()["t"]) == 3000
+    # a CanFrame record is 114 bytes for 8 payload bytes: compressed, the 342 kB of CAN records
+    # shrink to a small part of the file (the 3000 x 83-byte signal records stay as they are; the
+    # message indexes hold 16 bytes per message of either channel)
+    can_bytes = 3000 * 114
+    if raw == "zstd":
+        assert p.stat().st_size < 3000 * (83 + 2 * 16) + 0.3 * can_bytes
+    else:
+        assert p.stat().st_size > 3000 * 83 + can_bytes
