@@ -115,7 +115,9 @@ def _pooled(*models) -> float:
     return (sum(m["friction_sliding"]["n"] * m["friction_sliding"]["rmse"] ** 2 for m in models) / n) ** 0.5
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+#: seeds 6 and 16 are the two of a 40-seed study (README section) where the best candidate (backlash)
+#: comes closest to the 0.5 mNm size threshold (0.483 and 0.488 mNm): a looser criterion shows there first
+@pytest.mark.parametrize("seed", [0, 1, 2, 6, 16])
 def test_no_hidden_effect_gives_none(seed, sim_log, base_params):
     logs = _logs(sim_log, [], {}, base_params, seed=seed)
     doc = diagnose(logs, base_params)
