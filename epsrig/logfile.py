@@ -47,7 +47,6 @@ import re
 import struct
 import subprocess
 import zlib
-from array import array
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,8 +77,6 @@ DEFAULT_RAW_COMPRESSION = "zstd"
 DEFAULT_CHUNK_SIZE = 4 << 20  # bytes of uncompressed message records per chunk (upper bound)
 FLUSH_INTERVAL = 0.5  # s of log time between forced chunk writes (crash safety)
 SETTLE_N = 64  # deferred online records moved into a channel's chunk buffer at a time
-ROWS_N = 256  # online signal samples (write) turned into records at a time, vectorised
-CAN_ROWS_N = 1024  # online raw CAN frames (write_can_batch) turned into records at a time
 
 CAN_SCHEMA = (
     "float64 t\nuint32 id\nbool is_extended\nbool is_rx\nuint8 dlc\nuint8[64] data\n"
@@ -285,10 +282,6 @@ class _WChan:
     pend: list = field(default_factory=list)
     pend_lt: list = field(default_factory=list)
     pend_bytes: int = 0
-    # signal channels: write() only appends t and the values; _settle_rows turns ROWS_N of them into
-    # records at once with numpy (the same bytes as packing each)
-    rows_t: array = field(default_factory=lambda: array("d"))
-    rows: array = field(default_factory=lambda: array("d"))  # values, row after row
 
 
 class LogWriter:
@@ -333,11 +326,6 @@ class LogWriter:
         self._metadata_indexes: list[bytes] = []
         self._metadata_count = 0
         self._last_flush_lt: int | None = None
-        # fast flush test of the online writers on the unrounded log time x = (t - origin) * 1e9:
-        # _flush_check runs when x >= _flush_x (interval passed) or x < _flush_x0 (time went back)
-        self._flush_x = -math.inf
-        self._flush_x0 = math.inf
-        self._can_rows: list = []  # pending (bus, t, id, is_extended, data, is_rx) of write_can_batch
         self._lt_range: list[int] | None = None
         self._n_chunks = 0
         self._closed = False
@@ -481,125 +469,8 @@ class LogWriter:
         elif lt - self._last_flush_lt >= self._flush_interval * 1e9:
             self.flush()
             self._last_flush_lt = lt
-        self._flush_x0 = float(self._last_flush_lt)
-        self._flush_x = self._flush_x0 + self._flush_interval * 1e9
-
-    def _flush_check(self, x: float) -> None:
-        """_maybe_flush for the online writers, from the unrounded log time x."""
-        self._maybe_flush(int(round(x)) if x > 0 and math.isfinite(x) else 0)
-
-    def _settle_rows(self, ch: _WChan) -> None:
-        """Turn the pending samples of a signal channel (write) into records, vectorised."""
-        n = len(ch.rows_t)
-        if not n:
-            return
-        t = np.frombuffer(ch.rows_t, dtype=np.float64)
-        v = np.frombuffer(ch.rows, dtype=np.float64).reshape(n, len(ch.fields))
-        ch.rows_t, ch.rows = array("d"), array("d")
-        self._append_samples(ch, t, v)
-
-    def _head(self, ch: _WChan, n: int, size: int, lt: np.ndarray) -> np.ndarray:
-        """(n, size) uint8 Message records of ch with header (seq from ch.seq on, log/publish time
-        lt) and CDR header filled in; the payload bytes [35:] are left to the caller."""
-        out = np.empty((n, size), dtype=np.uint8)
-        out[:, :MSG_HDR + 4] = np.frombuffer(struct.pack("<BQHIQQ4s", OP_MESSAGE, size - 9, ch.id, 0, 0, 0,
-                                                         CDR_LE), dtype=np.uint8)
-        seq = ((ch.seq + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF).astype("<u4")
-        out[:, 11:15] = seq.view(np.uint8).reshape(n, 4)
-        ltb = lt.astype("<u8").view(np.uint8).reshape(n, 8)
-        out[:, 15:23] = ltb
-        out[:, 23:31] = ltb
-        ch.seq = int((ch.seq + n) & 0xFFFFFFFF)
-        ch.count += n
-        return out
-
-    def _append_samples(self, ch: _WChan, t: np.ndarray, v: np.ndarray) -> None:
-        """Records of a signal channel for samples t (n,), v (n, k), after what is pending."""
-        if ch.pend_lt:
-            self._settle(ch)
-        n, k = len(t), len(ch.fields)
-        lt = self._ns_array(t)
-        out = self._head(ch, n, MSG_HDR + 4 + 8 * (k + 1), lt)
-        pay = np.empty((n, k + 1), dtype="<f8")
-        pay[:, 0] = t
-        pay[:, 1:] = v
-        out[:, MSG_HDR + 4:] = pay.view(np.uint8)
-        self._append_block(ch, out, lt)
-
-    def _append_block(self, ch: _WChan, rec: np.ndarray, lt: np.ndarray) -> None:
-        """Fixed-size records ((n, size) uint8, seq already set) into the channel's chunk buffer,
-        chunk by chunk."""
-        n, size = rec.shape
-        i = 0
-        while i < n:
-            room = max(1, (self._chunk_size - len(ch.buf)) // size)
-            j = min(n, i + room)
-            part_lt = lt[i:j]
-            offs = len(ch.buf) + size * np.arange(j - i, dtype=np.uint64)
-            lo, hi = int(part_lt.min()), int(part_lt.max())
-            if ch.n_buf == 0:
-                ch.lt_min, ch.lt_max = lo, hi
-            else:
-                ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
-            if int(part_lt[0]) < ch.lt_last or (j - i > 1 and bool(np.any(np.diff(part_lt.astype(np.int64)) < 0))):
-                ch.idx_sorted = False
-            ch.lt_last = int(part_lt[-1])
-            ch.idx += np.column_stack([part_lt, offs]).astype("<u8").tobytes()
-            ch.buf += rec[i:j].tobytes()
-            ch.n_buf += j - i
-            if len(ch.buf) >= self._chunk_size:
-                self._write_chunk(ch)
-            i = j
-
-    def _settle_can(self) -> None:
-        """Turn the pending frames of write_can_batch into /can/<bus> records (vectorised; per bus
-        in the order given, the same bytes as write_can for each)."""
-        frames = self._can_rows
-        if not frames:
-            return
-        self._can_rows = []
-        n = len(frames)
-        buses, ts, aids, exts, datas, rxs = zip(*frames, strict=True)
-        lens = np.fromiter(map(len, datas), dtype=np.int64, count=n)
-        if int(lens.max()) > CAN_DATA_MAX:  # store the others, then report the first bad one
-            k = int(np.argmax(lens > CAN_DATA_MAX))
-            self._can_rows = [f for f, ln in zip(frames, lens.tolist(), strict=True) if ln <= CAN_DATA_MAX]
-            self._settle_can()
-            raise EpsrigError(f"{self.path}: CAN frame 0x{int(aids[k]):x} on {buses[k]}: {int(lens[k])} data bytes")
-        # payload (CanFrame, CDR): t f8 @0, id u4 @8, is_extended @12, is_rx @13, dlc @14, data @15
-        pay = np.zeros((n, 15 + CAN_DATA_MAX), dtype=np.uint8)
-        t = np.array(ts, dtype="<f8")
-        pay[:, 0:8] = t.view(np.uint8).reshape(n, 8)
-        pay[:, 8:12] = np.array(aids, dtype=np.int64).astype("<u4").view(np.uint8).reshape(n, 4)
-        pay[:, 12] = np.array(exts, dtype=bool)
-        pay[:, 13] = np.array(rxs, dtype=bool)
-        pay[:, 14] = lens
-        total = int(lens.sum())
-        if total:
-            try:
-                joined = b"".join(datas)
-            except TypeError:  # e.g. a list of ints
-                joined = b"".join(map(bytes, datas))
-            flat = np.frombuffer(joined, dtype=np.uint8)
-            start = np.cumsum(lens) - lens
-            pay[np.repeat(np.arange(n), lens), 15 + np.arange(total) - np.repeat(start, lens)] = flat
-        lt_all = self._ns_array(t)
-        names = list(dict.fromkeys(buses))
-        bus_arr = np.array(buses) if len(names) > 1 else None
-        for bus in names:
-            sel = slice(None) if bus_arr is None else np.flatnonzero(bus_arr == bus)
-            ch = self._chans.get(f"/can/{bus}") or self._can_chan(bus)
-            if ch.pend_lt:
-                self._settle(ch)
-            lt = lt_all[sel]
-            p = pay[sel]
-            out = self._head(ch, len(lt), MSG_HDR + 4 + p.shape[1], lt)
-            out[:, MSG_HDR + 4:] = p
-            self._append_block(ch, out, lt)
 
     def _write_chunk(self, ch: _WChan) -> None:
-        if ch.rows_t:
-            self._settle_rows(ch)
         if ch.pend_lt:
             self._settle(ch)
         if ch.n_buf == 0:
@@ -653,32 +524,40 @@ class LogWriter:
         self._metadata_count += 1
 
     def write(self, topic: str, t: float, values: Sequence[float]) -> None:
-        """One sample on a channel made with add_signals (values in the order of its names; None
-        is stored as NaN).  Samples are collected and turned into records ROWS_N at a time."""
+        """One sample on a channel made with add_signals (values in the order of its names)."""
         ch = self._chans.get(topic)
         if ch is None or ch.kind != "signals":
             raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        if len(values) != len(ch.fields):
-            raise EpsrigError(f"{self.path}: {topic} has {len(ch.fields)} signals {ch.fields}, "
-                              f"got {len(values)} values")
-        ts = ch.rows_t
-        vals = ch.rows
-        n0 = len(vals)
+        x = (t - self._origin) * 1e9  # self._ns(t), inline: this runs several times per tick
+        lt = int(round(x)) if x > 0 and math.isfinite(x) else 0
+        st = ch.st
         try:
-            vals.extend(values)
-        except TypeError:  # None (stored as NaN) or a value that is not a number
-            del vals[n0:]
+            rec = st.pack(OP_MESSAGE, st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, t, *values)
+        except struct.error:
             try:
-                vals.extend([math.nan if x is None else float(x) for x in values])
+                vals = [float("nan") if v is None else float(v) for v in values]
             except (TypeError, ValueError) as e:
-                del vals[n0:]
                 raise EpsrigError(f"{self.path}: {topic}: a value is not a number ({e})") from None
-        ts.append(t)
-        if len(ts) >= ROWS_N:
-            self._settle_rows(ch)
-        x = (t - self._origin) * 1e9
-        if x >= self._flush_x or x < self._flush_x0:
-            self._flush_check(x)
+            if len(vals) != len(ch.fields):
+                raise EpsrigError(f"{self.path}: {topic} has {len(ch.fields)} signals "
+                                  f"{ch.fields}, got {len(vals)} values") from None
+            rec = st.pack(OP_MESSAGE, st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, float(t), *vals)
+        # self._append(ch, lt, rec), inline
+        ch.pend.append(rec)
+        ch.pend_lt.append(lt)
+        ch.pend_bytes += st.size
+        ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+        ch.count += 1
+        if len(ch.buf) + ch.pend_bytes >= self._chunk_size:
+            self._write_chunk(ch)
+        elif len(ch.pend_lt) >= SETTLE_N:
+            self._settle(ch)
+        last = self._last_flush_lt
+        if last is None or lt < last:
+            self._last_flush_lt = lt
+        elif lt - last >= self._flush_interval * 1e9:
+            self.flush()
+            self._last_flush_lt = lt
 
     def write_block(self, topic: str, t: Any, values: Any) -> None:
         """Many samples at once: ``t`` (n,), ``values`` a (n, k) array in the channel's name order, a
@@ -709,16 +588,47 @@ class LogWriter:
             cols = [arr[:, j] for j in range(k)]
         if any(len(c) != n for c in cols):
             raise EpsrigError(f"{self.path}: write_block {topic}: values and t differ in length")
-        self._settle_rows(ch)
-        v = np.column_stack(cols) if cols else np.zeros((n, 0))
-        self._append_samples(ch, t, v)
-        self._maybe_flush(int(self._ns_array(t[-1:])[0]))
+        self._settle(ch)
+        rec = np.empty(n, dtype=ch.rec)
+        rec["op"] = OP_MESSAGE
+        rec["len"] = ch.rec.itemsize - 9
+        rec["ch"] = ch.id
+        rec["seq"] = (ch.seq + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
+        lt = self._ns_array(t)
+        rec["lt"] = lt
+        rec["pt"] = lt
+        rec["enc"] = np.frombuffer(CDR_LE, dtype="u1")
+        rec["t"] = t
+        for name, c in zip(ch.fields, cols, strict=True):
+            rec[name] = c
+        ch.seq = int((ch.seq + n) & 0xFFFFFFFF)
+        ch.count += n
+        size = ch.rec.itemsize
+        i = 0
+        while i < n:
+            room = max(1, (self._chunk_size - len(ch.buf)) // size)
+            j = min(n, i + room)
+            part_lt = lt[i:j]
+            offs = len(ch.buf) + size * np.arange(j - i, dtype=np.uint64)
+            lo, hi = int(part_lt.min()), int(part_lt.max())
+            if ch.n_buf == 0:
+                ch.lt_min, ch.lt_max = lo, hi
+            else:
+                ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
+            if int(part_lt[0]) < ch.lt_last or (j - i > 1 and bool(np.any(np.diff(part_lt.astype(np.int64)) < 0))):
+                ch.idx_sorted = False
+            ch.lt_last = int(part_lt[-1])
+            ch.idx += np.column_stack([part_lt, offs]).astype("<u8").tobytes()
+            ch.buf += rec[i:j].tobytes()
+            ch.n_buf += j - i
+            if len(ch.buf) >= self._chunk_size:
+                self._write_chunk(ch)
+            i = j
+        self._maybe_flush(int(lt[-1]))
 
     def write_can(self, bus: str, t: float, arbitration_id: int, is_extended: bool, data: bytes,
                   is_rx: bool = True) -> None:
         """One raw CAN frame on ``/can/<bus>`` (``is_rx`` False for frames the PC sent)."""
-        if self._can_rows:  # keep the order of frames given to write_can_batch before
-            self._settle_can()
         ch = self._can_chan(bus)
         data = bytes(data)
         if len(data) > CAN_DATA_MAX:
@@ -729,33 +639,55 @@ class LogWriter:
         self._append(ch, lt, rec)
 
     def write_can_batch(self, frames: Iterable[tuple]) -> None:
-        """Many raw CAN frames ``(bus, t, arbitration_id, is_extended, data, is_rx)``: the same records
-        as calling write_can for each in order.  The frames are collected and turned into records
-        CAN_ROWS_N at a time with numpy (the engine logs each tick's frames this way); a frame with
-        more than 64 data bytes raises then."""
-        rows = self._can_rows
-        n0 = len(rows)
-        rows.extend(frames)
-        if len(rows) == n0:
-            return
-        t_last = rows[-1][1]
-        if len(rows) >= CAN_ROWS_N:
-            self._settle_can()
-        x = (t_last - self._origin) * 1e9
-        if x >= self._flush_x or x < self._flush_x0:
-            self._flush_check(x)
-
-    def idle(self, min_frames: int = 128, min_rows: int = 64) -> None:
-        """Encode pending online records now if there are at least `min_frames` CAN frames / `min_rows`
-        samples on a channel: a realtime loop calls this in the slack before a tick's deadline
-        (``MonotonicClock.idle``), so the batch work of write / write_can_batch is spread in small
-        pieces over idle time instead of landing on one tick."""
-        if len(self._can_rows) >= min_frames:
-            self._settle_can()
-        for ch in self._chans.values():
-            if len(ch.rows_t) >= min_rows:
-                self._settle_rows(ch)
-                return  # one channel per call: each piece stays short
+        """Many raw CAN frames ``(bus, t, arbitration_id, is_extended, data, is_rx)`` at once: the
+        same records as calling write_can for each in order, with less per-frame work (the engine
+        logs each tick's frames this way).  A frame with more than 64 data bytes is not logged and
+        raises after the others of the batch are."""
+        chans = self._chans
+        origin = self._origin
+        chunk_size = self._chunk_size
+        flush_ns = self._flush_interval * 1e9
+        isfinite = math.isfinite
+        t_prev = lt = None
+        bus_prev = ch = None
+        bad = None
+        for bus, t, aid, ext, data, rx in frames:
+            if bus != bus_prev:
+                ch = chans.get(f"/can/{bus}")
+                if ch is None:
+                    ch = self._can_chan(bus)
+                bus_prev = bus
+                pack, size, cid = ch.st.pack, ch.st.size, ch.id
+            if type(data) is not bytes and type(data) is not bytearray:  # struct packs both as is
+                data = bytes(data)
+            n = len(data)
+            if n > CAN_DATA_MAX:  # logged: the other frames of the batch; reported: the first bad one
+                if bad is None:
+                    bad = f"{self.path}: CAN frame 0x{aid:x} on {bus}: {n} data bytes"
+                continue
+            if t != t_prev:
+                x = (t - origin) * 1e9
+                lt = int(round(x)) if x > 0 and isfinite(x) else 0
+                t_prev = t
+            # '?' packs the truth value, like bool(); ints and floats need no conversion
+            ch.pend.append(pack(OP_MESSAGE, size - 9, cid, ch.seq, lt, lt, CDR_LE, float(t),
+                                aid if type(aid) is int else int(aid), ext, rx, n, data))
+            ch.pend_lt.append(lt)
+            ch.pend_bytes += size
+            ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+            ch.count += 1
+            if len(ch.buf) + ch.pend_bytes >= chunk_size:
+                self._write_chunk(ch)
+            elif len(ch.pend_lt) >= SETTLE_N:
+                self._settle(ch)
+            last = self._last_flush_lt
+            if last is None or lt < last:
+                self._last_flush_lt = lt
+            elif lt - last >= flush_ns:
+                self.flush()
+                self._last_flush_lt = lt
+        if bad is not None:
+            raise EpsrigError(bad)
 
     def write_serial(self, device: str, t: float, data: bytes) -> None:
         """One raw chunk of bytes received from (or sent to) a serial device, ``/serial/<device>``."""
@@ -776,7 +708,6 @@ class LogWriter:
 
     def flush(self) -> None:
         """Write every pending chunk and flush the file (no fsync)."""
-        self._settle_can()
         for ch in self._chans.values():
             self._write_chunk(ch)
         self._f.flush()

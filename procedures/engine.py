@@ -271,9 +271,6 @@ class Engine:
                 gc.collect()
                 gc.freeze()
                 self._reanchor_clock()
-                clk = getattr(rig, "clock", None)
-                if w is not None and getattr(clk, "realtime", False) and hasattr(clk, "idle"):
-                    clk.idle = getattr(w, "idle", None)  # batched log encoding in the tick's slack
                 wall0 = pc()
                 rd = rig.read()
                 t_first = float(rd.t)
@@ -364,8 +361,6 @@ class Engine:
             finally:
                 progress.close()
             result = self._finish(fault, stop_reason, t, si, err)
-            if hasattr(getattr(rig, "clock", None), "idle"):
-                rig.clock.idle = None
             gc.unfreeze()
         n = min(k_tick, n_max)
         lat = lateness[:n] - (lateness[:n].min() if n else 0.0)

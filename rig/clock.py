@@ -64,10 +64,6 @@ class MonotonicClock:
         self.keep_lateness = keep_lateness
         self.lateness: list[float] = []
         self._t0 = time.monotonic()
-        # idle work (e.g. the log writer's batched encoding): called as ``idle()`` when a tick has
-        # at least ``idle_min`` s of slack before its deadline, so batch work never makes a tick late
-        self.idle = None
-        self.idle_min = 0.0004
 
     def reset(self) -> None:
         self.ticks = 0
@@ -84,9 +80,6 @@ class MonotonicClock:
         self.ticks += 1
         deadline = self._t0 + self.ticks / self.fs
         remaining = deadline - time.monotonic()
-        if self.idle is not None and remaining > self.spin + self.idle_min:
-            self.idle()
-            remaining = deadline - time.monotonic()
         if remaining > self.spin:
             time.sleep(remaining - self.spin)
         while True:

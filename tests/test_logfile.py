@@ -367,13 +367,11 @@ def test_writer_rejects_bad_channels(tmp_path):
 
 
 def test_batched_online_writes_give_the_records_of_single_writes(tmp_path):
-    """write_can_batch (collected, numpy-encoded 1024 frames at a time) and write (256 samples at a
-    time) store byte for byte the records of write_can / write_block: ids, flags, lengths 0-64,
-    sequence numbers, log times, on two buses interleaved, across several batches and chunks."""
-    from epsrig import logfile
-
+    """write_can_batch (one call per tick) and write (one call per sample, records moved into the
+    chunk SETTLE_N at a time) store byte for byte the records of write_can / write_block: ids, flags,
+    lengths 0-64, sequence numbers, log times, on two buses interleaved, across several chunks."""
     rng = np.random.default_rng(7)
-    n = 2 * logfile.CAN_ROWS_N + 37
+    n = 2085
     frames = []
     for i in range(n):
         k = int(rng.choice([0, 1, 2, 8, 8, 8, 64]))
@@ -416,7 +414,7 @@ def test_batched_online_writes_give_the_records_of_single_writes(tmp_path):
         assert ra == rb and len(ra) > 0
 
 
-def test_batched_writes_fail_with_the_channel_named(tmp_path):
+def test_online_writes_fail_with_the_channel_named(tmp_path):
     with LogWriter(tmp_path / "bad.mcap") as w:
         w.add_signals("/signals", NAMES)
         with pytest.raises(EpsrigError, match=r"/signals has 5 signals"):
@@ -424,30 +422,12 @@ def test_batched_writes_fail_with_the_channel_named(tmp_path):
         with pytest.raises(EpsrigError, match=r"/signals: a value is not a number"):
             w.write("/signals", 0.0, [1.0, 2.0, "x", 4.0, 5.0])
         w.write("/signals", 0.0, [1.0, 2.0, 3.0, 4.0, 5.0])  # the failed rows left nothing behind
-        w.write_can_batch([("ecu", 0.0, 0x11, False, b"\x01", True), ("ecu", 0.0, 0x10, False, bytes(65), True),
-                           ("ecu", 0.001, 0x12, False, b"\x02", True)])
         with pytest.raises(EpsrigError, match=r"CAN frame 0x10 on ecu: 65 data bytes"):
-            w.flush()
+            w.write_can_batch([("ecu", 0.0, 0x11, False, b"\x01", True), ("ecu", 0.0, 0x10, False, bytes(65), True),
+                               ("ecu", 0.001, 0x12, False, b"\x02", True)])
     r = LogReader(tmp_path / "bad.mcap")
     assert len(r.signals()["t"]) == 1
     assert list(r.can_frames("ecu")["id"]) == [0x11, 0x12]  # the good frames of the batch are kept
-
-
-def test_idle_encodes_pending_work_in_small_pieces(tmp_path):
-    with LogWriter(tmp_path / "idle.mcap") as w:
-        w.add_signals("/signals", NAMES)
-        for i in range(200):
-            w.write("/signals", i * 1e-3, _values(i * 1e-3))
-            w.write_can_batch([("ecu", i * 1e-3, 0x100, False, b"\x01\x02", False)])
-        ch = w._chans["/signals"]
-        assert len(ch.rows_t) == 200 and len(w._can_rows) == 200
-        w.idle(min_frames=128, min_rows=64)
-        assert len(ch.rows_t) == 0 and len(w._can_rows) == 0
-        w.write("/signals", 0.2, _values(0.2))
-        w.idle(min_frames=128, min_rows=64)  # below the minimum: nothing to do yet
-        assert len(ch.rows_t) == 1
-    r = LogReader(tmp_path / "idle.mcap")
-    assert len(r.signals()["t"]) == 201 and len(r.can_frames("ecu")) == 200
 
 
 @pytest.mark.parametrize("raw", ["zstd", "none"])
