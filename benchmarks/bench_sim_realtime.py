@@ -28,22 +28,22 @@ def _sweep(tmp: Path, T: float, realtime: bool, tag: str):
 def _pty_us(n: int) -> float:
     import os
     import time
-    import tty
 
     import serial
 
-    m, s = os.openpty()
-    tty.setraw(m)
-    tty.setraw(s)
-    port = serial.Serial(os.ttyname(s), 460800, timeout=0)
+    from rig.sim.loadcell_emulator import LoadcellEmulator
+
+    emu = LoadcellEmulator(460800, overload=1e9)  # the simulated rig's pty pair (raw, master non-blocking)
+    port = serial.Serial(emu.slave_path, 460800, timeout=0)  # opened like rig.loadcell does
     fd = port.fileno()
+    os.set_blocking(fd, False)
     frame = bytes(12)
     pc = time.perf_counter
     cost = 0.0
     try:
         for _ in range(n):
             a = pc()
-            os.write(m, frame)
+            os.write(emu.master, frame)
             b = pc()
             end = b + 100e-6
             while pc() < end:  # the rest of a tick
@@ -58,8 +58,7 @@ def _pty_us(n: int) -> float:
             cost += (b - a) + (pc() - c)
     finally:
         port.close()
-        os.close(m)
-        os.close(s)
+        emu.close()
     return cost / n * 1e6
 
 

@@ -48,12 +48,3 @@ def test_help_default_is_the_module_default():
     _, pc = _sub("compare")
     m = re.search(r"default ([0-9.e-]+)\)", _opts(pc)["ecu_delay"][2])
     assert m and float(m.group(1)) == ECU_DELAY
-
-
-def test_ecu_delay_of_args():
-    class A:
-        ecu_delay = None
-
-    assert _model_args.ecu_delay(A()) == ECU_DELAY
-    A.ecu_delay = 0.005
-    assert _model_args.ecu_delay(A()) == 0.005

@@ -47,6 +47,8 @@ def test_prepare_uses_the_delay_of_each_call(sig):
     ref = prepare(align(sig, D), P, "s", "preload-id", ecu_delay=0.0)
     np.testing.assert_array_equal(b.y_full, ref.y_full)
     np.testing.assert_array_equal(dflt.y_full, prepare(sig, P, "s", "preload-id", ecu_delay=ECU_DELAY).y_full)
+    # None (what the commands pass when --ecu-delay is not given) is the default too
+    np.testing.assert_array_equal(dflt.y_full, prepare(sig, P, "s", "preload-id", ecu_delay=None).y_full)
     assert effect_fit.ECU_DELAY == ECU_DELAY == 2.0e-3
 
 

@@ -16,17 +16,10 @@ def add_model_args(p) -> None:
     (the order of the help text)."""
     p.add_argument("logs", nargs="+", metavar="LOG")
     p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
+    # not given: None, which read_log / compare resolve to identification.effect_fit.ECU_DELAY
     p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
                    help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
     p.add_argument("--json", action="store_true")
-
-
-def ecu_delay(args) -> float:
-    """--ecu-delay (s), or the reference ECU's identification.effect_fit.ECU_DELAY when not given;
-    passed down explicitly (read_log(..., ecu_delay=...)), no module state is changed."""
-    from identification.effect_fit import ECU_DELAY
-
-    return ECU_DELAY if args.ecu_delay is None else float(args.ecu_delay)
 
 
 def emit_finite_json(doc) -> None:

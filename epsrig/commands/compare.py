@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from epsrig.commands._model_args import add_model_args, ecu_delay, emit_finite_json
+from epsrig.commands._model_args import add_model_args, emit_finite_json
 
 
 def add_parser(sub) -> None:
@@ -22,7 +22,7 @@ def handler(args) -> int:
     from identification import compare as C
 
     plist = [(str(p), load_params(p)) for p in args.params]
-    doc = C.compare(args.logs, plist, ecu_delay=ecu_delay(args))
+    doc = C.compare(args.logs, plist, ecu_delay=args.ecu_delay)
     if args.report:
         say(f"report: {C.write_report(doc, args.report)}")
     if args.json:

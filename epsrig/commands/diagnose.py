@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from epsrig.commands._model_args import add_model_args, ecu_delay, emit_finite_json
+from epsrig.commands._model_args import add_model_args, emit_finite_json
 
 
 def add_parser(sub) -> None:
@@ -24,8 +24,7 @@ def handler(args) -> int:
     from identification.diagnose import diagnose
 
     params = load_params(args.params)
-    d = ecu_delay(args)
-    logs = [effect_fit.read_log(p, params, ecu_delay=d) for p in args.logs]
+    logs = [effect_fit.read_log(p, params, ecu_delay=args.ecu_delay) for p in args.logs]
     doc = diagnose(logs, params, effect_files=args.effect_file)
     if args.report:
         from identification.diagnose import write_report
