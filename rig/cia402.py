@@ -35,32 +35,36 @@ import math
 import struct
 
 import can
-from canopen.profiles.p402 import BaseNode402, OperationMode, State402
+from canopen.profiles.p402 import BaseNode402
 
 from epsrig.errors import EpsrigError
+from rig.cia402_states import (
+    CST,
+    CSV,
+    CW_DISABLE_VOLTAGE,
+    CW_FAULT_RESET,
+    CW_IMMEDIATE,
+    CW_NEW_SETPOINT,
+    CW_QUICK_STOP,
+    FAULT,
+    FRA,
+    MODE_NAMES,
+    NOT_READY,
+    OE,
+    PP,
+    PV,
+    QSA,
+    SO,
+    UNKNOWN,
+    controlword_towards,
+    state_of,
+    supported_bit,
+)
 from rig.ecu import RigFault
 
+__all__ = ["CSV", "CST", "PP", "PV", "Cia402Drive", "pdo_layout", "state_of"]
+
 log = logging.getLogger("rig.cia402")
-
-PP, PV, CSV, CST = 1, 3, 9, 10
-MODE_NAMES = {PP: "PROFILED POSITION", PV: "PROFILED VELOCITY", CSV: "CYCLIC SYNCHRONOUS VELOCITY",
-              CST: "CYCLIC SYNCHRONOUS TORQUE"}
-
-CW_DISABLE_VOLTAGE, CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = (
-    0x00, 0x06, 0x07, 0x0F, 0x02, 0x80)
-CW_NEW_SETPOINT, CW_IMMEDIATE, CW_HALT = 0x10, 0x20, 0x100
-
-_SW_STATES = tuple(State402.SW_MASK.items())
-
-
-def state_of(sw: int | None) -> str:
-    """CiA 402 state name of a statusword (canopen's State402 masks)."""
-    if sw is None:
-        return "UNKNOWN"
-    for name, (mask, bits) in _SW_STATES:
-        if sw & mask == bits:
-            return name
-    return "UNKNOWN"
 
 
 # the PDO layout this driver configures: (pdo number, [(index, subindex, struct code)], sync type)
@@ -130,7 +134,7 @@ class Cia402Drive:
         self._t_refresh = -math.inf
         self._reported: set[str] = set()
         self._sw_prev_state = None
-        self._state = "UNKNOWN"
+        self._state = UNKNOWN
 
     # ---- unit conversion ------------------------------------------------------------------------
     def _to_pos(self, inc: int) -> float:
@@ -219,7 +223,7 @@ class Cia402Drive:
             self.statusword = v
             st = state_of(v)
             if st != self._sw_prev_state:
-                if st in ("FAULT", "FAULT REACTION ACTIVE") and self.configured:
+                if st in (FAULT, FRA) and self.configured:
                     self._fault("drive_fault", f"CiA 402 state {st}", once_key=f"state:{st}")
                 self._sw_prev_state = st
                 self._state = st
@@ -266,7 +270,7 @@ class Cia402Drive:
             if dev & 0xFFFF != 402:
                 raise EpsrigError(f"{who}: device type 0x{dev:08X} is not a CiA 402 drive")
             supported = node.sdo[0x6502].raw
-            need = OperationMode.SUPPORTED[MODE_NAMES[self.mode]]
+            need = supported_bit(self.mode)
             if supported & need != need:
                 raise EpsrigError(f"{who}: drive does not support mode {MODE_NAMES[self.mode]}")
             sdo = node.sdo
@@ -288,9 +292,9 @@ class Cia402Drive:
             node.op_mode = MODE_NAMES[self.mode]  # SDO (no PDO pointers yet)
             if node.sdo[0x6061].raw != self.mode:
                 raise EpsrigError(f"{who}: mode of operation {MODE_NAMES[self.mode]} not confirmed")
-            if state_of(node.sdo[0x6041].raw) == "FAULT":
+            if state_of(node.sdo[0x6041].raw) == FAULT:
                 node.sdo[0x6040].raw = CW_FAULT_RESET
-            node.state = "OPERATION ENABLED"
+            node.state = OE
             self._set_statusword(node.sdo[0x6041].raw)
             node.nmt.state = "OPERATIONAL"
             self._init_pointers()
@@ -356,12 +360,14 @@ class Cia402Drive:
 
     def fault_reset(self) -> None:
         self._fault_reset = 2
-        self._reported.discard("state:FAULT")
-        self._reported.discard("state:FAULT REACTION ACTIVE")
+        self._reported.discard(f"state:{FAULT}")
+        self._reported.discard(f"state:{FRA}")
 
     def _controlword(self) -> int:
+        """One transition per SYNC towards the wanted state (canopen's path), from the last
+        statusword; a fault is reset by a rising edge of bit 7 only on request."""
         st = self.state
-        if st == "FAULT":
+        if st == FAULT:
             if self._fault_reset == 2:
                 self._fault_reset = 1
                 return CW_DISABLE_VOLTAGE
@@ -370,16 +376,12 @@ class Cia402Drive:
                 return CW_FAULT_RESET
             return CW_DISABLE_VOLTAGE
         if self.want_quick_stop:
-            return CW_QUICK_STOP if st in ("OPERATION ENABLED", "QUICK STOP ACTIVE") else CW_DISABLE_VOLTAGE
-        if not self.configured or st in ("FAULT REACTION ACTIVE", "UNKNOWN", "NOT READY TO SWITCH ON"):
+            return CW_QUICK_STOP if st in (OE, QSA) else CW_DISABLE_VOLTAGE
+        if not self.configured or st in (FRA, UNKNOWN, NOT_READY):
             return CW_DISABLE_VOLTAGE
-        if st == "SWITCH ON DISABLED":
-            return CW_SHUTDOWN
-        if st == "READY TO SWITCH ON":
-            return CW_SWITCH_ON
-        if st == "QUICK STOP ACTIVE":
+        if st == QSA:  # leave a quick stop through SWITCH ON DISABLED, never straight back to OE
             return CW_DISABLE_VOLTAGE
-        return CW_ENABLE if self.want_enabled else CW_SWITCH_ON
+        return controlword_towards(st, OE if self.want_enabled else SO)
 
     def transmit(self, t: float) -> None:
         """Send the RPDOs (on change, and every 50 ms as a refresh); the SYNC follows."""
