@@ -1,16 +1,25 @@
-"""Protocol building blocks: E2E CRC/counter, DBC codecs, load-cell framing (no simulation)."""
+"""Protocol building blocks: E2E CRC/counter, DBC codecs, load-cell framing, the CiA 402 state
+table, and the emulated drive's CANopen node on canopen's public API (no simulated rig)."""
 
 from __future__ import annotations
 
 import random
+import threading
 
+import can
+import canopen
 import cantools
 import pytest
+from canopen.profiles.p402 import State402
 from crccheck.crc import Crc8Autosar
 
 from epsrig.config import config_dir
+from rig import cia402_states as cs
 from rig import loadcell_protocol as P
+from rig.config import config_file, load_rig
 from rig.e2e import CounterCheck, codecs_from_dbc, crc8_autosar, e2e_check, e2e_crc, e2e_protect
+from rig.sim.bus import LockstepBus
+from rig.sim.drives.linear_motor import LinearMotorEmulator
 
 DBC = config_dir() / "eps_ecu.dbc"
 
@@ -99,3 +108,80 @@ def test_loadcell_parser_rejects_bad_crc():
     f[6] ^= 0xFF
     assert p.feed(bytes(f)) == [] and p.crc_errors == 1
     assert len(p.feed(P.encode_frame(P.ACK, bytes((P.TARE, P.ACK_OK))))) == 1
+
+
+def test_device_state_table_is_canopens_transition_table_read_backwards():
+    for (frm, to), cw in State402.TRANSITIONTABLE.items():
+        if frm not in ("START", cs.NOT_READY, cs.FRA, cs.FAULT):  # left automatically / by the reset edge
+            assert cs.next_state(frm, cw) == to, (frm, to)
+    # a controlword carries its command in bits 0-3 and 7, whatever the mode bits say
+    assert cs.next_state(cs.OE, 0x0B) == cs.QSA and cs.next_state(cs.SO, 0x0F | 0x170) == cs.OE
+    assert cs.next_state(cs.RTSO, 0x02) == cs.SOD and cs.next_state(cs.SO, 0x03) == cs.SOD  # transitions 7, 10
+    assert cs.next_state(cs.SOD, 0x86) is None  # shutdown bits with bit 7 (fault reset) set: no command
+
+
+def test_driver_path_reaches_the_wanted_state_on_the_device_table():
+    for start in (cs.SOD, cs.RTSO, cs.SO, cs.OE):
+        for target in (cs.SO, cs.OE):
+            s, n = start, 0
+            for _ in range(5):  # the driver sends one controlword per SYNC
+                nxt = cs.next_state(s, cs.controlword_towards(s, target))
+                if nxt is not None:
+                    s, n = nxt, n + 1
+            assert s == target and n <= 3, (start, target, s, n)
+
+
+def test_statusword_flags_leave_the_state_bits_alone():
+    flags = (0, cs.SW_VOLTAGE_ENABLED | cs.SW_REMOTE, cs.SW_TARGET_REACHED | cs.SW_INTERNAL_LIMIT | cs.SW_SETPOINT_ACK)
+    for name, bits in cs.STATE_BITS.items():
+        for f in flags:
+            assert cs.state_of(bits | f) == name, (name, hex(f))
+
+
+def _frames(bus, cob):
+    out = []
+    while (m := bus.recv(0)) is not None:
+        if m.arbitration_id == cob:
+            out.append(bytes(m.data))
+    return out
+
+
+def test_canopen_heartbeat_producer_would_start_a_thread_on_a_plain_network():
+    """Positive control of the next test: canopen's NMT slave starts a wall-clock periodic
+    heartbeat when 0x1017 is written (the emulator must keep it off)."""
+    bus = can.Bus(interface="virtual", channel="test_plain_hb")
+    net = canopen.Network(bus)
+    node = canopen.LocalNode(5, str(config_dir() / "linear_motor.eds"))
+    net.add_node(node)
+    n0 = threading.active_count()
+    node.sdo[0x1017].raw = 50
+    try:
+        assert threading.active_count() == n0 + 1
+    finally:
+        node.nmt.stop_heartbeat()
+        bus.shutdown()
+
+
+def test_emulated_drive_nmt_and_heartbeat_run_on_rig_time():
+    cfg = load_rig("sim", []).linear_motor
+    master = LockstepBus("test_drive_nmt")
+    emu = LinearMotorEmulator(LockstepBus("test_drive_nmt"), "linear_motor", cfg,
+                              config_file(cfg.eds, "linear_motor.eds"), 1e-3)
+    hb = 0x700 + cfg.node_id
+    n0 = threading.active_count()
+    emu.node.sdo[0x1017].raw = 10  # canopen's NMT slave asks the network for its heartbeat here
+    assert threading.active_count() == n0 and emu.hb_period == pytest.approx(0.010)
+    emu.after_step(0.009, 0.0, None)
+    assert _frames(master, hb) == []  # not due yet on rig time
+    emu.after_step(0.010, 0.0, None)
+    assert _frames(master, hb) == [b"\x7f"]  # PRE-OPERATIONAL
+    master.send(can.Message(arbitration_id=0, data=[0x01, cfg.node_id], is_extended_id=False))
+    emu.process_rx(0.011)
+    assert emu.operational and emu.node.nmt.state == "OPERATIONAL" and emu.tpdos
+    emu.after_step(0.020, 0.0, None)
+    assert _frames(master, hb) == [b"\x05"]
+    master.send(can.Message(arbitration_id=0, data=[0x82, 0], is_extended_id=False))  # broadcast
+    emu.process_rx(0.021)
+    assert _frames(master, hb) == [b"\x00"]  # boot-up
+    assert not emu.operational and emu.node.nmt.state == "PRE-OPERATIONAL"
+    assert emu.hb_period == 0.0  # reset communication restored 0x1017 from the EDS
