@@ -49,6 +49,8 @@ from rig.cia402_states import (
     FAULT,
     FRA,
     MODE_NAMES,
+    NMT_BOOT_UP,
+    NMT_OPERATIONAL,
     NOT_READY,
     OE,
     PP,
@@ -155,9 +157,9 @@ class Cia402Drive:
 
     def _on_heartbeat(self, state: int) -> None:
         self.t_heartbeat = self.clock.now()
-        if state == 0:
+        if state == NMT_BOOT_UP:
             self.booted = True
-        if self.configured and state != 5 and self.nmt_state == 5:
+        if self.configured and state != NMT_OPERATIONAL and self.nmt_state == NMT_OPERATIONAL:
             self._fault("nmt", f"drive left OPERATIONAL (NMT state {state:#x})")
         self.nmt_state = state
 
@@ -264,7 +266,7 @@ class Cia402Drive:
         p402_log.setLevel(logging.ERROR)  # its "fallback to SDO" warnings are expected here
         try:
             self.booted = False
-            node.nmt.send_command(0x82)  # reset communication
+            node.nmt.state = "RESET COMMUNICATION"
             wait_until(lambda: self.booted, cfg.state_timeout, f"{who}: no boot-up message after NMT reset")
             dev = node.sdo[0x1000].raw
             if dev & 0xFFFF != 402:
@@ -286,7 +288,7 @@ class Cia402Drive:
             sdo[0x6084].raw = int(round(cfg.profile_acceleration / uv))
             sdo[0x6085].raw = int(round(cfg.quick_stop_deceleration / uv))
             sdo[0x605A].raw = int(cfg.quick_stop_option)
-            if self.is_lm and hasattr(cfg, "force_slope"):
+            if self.is_lm:
                 sdo[0x6087].raw = int(round(cfg.force_slope / cfg.rated_torque * 1000))
             self._configure_pdos()
             node.op_mode = MODE_NAMES[self.mode]  # SDO (no PDO pointers yet)
@@ -299,7 +301,7 @@ class Cia402Drive:
             node.nmt.state = "OPERATIONAL"
             self._init_pointers()
             self.configured = True
-            self.nmt_state = 5
+            self.nmt_state = NMT_OPERATIONAL
         except EpsrigError:
             raise
         except Exception as e:  # canopen raises SdoCommunicationError, SdoAbortedError, RuntimeError

@@ -11,7 +11,12 @@ selects the transition (``next_state``).
 
 from __future__ import annotations
 
+from canopen.nmt import NMT_STATES
 from canopen.profiles.p402 import OperationMode, State402
+
+# NMT state -> the byte a drive reports in its heartbeat (0: boot-up)
+NMT_CODE = {name: code for code, name in NMT_STATES.items()}
+NMT_BOOT_UP, NMT_OPERATIONAL = NMT_CODE["INITIALISING"], NMT_CODE["OPERATIONAL"]
 
 # state names as canopen spells them
 NOT_READY = "NOT READY TO SWITCH ON"

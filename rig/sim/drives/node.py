@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import can
 import canopen
-from canopen.nmt import NMT_STATES
+from canopen.nmt import NMT_COMMANDS
 
+from rig.cia402_states import NMT_BOOT_UP, NMT_CODE
 from rig.sim.bus import LockstepBus
 from rig.sim.drives.pdo import Pdo, compile_pdos
 
-NMT_CODE = {name: code for code, name in NMT_STATES.items()}  # state name -> heartbeat byte
-NMT_RESET_NODE, NMT_RESET_COMMUNICATION = 0x81, 0x82
+NMT_RESET_NODE, NMT_RESET_COMMUNICATION = NMT_COMMANDS["RESET"], NMT_COMMANDS["RESET COMMUNICATION"]
 SYNC_COB = 0x80
 EMCY_PDO_LENGTH = 0x8210  # PDO not processed due to length error
 
@@ -137,7 +137,7 @@ class CanopenNodeEmulator:
     def _nmt_reset(self, full: bool) -> None:
         self._reset_device(full)
         self.hb_period = self.od_int(0x1017) * 1e-3
-        self.network.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
+        self.network.send_message(0x700 + self.node_id, bytes([NMT_BOOT_UP]))
         self.node.nmt.state = "PRE-OPERATIONAL"
 
     def _nmt_changed(self) -> None:
