@@ -19,6 +19,7 @@ to the plant) is the device class's (``linear_motor``, ``steering_robot``).
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 
 import can
 
@@ -58,7 +59,7 @@ IMPLEMENTED_MODES = (PP, PV, CSV, CST)
 ACTUATOR_OFF = (0.0, 0, 0.0)
 
 
-class Cia402Emulator(CanopenNodeEmulator):
+class Cia402Emulator(CanopenNodeEmulator, ABC):
     """One CiA 402 drive. A device class sets how a set-point reaches the plant: ``_actuate``,
     ``_control``, and optionally ``_quick_stop_ramp``, ``_enable_velocity``, ``_torque_actual``,
     ``_update_inputs``, ``_limit_fault_active``."""
@@ -286,13 +287,13 @@ class Cia402Emulator(CanopenNodeEmulator):
             self._profile_step(halt)
         return self._control(m)
 
+    @abstractmethod
     def _actuate(self) -> tuple[float, int, float]:
         """The actuator command from the current set-points (F_cmd / v_set)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _control(self, mode: int) -> tuple[float, int, float]:
         """The actuator command in OPERATION ENABLED, after the set-points of `mode` moved."""
-        raise NotImplementedError
 
     def _quick_stop_ramp(self, opt: int, dt: float) -> bool:
         """One tick of the quick-stop ramp (option 2/6: quick-stop deceleration, else profile
