@@ -35,32 +35,38 @@ import math
 import struct
 
 import can
-from canopen.profiles.p402 import BaseNode402, OperationMode, State402
+from canopen.profiles.p402 import BaseNode402
 
 from epsrig.errors import EpsrigError
+from rig.cia402_states import (
+    CST,
+    CSV,
+    CW_DISABLE_VOLTAGE,
+    CW_FAULT_RESET,
+    CW_IMMEDIATE,
+    CW_NEW_SETPOINT,
+    CW_QUICK_STOP,
+    FAULT,
+    FRA,
+    MODE_NAMES,
+    NMT_BOOT_UP,
+    NMT_OPERATIONAL,
+    NOT_READY,
+    OE,
+    PP,
+    PV,
+    QSA,
+    SO,
+    UNKNOWN,
+    controlword_towards,
+    state_of,
+    supported_bit,
+)
 from rig.ecu import RigFault
 
+__all__ = ["CSV", "CST", "PP", "PV", "Cia402Drive", "pdo_layout", "state_of"]
+
 log = logging.getLogger("rig.cia402")
-
-PP, PV, CSV, CST = 1, 3, 9, 10
-MODE_NAMES = {PP: "PROFILED POSITION", PV: "PROFILED VELOCITY", CSV: "CYCLIC SYNCHRONOUS VELOCITY",
-              CST: "CYCLIC SYNCHRONOUS TORQUE"}
-
-CW_DISABLE_VOLTAGE, CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = (
-    0x00, 0x06, 0x07, 0x0F, 0x02, 0x80)
-CW_NEW_SETPOINT, CW_IMMEDIATE, CW_HALT = 0x10, 0x20, 0x100
-
-_SW_STATES = tuple(State402.SW_MASK.items())
-
-
-def state_of(sw: int | None) -> str:
-    """CiA 402 state name of a statusword (canopen's State402 masks)."""
-    if sw is None:
-        return "UNKNOWN"
-    for name, (mask, bits) in _SW_STATES:
-        if sw & mask == bits:
-            return name
-    return "UNKNOWN"
 
 
 # the PDO layout this driver configures: (pdo number, [(index, subindex, struct code)], sync type)
@@ -130,7 +136,7 @@ class Cia402Drive:
         self._t_refresh = -math.inf
         self._reported: set[str] = set()
         self._sw_prev_state = None
-        self._state = "UNKNOWN"
+        self._state = UNKNOWN
 
     # ---- unit conversion ------------------------------------------------------------------------
     def _to_pos(self, inc: int) -> float:
@@ -151,9 +157,9 @@ class Cia402Drive:
 
     def _on_heartbeat(self, state: int) -> None:
         self.t_heartbeat = self.clock.now()
-        if state == 0:
+        if state == NMT_BOOT_UP:
             self.booted = True
-        if self.configured and state != 5 and self.nmt_state == 5:
+        if self.configured and state != NMT_OPERATIONAL and self.nmt_state == NMT_OPERATIONAL:
             self._fault("nmt", f"drive left OPERATIONAL (NMT state {state:#x})")
         self.nmt_state = state
 
@@ -219,7 +225,7 @@ class Cia402Drive:
             self.statusword = v
             st = state_of(v)
             if st != self._sw_prev_state:
-                if st in ("FAULT", "FAULT REACTION ACTIVE") and self.configured:
+                if st in (FAULT, FRA) and self.configured:
                     self._fault("drive_fault", f"CiA 402 state {st}", once_key=f"state:{st}")
                 self._sw_prev_state = st
                 self._state = st
@@ -260,13 +266,13 @@ class Cia402Drive:
         p402_log.setLevel(logging.ERROR)  # its "fallback to SDO" warnings are expected here
         try:
             self.booted = False
-            node.nmt.send_command(0x82)  # reset communication
+            node.nmt.state = "RESET COMMUNICATION"
             wait_until(lambda: self.booted, cfg.state_timeout, f"{who}: no boot-up message after NMT reset")
             dev = node.sdo[0x1000].raw
             if dev & 0xFFFF != 402:
                 raise EpsrigError(f"{who}: device type 0x{dev:08X} is not a CiA 402 drive")
             supported = node.sdo[0x6502].raw
-            need = OperationMode.SUPPORTED[MODE_NAMES[self.mode]]
+            need = supported_bit(self.mode)
             if supported & need != need:
                 raise EpsrigError(f"{who}: drive does not support mode {MODE_NAMES[self.mode]}")
             sdo = node.sdo
@@ -282,20 +288,20 @@ class Cia402Drive:
             sdo[0x6084].raw = int(round(cfg.profile_acceleration / uv))
             sdo[0x6085].raw = int(round(cfg.quick_stop_deceleration / uv))
             sdo[0x605A].raw = int(cfg.quick_stop_option)
-            if self.is_lm and hasattr(cfg, "force_slope"):
+            if self.is_lm:
                 sdo[0x6087].raw = int(round(cfg.force_slope / cfg.rated_torque * 1000))
             self._configure_pdos()
             node.op_mode = MODE_NAMES[self.mode]  # SDO (no PDO pointers yet)
             if node.sdo[0x6061].raw != self.mode:
                 raise EpsrigError(f"{who}: mode of operation {MODE_NAMES[self.mode]} not confirmed")
-            if state_of(node.sdo[0x6041].raw) == "FAULT":
+            if state_of(node.sdo[0x6041].raw) == FAULT:
                 node.sdo[0x6040].raw = CW_FAULT_RESET
-            node.state = "OPERATION ENABLED"
+            node.state = OE
             self._set_statusword(node.sdo[0x6041].raw)
             node.nmt.state = "OPERATIONAL"
             self._init_pointers()
             self.configured = True
-            self.nmt_state = 5
+            self.nmt_state = NMT_OPERATIONAL
         except EpsrigError:
             raise
         except Exception as e:  # canopen raises SdoCommunicationError, SdoAbortedError, RuntimeError
@@ -356,12 +362,14 @@ class Cia402Drive:
 
     def fault_reset(self) -> None:
         self._fault_reset = 2
-        self._reported.discard("state:FAULT")
-        self._reported.discard("state:FAULT REACTION ACTIVE")
+        self._reported.discard(f"state:{FAULT}")
+        self._reported.discard(f"state:{FRA}")
 
     def _controlword(self) -> int:
+        """One transition per SYNC towards the wanted state (canopen's path), from the last
+        statusword; a fault is reset by a rising edge of bit 7 only on request."""
         st = self.state
-        if st == "FAULT":
+        if st == FAULT:
             if self._fault_reset == 2:
                 self._fault_reset = 1
                 return CW_DISABLE_VOLTAGE
@@ -370,16 +378,12 @@ class Cia402Drive:
                 return CW_FAULT_RESET
             return CW_DISABLE_VOLTAGE
         if self.want_quick_stop:
-            return CW_QUICK_STOP if st in ("OPERATION ENABLED", "QUICK STOP ACTIVE") else CW_DISABLE_VOLTAGE
-        if not self.configured or st in ("FAULT REACTION ACTIVE", "UNKNOWN", "NOT READY TO SWITCH ON"):
+            return CW_QUICK_STOP if st in (OE, QSA) else CW_DISABLE_VOLTAGE
+        if not self.configured or st in (FRA, UNKNOWN, NOT_READY):
             return CW_DISABLE_VOLTAGE
-        if st == "SWITCH ON DISABLED":
-            return CW_SHUTDOWN
-        if st == "READY TO SWITCH ON":
-            return CW_SWITCH_ON
-        if st == "QUICK STOP ACTIVE":
+        if st == QSA:  # leave a quick stop through SWITCH ON DISABLED, never straight back to OE
             return CW_DISABLE_VOLTAGE
-        return CW_ENABLE if self.want_enabled else CW_SWITCH_ON
+        return controlword_towards(st, OE if self.want_enabled else SO)
 
     def transmit(self, t: float) -> None:
         """Send the RPDOs (on change, and every 50 ms as a refresh); the SYNC follows."""
