@@ -13,6 +13,7 @@ Sections (all SI; a string with a unit such as "75 mm" is accepted, see `epsrig.
 - `sensors`      noise, quantisation and ECU filter delay of every measured signal.
 - `temperature`  lumped thermal model of the steering gear (gives the `temp` signal).
 - `effects.<name>` hidden effects, each `enabled = false` by default.
+- `mismatch.<name>` structural variants no model here knows (rig/sim/mismatch_config.py), all off.
 
 J_1m reduction (paper eq. 1b): J_1m = m_r/i_APA^2 + (i_ti/i_APA)^2 J_wh + J_rot + J_ba/i_be^2.
 The defaults are picked so that every term is an exact decimal:
@@ -35,6 +36,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from epsrig.config import Q, Section, apply_overrides, read_toml, validate
+from rig.sim.mismatch_config import MismatchSection
 
 
 class PlantSection(Section):
@@ -275,11 +277,15 @@ class SimConfig(Section):
     sensors: SensorsSection = SensorsSection()
     temperature: TemperatureSection = TemperatureSection()
     effects: EffectsSection = EffectsSection()
+    mismatch: MismatchSection = MismatchSection()
 
     @model_validator(mode="after")
     def _check(self):
         if self.plant.T_l * self.plant.substep_hz > 1000:
             raise ValueError("plant.T_l is longer than 1000 sub-steps")
+        if self.mismatch.two_mass.enabled and self.effects.backlash.enabled:
+            raise ValueError("mismatch.two_mass has no tie-rod joint for effects.backlash: set "
+                             "mismatch.two_mass.enabled = false or effects.backlash.enabled = false")
         return self
 
 

@@ -31,6 +31,14 @@ State and equations (SI; x in m, angles in rad; motor-side torques in Nm):
 Summing the motor-side equations gives paper eq. (1d) with J_1m of eq. (1b) when the couplings are
 rigid: J_1m domega_rot = T_em + (i_pi/i_APA) T_sen - F_r / i_APA - T_f.
 
+Mismatch variants (`[sim.mismatch]`, rig/sim/mismatch_config.py; all off by default):
+    two_mass:          J_sw domega_sw as above, and one rigid body for the rest,
+                       J_1m domega_rot = kt T_em + T_rip + (i_pi/i_APA) T_tb - (F_r + F_es)/i_APA - T_f
+                       (x_r = phi_rot / i_APA, phi_ba = phi_rot / i_be, x_t = x_r; friction load F_r)
+    friction_at_rotor: T_f at omega_f = omega_rot, in the rotor's balance instead of the nut's
+    torque_constant:   the rotor gets kt T_em, kt = 1 + error; the ECU reports T_em (truth T_em_ecu)
+    quadrant_friction, friction_truth: other static maps (rig/sim/mismatch.py)
+
 Integration: fixed sub-steps h = 1/substep_hz (10 kHz default; the stiffest mode, the rack on the ball
 gear, tie rods and end stop, is ~800 Hz, omega*h ~ 0.5 < 2), semi-implicit (symplectic) Euler for the
 mechanics, exact exponential updates for the bristle state (eq. 2a), the motor and force lags.
@@ -54,7 +62,8 @@ from rig.sim.effects import (
     stribeck_level,
 )
 from rig.sim.lugre import bristle_update, friction_torque, static_map
-from rig.sim.sensors import HIST, MEAS_NAMES, N_ECU, N_MEAS, NoiseSource, sense_tick, sensor_params
+from rig.sim.mismatch import alt_static_map, quadrant_load_extra
+from rig.sim.sensors import HIST, MEAS_NAMES, N_ECU, N_MEAS, N_SS, NoiseSource, sense_tick, sensor_params
 
 # ---------------------------------------------------------------------------------------------------
 # parameter vector layout
@@ -65,7 +74,10 @@ from rig.sim.sensors import HIST, MEAS_NAMES, N_ECU, N_MEAS, NoiseSource, sense_
  P_STR_ON, P_STR_RISE, P_STR_OMEGA, P_POS_ON, P_POS_DT, P_POS_EXP, P_POS_X0, P_RIP_ON, P_RIP_AMP,
  P_RIP_ORDER, P_RIP_PHASE, P_DRIFT_ON, P_DRIFT_ALPHA, P_DRIFT_TREF, P_LQ_ON, P_LQ_DT, P_LQ_FREF,
  P_BL_ON, P_BL_LASH, P_BL_XW,
- P_C_TH, P_R_TH, P_P_CU_REF, P_T_EM_REF, P_TEMP_AMB, P_AMB_RATE, P_I_APA, N_P) = range(67)
+ P_C_TH, P_R_TH, P_P_CU_REF, P_T_EM_REF, P_TEMP_AMB, P_AMB_RATE, P_I_APA,
+ # structural mismatch variants ([sim.mismatch])
+ P_MM_2MASS, P_J_LUMP, P_MM_F_ROT, P_KT_RATIO, P_Q4_ON, P_Q1, P_Q2, P_Q3, P_Q4, P_FT_ON, P_FT_N,
+ P_FT_RISE, P_FT_OMEGA, P_FT_DELTA, N_P) = range(81)
 
 # state vector layout
 (S_PHI_SW, S_W_SW, S_X_R, S_V_R, S_PHI_BA, S_W_BA, S_PHI_ROT, S_W_ROT, S_X_T, S_V_T, S_Z, S_T_EM, S_F_LC,
@@ -76,22 +88,33 @@ MASK = NBUF - 1
 
 TRUTH_NAMES: tuple[str, ...] = (
     "T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "delta_sw", "omega_sw", "temp", "T_f",
-    "end_stop", "z", "x_t", "F_tie", "T_robot", "T_rip", "omega_f", "T_1m", "omega_ba", "t")
+    "end_stop", "z", "x_t", "F_tie", "T_robot", "T_rip", "omega_f", "T_1m", "omega_ba", "t", "T_em_ecu",
+    "T_belt")
 N_TRUTH = len(TRUTH_NAMES)
 (T_T_SEN, T_T_EM, T_OMEGA_ROT, T_PHI_ROT, T_F_R, T_X_R, T_DELTA_SW, T_OMEGA_SW, T_TEMP, T_T_F, T_END_STOP,
- T_Z, T_X_T, T_F_TIE, T_T_ROBOT, T_T_RIP, T_OMEGA_F, T_T_1M, T_OMEGA_BA, T_T) = range(N_TRUTH)
+ T_Z, T_X_T, T_F_TIE, T_T_ROBOT, T_T_RIP, T_OMEGA_F, T_T_1M, T_OMEGA_BA, T_T, T_T_EM_ECU,
+ T_T_BELT) = range(N_TRUTH)
 # the true quantity each sensor sees: the rack position sensor is the linear-motor encoder at the
-# tie-rod end (x_t), so tie-rod compliance and lash lie between x_r (measured) and phi_rot / i_APA
-MEAS_SOURCE: dict[str, str] = {n: n for n in MEAS_NAMES} | {"x_r": "x_t"}
+# tie-rod end (x_t), so tie-rod compliance and lash lie between x_r (measured) and phi_rot / i_APA;
+# the ECU reports T_em from the current with the nominal torque constant (T_em_ecu), while truth T_em
+# is the torque the motor applies (they differ with mismatch.torque_constant)
+MEAS_SOURCE: dict[str, str] = {n: n for n in MEAS_NAMES} | {"x_r": "x_t", "T_em": "T_em_ecu"}
 _MEAS_FROM_TRUTH = np.array([TRUTH_NAMES.index(MEAS_SOURCE[n]) for n in MEAS_NAMES], dtype=np.int64)
 
 
 def plant_params(cfg) -> np.ndarray:
     """Pack a SimConfig into the kernel's parameter vector (sub-step h = 1/substep_hz)."""
-    pl, fr, e = cfg.plant, cfg.friction, cfg.effects
+    pl, fr, e, m = cfg.plant, cfg.friction, cfg.effects, cfg.mismatch
     h = 1.0 / pl.substep_hz
     p = np.zeros(N_P)
-    J_rot = pl.J_rot + (e.inertia_error.ratio * pl.J_1m() if e.inertia_error.enabled else 0.0)
+    J_extra = e.inertia_error.ratio * pl.J_1m() if e.inertia_error.enabled else 0.0
+    J_rot = pl.J_rot + J_extra
+    ft = m.friction_truth
+    if ft.enabled:  # the non-Table-2 truth replaces the [sim.friction] numbers
+        fr = fr.model_copy(update={k: getattr(ft, k) for k in (
+            "k0_pos", "k0_neg", "kw_pos", "kw_neg", "kr_pos", "kr_neg", "sigma0", "sigma1_0",
+            "omega_sigma1", "sigma2")})
+    q = m.quadrant_friction
     vals = {
         P_J_SW: pl.J_sw, P_B_SW: pl.b_sw, P_C_SEN: pl.c_sen, P_B_SEN: pl.b_sen, P_I_PI: pl.i_pi,
         P_M_R: pl.m_r, P_I_BE: pl.i_be, P_I_SC: pl.i_sc(), P_J_BA: pl.J_ba, P_J_ROT: J_rot,
@@ -117,6 +140,12 @@ def plant_params(cfg) -> np.ndarray:
         P_C_TH: cfg.temperature.C_th, P_R_TH: cfg.temperature.R_th, P_P_CU_REF: cfg.temperature.P_cu_ref,
         P_T_EM_REF: cfg.temperature.T_em_ref, P_TEMP_AMB: cfg.temperature.temp_ambient,
         P_AMB_RATE: cfg.temperature.ambient_rate, P_I_APA: pl.i_APA,
+        P_MM_2MASS: float(m.two_mass.enabled), P_J_LUMP: pl.J_1m() + J_extra,
+        P_MM_F_ROT: float(m.friction_at_rotor.enabled),
+        P_KT_RATIO: 1.0 + m.torque_constant.error if m.torque_constant.enabled else 1.0,
+        P_Q4_ON: float(q.enabled), P_Q1: q.q1, P_Q2: q.q2, P_Q3: q.q3, P_Q4: q.q4,
+        P_FT_ON: float(ft.enabled), P_FT_N: ft.viscous_exponent, P_FT_RISE: ft.stribeck_rise,
+        P_FT_OMEGA: ft.stribeck_omega, P_FT_DELTA: ft.stribeck_delta,
     }
     for k, v in vals.items():
         p[k] = v
@@ -160,6 +189,13 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
     b_sw = p[P_B_SW]
     fr_on = p[P_FR_ON] != 0.0
     bl_on = p[P_BL_ON] != 0.0
+    two_mass = p[P_MM_2MASS] != 0.0
+    f_rot = p[P_MM_F_ROT] != 0.0
+    kt_on = p[P_KT_RATIO] != 1.0
+    q4_on = p[P_Q4_ON] != 0.0
+    ft_on = p[P_FT_ON] != 0.0
+    inv_i_APA = 1.0 / p[P_I_APA]
+    inv_J_lump = 1.0 / p[P_J_LUMP]
 
     phi_sw = s[S_PHI_SW]
     w_sw = s[S_W_SW]
@@ -194,11 +230,13 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
         # linear motor force loop on the load cell (F_r = -F_lm in steady state)
         F_lc += p[P_A_LM] * (-F_lm - F_lc)
 
-        # coupling forces
+        # coupling forces (2-mass: the rack is rigid on the rotor, the load acts on it directly)
         T_tb = c_sen * (phi_sw - i_pi * x_r) + b_sen * (w_sw - i_pi * v_r)
         F_sc = c_sc * (phi_ba * inv_i_sc - x_r) + b_sc * (w_ba * inv_i_sc - v_r)
         T_be = c_be * (phi_rot - i_be * phi_ba) + b_be * (w_rot - i_be * w_ba)
-        if bl_on:
+        if two_mass:
+            F_ti = F_lc
+        elif bl_on:
             half = 0.5 * lash_width(x_r, p[P_BL_LASH], p[P_BL_XW])
             F_ti = dead_band_force(x_r - x_t, v_r - v_t, half, c_ti, b_ti)
         else:
@@ -224,10 +262,17 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
             I_rob = 0.0
             T_rob = 0.0
 
-        # friction (motor side, acting at the ball-screw nut), LuGre eq. (2) with map eq. (3)
-        w_f = i_be * w_ba
+        # friction (motor side, acting at the ball-screw nut or, mismatch, at the rotor), LuGre eq. (2)
+        # with map eq. (3) (or the non-Table-2 truth's map)
+        w_f = w_rot if f_rot else i_be * w_ba
         if fr_on:
-            T_fs = static_map(w_f, F_ti, p[P_K0P], p[P_K0N], p[P_KWP], p[P_KWN], p[P_KRP], p[P_KRN])
+            if ft_on:
+                T_fs = alt_static_map(w_f, F_ti, p[P_K0P], p[P_K0N], p[P_KWP], p[P_KWN], p[P_KRP], p[P_KRN],
+                                      p[P_FT_N], p[P_FT_RISE], p[P_FT_OMEGA], p[P_FT_DELTA])
+            else:
+                T_fs = static_map(w_f, F_ti, p[P_K0P], p[P_K0N], p[P_KWP], p[P_KWN], p[P_KRP], p[P_KRN])
+            if q4_on:
+                T_fs += quadrant_load_extra(w_f, F_ti, p[P_KRP], p[P_KRN], p[P_Q1], p[P_Q2], p[P_Q3], p[P_Q4])
             if p[P_LQ_ON] != 0.0:
                 T_fs += load_quadratic(F_ti, p[P_LQ_DT], p[P_LQ_FREF])
             if p[P_POS_ON] != 0.0:
@@ -245,22 +290,38 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
         if p[P_RIP_ON] != 0.0:
             T_rip = ripple_torque(phi_rot, p[P_RIP_AMP], p[P_RIP_ORDER], p[P_RIP_PHASE])
 
+        # the torque the motor applies (the ECU's T_em uses the nominal torque constant)
+        T_act = T_em * p[P_KT_RATIO] if kt_on else T_em
+
         # accelerations, then semi-implicit Euler
         a_sw = (T_rob - T_tb - b_sw * w_sw) * inv_J_sw
-        a_r = (i_pi * T_tb + F_sc - F_ti - F_es) * inv_m_r
-        a_ba = (i_be * (T_be - T_f) - F_sc * inv_i_sc) * inv_J_ba
-        a_rot = (T_em + T_rip - T_be) * inv_J_rot
-        a_t = (F_ti - F_lc) * inv_m_t
         w_sw += a_sw * h
+        phi_sw += w_sw * h
+        if two_mass:
+            # eq. (1d) with the torsion bar: one rigid body J_1m (eq. 1b) on the motor side
+            a_rot = (T_act + T_rip + i_pi * inv_i_APA * T_tb - (F_lc + F_es) * inv_i_APA - T_f) * inv_J_lump
+            w_rot += a_rot * h
+            phi_rot += w_rot * h
+            x_r = phi_rot * inv_i_APA
+            v_r = w_rot * inv_i_APA
+            continue
+        T_f_ba = 0.0 if f_rot else T_f
+        T_f_rot = T_f if f_rot else 0.0
+        a_r = (i_pi * T_tb + F_sc - F_ti - F_es) * inv_m_r
+        a_ba = (i_be * (T_be - T_f_ba) - F_sc * inv_i_sc) * inv_J_ba
+        a_rot = (T_act + T_rip - T_be - T_f_rot) * inv_J_rot
+        a_t = (F_ti - F_lc) * inv_m_t
         v_r += a_r * h
         w_ba += a_ba * h
         w_rot += a_rot * h
         v_t += a_t * h
-        phi_sw += w_sw * h
         x_r += v_r * h
         phi_ba += w_ba * h
         phi_rot += w_rot * h
         x_t += v_t * h
+    if two_mass:  # the rigid chain's positions and speeds follow the rotor
+        phi_ba, w_ba = phi_rot / i_be, w_rot / i_be
+        x_t, v_t = x_r, v_r
 
     # thermal model over the tick (exact for the tick-mean loss)
     dt = n_sub * h
@@ -299,8 +360,9 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
 @njit(cache=True)
 def _truth(s, p, out):
     T_sen = p[P_C_SEN] * (s[S_PHI_SW] - p[P_I_PI] * s[S_X_R])
+    T_em = s[S_T_EM] * p[P_KT_RATIO]
     out[T_T_SEN] = T_sen
-    out[T_T_EM] = s[S_T_EM]
+    out[T_T_EM] = T_em
     out[T_OMEGA_ROT] = s[S_W_ROT]
     out[T_PHI_ROT] = s[S_PHI_ROT]
     out[T_F_R] = s[S_F_LC]
@@ -315,30 +377,33 @@ def _truth(s, p, out):
     out[T_F_TIE] = s[S_F_TI]
     out[T_T_ROBOT] = s[S_T_ROB]
     out[T_T_RIP] = s[S_T_RIP]
-    out[T_OMEGA_F] = p[P_I_BE] * s[S_W_BA]
-    out[T_T_1M] = s[S_T_EM] + (p[P_I_PI] / p[P_I_APA]) * T_sen
+    out[T_OMEGA_F] = s[S_W_ROT] if p[P_MM_F_ROT] != 0.0 else p[P_I_BE] * s[S_W_BA]
+    out[T_T_1M] = T_em + (p[P_I_PI] / p[P_I_APA]) * T_sen
     out[T_OMEGA_BA] = s[S_W_BA]
     out[T_T] = s[S_TIME]
+    out[T_T_EM_ECU] = s[S_T_EM]
+    out[T_T_BELT] = (p[P_C_BE] * (s[S_PHI_ROT] - p[P_I_BE] * s[S_PHI_BA])
+                     + p[P_B_BE] * (s[S_W_ROT] - p[P_I_BE] * s[S_W_BA]))
 
 
 @njit(cache=True)
-def _tick(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd, truth, hist, sp, noise, raw, meas):
+def _tick(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd, truth, hist, ss, sp, noise, raw, meas):
     """One engine tick: plant sub-steps, true values, sensor values."""
     _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd)
     _truth(s, p, truth)
     for k in range(N_MEAS):
         raw[k] = truth[_MEAS_FROM_TRUTH[k]]
-    sense_tick(raw, int(s[S_TICK]) - 1, hist, sp, noise, meas)
+    sense_tick(raw, int(s[S_TICK]) - 1, hist, ss, sp, noise, meas)
 
 
 @njit(cache=True)
-def _run(s, dbuf, p, n_sub, h, u, hist, sp, noise, truth_out, meas_out):
+def _run(s, dbuf, p, n_sub, h, u, hist, ss, sp, noise, truth_out, meas_out):
     """Offline: one _tick per row of u = (T_em_demand, F_lm, robot_mode, omega_sw_cmd); the results
     go to the rows of truth_out (n, N_TRUTH) and meas_out (n, N_MEAS)."""
     raw = np.empty(N_MEAS)
     for i in range(u.shape[0]):
-        _tick(s, dbuf, p, n_sub, h, u[i, 0], u[i, 1], int(u[i, 2]), u[i, 3], truth_out[i], hist, sp, noise[i],
-              raw, meas_out[i])
+        _tick(s, dbuf, p, n_sub, h, u[i, 0], u[i, 1], int(u[i, 2]), u[i, 3], truth_out[i], hist, ss, sp,
+              noise[i], raw, meas_out[i])
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -357,6 +422,7 @@ class Plant:
         self._s = initial_state(cfg)
         self._dbuf = np.zeros(NBUF)
         self._hist = np.zeros((HIST, N_ECU))
+        self._ss = np.zeros(N_SS)
         self._noise = NoiseSource(self.seed)
         self._raw = np.zeros(N_MEAS)
         self._truth = np.zeros(N_TRUTH)
@@ -384,13 +450,14 @@ class Plant:
             raise EpsrigError(f"sim plant: non-finite input T_em_demand={T_em_demand} F_lm={F_lm} "
                               f"omega_sw_cmd={omega_sw_cmd}")
         _tick(self._s, self._dbuf, self._p, self.n_sub, self.h, float(T_em_demand), float(F_lm),
-              int(robot_mode), float(omega_sw_cmd), self._truth, self._hist, self._sp, self._noise.row(),
-              self._raw, self._meas)
+              int(robot_mode), float(omega_sw_cmd), self._truth, self._hist, self._ss, self._sp,
+              self._noise.row(), self._raw, self._meas)
 
     @property
     def truth(self) -> dict[str, float]:
         """True values after the last step (T_sen, T_em, omega_rot, phi_rot, F_r, x_r, delta_sw,
-        omega_sw, temp, T_f, end_stop, and internals: z, x_t, F_tie, T_robot, T_rip, omega_f, T_1m)."""
+        omega_sw, temp, T_f, end_stop, and internals: z, x_t, F_tie, T_robot, T_rip, omega_f, T_1m,
+        T_em_ecu (what the ECU reports as T_em), T_belt)."""
         return dict(zip(TRUTH_NAMES, self._truth.tolist(), strict=True))
 
     def measure(self, t: float | None = None) -> dict[str, float]:
@@ -423,7 +490,8 @@ def simulate(cfg, T_em_demand, F_lm=0.0, robot_mode=0, omega_sw_cmd=0.0, seed: i
     noise = plant._noise.rows(n)
     truth = np.empty((n, N_TRUTH))
     meas = np.empty((n, N_MEAS))
-    _run(plant._s, plant._dbuf, plant._p, plant.n_sub, plant.h, u, plant._hist, plant._sp, noise, truth, meas)
+    _run(plant._s, plant._dbuf, plant._p, plant.n_sub, plant.h, u, plant._hist, plant._ss, plant._sp, noise, truth,
+         meas)
     # column views of the row-major result (no copy)
     tr = {name: truth[:, i] for i, name in enumerate(TRUTH_NAMES)}
     me = {name: meas[:, i] for i, name in enumerate(MEAS_NAMES)}
@@ -435,6 +503,12 @@ def simulate(cfg, T_em_demand, F_lm=0.0, robot_mode=0, omega_sw_cmd=0.0, seed: i
 # Linearisation of the plant ODE (friction off, motor delay T_l = 0, end stops not touched).
 _DYN = (S_PHI_SW, S_W_SW, S_X_R, S_V_R, S_PHI_BA, S_W_BA, S_PHI_ROT, S_W_ROT, S_X_T, S_V_T, S_T_EM, S_F_LC,
         S_I_ROB)
+_DYN_2MASS = (S_PHI_SW, S_W_SW, S_PHI_ROT, S_W_ROT, S_T_EM, S_F_LC, S_I_ROB)  # mismatch.two_mass
+# finite-difference perturbation of each state, small enough that neither the end stops nor the
+# robot torque limit are reached
+_LIN_SCALE = {S_PHI_SW: 1e-3, S_W_SW: 1e-2, S_X_R: 1e-6, S_V_R: 1e-4, S_PHI_BA: 1e-3, S_W_BA: 1e-2,
+              S_PHI_ROT: 1e-3, S_W_ROT: 1e-2, S_X_T: 1e-6, S_V_T: 1e-4, S_T_EM: 1e-3, S_F_LC: 1.0,
+              S_I_ROB: 1e-3}
 LIN_OUTPUTS: tuple[str, ...] = ("phi_rot", "omega_rot", "T_1m", "F_r", "T_sen", "x_r")
 _H_LIN = 1e-8  # s: sub-step used to read the ODE right-hand side off the compiled kernel
 
@@ -446,7 +520,8 @@ def linearise(cfg, robot_mode: int = 0):
 
     The plant is linear once friction is off, the motor delay is zero (a pure delay does not change
     the T_1m -> phi_rot relation), the end stops and the robot torque limit are not reached and
-    backlash is off. x = the 13 dynamic states, u = (T_em_demand, F_lm), y = LIN_OUTPUTS."""
+    backlash is off. x = the 13 dynamic states (7 with mismatch.two_mass: wheel, rotor, motor lag,
+    force loop, robot integrator), u = (T_em_demand, F_lm), y = LIN_OUTPUTS."""
     cfg = cfg.model_copy(deep=True)
     cfg.friction.enabled = False
     cfg.plant.T_l = 0.0
@@ -456,12 +531,17 @@ def linearise(cfg, robot_mode: int = 0):
     h = _H_LIN
     p[P_A_EM] = -math.expm1(-h / cfg.plant.tau_em)
     p[P_A_LM] = -math.expm1(-h / cfg.linear_motor.tau_lm)
-    nx = len(_DYN)
-    dyn = list(_DYN)
+    two_mass = cfg.mismatch.two_mass.enabled
+    dyn = list(_DYN_2MASS if two_mass else _DYN)
+    nx = len(dyn)
 
     def state(x):
         s = initial_state(cfg)
         s[dyn] = x
+        if two_mass:  # the rigid chain follows the rotor
+            s[S_X_R] = s[S_X_T] = s[S_PHI_ROT] / p[P_I_APA]
+            s[S_V_R] = s[S_V_T] = s[S_W_ROT] / p[P_I_APA]
+            s[S_PHI_BA], s[S_W_BA] = s[S_PHI_ROT] / p[P_I_BE], s[S_W_ROT] / p[P_I_BE]
         return s
 
     def rhs(x, u):
@@ -474,8 +554,7 @@ def linearise(cfg, robot_mode: int = 0):
         _truth(state(x), p, y)
         return np.array([y[TRUTH_NAMES.index(n)] for n in LIN_OUTPUTS])
 
-    # perturbations small enough that neither the end stops nor the robot torque limit are reached
-    scale = np.array([1e-3, 1e-2, 1e-6, 1e-4, 1e-3, 1e-2, 1e-3, 1e-2, 1e-6, 1e-4, 1e-3, 1.0, 1e-3])
+    scale = np.array([_LIN_SCALE[k] for k in dyn])
     x0 = np.zeros(nx)
     f0 = rhs(x0, (0.0, 0.0))
     y0 = out(x0)
@@ -510,17 +589,19 @@ def frequency_response(cfg, freqs, robot_mode: int = 0) -> dict[str, np.ndarray]
 # ---------------------------------------------------------------------------------------------------
 def _bind_numba_cache_to_sources() -> None:
     """numba's on-disk cache of a function is keyed on its own file's (mtime, size) only, so editing
-    lugre.py, effects.py or sensors.py (whose kernels are compiled into the plant's) would leave a
-    stale plant kernel. Key the plant kernels' cache on all four files instead (best effort: uses
+    lugre.py, effects.py, sensors.py or mismatch.py (whose kernels are compiled into the plant's) would leave a
+    stale plant kernel. Key the plant kernels' cache on all five files instead (best effort: uses
     numba's cache internals, and silently keeps numba's default if they change)."""
     import os
 
     here = os.path.dirname(os.path.abspath(__file__))
     stamp = []
-    for name in ("plant.py", "lugre.py", "effects.py", "sensors.py"):
+    for name in ("plant.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py"):
         st = os.stat(os.path.join(here, name))
         stamp += [st.st_mtime, st.st_size]
-    for disp in (_advance, _truth, _tick, _run):
+    from rig.sim.sensors import _sense_run
+
+    for disp in (_advance, _truth, _tick, _run, _sense_run):
         try:
             disp._cache._cache_file._source_stamp = tuple(stamp)
         except AttributeError:
