@@ -61,9 +61,23 @@ from rig.sim.effects import (
     ripple_torque,
     stribeck_level,
 )
+from rig.sim.linear import LIN_OUTPUTS as LIN_OUTPUTS
+from rig.sim.linear import frequency_response as frequency_response
+from rig.sim.linear import linearise as linearise
 from rig.sim.lugre import bristle_update, friction_torque, static_map
 from rig.sim.mismatch import alt_static_map, quadrant_load_extra
-from rig.sim.sensors import HIST, MEAS_NAMES, N_ECU, N_MEAS, N_SS, NoiseSource, sense_tick, sensor_params
+from rig.sim.numba_cache import bind_cache_to_sources
+from rig.sim.sensors import (
+    HIST,
+    MEAS_NAMES,
+    N_ECU,
+    N_MEAS,
+    N_SS,
+    NoiseSource,
+    _sense_run,
+    sense_tick,
+    sensor_params,
+)
 
 # ---------------------------------------------------------------------------------------------------
 # parameter vector layout
@@ -500,112 +514,6 @@ def simulate(cfg, T_em_demand, F_lm=0.0, robot_mode=0, omega_sw_cmd=0.0, seed: i
 
 
 # ---------------------------------------------------------------------------------------------------
-# Linearisation of the plant ODE (friction off, motor delay T_l = 0, end stops not touched).
-_DYN = (S_PHI_SW, S_W_SW, S_X_R, S_V_R, S_PHI_BA, S_W_BA, S_PHI_ROT, S_W_ROT, S_X_T, S_V_T, S_T_EM, S_F_LC,
-        S_I_ROB)
-_DYN_2MASS = (S_PHI_SW, S_W_SW, S_PHI_ROT, S_W_ROT, S_T_EM, S_F_LC, S_I_ROB)  # mismatch.two_mass
-# finite-difference perturbation of each state, small enough that neither the end stops nor the
-# robot torque limit are reached
-_LIN_SCALE = {S_PHI_SW: 1e-3, S_W_SW: 1e-2, S_X_R: 1e-6, S_V_R: 1e-4, S_PHI_BA: 1e-3, S_W_BA: 1e-2,
-              S_PHI_ROT: 1e-3, S_W_ROT: 1e-2, S_X_T: 1e-6, S_V_T: 1e-4, S_T_EM: 1e-3, S_F_LC: 1.0,
-              S_I_ROB: 1e-3}
-LIN_OUTPUTS: tuple[str, ...] = ("phi_rot", "omega_rot", "T_1m", "F_r", "T_sen", "x_r")
-_H_LIN = 1e-8  # s: sub-step used to read the ODE right-hand side off the compiled kernel
-
-
-def linearise(cfg, robot_mode: int = 0):
-    """Continuous-time linear model dx/dt = A x + B u, y = C x of the plant ODE, obtained by finite
-    differences of the compiled kernel `_advance` itself (one sub-step of 10 ns: (x(h) - x)/h is the
-    right-hand side to O(h)), so it checks the code rather than a re-derivation.
-
-    The plant is linear once friction is off, the motor delay is zero (a pure delay does not change
-    the T_1m -> phi_rot relation), the end stops and the robot torque limit are not reached and
-    backlash is off. x = the 13 dynamic states (7 with mismatch.two_mass: wheel, rotor, motor lag,
-    force loop, robot integrator), u = (T_em_demand, F_lm), y = LIN_OUTPUTS."""
-    cfg = cfg.model_copy(deep=True)
-    cfg.friction.enabled = False
-    cfg.plant.T_l = 0.0
-    cfg.effects.backlash.enabled = False
-    cfg.effects.rotor_angle_ripple.enabled = False
-    p = plant_params(cfg)
-    h = _H_LIN
-    p[P_A_EM] = -math.expm1(-h / cfg.plant.tau_em)
-    p[P_A_LM] = -math.expm1(-h / cfg.linear_motor.tau_lm)
-    two_mass = cfg.mismatch.two_mass.enabled
-    dyn = list(_DYN_2MASS if two_mass else _DYN)
-    nx = len(dyn)
-
-    def state(x):
-        s = initial_state(cfg)
-        s[dyn] = x
-        if two_mass:  # the rigid chain follows the rotor
-            s[S_X_R] = s[S_X_T] = s[S_PHI_ROT] / p[P_I_APA]
-            s[S_V_R] = s[S_V_T] = s[S_W_ROT] / p[P_I_APA]
-            s[S_PHI_BA], s[S_W_BA] = s[S_PHI_ROT] / p[P_I_BE], s[S_W_ROT] / p[P_I_BE]
-        return s
-
-    def rhs(x, u):
-        s = state(x)
-        _advance(s, np.zeros(NBUF), p, 1, h, u[0], u[1], robot_mode, 0.0)
-        return (s[dyn] - x) / h
-
-    def out(x):
-        y = np.zeros(N_TRUTH)
-        _truth(state(x), p, y)
-        return np.array([y[TRUTH_NAMES.index(n)] for n in LIN_OUTPUTS])
-
-    scale = np.array([_LIN_SCALE[k] for k in dyn])
-    x0 = np.zeros(nx)
-    f0 = rhs(x0, (0.0, 0.0))
-    y0 = out(x0)
-    A = np.empty((nx, nx))
-    C = np.empty((len(LIN_OUTPUTS), nx))
-    for k in range(nx):
-        e = np.zeros(nx)
-        e[k] = scale[k]
-        A[:, k] = (rhs(e, (0.0, 0.0)) - f0) / scale[k]
-        C[:, k] = (out(e) - y0) / scale[k]
-    B = np.empty((nx, 2))
-    B[:, 0] = (rhs(x0, (1e-3, 0.0)) - f0) / 1e-3
-    B[:, 1] = (rhs(x0, (0.0, 1.0)) - f0) / 1.0
-    return A, B, C
-
-
-def frequency_response(cfg, freqs, robot_mode: int = 0) -> dict[str, np.ndarray]:
-    """Complex frequency responses of the linearised plant ODE from the motor torque demand to each of
-    LIN_OUTPUTS, and `G_T1m_phi` = phi_rot / T_1m (rad/Nm), the quantity of the paper's 1-mass model:
-    1 / (J_1m s^2) by eq. (1d) with F_r = 0 (linear motor holding zero force)."""
-    A, B, C = linearise(cfg, robot_mode)
-    out = {n: np.empty(len(freqs), dtype=complex) for n in LIN_OUTPUTS}
-    I = np.eye(A.shape[0])
-    for i, f in enumerate(np.asarray(freqs, dtype=float)):
-        g = C @ np.linalg.solve(1j * 2 * np.pi * f * I - A, B[:, 0])
-        for k, n in enumerate(LIN_OUTPUTS):
-            out[n][i] = g[k]
-    out["G_T1m_phi"] = out["phi_rot"] / out["T_1m"]
-    return out
-
-
-# ---------------------------------------------------------------------------------------------------
-def _bind_numba_cache_to_sources() -> None:
-    """numba's on-disk cache of a function is keyed on its own file's (mtime, size) only, so editing
-    lugre.py, effects.py, sensors.py or mismatch.py (whose kernels are compiled into the plant's) would leave a
-    stale plant kernel. Key the plant kernels' cache on all five files instead (best effort: uses
-    numba's cache internals, and silently keeps numba's default if they change)."""
-    import os
-
-    here = os.path.dirname(os.path.abspath(__file__))
-    stamp = []
-    for name in ("plant.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py"):
-        st = os.stat(os.path.join(here, name))
-        stamp += [st.st_mtime, st.st_size]
-    from rig.sim.sensors import _sense_run
-
-    for disp in (_advance, _truth, _tick, _run, _sense_run):
-        try:
-            disp._cache._cache_file._source_stamp = tuple(stamp)
-        except AttributeError:
-            pass
-
-
-_bind_numba_cache_to_sources()
+# the plant kernels inline the kernels of these files: their cache must follow every one of them
+bind_cache_to_sources((_advance, _truth, _tick, _run, _sense_run),
+                      ("plant.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py"))

@@ -1,0 +1,104 @@
+"""Linear model of the simulated plant's ODE (friction off, motor delay T_l = 0, end stops not touched),
+read off the compiled kernel of rig/sim/plant.py by finite differences; `rig.sim.plant` re-exports it.
+The plant module is imported inside the functions: it imports this one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+LIN_OUTPUTS: tuple[str, ...] = ("phi_rot", "omega_rot", "T_1m", "F_r", "T_sen", "x_r")
+_H_LIN = 1e-8  # s: sub-step used to read the ODE right-hand side off the compiled kernel
+
+
+def _dyn_states(P, two_mass: bool) -> list[int]:
+    """The dynamic states of the plant ODE; mismatch.two_mass: wheel, rotor, motor lag, force loop,
+    robot integrator (the rigid chain follows the rotor)."""
+    if two_mass:
+        return [P.S_PHI_SW, P.S_W_SW, P.S_PHI_ROT, P.S_W_ROT, P.S_T_EM, P.S_F_LC, P.S_I_ROB]
+    return [P.S_PHI_SW, P.S_W_SW, P.S_X_R, P.S_V_R, P.S_PHI_BA, P.S_W_BA, P.S_PHI_ROT, P.S_W_ROT, P.S_X_T,
+            P.S_V_T, P.S_T_EM, P.S_F_LC, P.S_I_ROB]
+
+
+def _lin_scale(P) -> dict[int, float]:
+    """Finite-difference perturbation of each state, small enough that neither the end stops nor the
+    robot torque limit are reached."""
+    return {P.S_PHI_SW: 1e-3, P.S_W_SW: 1e-2, P.S_X_R: 1e-6, P.S_V_R: 1e-4, P.S_PHI_BA: 1e-3, P.S_W_BA: 1e-2,
+            P.S_PHI_ROT: 1e-3, P.S_W_ROT: 1e-2, P.S_X_T: 1e-6, P.S_V_T: 1e-4, P.S_T_EM: 1e-3, P.S_F_LC: 1.0,
+            P.S_I_ROB: 1e-3}
+
+
+def linearise(cfg, robot_mode: int = 0):
+    """Continuous-time linear model dx/dt = A x + B u, y = C x of the plant ODE, obtained by finite
+    differences of the compiled kernel `rig.sim.plant._advance` itself (one sub-step of 10 ns:
+    (x(h) - x)/h is the right-hand side to O(h)), so it checks the code rather than a re-derivation.
+
+    The plant is linear once friction is off, the motor delay is zero (a pure delay does not change
+    the T_1m -> phi_rot relation), the end stops and the robot torque limit are not reached and
+    backlash is off. x = the 13 dynamic states (7 with mismatch.two_mass: wheel, rotor, motor lag,
+    force loop, robot integrator), u = (T_em_demand, F_lm), y = LIN_OUTPUTS."""
+    from rig.sim import plant as P
+
+    cfg = cfg.model_copy(deep=True)
+    cfg.friction.enabled = False
+    cfg.plant.T_l = 0.0
+    cfg.effects.backlash.enabled = False
+    cfg.effects.rotor_angle_ripple.enabled = False
+    p = P.plant_params(cfg)
+    h = _H_LIN
+    p[P.P_A_EM] = -math.expm1(-h / cfg.plant.tau_em)
+    p[P.P_A_LM] = -math.expm1(-h / cfg.linear_motor.tau_lm)
+    two_mass = cfg.mismatch.two_mass.enabled
+    dyn = _dyn_states(P, two_mass)
+    nx = len(dyn)
+
+    def state(x):
+        s = P.initial_state(cfg)
+        s[dyn] = x
+        if two_mass:  # the rigid chain follows the rotor
+            s[P.S_X_R] = s[P.S_X_T] = s[P.S_PHI_ROT] / p[P.P_I_APA]
+            s[P.S_V_R] = s[P.S_V_T] = s[P.S_W_ROT] / p[P.P_I_APA]
+            s[P.S_PHI_BA], s[P.S_W_BA] = s[P.S_PHI_ROT] / p[P.P_I_BE], s[P.S_W_ROT] / p[P.P_I_BE]
+        return s
+
+    def rhs(x, u):
+        s = state(x)
+        P._advance(s, np.zeros(P.NBUF), p, 1, h, u[0], u[1], robot_mode, 0.0)
+        return (s[dyn] - x) / h
+
+    def out(x):
+        y = np.zeros(P.N_TRUTH)
+        P._truth(state(x), p, y)
+        return np.array([y[P.TRUTH_NAMES.index(n)] for n in LIN_OUTPUTS])
+
+    scale = np.array([_lin_scale(P)[k] for k in dyn])
+    x0 = np.zeros(nx)
+    f0 = rhs(x0, (0.0, 0.0))
+    y0 = out(x0)
+    A = np.empty((nx, nx))
+    C = np.empty((len(LIN_OUTPUTS), nx))
+    for k in range(nx):
+        e = np.zeros(nx)
+        e[k] = scale[k]
+        A[:, k] = (rhs(e, (0.0, 0.0)) - f0) / scale[k]
+        C[:, k] = (out(e) - y0) / scale[k]
+    B = np.empty((nx, 2))
+    B[:, 0] = (rhs(x0, (1e-3, 0.0)) - f0) / 1e-3
+    B[:, 1] = (rhs(x0, (0.0, 1.0)) - f0) / 1.0
+    return A, B, C
+
+
+def frequency_response(cfg, freqs, robot_mode: int = 0) -> dict[str, np.ndarray]:
+    """Complex frequency responses of the linearised plant ODE from the motor torque demand to each of
+    LIN_OUTPUTS, and `G_T1m_phi` = phi_rot / T_1m (rad/Nm), the quantity of the paper's 1-mass model:
+    1 / (J_1m s^2) by eq. (1d) with F_r = 0 (linear motor holding zero force)."""
+    A, B, C = linearise(cfg, robot_mode)
+    out = {n: np.empty(len(freqs), dtype=complex) for n in LIN_OUTPUTS}
+    I = np.eye(A.shape[0])
+    for i, f in enumerate(np.asarray(freqs, dtype=float)):
+        g = C @ np.linalg.solve(1j * 2 * np.pi * f * I - A, B[:, 0])
+        for k, n in enumerate(LIN_OUTPUTS):
+            out[n][i] = g[k]
+    out["G_T1m_phi"] = out["phi_rot"] / out["T_1m"]
+    return out
