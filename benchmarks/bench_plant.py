@@ -16,6 +16,9 @@ Entries:
   noise, no output arrays); same peer.
 * ``plant_vs_interpreted``: the same kernel run by the Python interpreter (numba ``py_func``, the
   plain-Python peer, measured in this run on a shorter stretch); ratio = compiled / interpreted.
+* ``plant_mismatch_realtime_factor``: `simulate()` as above with every structural mismatch variant on
+  (``[sim.mismatch] preset = "all"``: 2-mass chain, resolver speed, ECU low-pass, ...); peer: the
+  matched plant measured in the same run; ratio = mismatch / matched.
 * ``plant_step_realtime_factor``: `Plant.step()` + `measure()` called once per tick from a Python
   loop, as dev C's world does; peer: the compiled offline run above; ratio = step / offline (the cost
   of the per-tick Python call).
@@ -82,6 +85,10 @@ def run(quick: bool = False) -> dict:
     physics()
     rtf_phys = T / _best(physics, reps)
 
+    cfg_mm = cfg.model_copy(update={"mismatch": type(cfg.mismatch)(preset="all")})
+    P.simulate(cfg_mm, T_em[:100], F_lm[:100], mode[:100], w_sw[:100])
+    rtf_mm = T / _best(lambda: P.simulate(cfg_mm, T_em, F_lm, mode, w_sw, seed=1), reps)
+
     # interpreted peer: the same sub-step kernel run by CPython (its helper kernels stay compiled)
     p = P.Plant(cfg, seed=1)
     n_int = 20 if quick else 50  # ticks
@@ -110,6 +117,8 @@ def run(quick: bool = False) -> dict:
         "plant_physics_realtime_factor": {
             "value": rtf_phys, "unit": "x realtime", "peer": f"target {TARGET:g}x realtime (issue 3)",
             "ratio": rtf_phys / TARGET},
+        "plant_mismatch_realtime_factor": {
+            "value": rtf_mm, "unit": "x realtime", "peer": f"matched plant: {rtf:.4g}x", "ratio": rtf_mm / rtf},
         "plant_vs_interpreted": {
             "value": rtf, "unit": "x realtime", "peer": f"same kernel interpreted (py_func): {rtf_int:.3g}x",
             "ratio": rtf / rtf_int},

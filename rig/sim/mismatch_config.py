@@ -59,8 +59,8 @@ class EcuLowpass(Section):
     H(s) = w_c^2 / (s^2 + 2 zeta w_c s + w_c^2), w_c = 2 pi cutoff, discretised by Tustin with
     prewarping at w_c, instead of the pure delay `ecu_filter_delay` (which is then not applied;
     `signal_delay` still is). Its phase is not linear in frequency, so no time shift cancels it.
-    Defaults: Butterworth (zeta = 1/sqrt 2) with the DC group delay 2 zeta / w_c = 2.0 ms of the
-    default pure delay."""
+    Defaults: Butterworth (zeta = 1/sqrt 2) whose analogue DC group delay 2 zeta / w_c = 2.0 ms is the
+    default pure delay (1.92 ms after the Tustin mapping)."""
 
     enabled: bool = False
     cutoff: Q("Hz", gt=1, le=450) = 112.5
