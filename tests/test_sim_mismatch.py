@@ -47,6 +47,22 @@ def test_all_off_by_default_preset_all_and_set_overrides():
         load_sim_config(overrides=["mismatch.two_mass.enabled=true", "effects.backlash.enabled=true"])
 
 
+def test_the_simulated_world_does_not_import_the_models():
+    """The mismatch world is the rig's physics: importing the plant, its kernels and its config
+    loads neither the estimator (nor its effect library) nor the identification."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    code = ("import sys, rig.sim.plant, rig.sim.mismatch, rig.sim.mismatch_config, rig.sim.linear; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('estimator', 'identification')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root,
+                         env={**os.environ, "PYTHONPATH": root})
+    assert out.stdout.strip() == "[]"
+
+
 def test_stepping_equals_offline_with_all_variants_on():
     """The filter states of the sensor path are carried tick to tick: stepping the plant gives
     bit-identically the offline run, with every variant on; the 2-mass chain is rigid (x_t = x_r =

@@ -31,7 +31,9 @@ def alt_static_map(omega, F, k0_pos, k0_neg, kw_pos, kw_neg, kr_pos, kr_neg, n, 
     unit Nm s/rad of eq. (3) (its value is the viscous torque at 1 rad/s)."""
     a = abs(omega)
     T = k0_pos + kw_pos * a**n + kr_pos * abs(F) if omega >= 0.0 else k0_neg + kw_neg * a**n + kr_neg * abs(F)
-    return T + rise * math.exp(-((a / omega_s) ** delta))
+    x = a / omega_s
+    # (a pow per sub-step is the costly part of this map: skip it for the exponential decay)
+    return T + rise * math.exp(-(x if delta == 1.0 else x**delta))
 
 
 def lowpass2_coeffs(cutoff: float, zeta: float, dt: float) -> tuple[float, float, float, float, float]:
