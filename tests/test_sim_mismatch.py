@@ -104,6 +104,22 @@ def test_two_mass_has_one_resonance_at_the_two_mass_frequency():
     assert two[0][0] == pytest.approx(f_2m, rel=1e-3)
 
 
+def test_two_mass_friction_sees_the_rotor_speed():
+    """In pre-sliding (|z| << T_fs / sigma0) eq. (2a) reduces to dz/dt = omega_f, so the bristle
+    deflection follows the angle of the body the friction acts on. In the 2-mass chain that is the
+    rotor: |z - phi_rot| stays within 3.5 % of the motion amplitude (the neglected term
+    |omega| sigma0 z / T_fs; 1.5 % measured), where a friction fed a speed one tick old lags the rotor
+    by a tick of motion (6.4 % measured with this input)."""
+    cfg = _cfg(two_mass={})
+    n = 200
+    t = np.arange(n) * DT
+    T_em = 0.001 * np.sin(2 * np.pi * 25.0 * t)
+    tr, _ = simulate(cfg, T_em, robot_mode=1, omega_sw_cmd=0.0)
+    amp = np.max(np.abs(tr["phi_rot"]))
+    assert amp < 0.05 * cfg.friction.k0_pos / cfg.friction.sigma0  # pre-sliding
+    assert np.max(np.abs(tr["z"] - tr["phi_rot"])) < 0.035 * amp
+
+
 # ---------------------------------------------------------------------------------------------------
 def _slide(cfg, omega_sw: float, F_lm: float, T: float = 2.0) -> dict[str, float]:
     """Steady sliding: the steering robot turns the wheel at omega_sw, the linear motor pushes with

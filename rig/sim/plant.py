@@ -205,6 +205,7 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
     bl_on = p[P_BL_ON] != 0.0
     two_mass = p[P_MM_2MASS] != 0.0
     f_rot = p[P_MM_F_ROT] != 0.0
+    w_f_rot = f_rot or two_mass  # 2-mass: the nut is the rotor (its own speed is set per tick only)
     kt_on = p[P_KT_RATIO] != 1.0
     q4_on = p[P_Q4_ON] != 0.0
     ft_on = p[P_FT_ON] != 0.0
@@ -278,7 +279,7 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
 
         # friction (motor side, acting at the ball-screw nut or, mismatch, at the rotor), LuGre eq. (2)
         # with map eq. (3) (or the non-Table-2 truth's map)
-        w_f = w_rot if f_rot else i_be * w_ba
+        w_f = w_rot if w_f_rot else i_be * w_ba
         if fr_on:
             if ft_on:
                 T_fs = alt_static_map(w_f, F_ti, p[P_K0P], p[P_K0N], p[P_KWP], p[P_KWN], p[P_KRP], p[P_KRN],
