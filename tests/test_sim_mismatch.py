@@ -12,7 +12,7 @@ import pytest
 from epsrig.errors import EpsrigError
 from rig.sim.config import SimConfig, load_sim_config
 from rig.sim.mismatch_config import MISMATCH_NAMES
-from rig.sim.plant import Plant, linearise, simulate
+from rig.sim.plant import Plant, frequency_response, linearise, simulate
 from rig.sim.sensors import MEAS_NAMES, N_MEAS, sensor_run
 
 DT = 1e-3
@@ -102,6 +102,21 @@ def test_two_mass_has_one_resonance_at_the_two_mass_frequency():
     r = pl.i_pi / pl.i_APA
     f_2m = math.sqrt(pl.c_sen * (1 / pl.J_sw + r * r / pl.J_1m())) / (2 * math.pi)
     assert two[0][0] == pytest.approx(f_2m, rel=1e-3)
+
+
+def test_two_mass_is_the_1mass_model_at_every_frequency():
+    """With the torsion-bar torque measured, the 2-mass chain is eq. (1d) exactly: phi_rot / T_1m =
+    1 / (J_1m s^2) up to 200 Hz within 1e-3 (the torsion-bar damping, b_sen w / c_sen < 2.2e-3, acts in
+    quadrature and moves the magnitude by its square). The 5-mass chain leaves the 1-mass model by
+    more than 5 % at 200 Hz (belt and ball-gear compliance)."""
+    f = np.array([0.5, 2.0, 10.0, 30.0, 100.0, 200.0])
+    J = SimConfig().plant.J_1m()
+
+    def ratio(cfg):
+        return np.abs(frequency_response(cfg, f, robot_mode=0)["G_T1m_phi"]) * J * (2 * np.pi * f) ** 2
+
+    np.testing.assert_allclose(ratio(_cfg(two_mass={})), 1.0, atol=1e-3)
+    assert abs(ratio(SimConfig())[-1] - 1) > 0.05
 
 
 def test_two_mass_friction_sees_the_rotor_speed():
