@@ -103,12 +103,24 @@ def _option_rows(parser: argparse.ArgumentParser) -> list[str]:
         else:
             name = f"`{a.metavar or a.dest}`"
         default = ""
-        if a.default not in (None, False, [], argparse.SUPPRESS) and a.nargs != 0:
+        if not (a.default is None or a.default is argparse.SUPPRESS or a.default == []
+                or a.nargs == 0 or isinstance(a.default, bool)):
             default = f"`{a.default}`"
+        helptext = _expand(a, parser.prog)
         extra = f" (one of: {', '.join(map(str, a.choices))})" if a.choices else ""
-        extra += " (repeatable)" if isinstance(a, argparse._AppendAction) else ""
-        rows.append(f"| {name} | {default} | {_cell(_expand(a, parser.prog) + extra)} |")
+        if isinstance(a, argparse._AppendAction) and "repeat" not in helptext.lower():
+            extra += " (repeatable)"
+        rows.append(f"| {name} | {default} | {_cell(helptext + extra)} |")
     return rows
+
+
+def _description_lines(parser: argparse.ArgumentParser) -> list[str]:
+    """The description as Markdown: re-flowed, unless the parser keeps its line breaks."""
+    text = parser.description.strip()
+    if issubclass(parser.formatter_class, argparse.RawDescriptionHelpFormatter):
+        return ["```text", *(ln.rstrip() for ln in text.splitlines()), "```"]
+    paragraphs = [" ".join(p.split()) for p in text.split("\n\n")]
+    return "\n\n".join(paragraphs).split("\n")
 
 
 def cli_markdown() -> str:
@@ -131,7 +143,7 @@ def cli_markdown() -> str:
         if helptext:
             lines += [f"*{_cell(helptext)}*", ""]
         if sp.description:
-            lines += [" ".join(sp.description.split()), ""]
+            lines += [*_description_lines(sp), ""]
         lines += ["```", _usage(sp), "```"]
         rows = _option_rows(sp)
         if rows:
