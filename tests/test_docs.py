@@ -54,6 +54,13 @@ def test_generated_reference_matches_the_code(page):
     assert path.read_text() == fresh, f"{path.relative_to(ROOT)} is stale: run python scripts/gen_reference.py"
 
 
+def test_cli_reference_does_not_depend_on_the_terminal_width(monkeypatch):
+    gen = _gen()
+    wide = gen.cli_markdown()
+    monkeypatch.setenv("COLUMNS", "40")
+    assert gen.cli_markdown() == wide
+
+
 def test_every_sub_command_is_in_the_cli_reference():
     gen = _gen()
     text = (DOCS / "reference" / "cli.md").read_text()
