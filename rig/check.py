@@ -120,7 +120,7 @@ class EcuProbe:
         return True
 
     def finish(self, span: float) -> tuple[dict, list[str]]:
-        doc: dict = {"bus": self.cfg.bus, "messages": {}}
+        doc: dict = {"bus": self.cfg.bus, "window": span, "messages": {}}
         problems: list[str] = []
         seen = sum(m.frames for m in self.msgs.values() if m.expected)
         doc["answers"] = seen > 0
@@ -317,8 +317,12 @@ class Check:
             self.step()
         t_end = self.ticks.now()
         ecu_doc, ecu_problems = self.ecu.finish(t_end - t0)
-        for d in self.drives.values():
+        if lc_state is not None:
+            self._loadcell_finish(lc_doc, lc_problems, lc_state, t_end)
+        for d in self.drives.values():  # the window is closed: what follows is not measured
             d.restore(self.wait_until)
+        if lc_state is not None:
+            self._loadcell_restore(lc_problems, lc_state)
         rep.devices["ecu"] = ecu_doc
         rep.problems += ecu_problems
         for name, d in self.drives.items():
@@ -326,8 +330,6 @@ class Check:
             rep.devices[name] = d.doc
             rep.problems += d.problems
             rep.notes += d.notes
-        if lc_state is not None:
-            self._loadcell_finish(lc_doc, lc_problems, lc_state, t_end)
         rep.devices["loadcell"] = lc_doc
         rep.problems += lc_problems
         for name, st in self.bus_state.items():
@@ -372,7 +374,7 @@ class Check:
         mean = sum(xs) / len(xs) if xs else None
         std = math.sqrt(sum((x - mean) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else None
         st = lc.status
-        doc.update(frames=frames, rate=rate, nominal_rate=float(cfg.rate), crc_errors=lc.stats["crc_errors"],
+        doc.update(window=span, frames=frames, rate=rate, nominal_rate=float(cfg.rate), crc_errors=lc.stats["crc_errors"],
                    garbage_bytes=lc.stats["garbage_bytes"], lost_samples=lc.stats["lost_samples"],
                    tared=bool(st & P.ST_TARED), tare_offset=doc.get("info", {}).get("tare_offset"),
                    F_r_mean=mean, F_r_std=std, status=f"0x{st:02X}")
@@ -391,6 +393,9 @@ class Check:
             problems.append("loadcell: amplifier reports overload")
         if frames and not st & P.ST_TARED and not cfg.tare_on_start:
             problems.append("loadcell: not tared and loadcell.tare_on_start = false")
+
+    def _loadcell_restore(self, problems: list, state: dict) -> None:
+        lc, cfg = self.rig.loadcell, self.cfg.loadcell
         try:
             if not state["was_streaming"]:
                 lc.command(P.STOP, b"", self.wait_until)

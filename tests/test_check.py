@@ -40,8 +40,8 @@ def test_healthy_sim_rig_and_nothing_commanded():
     assert all(dev[d]["answers"] for d in ("ecu", "linear_motor", "steering_robot", "loadcell"))
     for name in ("EPS_Sensors1", "EPS_Sensors2", "EPS_Status"):
         m = dev["ecu"]["messages"][name]
-        # frames are counted over a whole number of ticks: the rate is exact to one frame
-        assert abs(m["rate"] - m["nominal_rate"]) <= 1.0 / (DUR * 0.9) + 1e-9 + 0.02 * m["nominal_rate"], m
+        # counted over a whole number of ticks of a lockstep world: exact to one frame
+        assert abs(m["frames"] - dev["ecu"]["window"] * m["nominal_rate"]) <= 1.0, m
         assert m["crc_errors"] == 0 and m["counter_repeated"] == 0 and m["counter_lost"] == 0
     assert dev["ecu"]["override_state"] == "assist" and dev["ecu"]["fault_flags"] == []
     for d in ("linear_motor", "steering_robot"):
@@ -52,7 +52,7 @@ def test_healthy_sim_rig_and_nothing_commanded():
         assert all(v["device"] == v["eds"] for k, v in dev[d]["identity"].items() if k != "serial")
     assert dev["steering_robot"]["pdo"]["TPDO1"]["entries"][2]["index"] == "0x2100"
     lc = dev["loadcell"]
-    assert lc["rate"] == pytest.approx(1000.0, rel=0.02) and lc["crc_errors"] == 0 and lc["garbage_bytes"] == 0
+    assert abs(lc["frames"] - lc["window"] * 1000.0) <= 1.0 and lc["crc_errors"] == 0 and lc["garbage_bytes"] == 0
     # the noise of the simulated amplifier (sim.sensors.noise_F_r = 2 N) at rest
     assert 1.0 < lc["F_r_std"] < 3.0
     # nothing commanded: the check sent SDO requests only (no NMT, SYNC, RPDO, override frame) and
