@@ -22,6 +22,8 @@ Entities (timeline `t`, seconds of rig time):
 
 Where it goes: `spawn=True` starts (or connects to) a rerun viewer; otherwise the recording is saved
 to `rrd_path` (next to the MCAP log, same stem, `.rrd`). `display_available()` decides the default.
+Both carry the layout of `procedures/live_blueprint.py`; a saved recording is written in chunks of
+a few seconds per series, a viewer gets every batch as it comes.
 """
 
 from __future__ import annotations
@@ -174,11 +176,17 @@ class LiveView:
 def _serve(name: str, rrd: str | None, spawn: bool) -> None:
     import rerun as rr
 
+    if __package__:
+        from .live_blueprint import ROWS_PER_CHUNK, SeriesChunks, blueprint
+    else:  # run as a script: this folder is on sys.path, the package is not imported
+        from live_blueprint import ROWS_PER_CHUNK, SeriesChunks, blueprint
+
     rec = rr.RecordingStream("epsrig")
     if spawn:
-        rec.spawn(connect=True)
+        rec.spawn(connect=True, default_blueprint=blueprint())
     else:
-        rec.save(rrd)
+        rec.save(rrd, default_blueprint=blueprint())
+    series = SeriesChunks(rec, rows=0 if spawn else ROWS_PER_CHUNK)  # a file is not watched live
     rec.send_recording_name(name)
     for key, path in ENTITIES.items():
         rec.log(path, rr.SeriesLines(names=key), static=True)
@@ -200,12 +208,10 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
             (n,) = struct.unpack_from("<I", payload)
             t = np.frombuffer(payload, dtype=np.float64, count=n, offset=4)
             vals = np.frombuffer(payload, dtype=np.float64, count=n * k, offset=4 + 8 * n).reshape(n, k)
-            times = [rr.TimeColumn("t", duration=t)]
             for j, path in enumerate(paths):
-                rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=vals[:, j].copy()))
+                series.add(path, t, vals[:, j])
             # "watch the error fall": the residual of the model this run estimates with
-            res = vals[:, _I_FR] - vals[:, _I_FR_HAT]
-            rec.send_columns(RESIDUAL, indexes=times, columns=rr.Scalars.columns(scalars=res))
+            series.add(RESIDUAL, t, vals[:, _I_FR] - vals[:, _I_FR_HAT])
         elif kind == b"E":
             ev = json.loads(payload)
             rec.set_time("t", duration=ev["t"])
@@ -216,6 +222,7 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
                 rec.log("markers/step", rr.Scalars(0.0))
             elif kd in ("fault", "abort"):
                 rec.log("markers/fault", rr.Scalars(0.0))
+    series.flush()
     rec.flush()
     rec.disconnect()
 
