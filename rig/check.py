@@ -24,6 +24,7 @@ import math
 import os
 import select
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -427,11 +428,28 @@ def _open_lab_buses(cfg: RigConfig) -> tuple[dict, list[str]]:
     return buses, problems
 
 
-def check_rig(cfg: RigConfig, seed: int = 0, faults=None, duration: float = DURATION, probe=None) -> Report:
-    """Open the rig of `cfg` (not started), check every device, close it.  `probe(check)` (tests)
-    is called with the Check after the run, before the rig closes."""
+@contextmanager
+def opened_rig(cfg: RigConfig, seed: int = 0, faults=None):
+    """The rig of `cfg` opened for a check (never started), closed after; the drivers' warnings
+    are held back meanwhile (they repeat what the report says)."""
     from rig.rig import open_rig
 
+    quiet_python_can()
+    rig_log = logging.getLogger("rig")
+    level = rig_log.level
+    rig_log.setLevel(logging.ERROR)
+    try:
+        rig = open_rig(cfg, seed=seed, faults=faults)
+        try:
+            yield rig
+        finally:
+            rig.close()
+    finally:
+        rig_log.setLevel(level)
+
+
+def check_rig(cfg: RigConfig, seed: int = 0, faults=None, duration: float = DURATION) -> Report:
+    """Open the rig of `cfg` (not started), check every device, close it."""
     if not duration > 0:
         raise EpsrigError(f"--duration must be > 0 s (got {duration})")
     if faults and cfg.kind != "sim":
@@ -442,17 +460,5 @@ def check_rig(cfg: RigConfig, seed: int = 0, faults=None, duration: float = DURA
             rep = Report(cfg.name, cfg.kind, duration, buses=buses, problems=problems)
             rep.devices = {d: {"answers": None, "not_probed": "a bus or port of the rig cannot open"} for d in DEVICES}
             return rep
-    quiet_python_can()
-    rig_log = logging.getLogger("rig")
-    level = rig_log.level
-    rig_log.setLevel(logging.ERROR)  # the drivers' warnings repeat what the report says
-    rig = open_rig(cfg, seed=seed, faults=faults)
-    try:
-        chk = Check(rig, cfg, duration)
-        rep = chk.run()
-        if probe is not None:
-            probe(chk)
-        return rep
-    finally:
-        rig.close()
-        rig_log.setLevel(level)
+    with opened_rig(cfg, seed, faults) as rig:
+        return Check(rig, cfg, duration).run()

@@ -12,7 +12,7 @@ import can
 import pytest
 
 from epsrig.cli import main
-from rig.check import check_rig
+from rig.check import Check, opened_rig
 from rig.check_canopen import DriveProbe
 from rig.config import config_file, load_rig
 from rig.sim import drive_emulator
@@ -21,16 +21,12 @@ from rig.sim.faults import KINDS
 DUR = 0.2  # s of rig time: 200 sensor frames, 20 heartbeats per drive
 
 
-def _check(faults=(), sets=(), **kw):
-    seen = {}
-
-    def probe(chk):
-        seen["check"] = chk
-        seen["world"] = chk.rig.world
-        seen["sent"] = list(chk.sent)
-
-    rep = check_rig(load_rig("sim", ["log_raw=false", *sets]), faults=list(faults), duration=DUR, probe=probe, **kw)
-    return rep, seen
+def _check(faults=(), sets=()):
+    """(report, world after the check, frames the check sent)."""
+    cfg = load_rig("sim", ["log_raw=false", *sets])
+    with opened_rig(cfg, faults=list(faults)) as rig:
+        chk = Check(rig, cfg, DUR)
+        return chk.run(), {"world": rig.world, "sent": list(chk.sent)}
 
 
 def test_healthy_sim_rig_and_nothing_commanded():
