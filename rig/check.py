@@ -454,6 +454,10 @@ def check_rig(cfg: RigConfig, seed: int = 0, faults=None, duration: float = DURA
         raise EpsrigError(f"--duration must be > 0 s (got {duration})")
     if faults and cfg.kind != "sim":
         raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
+    # the files the config names, before any bus opens (a failing open_rig leaves its buses open)
+    config_file(cfg.ecu.dbc, "ecu.dbc")
+    for n in ("linear_motor", "steering_robot"):
+        config_file(getattr(cfg, n).eds, f"{n}.eds")
     if cfg.kind != "sim":
         buses, problems = _open_lab_buses(cfg)
         if problems:

@@ -180,3 +180,13 @@ def test_lab_rig_without_hardware_names_each_bus(capsys):
     assert any("[buses.drives]" in p and "'pcan'" in p for p in problems), err
     assert any("[buses.ecu]" in p for p in problems), err
     assert "uptime" not in err and "Traceback" not in err
+
+
+def test_missing_config_file_is_one_line():
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", "import sys; from epsrig.cli import main; sys.exit(main())",
+                        "check", "--set", "ecu.dbc=nope.dbc"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [p.stderr.strip()] and "ecu.dbc" in p.stderr, p.stderr
