@@ -183,10 +183,14 @@ def test_lab_rig_without_hardware_names_each_bus(capsys):
 
 
 def test_missing_config_file_is_one_line():
+    import os
     import subprocess
     import sys
+    from pathlib import Path
 
+    repo = Path(__file__).resolve().parent.parent
     p = subprocess.run([sys.executable, "-c", "import sys; from epsrig.cli import main; sys.exit(main())",
-                        "check", "--set", "ecu.dbc=nope.dbc"], capture_output=True, text=True, timeout=120)
+                        "check", "--set", "ecu.dbc=nope.dbc"], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(repo)), cwd=repo)
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [p.stderr.strip()] and "ecu.dbc" in p.stderr, p.stderr
