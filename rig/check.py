@@ -89,6 +89,12 @@ class _MsgTally:
         self.has_crc = "CRC" in codec.index
         self.last: tuple | None = None
 
+    def restart(self) -> None:
+        """Count from here on (the alive counter's last value stays: no false gap)."""
+        self.frames = self.crc_errors = self.dlc_errors = 0
+        if self.cc is not None:
+            self.cc.repeated = self.cc.lost = 0
+
     def add(self, data: bytes) -> None:
         self.frames += 1
         c = self.codec
@@ -308,7 +314,9 @@ class Check:
         rep = Report(cfg.name, cfg.kind, self.duration)
         lc_doc, lc_problems, lc_state = self._loadcell_open()
         t0 = self.ticks.now()
-        self._pump()
+        self._pump()  # what queued up while the rig was opened: heartbeats and EMCY count, ECU rates not
+        for m in self.ecu.msgs.values():
+            m.restart()
         if lc_state is not None:
             lc_state = self._loadcell_start(lc_doc, lc_problems)
         for d in self.drives.values():
