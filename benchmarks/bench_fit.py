@@ -7,7 +7,7 @@ the ratio says how much identification costs on top of the unavoidable I/O.
 
 The log is a `preload-id` run of the full simulated rig (procedures.engine.run_procedure) when the
 stack is available; otherwise the simulated plant is driven with the same plan and written through
-epsrig.logfile (same signals, events and length), noted in the result.
+epsrig.log (same signals, events and length), noted in the result.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def _make_log(path: Path, quick: bool) -> str:
 
     import numpy as np
 
-    from epsrig.logfile import LogWriter
+    from epsrig.log import LogWriter
     from rig.sim.config import load_sim_config
     from rig.sim.plant import simulate
 
@@ -52,7 +52,7 @@ def _make_log(path: Path, quick: bool) -> str:
 
 def run(quick: bool = False) -> dict:
     from epsrig.commands.fit import base_params, fit_friction_logs
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
     from identification.segments import OPTIONAL, REQUIRED
 
     with tempfile.TemporaryDirectory() as d:

@@ -36,7 +36,7 @@ def make_data(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_mcap(path: Path, t: np.ndarray, v: np.ndarray, compression: str) -> float:
-    from epsrig.logfile import LogWriter
+    from epsrig.log import LogWriter
 
     t0 = time.perf_counter()
     with LogWriter(path, metadata={"procedure": "bench"}, compression=compression) as w:
@@ -60,7 +60,7 @@ def write_mdf(path: Path, t: np.ndarray, v: np.ndarray) -> float:
 
 
 def read_ours(path: Path) -> dict:
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
 
     with LogReader(path) as r:
         return r.signals(NAMES)

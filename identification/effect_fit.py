@@ -217,7 +217,7 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
 
 def read_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
     """Read one log and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
 
     r = LogReader(path)
     have = set(r.signal_names())

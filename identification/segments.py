@@ -380,7 +380,7 @@ def read_log(path: Path | str, names=REQUIRED, optional=OPTIONAL):
 
     Raises EpsrigError naming the missing signal and the ones the log has.
     """
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
 
     r = LogReader(path)
     have = set(r.signal_names())

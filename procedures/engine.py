@@ -636,7 +636,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     seed = int(getattr(prep.params, "seed", 0))
     writer = None
     if write_log:
-        from epsrig.logfile import LogWriter
+        from epsrig.log import LogWriter
 
         writer = LogWriter(log_path, metadata={
             "procedure": name,

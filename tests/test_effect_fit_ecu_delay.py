@@ -12,7 +12,7 @@ from test_compare_arrays import P, synth
 
 from epsrig.cli import main
 from epsrig.config import config_dir
-from epsrig.logfile import LogWriter
+from epsrig.log import LogWriter
 from identification import compare as C
 from identification import effect_fit
 from identification.effect_fit import ECU_DELAY, align, prepare

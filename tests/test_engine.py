@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from conftest import SHORT
 
-from epsrig.logfile import LogReader
+from epsrig.log import LogReader
 from procedures import get, load_params
 from procedures.base import Mech
 from procedures.engine import COMMAND_NAMES, SIGNAL_NAMES

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from epsrig.logfile import LogReader
+from epsrig.log import LogReader
 
 REPO = Path(__file__).resolve().parent.parent
 FAULT_KINDS = ["ecu_silent", "ecu_bad_crc", "drive_fault", "loadcell_dropout", "loadcell_garbage", "estop",
@@ -173,7 +173,7 @@ def test_override_frames_on_the_bus_within_limits(tmp_path):
     beyond the limit or a step beyond the slew rate, whatever the control law demands."""
     import cantools
 
-    from epsrig.logfile import LogWriter
+    from epsrig.log import LogWriter
     from procedures.base import Procedure, ProcedureParams, Step
     from procedures.engine import Engine, prepare
     from rig.rig import open_rig

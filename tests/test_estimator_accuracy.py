@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from epsrig.logfile import LogReader
+from epsrig.log import LogReader
 from estimator import estimate_log_arrays
 from estimator.params import EpsParams
 

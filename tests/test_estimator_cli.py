@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from epsrig.logfile import LogReader, LogWriter
+from epsrig.log import LogReader, LogWriter
 from estimator import estimate_log_arrays
 from estimator.params import EpsParams
 

@@ -1,4 +1,4 @@
-"""`epsrig fit ...` on logs written through epsrig.logfile from synthetic arrays: the CLI contract
+"""`epsrig fit ...` on logs written through epsrig.log from synthetic arrays: the CLI contract
 (JSON shape, params file validity, reports, --per-log, bad input) independent of the simulated rig."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from epsrig.cli import main
-from epsrig.logfile import LogWriter
+from epsrig.log import LogWriter
 from estimator.params import load_params
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from epsrig.cli import main
-from epsrig.importers import export_csv, import_file
-from epsrig.logfile import LogReader, LogWriter
+from epsrig.log import LogReader, LogWriter
+from epsrig.log.importers import export_csv, import_file
 
 
 def run_cli(capsys, *argv) -> tuple[int, str, str]:

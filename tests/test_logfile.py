@@ -1,4 +1,4 @@
-"""The MCAP run log (epsrig/logfile.py): round trips, standard-reader validity, crash safety."""
+"""The MCAP run log (epsrig.log): round trips, standard-reader validity, crash safety."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
 from epsrig.errors import EpsrigError
-from epsrig.logfile import LogReader, LogWriter
+from epsrig.log import LogReader, LogWriter
 
 NAMES = ["T_sen", "T_em", "omega_rot", "phi_rot", "F_r"]
 
@@ -253,7 +253,7 @@ def test_flushed_every_half_second_while_open(tmp_path):
 _CHILD = textwrap.dedent("""
     import sys, time
     import numpy as np
-    from epsrig.logfile import LogWriter
+    from epsrig.log import LogWriter
     names = ["T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "delta_sw", "omega_sw", "temp",
              "F_r_hat"]
     w = LogWriter(sys.argv[1], metadata={"procedure": "crash_test"})

@@ -141,7 +141,7 @@ def _online_rms(path: str) -> float | None:
     """RMS of the online F_r_hat (logged on /estimator) against F_r."""
     import numpy as np
 
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
 
     r = LogReader(path)
     try:

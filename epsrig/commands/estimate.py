@@ -54,7 +54,7 @@ def handler(args) -> int:
     from epsrig.cli import emit_json, say
     from epsrig.config import resolve
     from epsrig.errors import EpsrigError
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
     from estimator.params import load_params
 
     params_path = resolve(args.params)
@@ -104,7 +104,7 @@ def handler(args) -> int:
         say(f"{args.log}: no F_r signal - estimate written without error figures")
 
     if args.out:
-        from epsrig.logfile import LogWriter
+        from epsrig.log import LogWriter
 
         cols = ["F_r_hat", "T_f_hat", "F_r_raw", "T_f_model", "z", "T_1m", "limiter", "k0_pos", "k0_neg"]
         if args.smoother:

@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
 
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
-    from epsrig.importers import import_file
+    from epsrig.log.importers import import_file
 
     res = import_file(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force)
     for w in res.warnings:

@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
 
 
 def describe(path) -> dict:
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
 
     with LogReader(path) as r:
         return {"file": str(path), "duration": r.duration, "truncated": r.truncated, "notes": list(r.notes),

@@ -1,0 +1,291 @@
+"""An MCAP writer that keeps one pending chunk per channel and flushes them all on a log-time clock.
+
+Chunks hold messages of *one* channel each, so a reader can view a chunk of fixed-size records as a
+numpy structured array.  A channel's pending chunk is written when it reaches ``chunk_size`` bytes,
+and all pending chunks are written (and the file flushed) at least every ``flush_interval`` s of log
+time, so a killed writer loses at most that much.  A chunk is followed by its message index;
+``_finish`` writes the summary section (schemas, channels, statistics, chunk indexes, metadata
+indexes, summary offsets) and the footer, so standard readers use the index.
+
+Time: MCAP ``log_time``/``publish_time`` are ``round((t - log_time_origin) * 1e9)`` ns (clamped at
+0), where ``t`` is the float64 time in s that the payload carries.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import struct
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from epsrig.errors import EpsrigError
+from epsrig.log.metadata import dumps
+from epsrig.log.records import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_HEADER,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    pmap,
+    pstr,
+    record,
+    summary_and_footer,
+)
+from epsrig.log.schema import (
+    DEFAULT_CHUNK_SIZE,
+    DEFAULT_COMPRESSION,
+    DEFAULT_RAW_COMPRESSION,
+    FLUSH_INTERVAL,
+    LIBRARY,
+    PROFILE,
+    RAW_KINDS,
+)
+
+SETTLE_N = 64  # deferred online records moved into a channel's chunk buffer at a time
+
+
+@dataclass
+class _WChan:
+    id: int
+    topic: str
+    kind: str  # "signals" | "can" | "serial" | "events"
+    fields: list[str] = field(default_factory=list)
+    rec: np.dtype | None = None
+    st: struct.Struct | None = None
+    buf: bytearray = field(default_factory=bytearray)
+    idx: bytearray = field(default_factory=bytearray)  # (log_time u64, offset u64) pairs
+    n_buf: int = 0
+    lt_min: int = 0
+    lt_max: int = 0
+    lt_last: int = -1
+    idx_sorted: bool = True
+    seq: int = 0
+    count: int = 0
+    # online writes are deferred: records and their log times are collected in lists and moved
+    # into buf/idx SETTLE_N at a time (_settle), so neither a tick nor a flush pays much for it;
+    # pend_bytes counts their bytes
+    pend: list = field(default_factory=list)
+    pend_lt: list = field(default_factory=list)
+    pend_bytes: int = 0
+
+
+
+class ChunkWriter:
+    """The MCAP file under a LogWriter: channels, per-channel chunks, metadata, summary, footer.
+
+    ``compression``: "none" or "zstd" for channels of every kind but RAW_KINDS, which use
+    ``raw_compression``.  ``chunk_size``: upper bound in bytes of one chunk's uncompressed records.
+    ``flush_interval``: all pending chunks are written and the file flushed at least this often in
+    log time (s).  ``log_time_origin``: subtracted from ``t`` before it becomes the MCAP log_time.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, compression: str = DEFAULT_COMPRESSION,
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, flush_interval: float = FLUSH_INTERVAL,
+                 zstd_level: int = 1, log_time_origin: float = 0.0,
+                 raw_compression: str = DEFAULT_RAW_COMPRESSION):
+        for c in (compression, raw_compression):
+            if c not in ("zstd", "none", ""):
+                raise EpsrigError(f"{path}: unknown log compression {c!r} (zstd or none)")
+        self.path = Path(path)
+        self._compression = "" if compression in ("none", "") else "zstd"
+        self._raw_compression = "" if raw_compression in ("none", "") else "zstd"
+        if self._compression or self._raw_compression:
+            import zstandard
+
+            self._zc = zstandard.ZstdCompressor(level=zstd_level)
+        self._chunk_size = int(chunk_size)
+        self._flush_interval = float(flush_interval)
+        self._origin = float(log_time_origin)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._f = open(self.path, "wb")  # noqa: SIM115 - closed in _finish()
+        except OSError as e:
+            raise EpsrigError(f"{self.path}: cannot write the log: {e.strerror or e}") from None
+        self._pos = 0
+        self._chans: dict[str, _WChan] = {}
+        self._schemas: list[bytes] = []  # schema records, for the summary
+        self._channel_recs: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._metadata_count = 0
+        self._last_flush_lt: int | None = None
+        self._lt_range: list[int] | None = None
+        self._n_chunks = 0
+        self._closed = False
+        self._emit(MAGIC)
+        self._emit(record(OP_HEADER, pstr(PROFILE) + pstr(LIBRARY)))
+
+    # -- low level -----------------------------------------------------------------------------------
+    def _emit(self, data: bytes | bytearray | memoryview) -> int:
+        pos = self._pos
+        self._f.write(data)
+        self._pos += len(data)
+        return pos
+
+    def _ns(self, t: float) -> int:
+        x = (t - self._origin) * 1e9
+        return int(round(x)) if x > 0 and math.isfinite(x) else 0
+
+    def _ns_array(self, t: np.ndarray) -> np.ndarray:
+        x = np.rint((t - self._origin) * 1e9)
+        x = np.where(np.isfinite(x) & (x > 0), x, 0.0)
+        return x.astype(np.uint64)
+
+    def _register(self, topic: str, kind: str, schema_name: str, schema_encoding: str,
+                  schema_data: bytes, message_encoding: str, meta: dict[str, str]) -> _WChan:
+        if self._closed:
+            raise EpsrigError(f"{self.path}: log is closed")
+        if topic in self._chans:
+            raise EpsrigError(f"{self.path}: channel {topic} already exists")
+        cid = len(self._chans) + 1
+        schema = record(OP_SCHEMA, struct.pack("<H", cid) + pstr(schema_name) + pstr(schema_encoding)
+                         + struct.pack("<I", len(schema_data)) + schema_data)
+        meta = {"epsrig.kind": kind, **meta}
+        chan = record(OP_CHANNEL, struct.pack("<HH", cid, cid) + pstr(topic) + pstr(message_encoding)
+                       + pmap(meta))
+        self._emit(schema)
+        self._emit(chan)
+        self._schemas.append(schema)
+        self._channel_recs.append(chan)
+        ch = _WChan(cid, topic, kind)
+        self._chans[topic] = ch
+        return ch
+
+    def _append(self, ch: _WChan, lt: int, rec: bytes) -> None:
+        ch.pend.append(rec)
+        ch.pend_lt.append(lt)
+        ch.pend_bytes += len(rec)
+        ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+        ch.count += 1
+        if len(ch.buf) + ch.pend_bytes >= self._chunk_size:
+            self._write_chunk(ch)
+        elif len(ch.pend_lt) >= SETTLE_N:
+            self._settle(ch)
+        self._maybe_flush(lt)
+
+    def _settle(self, ch: _WChan) -> None:
+        """Move the deferred records of ``ch`` into its chunk buffer and message index (the same
+        bytes as appending them one by one)."""
+        lts = ch.pend_lt
+        if not lts:
+            return
+        recs = ch.pend
+        n = len(lts)
+        lo, hi = min(lts), max(lts)
+        if ch.n_buf == 0:
+            ch.lt_min, ch.lt_max = lo, hi
+        else:
+            ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
+        if ch.idx_sorted and (lts[0] < ch.lt_last or lts != sorted(lts)):
+            ch.idx_sorted = False
+        ch.lt_last = lts[-1]
+        pairs = [0] * (2 * n)  # (log_time, offset) pairs of the message index, built in C loops
+        pairs[0::2] = lts
+        pairs[1::2] = itertools.accumulate(map(len, recs[:-1]), initial=len(ch.buf))
+        ch.idx += struct.pack(f"<{2 * n}Q", *pairs)
+        ch.buf += b"".join(recs)
+        ch.n_buf += n
+        ch.pend = []
+        ch.pend_lt = []
+        ch.pend_bytes = 0
+
+    def _maybe_flush(self, lt: int) -> None:
+        if self._last_flush_lt is None or lt < self._last_flush_lt:
+            self._last_flush_lt = lt
+        elif lt - self._last_flush_lt >= self._flush_interval * 1e9:
+            self.flush()
+            self._last_flush_lt = lt
+
+    def _write_chunk(self, ch: _WChan) -> None:
+        if ch.pend_lt:
+            self._settle(ch)
+        if ch.n_buf == 0:
+            return
+        data = bytes(ch.buf)
+        idx = ch.idx
+        if not ch.idx_sorted:
+            a = np.frombuffer(bytes(idx), dtype="<u8").reshape(-1, 2)
+            idx = a[np.argsort(a[:, 0], kind="stable")].tobytes()
+        method = self._raw_compression if ch.kind in RAW_KINDS else self._compression
+        comp = self._zc.compress(data) if method else data
+        crc = zlib.crc32(data)
+        body_head = (struct.pack("<QQQI", ch.lt_min, ch.lt_max, len(data), crc) + pstr(method)
+                     + struct.pack("<Q", len(comp)))
+        head = struct.pack("<BQ", OP_CHUNK, len(body_head) + len(comp)) + body_head
+        chunk_start = self._emit(head)
+        self._emit(comp)
+        chunk_len = self._pos - chunk_start
+        mi = record(OP_MESSAGE_INDEX, struct.pack("<HI", ch.id, len(idx)) + bytes(idx))
+        mi_start = self._emit(mi)
+        self._chunk_indexes.append(record(
+            OP_CHUNK_INDEX,
+            struct.pack("<QQQQ", ch.lt_min, ch.lt_max, chunk_start, chunk_len)
+            + struct.pack("<I", 10) + struct.pack("<HQ", ch.id, mi_start)
+            + struct.pack("<Q", len(mi)) + pstr(method)
+            + struct.pack("<QQ", len(comp), len(data))))
+        self._stats_chunk(ch)
+        ch.buf = bytearray()
+        ch.idx = bytearray()
+        ch.n_buf = 0
+        ch.idx_sorted = True
+        ch.lt_last = -1
+        self._f.flush()
+
+    def _stats_chunk(self, ch: _WChan) -> None:
+        if self._lt_range is None:
+            self._lt_range = [ch.lt_min, ch.lt_max]
+        else:
+            self._lt_range[0] = min(self._lt_range[0], ch.lt_min)
+            self._lt_range[1] = max(self._lt_range[1], ch.lt_max)
+        self._n_chunks += 1
+
+    # -- public API ----------------------------------------------------------------------------------
+    def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None:
+        """A Metadata record (values stored as JSON strings).  Several ``run`` records are merged by
+        the reader in order, so a writer may add keys later."""
+        rec = record(OP_METADATA, pstr(name) + pmap({str(k): dumps(v) for k, v in metadata.items()}))
+        off = self._emit(rec)
+        self._metadata_indexes.append(record(OP_METADATA_INDEX, struct.pack("<QQ", off, len(rec))
+                                              + pstr(name)))
+        self._metadata_count += 1
+
+    def flush(self) -> None:
+        """Write every pending chunk and flush the file (no fsync)."""
+        for ch in self._chans.values():
+            self._write_chunk(ch)
+        self._f.flush()
+
+    def _finish(self) -> None:
+        """DataEnd, the summary section and the footer; closes the file (pending chunks first)."""
+        self.flush()
+        self._emit(record(OP_DATA_END, struct.pack("<I", 0)))
+        summary_start = self._pos
+        counts = b"".join(struct.pack("<HQ", c.id, c.count) for c in self._chans.values())
+        lt0, lt1 = self._lt_range or (0, 0)
+        stats = record(OP_STATISTICS, struct.pack(
+            "<QHIIIIQQ", sum(c.count for c in self._chans.values()), len(self._schemas), len(self._chans),
+            0, self._metadata_count, self._n_chunks, lt0, lt1)
+            + struct.pack("<I", len(counts)) + counts)
+        groups: list[tuple[int, list[bytes]]] = [
+            (OP_SCHEMA, self._schemas), (OP_CHANNEL, self._channel_recs), (OP_STATISTICS, [stats]),
+            (OP_CHUNK_INDEX, self._chunk_indexes), (OP_METADATA_INDEX, self._metadata_indexes)]
+        self._emit(summary_and_footer(summary_start, groups))
+        self._f.close()
+        self._closed = True
+
+    @property
+    def closed(self) -> bool:
+        return self._closed

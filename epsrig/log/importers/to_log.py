@@ -1,0 +1,73 @@
+"""An imported file into an epsrig log: pick the reader by suffix, validate everything first, then
+write the log under a temporary name and rename it, so a failed import leaves no half file and never
+touches an existing log unless ``force``."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from epsrig.errors import EpsrigError
+from epsrig.log.importers.columns import ImportResult, TimeBase, parse_maps
+from epsrig.log.importers.csv_file import read_csv
+from epsrig.log.importers.mat import read_mat
+from epsrig.log.importers.mdf import read_mdf
+from epsrig.log.writer import LogWriter
+
+
+def write_log(out: Path, timebases: list[TimeBase], metadata: dict, force: bool = False) -> None:
+    """Write time bases as signal channels (``/signals``, ``/signals_2``, ...) atomically."""
+    out = Path(out)
+    if out.exists() and not force:
+        raise EpsrigError(f"{out}: exists already (use --force to overwrite)")
+    tmp = out.with_name(out.name + ".partial")
+    t0 = min((float(tb.t[0]) for tb in timebases if len(tb.t)), default=0.0)
+    try:
+        with LogWriter(tmp, metadata=metadata, log_time_origin=min(t0, 0.0)) as w:
+            for i, tb in enumerate(timebases):
+                topic = "/signals" if i == 0 else f"/signals_{i + 1}"
+                w.add_signals(topic, [c.name for c in tb.columns], units={c.name: c.unit for c in tb.columns})
+                if tb.columns:
+                    w.write_block(topic, tb.t, np.column_stack([c.values for c in tb.columns]))
+                else:
+                    w.write_block(topic, tb.t, np.zeros((len(tb.t), 0)))
+        os.replace(tmp, out)
+    except BaseException:
+        if tmp.exists():
+            tmp.unlink()
+        raise
+
+
+def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, maps: Iterable[str] | None = None,
+                allow_nan: bool = False, force: bool = False) -> ImportResult:
+    """Import a .csv, .mf4/.mdf/.dat or .mat file into an epsrig log (default: same name, .mcap)."""
+    path = Path(path)
+    mp = parse_maps(maps)
+    ext = path.suffix.lower()
+    if ext in (".csv", ".txt", ".tsv"):
+        tb, warnings = read_csv(path, mp, allow_nan)
+        tbs, fmt = [tb], "csv"
+    elif ext in (".mf4", ".mdf", ".dat", ".mf3"):
+        tbs, warnings = read_mdf(path, mp, allow_nan)
+        fmt = "mdf"
+    elif ext == ".mat":
+        tb, warnings = read_mat(path, mp, allow_nan)
+        tbs, fmt = [tb], "mat"
+    else:
+        raise EpsrigError(f"{path}: unknown file type {ext or '(none)'!r} (expected .csv, .mf4 or .mat)")
+    unused = [s for s in mp if not any(c.source == s or c.source.startswith(s + " ") for tb in tbs
+                                       for c in tb.columns) and mp[s] != "t"]
+    if unused:
+        warnings.append(f"{path}: --map source(s) not found in the file: {', '.join(unused)}")
+    out = Path(out) if out else path.with_suffix(".mcap")
+    if out.resolve() == path.resolve():
+        raise EpsrigError(f"{out}: the output would overwrite the input")
+    meta = {"procedure": "import", "source_file": str(path), "source_format": fmt,
+            "column_map": mp, "import_warnings": warnings}
+    write_log(out, tbs, meta, force=force)
+    signals = [c.name for tb in tbs for c in tb.columns]
+    return ImportResult(out, int(len(tbs[0].t)), signals, warnings, fmt)
+

@@ -1,0 +1,76 @@
+"""Run metadata values: JSON strings in MCAP Metadata records, and the provenance the writer adds
+(epsrig version, git commit, start time)."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import subprocess
+from pathlib import Path
+from typing import Any
+
+
+def _json_default(o: Any) -> Any:
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    if hasattr(o, "__fspath__"):
+        return os.fspath(o)
+    if hasattr(o, "model_dump"):
+        return o.model_dump()
+    if isinstance(o, set | frozenset):
+        return sorted(o)
+    return str(o)
+
+
+def _finite(o: Any) -> Any:
+    """JSON for Foxglove: non-finite floats become null (JSON has no NaN)."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {str(k): _finite(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_finite(v) for v in o]
+    return o
+
+
+def dumps(o: Any) -> str:
+    """A metadata value or event payload as strict JSON (arrays as lists, NaN as null)."""
+    return json.dumps(_finite(json.loads(json.dumps(o, default=_json_default))), allow_nan=False)
+
+
+def loads(v: str) -> Any:
+    """A metadata value back (the string itself when it is not JSON)."""
+    try:
+        return json.loads(v)
+    except ValueError:
+        return v
+
+
+_GIT_COMMIT: str | None = None
+
+
+def git_commit() -> str:
+    """The epsrig source tree's git commit ('' when unknown); computed once per process."""
+    global _GIT_COMMIT
+    if _GIT_COMMIT is None:
+        try:
+            root = Path(__file__).resolve().parents[2]
+            out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
+            _GIT_COMMIT = out.stdout.strip() if out.returncode == 0 else ""
+        except (OSError, subprocess.SubprocessError):
+            _GIT_COMMIT = ""
+    return _GIT_COMMIT
+
+
+def utc_now() -> str:
+    """Now as ISO 8601 UTC with milliseconds, ``...Z``."""
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def version() -> str:
+    import epsrig
+
+    return epsrig.__version__
