@@ -10,6 +10,10 @@ Entries:
 * ``log_read_vs_fromfile``: ratio = ``numpy.fromfile`` of the raw float64 data / ours (the limit).
 * ``log_read_zstd``: the same log written with zstd chunks; ratio = asammdf / ours (why the default
   compression is none).
+* ``log_read_vs_mcap``: a 5 min log (300 k samples, the first 5 min of the same data) read with the
+  ``mcap`` library (``make_reader(f).iter_messages``, payloads joined and viewed as a numpy record
+  array: the fastest use of it we found) and with ours; ratio = mcap / ours (why epsrig has its own
+  reader).  Measured on 5 min, not 1 h: the library's per-message Python makes an hour take minutes.
 """
 
 from __future__ import annotations
@@ -66,6 +70,21 @@ def read_ours(path: Path) -> dict:
         return r.signals(NAMES)
 
 
+def read_mcap_library(path: Path) -> dict:
+    """The same signals through the ``mcap`` library: one Python object per message, so the best it
+    can do is join the payloads and view them with the channel's dtype."""
+    from mcap.reader import make_reader
+
+    from epsrig.log import payload_dtype, ros2_field_names
+
+    with open(path, "rb") as f:
+        parts = [m.data[4:] for _s, _c, m in make_reader(f).iter_messages(topics=["/signals"],
+                                                                          log_time_order=False)]
+    text = "".join(f"float64 {n}\n" for n in ros2_field_names(["t", *NAMES]))
+    a = np.frombuffer(b"".join(parts), dtype=payload_dtype(text, ["t", *NAMES]))
+    return {n: np.array(a[n]) for n in ["t", *NAMES]}
+
+
 def read_asammdf(path: Path) -> dict:
     from asammdf import MDF
 
@@ -114,6 +133,14 @@ def run(quick: bool = False) -> dict:
             times["asammdf"] = min(times["asammdf"], _best(lambda: read_asammdf(p_mdf), 1))
             times["raw"] = min(times["raw"], _best(lambda: read_raw(p_raw, n), 1))
             times["zstd"] = min(times["zstd"], _best(lambda: read_ours(p_zstd), 1))
+        n_lib = min(n, 300_000)
+        p_lib = d / "log_5min.mcap"
+        write_mcap(p_lib, t[:n_lib], v[:n_lib], "none")
+        lib, ours = read_mcap_library(p_lib), read_ours(p_lib)
+        assert all(np.array_equal(lib[k], ours[k]) for k in ours), "mcap library"
+        del lib, ours
+        times["lib_ours"] = _best(lambda: read_ours(p_lib), repeat)
+        times["lib"] = _best(lambda: read_mcap_library(p_lib), 2)
         sizes = {k: os.path.getsize(p) for k, p in
                  (("mcap", p_none), ("mcap_zstd", p_zstd), ("mdf4", p_mdf), ("raw", p_raw))}
     samples = f"{n} samples x {len(NAMES)} signals"
@@ -128,6 +155,9 @@ def run(quick: bool = False) -> dict:
         "log_read_zstd": {"value": times["zstd"], "unit": "s", "peer": "asammdf",
                           "ratio": times["asammdf"] / times["zstd"], "peer_value": times["asammdf"],
                           "size": samples, "file_bytes": sizes["mcap_zstd"], "write_s": w_zstd},
+        "log_read_vs_mcap": {"value": times["lib_ours"], "unit": "s", "peer": "mcap library",
+                             "ratio": times["lib"] / times["lib_ours"], "peer_value": times["lib"],
+                             "size": f"{n_lib} samples x {len(NAMES)} signals"},
     }
 
 
