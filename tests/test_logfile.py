@@ -222,6 +222,13 @@ def test_truncated_at_any_byte_reads_a_prefix(tmp_path):
         r = LogReader(q)
         assert r.truncated and r.notes and ("truncated" in r.notes[0] or "summary" in r.notes[0])
         if "T_sen" in r.signal_names():
+            if next(c["count"] for c in r.channels() if c["topic"] == "/signals") < 2:
+                # nothing to compute from: the error says so, naming the file and where it ends
+                with pytest.raises(EpsrigError, match=rf"^{re.escape(str(q))}: [01] sample\(s\) on "
+                                   r"/signals, the log is truncated at byte \d+ of \d+"):
+                    r.signals(NAMES)
+                r.close()
+                continue
             s = r.signals(NAMES)
             n = len(s["t"])
             assert n >= last_n

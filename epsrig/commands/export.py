@@ -24,6 +24,7 @@ def handler(args) -> int:
     from epsrig.cli import emit_json, say
     from epsrig.errors import EpsrigError
     from epsrig.log.importers import export_csv
+    from epsrig.log.notes import tell_once
 
     names = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
     if args.signals is not None and not names:
@@ -32,7 +33,7 @@ def handler(args) -> int:
         raise EpsrigError("--json and --out - both want stdout")
     rows, names, notes = export_csv(args.log, args.out, names, units=args.units, stream=sys.stdout)
     for n in notes:
-        say(f"epsrig: note: {n}")
+        tell_once(n)  # the reader said its own (truncation) when it opened the log
     if args.json:
         emit_json({"csv": args.out, "rows": rows, "signals": ["t", *names], "notes": notes})
     elif args.out != "-":

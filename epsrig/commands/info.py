@@ -34,11 +34,9 @@ def _short(v, n: int = 70) -> str:
 
 
 def handler(args) -> int:
-    from epsrig.cli import emit_json, say
+    from epsrig.cli import emit_json
 
-    doc = describe(args.log)
-    for note in doc["notes"]:
-        say(f"epsrig: note: {note}")
+    doc = describe(args.log)  # the reader says its notes (truncation) on stderr
     if args.json:
         emit_json(doc)
         return 0

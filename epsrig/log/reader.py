@@ -29,6 +29,7 @@ import numpy as np
 
 from epsrig.errors import EpsrigError
 from epsrig.log.metadata import loads
+from epsrig.log.notes import tell
 from epsrig.log.records import OP_MESSAGE
 from epsrig.log.scan import McapScan, _RChan, _RChunk
 from epsrig.log.schema import CAN_DATA_MAX
@@ -40,12 +41,15 @@ class LogReader(McapScan):
 
     The file is scanned from the start (not through the summary), so a file cut short by a crash
     reads up to its last complete record: ``truncated`` is then True and ``notes`` says where it
-    ends.  A file that is not MCAP raises EpsrigError naming the file.
+    ends; each note is said on stderr when the file is opened (epsrig.log.notes), so every
+    command that reads a log says it.  A file that is not MCAP raises EpsrigError naming the file.
     """
 
     def __init__(self, path: str | os.PathLike):
         self._events: list[dict] | None = None
         super().__init__(path)
+        for note in self.notes:
+            tell(note)
 
     # -- decoding ------------------------------------------------------------------------------------
     def _fixed_ok(self, ch: _RChan, c: _RChunk, data) -> bool:
@@ -243,7 +247,9 @@ class LogReader(McapScan):
         different channels (e.g. ``/signals`` and ``/estimator``), every signal is linearly
         resampled (np.interp) onto the time base of the *first* name's channel and ``t`` is that
         channel's time; signals of that first channel are returned exactly as logged.
-        A name that is not in the log raises EpsrigError naming it.
+        A name that is not in the log raises EpsrigError naming it; so does a truncated log with
+        fewer than 2 samples on the base channel (naming the file and where it ends: nothing can be
+        computed from it, and "too few samples" alone would hide why).
         """
         if names is None:
             if topic is not None:
@@ -274,6 +280,9 @@ class LogReader(McapScan):
             d = self._decode_fixed(ch, ["t", *ns])
             if cid == base.id:
                 tb = d["t"]
+                if len(tb) < 2 and self.truncation:
+                    raise EpsrigError(f"{self.path}: {len(tb)} sample(s) on {base.topic}, the log is "
+                                      f"{self.truncation}")
                 out["t"] = tb
                 for n in ns:
                     out[n] = d[n]

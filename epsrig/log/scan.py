@@ -75,6 +75,7 @@ class McapScan:
         self.path = Path(path)
         self.notes: list[str] = []
         self.truncated = False
+        self.truncation = ""  # where and why the data ends early ('' when every data record is there)
         self._file = None
         self._mm = None
         try:
@@ -142,9 +143,10 @@ class McapScan:
         if not data_end:
             self.truncated = True
             last_t = max((c.lt_max for c in self._chunks), default=0) / 1e9
-            self.notes.append(f"{self.path}: truncated at byte {pos} of {size} (writer did not close "
-                              f"the log); read {len(self._chunks)} complete chunks, data up to "
-                              f"log time {last_t:.3f} s")
+            self.truncation = (f"truncated at byte {pos} of {size} (writer did not close the log); "
+                               f"read {len(self._chunks)} complete chunks, data up to log time "
+                               f"{last_t:.3f} s")
+            self.notes.append(f"{self.path}: {self.truncation}")
         elif self._mm[size - 8:] != MAGIC:
             self.truncated = True
             self.notes.append(f"{self.path}: summary/footer incomplete (all data records present)")

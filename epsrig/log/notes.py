@@ -1,0 +1,21 @@
+"""Notes about odd logs (cut short by a crash, footer missing), said on stderr by the reader that
+finds them, so every command that reads a log says them without code of its own."""
+
+from __future__ import annotations
+
+import sys
+
+_told: set[str] = set()
+
+
+def tell(note: str) -> None:
+    """Print ``epsrig: note: <note>`` on stderr (each LogReader says its notes when it opens)."""
+    _told.add(note)
+    print(f"epsrig: note: {note}", file=sys.stderr, flush=True)
+
+
+def tell_once(note: str) -> None:
+    """tell(note) unless this process has said it already: for a command that repeats the notes it
+    got back from a reader together with its own."""
+    if note not in _told:
+        tell(note)
