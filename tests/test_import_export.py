@@ -227,13 +227,18 @@ def test_mdf4_import_with_map_units_and_two_rates(tmp_path, capsys):
     doc = json.loads(out)
     assert set(doc["signals"]) == {"T_sen", "omega_rot", "F_r", "CoolantTemp"}
     r = LogReader(doc["log"])
-    topics = {c["topic"]: c for c in r.channels()}
-    assert topics["/signals"]["signals"] == ["T_sen", "omega_rot"] and topics["/signals"]["count"] == 2000
-    assert topics["/signals_2"]["count"] == 200
-    s = r.signals(["F_r"])
-    assert np.array_equal(s["t"], t2) and np.allclose(s["F_r"], t2 * 2000.0)  # kN → N
-    s = r.signals(["T_sen", "omega_rot"])
-    assert np.array_equal(s["T_sen"], np.sin(t1)) and np.array_equal(s["t"], t1)
+    # one channel on the 1 kHz time base of the first contract signal; the 100 Hz group resampled
+    assert [(c["topic"], c["count"]) for c in r.channels()] == [("/signals", 2000)]
+    s = r.signals(["T_sen", "omega_rot", "F_r", "CoolantTemp"])
+    assert np.array_equal(s["t"], t1) and np.array_equal(s["T_sen"], np.sin(t1))  # as recorded
+    # F_r is linear in t, so linear interpolation is exact up to rounding inside the 100 Hz span;
+    # after its last sample (1.99 s) it holds the end value
+    inside = t1 <= t2[-1]
+    assert np.allclose(s["F_r"][inside], t1[inside] * 2000.0, rtol=0, atol=1e-9)  # kN → N
+    assert np.all(s["F_r"][~inside] == t2[-1] * 2000.0)
+    assert any("resampled 2 channel(s) of 1 other time base(s) (100 Hz) onto the time base of "
+               "'TorsionBarTorque' (1000 Hz, 2000 samples)" in w for w in doc["warnings"])
+    assert any("RackForce, CoolantTemp end inside" in w for w in doc["warnings"])
     bad = tmp_path / "bad.mf4"
     bad.write_bytes(b"not an mdf file at all" * 10)
     code, out, err = run_cli(capsys, "import", bad)
@@ -289,3 +294,134 @@ def test_import_file_api(tmp_path):
     assert res.warnings == [] and res.source_format == "csv"
     s = LogReader(res.log).signals(["T_em"])
     assert list(s["t"]) == [0.0, 0.001] and list(s["T_em"]) == [2.0, 4.0]
+
+
+def test_mdf4_groups_at_three_rates_resample_onto_the_first_contract_signal(tmp_path, capsys):
+    from asammdf import MDF, Signal
+
+    t_slow, t_fast, t_can = np.arange(20) * 0.1, np.arange(2000) * 1e-3, np.arange(400) * 5e-3
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(t_slow + 20.0, t_slow, name="CoolantTemp", unit="degC")])  # no contract signal
+    mdf.append([Signal(np.sin(t_fast), t_fast, name="T_sen", unit="Nm")])
+    mdf.append([Signal(3.0 * t_can, t_can, name="omega_rot", unit="rad/s")])
+    src = tmp_path / "three.mf4"
+    mdf.save(src, overwrite=True)
+    mdf.close()
+    res = import_file(src)
+    r = LogReader(res.log)
+    s = r.signals(["T_sen", "omega_rot", "CoolantTemp"])
+    assert np.array_equal(s["t"], t_fast) and np.array_equal(s["T_sen"], np.sin(t_fast))
+    inside = t_fast <= t_can[-1]
+    assert np.allclose(s["omega_rot"][inside], 3.0 * t_fast[inside], rtol=0, atol=1e-12)
+    assert np.allclose(s["CoolantTemp"][t_fast <= t_slow[-1]], t_fast[t_fast <= t_slow[-1]] + 20.0, atol=1e-12)
+    assert "(10 Hz, 200 Hz) onto the time base of 'T_sen' (1000 Hz, 2000 samples)" in " ".join(res.warnings)
+
+
+def test_mdf4_group_outside_the_time_base_is_one_line(tmp_path, capsys):
+    from asammdf import MDF, Signal
+
+    t1, t2 = np.arange(100) * 1e-2, 5.0 + np.arange(10) * 0.1
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(np.ones(100), t1, name="T_sen", unit="Nm")])
+    mdf.append([Signal(np.ones(10), t2, name="Late", unit="V")])
+    src = tmp_path / "late.mf4"
+    mdf.save(src, overwrite=True)
+    mdf.close()
+    code, out, err = run_cli(capsys, "import", src)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith(f"epsrig: error: {src}: channel 'Late' (t = 5..5.9 s) does not overlap the time "
+                          "base of 'T_sen' (t = 0..0.99 s)"), err
+    assert not (tmp_path / "late.mcap").exists()
+
+
+# --- CSV dialects that lab tools export ---------------------------------------------------------------
+def _import_csv(tmp_path, capsys, text, *args, name="lab.csv"):
+    src = tmp_path / name
+    src.write_bytes(text.encode("utf-8"))
+    code, out, err = run_cli(capsys, "import", src, "--json", *args)
+    return src, code, out, err
+
+
+def test_csv_semicolon_decimal_comma_is_detected(tmp_path, capsys):
+    src, code, out, err = _import_csv(tmp_path, capsys, "t;T_sen;F_r\n0,000;1,5;-2,25e3\n0,001;-0,125;,5\n")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert any("decimal comma (detected" in w for w in doc["warnings"])
+    s = LogReader(doc["log"]).signals(["T_sen", "F_r"])
+    assert list(s["t"]) == [0.0, 0.001] and list(s["T_sen"]) == [1.5, -0.125] and list(s["F_r"]) == [-2250.0, 0.5]
+    # a cell with a thousands point is not a number in that dialect: one line naming line and column
+    src, code, out, err = _import_csv(tmp_path, capsys, "t;F_r\n0;1,5\n0,001;1.234,5\n", name="k.csv")
+    assert code == 2 and err == (f"epsrig: error: {src}: line 3, column 'F_r': '1.234,5' is not a number "
+                                 "(read with decimal comma)\n")
+
+
+def test_csv_decimal_option(tmp_path, capsys):
+    # tab separated, one column: nothing to detect from; --decimal , says it
+    src, code, out, err = _import_csv(tmp_path, capsys, "t\tT_sen\n0\t2\n1\t3,25\n", "--decimal", ",")
+    assert code == 0, err
+    assert list(LogReader(json.loads(out)["log"]).signals(["T_sen"])["T_sen"]) == [2.0, 3.25]
+    # --decimal . reads a ';' file with points even if a comma cell would suggest otherwise
+    src, code, out, err = _import_csv(tmp_path, capsys, "t;T_sen\n0;1.5\n1;2.5\n", "--decimal", ".", name="p.csv")
+    assert code == 0, err
+    # a decimal comma cannot be told from the separator in a ',' file
+    src, code, out, err = _import_csv(tmp_path, capsys, "t,T_sen\n0,1\n", "--decimal", ",", name="c.csv")
+    assert code == 2 and err.startswith(f"epsrig: error: {src}: decimal comma given, but ',' also separates")
+    mat = tmp_path / "x.mat"
+    mat.write_bytes(b"")
+    code, out, err = run_cli(capsys, "import", mat, "--decimal", ",")
+    assert code == 2 and err == f"epsrig: error: {mat}: --decimal applies to CSV files only\n"
+
+
+def test_csv_units_row_under_the_header(tmp_path, capsys):
+    src, code, out, err = _import_csv(tmp_path, capsys, "t;T_sen;x_r;Supply\n[s];(Nm);mm;V\n0;1;2;12\n1;3;4;13\n")
+    assert code == 0, err
+    doc = json.loads(out)
+    r = LogReader(doc["log"])
+    s = r.signals(["T_sen", "x_r", "Supply"])
+    assert list(s["x_r"]) == [0.002, 0.004] and list(s["T_sen"]) == [1.0, 3.0]  # mm → m, row 2 is no data
+    assert r.units()["Supply"] == "V"
+    bad = [("F_r\nNm", r"line 2 \(units row\): column 'F_r': unit 'Nm' is not a unit of F_r \(N;"),
+           ("foo\nfurlong", r"line 2 \(units row\): column 'foo': unknown unit 'furlong'"),
+           ("F_r [kN]\nN", r"line 2, column 'F_r \[kN\]': unit 'N' in the units row but 'kN' in the header")]
+    import re
+
+    for i, (cols, message) in enumerate(bad):
+        head, units = cols.split("\n")
+        src, code, out, err = _import_csv(tmp_path, capsys, f"t;{head}\ns;{units}\n0;1\n", name=f"u{i}.csv")
+        assert code == 2 and err.count("\n") == 1 and err.startswith(f"epsrig: error: {src}: ")
+        assert re.search(message, err), err
+
+
+def test_csv_iso_date_times_as_time_column(tmp_path, capsys):
+    text = ("Zeitstempel;T_sen;F_r\nISO 8601;Nm;kN\n"
+            "2026-12-17T10:15:00,000;0,5;1,0\n2026-12-17T10:15:00,001;0,75;1,5\n"
+            "2026-12-17 10:15:01.5;1;2\n")
+    src, code, out, err = _import_csv(tmp_path, capsys, text)
+    assert code == 0, err
+    doc = json.loads(out)
+    assert any("column 'Zeitstempel' (date-times) used as t" in w for w in doc["warnings"])
+    r = LogReader(doc["log"])
+    assert r.metadata["time_origin"] == "2026-12-17T10:15:00,000"
+    s = r.signals(["T_sen", "F_r"])
+    assert list(s["t"]) == [0.0, 0.001, 1.5] and list(s["F_r"]) == [1000.0, 1500.0, 2000.0]
+    # with a time zone, and named t through --map
+    text = "Time,T_sen\n2026-12-17T10:15:00Z,1\n2026-12-17T11:15:00.25+01:00,2\n"
+    src, code, out, err = _import_csv(tmp_path, capsys, text, "--map", "t=Time", name="tz.csv")
+    assert code == 0, err
+    assert list(LogReader(json.loads(out)["log"]).signals(["T_sen"])["t"]) == [0.0, 0.25]
+    bad = [("t,T_sen\n2026-12-17T10:15:00,1\n2026-12-17T10:15:61,2\n",
+            r"line 3, column 't': '2026-12-17T10:15:61' is not an ISO date-time"),
+           ("t,T_sen\n2026-12-17T10:15:00,1\n2026-12-17T10:15:01Z,2\n",
+            r"line 3, column 't': '2026-12-17T10:15:01Z' mixes date-times with and without a time zone"),
+           ("t,T_sen\n2026-12-17T10:15:01,1\n2026-12-17T10:15:00,2\n",
+            r"line 3: t = -1.0 is not after the previous t = 0.0"),
+           ("t,T_sen\n2026-12-17T10:15:00,1\n2026-12-17T10:15:01,x\n",
+            r"line 3, column 'T_sen': 'x' is not a number"),
+           ("t,T_sen\n2026-12-17T10:15:00,1\n2026-12-17T10:15:01,2,3\n",
+            r"line 3: 3 fields, the header has 2")]
+    import re
+
+    for i, (text, message) in enumerate(bad):
+        src, code, out, err = _import_csv(tmp_path, capsys, text, name=f"d{i}.csv")
+        assert code == 2 and err.count("\n") == 1 and err.startswith(f"epsrig: error: {src}: "), err
+        assert re.search(message, err), err

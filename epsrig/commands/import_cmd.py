@@ -7,7 +7,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "import", help="import CSV, MDF4 (.mf4) or MATLAB (.mat) data into a log",
         description="Imports a CSV file (header row of contract signal names, 't' required, optional "
-        "unit suffix like 'F_r [N]'), an MDF4 file (.mf4, via asammdf) or a MATLAB .mat file (via "
+        "unit suffix like 'F_r [N]' or a units row under the header; ';' with decimal comma; ISO "
+        "date-times as the time column), an MDF4 file (.mf4, via asammdf; channel groups at other rates "
+        "resampled onto the first contract signal's time base) or a MATLAB .mat file (via "
         "scipy.io; dSPACE X/Y exports too) into an epsrig MCAP log that every other command reads like a "
         "rig log. Columns that are not contract signals are kept as extra signals (with a warning). "
         "Nothing is written unless the whole file is valid. Prints the path of the log.")
@@ -17,6 +19,8 @@ def add_parser(sub) -> None:
                    help="use the file's channel SOURCE as signal NAME, e.g. --map T_sen=TorsionBarTrq "
                    "(repeatable)")
     p.add_argument("--allow-nan", action="store_true", help="keep NaN cells (default: an error)")
+    p.add_argument("--decimal", choices=[".", ","], default=None,
+                   help="CSV decimal separator (default: detected; ',' needs a ';' or tab separator)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output log")
     p.add_argument("--json", action="store_true",
                    help='one JSON document on stdout: {"log", "rows", "signals", "warnings", "format"}')
@@ -27,7 +31,8 @@ def handler(args) -> int:
     from epsrig.cli import emit_json, say
     from epsrig.log.importers import import_file
 
-    res = import_file(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force)
+    res = import_file(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force,
+                      decimal=args.decimal)
     for w in res.warnings:
         say(f"epsrig: warning: {w}")
     if args.json:

@@ -26,6 +26,7 @@ class TimeBase:
     t: np.ndarray
     columns: list[Column] = field(default_factory=list)
     source: str = ""
+    origin: str = ""  # the date-time that t = 0 stands for, when the file's time column held date-times
 
 
 @dataclass

@@ -42,14 +42,17 @@ def write_log(out: Path, timebases: list[TimeBase], metadata: dict, force: bool 
 
 
 def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, maps: Iterable[str] | None = None,
-                allow_nan: bool = False, force: bool = False) -> ImportResult:
-    """Import a .csv, .mf4/.mdf/.dat or .mat file into an epsrig log (default: same name, .mcap)."""
+                allow_nan: bool = False, force: bool = False, decimal: str | None = None) -> ImportResult:
+    """Import a .csv, .mf4/.mdf/.dat or .mat file into an epsrig log (default: same name, .mcap).
+    ``decimal`` ("." or ","; None detects it) applies to CSV files."""
     path = Path(path)
     mp = parse_maps(maps)
     ext = path.suffix.lower()
     if ext in (".csv", ".txt", ".tsv"):
-        tb, warnings = read_csv(path, mp, allow_nan)
+        tb, warnings = read_csv(path, mp, allow_nan, decimal)
         tbs, fmt = [tb], "csv"
+    elif decimal is not None:
+        raise EpsrigError(f"{path}: --decimal applies to CSV files only")
     elif ext in (".mf4", ".mdf", ".dat", ".mf3"):
         tbs, warnings = read_mdf(path, mp, allow_nan)
         fmt = "mdf"
@@ -67,6 +70,8 @@ def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, m
         raise EpsrigError(f"{out}: the output would overwrite the input")
     meta = {"procedure": "import", "source_file": str(path), "source_format": fmt,
             "column_map": mp, "import_warnings": warnings}
+    if tbs[0].origin:
+        meta["time_origin"] = tbs[0].origin
     write_log(out, tbs, meta, force=force)
     signals = [c.name for tb in tbs for c in tb.columns]
     return ImportResult(out, int(len(tbs[0].t)), signals, warnings, fmt)
