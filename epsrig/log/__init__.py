@@ -6,7 +6,8 @@
 * ``metadata``: run metadata values (JSON strings) and the provenance the writer adds.
 * ``chunk_writer`` / ``writer``: the realtime writer, one pending chunk per channel, flushed at
   least every 0.5 s of log time so a killed writer loses at most that much.
-* ``scan`` / ``reader``: the truncation-tolerant reader (scans from the first byte).
+* ``scan`` / ``reader``: the truncation-tolerant reader (scans from the first byte); ``notes``:
+  how it says a truncated log on stderr.
 * ``importers``: CSV, MDF4 and MATLAB files into a log, a log's signals out to CSV.
 
 The format is described in docs/reference/log-format.md.

@@ -1,8 +1,8 @@
 """Import lab data (CSV, MDF4, MATLAB .mat) into an epsrig log, and export a log's signals to CSV.
 
-Every importer produces columns (name, unit, float64 values) on one or more time bases and hands
-them to `write_log`, which writes a normal epsrig log: signals on ``/signals`` (further time bases
-of an MDF4 file on ``/signals_2``, ...), metadata ``procedure = "import"``, ``source_file``,
+Every importer produces columns (name, unit, float64 values) on one time base (an MDF4 file's
+groups at other rates resampled onto it, see ``mdf``) and hands them to `write_log`, which writes a
+normal epsrig log: signals on ``/signals``, metadata ``procedure = "import"``, ``source_file``,
 ``source_format``.  Validation happens before anything is written, and the log is written to a
 temporary name and renamed at the end, so a failed import leaves no half file and never touches an
 existing log unless ``force``.  Units: see ``units``.  CSV values in SI round-trip bit for bit
