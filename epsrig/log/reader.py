@@ -10,8 +10,8 @@ columns come out in one strided copy per chunk, with no Python per message.  Oth
 
 Why not the ``mcap`` library: it yields one Python object per message.  On the 5-minute benchmark
 log (300 000 messages of 10 float64 signals) its fastest use (``make_reader(f).iter_messages``,
-payloads joined and viewed as one numpy record array) took 5.0-6.2 s and its ROS 2 decoder 16.7 s;
-``signals`` returns the same arrays in 0.04-0.07 s, 90-230x faster over three runs on a shared 2-core
+payloads joined and viewed as one numpy record array) took 3.2-6.2 s and its ROS 2 decoder 16.7 s;
+``signals`` returns the same arrays in 0.014-0.07 s, 90-230x faster over four runs on a shared 2-core
 machine (``python -m benchmarks log_read``, entry ``log_read_vs_mcap``).  And on a file cut short
 ``make_reader`` raises before the first message (it seeks to a footer that is not there), while
 this reader returns every complete chunk and says where the data ends.
