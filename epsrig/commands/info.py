@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
 
 
 def describe(path) -> dict:
-    from epsrig.logfile import LogReader
+    from epsrig.log import LogReader
 
     with LogReader(path) as r:
         return {"file": str(path), "duration": r.duration, "truncated": r.truncated, "notes": list(r.notes),
@@ -34,11 +34,9 @@ def _short(v, n: int = 70) -> str:
 
 
 def handler(args) -> int:
-    from epsrig.cli import emit_json, say
+    from epsrig.cli import emit_json
 
-    doc = describe(args.log)
-    for note in doc["notes"]:
-        say(f"epsrig: note: {note}")
+    doc = describe(args.log)  # the reader says its notes (truncation) on stderr
     if args.json:
         emit_json(doc)
         return 0
