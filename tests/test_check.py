@@ -14,8 +14,9 @@ import pytest
 from epsrig.cli import main
 from rig.check import Check, opened_rig
 from rig.check_canopen import DriveProbe
+from rig.cia402_states import SOD
 from rig.config import config_file, load_rig
-from rig.sim import drive_emulator
+from rig.sim.drives.node import CanopenNodeEmulator
 from rig.sim.faults import KINDS
 
 DUR = 0.2  # s of rig time: 200 sensor frames, 20 heartbeats per drive
@@ -62,7 +63,7 @@ def test_healthy_sim_rig_and_nothing_commanded():
         assert cmd == 0x40 or (cmd == 0x2B and index == 0x1017), msg
     w = seen["world"]
     for emu in (w.lm, w.robot):
-        assert emu.state == drive_emulator.SOD and not emu.operational and emu.hb_period == 0.0  # restored
+        assert emu.state == SOD and not emu.operational and emu.hb_period == 0.0  # restored
     assert w.ecu.state == 0 and w.ecu.t_valid == -math.inf  # assist law, never an override frame
     assert not w.lc.streaming and not w.lc.tared  # stream off again, no tare
 
@@ -95,7 +96,7 @@ def test_each_fault_names_device_and_problem(fault):
 
 
 def test_node_that_does_not_answer(monkeypatch):
-    real = drive_emulator.DriveEmulator.process_rx
+    real = CanopenNodeEmulator.process_rx
 
     def dead(self, t):  # node 3 powered but mute: frames reach it and go nowhere
         if self.node_id == 3:
@@ -104,7 +105,7 @@ def test_node_that_does_not_answer(monkeypatch):
             return
         real(self, t)
 
-    monkeypatch.setattr(drive_emulator.DriveEmulator, "process_rx", dead)
+    monkeypatch.setattr(CanopenNodeEmulator, "process_rx", dead)
     rep, _ = _check()
     assert rep.devices["linear_motor"]["answers"] and not rep.devices["steering_robot"]["answers"]
     assert rep.problems == ["steering_robot: node 3 on bus 'drives' does not answer "
