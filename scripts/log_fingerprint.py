@@ -6,6 +6,7 @@ compare the fingerprints. Reads with the `mcap` library, independent of the proj
 
     python scripts/log_fingerprint.py LOG.mcap            # prints topic, count, digest per channel
     python scripts/log_fingerprint.py --run [PROCEDURE]   # runs a seeded sim procedure first
+    python scripts/log_fingerprint.py --run --fault ecu_silent@2   # ... with an injected fault
 """
 
 from __future__ import annotations
@@ -37,14 +38,20 @@ def main() -> int:
     ap.add_argument("log", nargs="?", help="an MCAP log")
     ap.add_argument("--run", metavar="PROCEDURE", nargs="?", const="sine-sweep",
                     help="run this procedure on the simulated rig (seeded, 5 s) and fingerprint its log")
+    ap.add_argument("--fault", action="append", default=[], metavar="KIND@SECONDS",
+                    help="with --run: inject this fault (repeatable); the run then ends on it")
     a = ap.parse_args()
     if a.run:
         out = Path(tempfile.mkdtemp()) / "fp.mcap"
         sets = ["--set", "seed=7"]
         if a.run == "sine-sweep":
             sets += ["--set", "T_sweep=4"]
-        subprocess.run([sys.executable, "-c", "import sys; from epsrig.cli import main; sys.exit(main())", "run", a.run, "--no-live", "--log", str(out), *sets],
-                       check=True, stdout=subprocess.DEVNULL)
+        faults = [x for f in a.fault for x in ("--fault", f)]
+        cp = subprocess.run([sys.executable, "-c", "import sys; from epsrig.cli import main; sys.exit(main())",
+                             "run", a.run, "--no-live", "--log", str(out), *sets, *faults],
+                            stdout=subprocess.DEVNULL)
+        if cp.returncode != 0 and not (a.fault and cp.returncode == 3 and out.exists()):
+            raise SystemExit(f"run failed with exit code {cp.returncode}")
         path = out
     elif a.log:
         path = Path(a.log)
