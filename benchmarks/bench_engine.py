@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 def _run(tmp: Path, on: bool, T: float, tag: str) -> dict:
-    from procedures.engine import run_procedure
+    from procedures.session import run_procedure
 
     res = run_procedure("sine-sweep", sets=[f"T_sweep={T}", "t_pre=0.5", "t_post=0.5", "t_fade=0.5"],
                         path=tmp / f"{tag}.mcap", live=None if on else False, spawn=False, progress=False,

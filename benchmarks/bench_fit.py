@@ -5,7 +5,7 @@ find the measuring windows, eq. (3) weighted fit with CIs, 2Q map) on a default 
 Peer: reading the same signals from the log alone (`LogReader.signals`), measured in the same run:
 the ratio says how much identification costs on top of the unavoidable I/O.
 
-The log is a `preload-id` run of the full simulated rig (procedures.engine.run_procedure) when the
+The log is a `preload-id` run of the full simulated rig (procedures.session.run_procedure) when the
 stack is available; otherwise the simulated plant is driven with the same plan and written through
 epsrig.logfile (same signals, events and length), noted in the result.
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 def _make_log(path: Path, quick: bool) -> str:
     sets = ['preloads=[0.0, 1500.0, 3000.0]', 'omega_rot=[5.0, 20.0]', "reps=1"] if quick else []
     try:
-        from procedures.engine import run_procedure
+        from procedures.session import run_procedure
 
         res = run_procedure("preload-id", sets=sets, path=path, live=False, progress=False)
         if res.code == 0:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 
 def _sweep(tmp: Path, T: float, realtime: bool, tag: str):
-    from procedures.engine import run_procedure
+    from procedures.session import run_procedure
 
     return run_procedure("sine-sweep", sets=[f"T_sweep={T - 1.0}", "t_pre=0.5", "t_post=0.5", "t_fade=0.25"],
                          path=tmp / f"{tag}.mcap", live=False, progress=False, realtime=realtime)

@@ -25,36 +25,14 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-#: linear-motor modes of a `Demand` (mapped to the rig's Command in the engine)
-LM_OFF = 0  # drive disabled / no force
-LM_FORCE = 1  # cyclic force (torque) mode, F_lm is the set-point
-#: steering-robot modes (Interface 2)
-ROBOT_FREE = 0  # released, wheel free
-ROBOT_VELOCITY = 1  # velocity loop on omega_sw
+# the modes of a `Demand` are the rig Command's: LM_OFF (drive disabled, no force), LM_FORCE (cyclic
+# force mode, F_lm is the set-point); ROBOT_FREE (released, wheel free), ROBOT_VELOCITY (velocity
+# loop on omega_sw). STREAMS: the input streams with watchdogs, each present in `Reading.age`.
+from rig.command import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY, STREAMS, Command  # noqa: F401
 
-#: input streams that have watchdogs; each must be present in `Reading.age`
-STREAMS = ("ecu", "loadcell", "linear_motor", "steering_robot")
-
-
-@dataclass
-class Demand:
-    """What a control law asks the actuators for in one tick (SI units).
-
-    override_enable/T_override: EPS motor torque override (Nm, motor side; + drives +omega_rot).
-    lm_mode/F_lm: linear-motor mode and force on the rack (N, + pushes the rack to +x_r).
-    robot_mode/omega_sw: steering-robot mode and steering-wheel speed set-point (rad/s).
-    """
-
-    override_enable: bool = False
-    T_override: float = 0.0
-    lm_mode: int = LM_OFF
-    F_lm: float = 0.0
-    robot_mode: int = ROBOT_FREE
-    omega_sw: float = 0.0
-
-    def copy(self) -> Demand:
-        return Demand(self.override_enable, self.T_override, self.lm_mode, self.F_lm, self.robot_mode,
-                      self.omega_sw)
+#: What a control law asks the actuators for in one tick (SI units): the rig's `Command` (override
+#: torque, linear-motor mode and force, steering-robot mode and speed), before the layer's `filter`.
+Demand = Command
 
 
 @dataclass

@@ -43,6 +43,12 @@ class VirtualClock:
         """Virtual sleep: advances whole ticks (only while nothing else steps a world)."""
         self.ticks += max(1, round(seconds * self.fs))
 
+    def reanchor(self) -> None:
+        """Nothing to do: lockstep ticks have no deadlines."""
+
+    def lateness_p99(self) -> float:
+        return 0.0
+
 
 class MonotonicClock:
     """Wall-clock pacing for hardware: ``tick()`` sleeps until the next absolute deadline.
@@ -69,6 +75,13 @@ class MonotonicClock:
         self.ticks = 0
         self.lateness.clear()
         self._t0 = time.monotonic()
+
+    def reanchor(self) -> None:
+        """Deadlines of the next ticks count from now (the tick count is kept): a start-up that took
+        longer than its ticks (SDO configuration, tare) does not make the first ticks of the run
+        catch up its backlog. The lateness statistics start over."""
+        self._t0 = time.monotonic() - self.ticks / self.fs
+        self.lateness.clear()
 
     def now(self) -> float:
         return self.ticks / self.fs

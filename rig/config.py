@@ -12,7 +12,9 @@ Tables (all quantities SI; strings with units such as ``"10 ms"`` are accepted):
 * ``[limits]``: command clamps and measured trip limits (used by the safety layer, dev D).
 * ``[watchdogs]``: max age of each input stream and of the drives' heartbeats.
 * ``[emulation]``: behaviour of the simulated devices (ECU assist law, ramps) - sim only.
-* ``[sim]``: the plant physics, :class:`rig.sim.config.SimConfig` (dev B).
+
+The simulated rig's config adds ``[sim]``, the plant physics (:class:`rig.sim.backend.SimRigConfig`);
+``procedures.session.load_rig`` reads a file into the model its ``kind`` names.
 """
 
 from __future__ import annotations
@@ -23,9 +25,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from epsrig.config import Q, Section, apply_overrides, config_dir, read_toml, resolve, validate
+from epsrig.config import Q, Section, config_dir
 from epsrig.errors import EpsrigError
-from rig.sim.config import SimConfig
 
 
 class CanBusConfig(Section):
@@ -153,7 +154,7 @@ class EmulationConfig(Section):
 
 
 class RigConfig(Section):
-    """The rig: ``kind`` sim or lab, buses, devices, limits, watchdogs, and the [sim] physics."""
+    """The rig: ``kind`` sim or lab, buses, devices, limits, watchdogs."""
 
     kind: Literal["sim", "lab"] = "sim"
     name: str = ""
@@ -170,7 +171,6 @@ class RigConfig(Section):
     limits: Limits = Limits()
     watchdogs: Watchdogs = Watchdogs()
     emulation: EmulationConfig = EmulationConfig()
-    sim: SimConfig | None = None
 
     @model_validator(mode="after")
     def _check(self):
@@ -181,8 +181,6 @@ class RigConfig(Section):
         lm, sr = self.linear_motor, self.steering_robot
         if lm.bus == sr.bus and lm.node_id == sr.node_id:
             raise ValueError(f"linear_motor and steering_robot share node id {lm.node_id} on bus {lm.bus}")
-        if self.kind == "sim" and self.sim is None:
-            self.sim = SimConfig()
         return self
 
 
@@ -194,14 +192,3 @@ def config_file(name: str, key: str) -> Path:
     if not p.exists():
         raise EpsrigError(f"rig config key {key}: file {p} not found")
     return p
-
-
-def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
-    """``"sim"``, ``"lab"`` (config/rig.<name>.toml) or a path -> validated RigConfig.
-
-    ``overrides`` are ``dotted.key=value`` strings (``--set rig.limits.x_r_soft=60mm`` arrives
-    here as ``limits.x_r_soft=60mm``)."""
-    path = resolve(name_or_path)
-    data = apply_overrides(read_toml(path), overrides)
-    data.setdefault("name", Path(path).stem)
-    return validate(data, RigConfig, str(path) + (" (with --set)" if overrides else ""))

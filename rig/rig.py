@@ -1,7 +1,7 @@
 """The Rig plug (Interface 3): the only thing the procedure engine touches.
 
-    from rig.config import load_rig
-    from rig.rig import open_rig, Command
+    from procedures.session import load_rig, open_rig    # the backend is chosen there
+    from rig.rig import Command
     rig = open_rig(load_rig("sim"), seed=0, faults=[("ecu_silent", 3.0)], realtime=False)
     rig.start()
     while ...:
@@ -16,8 +16,8 @@ One tick (``advance``), the same code for the simulated and the real rig:
 
 1. the latest ``Command`` goes to the drivers: override frame (E2E), RPDOs, then one SYNC per
    drives bus (the SYNC producer is the tick);
-2. simulated rig only: ``World.step`` (emulators read those frames, plant physics, emulators send
-   sensor frames / TPDOs / DATA frames);
+2. the backend's ``step`` (``rig.backend``): on the simulated rig the world steps (emulators read
+   those frames, plant physics, emulators send sensor frames / TPDOs / DATA frames);
 3. the clock ticks: virtual (lockstep, no sleeping) or monotonic (sleeps to the next deadline);
 4. every bus is pumped (``recv(timeout=0)`` until empty) and each frame dispatched by id to its
    driver; frames of canopen services (SDO, NMT/heartbeat, EMCY) go to ``canopen.Network.notify``;
@@ -26,8 +26,8 @@ One tick (``advance``), the same code for the simulated and the real rig:
 5. supervision: heartbeat consumer timeouts.
 
 Start-up (``start``): NMT, PDO configuration and the CiA 402 state machine use canopen's blocking
-SDO client.  In the lockstep simulation every frame the rig sends triggers ``World.service()`` at
-once (``LockstepBus.after_send``), so an SDO request is answered before canopen waits for it:
+SDO client.  In the lockstep simulation every frame the rig sends triggers the backend's
+``service()`` at once (its send hook), so an SDO request is answered before canopen waits for it:
 start-up is synchronous, single-threaded and deterministic.  Waits that need time to pass (boot-up,
 tare) step whole ticks.  On hardware (and with ``sim_bus="python-can"``) a background thread pumps
 the buses during start-up only; the tick loop never uses threads.
@@ -38,93 +38,36 @@ Time: ``Reading.t`` is rig time since the end of ``start()`` (t = 0 of the run a
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
-import os
 import select
 import threading
 import time
-from dataclasses import dataclass, field
 
 import can
 import canopen
 
 from epsrig.errors import EpsrigError
+from rig.backend import Backend
 from rig.cia402 import CST, PP, PV, Cia402Drive
-from rig.clock import MonotonicClock, VirtualClock
+from rig.clock import MonotonicClock
+from rig.command import (  # noqa: F401 - the rig's data types, re-exported
+    LM_FORCE,
+    LM_OFF,
+    LM_POSITION,
+    NAN,
+    ROBOT_FREE,
+    ROBOT_POSITION,
+    ROBOT_VELOCITY,
+    STREAMS,
+    Command,
+    Reading,
+)
 from rig.config import RigConfig, config_file
 from rig.ecu import EcuClient, RigFault
 from rig.loadcell import LoadcellClient
 
 log = logging.getLogger("rig")
-
-#: Command.lm_mode
-LM_OFF, LM_FORCE, LM_POSITION = 0, 1, 2
-#: Command.robot_mode
-ROBOT_FREE, ROBOT_VELOCITY, ROBOT_POSITION = 0, 1, 2
-STREAMS = ("ecu", "loadcell", "linear_motor", "steering_robot")
-NAN = math.nan
-
-_uid = itertools.count(1)
-
-
-@dataclass(slots=True)
-class Command:
-    """What the actuators should do from the next tick on (SI units, rig sign conventions).
-
-    override_enable / T_override: EPS motor torque override (Nm, motor side, + drives +omega_rot).
-    lm_mode: LM_OFF (power stage off), LM_FORCE (cyclic force F_lm, N, + pushes the rack to +x_r),
-        LM_POSITION (profile position to x_lm, m).
-    robot_mode: ROBOT_FREE (released, wheel free), ROBOT_VELOCITY (profile velocity omega_sw,
-        rad/s), ROBOT_POSITION (profile position to delta_sw, rad).
-    """
-
-    override_enable: bool = False
-    T_override: float = 0.0
-    lm_mode: int = LM_OFF
-    F_lm: float = 0.0
-    robot_mode: int = ROBOT_FREE
-    omega_sw: float = 0.0
-    x_lm: float = NAN
-    delta_sw: float = NAN
-
-    LM_OFF = LM_OFF
-    LM_FORCE = LM_FORCE
-    LM_POSITION = LM_POSITION
-
-
-@dataclass(slots=True)
-class Reading:
-    """Latest decoded values (NaN until first received) and the rig's supervision state.
-
-    age[stream]: seconds since the stream's last valid update ('ecu': both sensor frames,
-    'loadcell', 'linear_motor', 'steering_robot': every-SYNC TPDOs, 'ecu_status': the 10 ms
-    status frame); heartbeat_age[drive] likewise.
-    faults: fault messages (``RigFault``: .source, .kind, .detail, str()) new since the last read.
-    safe: True while the rig is latched in the safe state and every device confirmed it.
-    """
-
-    t: float
-    T_sen: float
-    T_em: float
-    omega_rot: float
-    phi_rot: float
-    temp: float
-    F_r: float
-    x_r: float
-    delta_sw: float
-    omega_sw: float
-    age: dict
-    override_active: bool
-    ecu_fault_bits: int
-    drive_state: dict
-    estop: bool
-    faults: list
-    heartbeat_age: dict = field(default_factory=dict)
-    override_state: int = 0
-    F_lm_actual: float = NAN
-    safe: bool = False
 
 
 class _RigNetwork(canopen.Network):
@@ -139,65 +82,21 @@ class _RigNetwork(canopen.Network):
                              is_remote_frame=remote, check=False))
 
 
-def open_bus(name: str, b, channel: str | None = None) -> can.BusABC:
-    """python-can bus for config table [buses.<name>] (any interface python-can knows)."""
-    kw = dict(b.options)
-    if b.fd:
-        kw["fd"] = True
-        if b.data_bitrate:
-            kw["data_bitrate"] = int(b.data_bitrate)
-    try:
-        return can.Bus(interface=b.interface, channel=channel or b.channel, bitrate=int(b.bitrate), **kw)
-    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as e:
-        raise EpsrigError(f"rig config [buses.{name}]: cannot open python-can interface "
-                          f"{b.interface!r} channel {b.channel!r}: {e}") from None
-
-
 class Rig:
-    def __init__(self, cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
-                 sim_bus: str = "lockstep"):
+    """The drivers of every device on `backend`'s buses, ticked by `clock` (see module docstring)."""
+
+    def __init__(self, cfg: RigConfig, backend: Backend, clock):
         self.cfg = cfg
-        self.sim = cfg.kind == "sim"
-        fs = float(cfg.fs)
-        self.dt = 1.0 / fs
-        self.clock = MonotonicClock(fs) if (realtime or not self.sim) else VirtualClock(fs)
+        self.dt = 1.0 / float(cfg.fs)
+        self.clock = clock
+        self.backend = backend
         self.faults: list[RigFault] = []
         self._n_read_faults = 0
         self._raw_can: list | None = [] if cfg.log_raw else None
         self._raw_serial: list | None = [] if cfg.log_raw else None
-        self.world = None
-        used = {cfg.ecu.bus, cfg.linear_motor.bus, cfg.steering_robot.bus}
         self._closed = False
-        if self.sim:
-            from rig.sim.bus import LockstepBus
-            from rig.sim.world import World
-
-            uid = f"{os.getpid()}.{next(_uid)}"
-            channels = {n: f"{cfg.buses[n].channel}#{uid}" for n in used}
-            if sim_bus == "lockstep":
-                def mk(ch):
-                    return LockstepBus(ch, clock=self.clock)
-            else:
-                def mk(ch):
-                    return can.Bus(interface="virtual", channel=ch, preserve_timestamps=False)
-            self.buses = {n: mk(channels[n]) for n in used}
-            self.world = World(cfg, seed, faults or [], channels, self.clock, bus_factory=mk)
-            self.world.driver_buses = self.buses
-            port = self.world.loadcell_port if cfg.loadcell.port == "auto" else cfg.loadcell.port
-        else:
-            if faults:
-                raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
-            self.buses = {}
-            try:
-                for n in sorted(used):
-                    self.buses[n] = open_bus(n, cfg.buses[n])
-            except EpsrigError:
-                for b in self.buses.values():
-                    b.shutdown()
-                raise
-            if cfg.loadcell.port == "auto":
-                raise EpsrigError("rig config loadcell.port: give the serial device (e.g. /dev/ttyUSB0)")
-            port = cfg.loadcell.port
+        self.buses = backend.buses
+        port = backend.loadcell_port
         self.ecu = EcuClient(self.buses[cfg.ecu.bus], cfg.ecu, config_file(cfg.ecu.dbc, "ecu.dbc"),
                              self.clock, tx=self._sender(cfg.ecu.bus), faults=self.faults)
         self.ecu.T_limit = cfg.limits.T_override_max
@@ -305,8 +204,8 @@ class Rig:
     def _poll_serial(self, t: float) -> None:
         lc = self.loadcell
         lc.poll(t)
-        if self.world is not None:
-            want = self.world.lc.bytes_written
+        want = self.backend.serial_written()
+        if want is not None:
             end = None
             while lc.bytes_read < want and lc.fd >= 0:
                 if end is None:
@@ -323,7 +222,7 @@ class Rig:
             return
         self._in_service = True
         try:
-            self.world.service()
+            self.backend.service()
             self._pump()
         finally:
             self._in_service = False
@@ -361,10 +260,9 @@ class Rig:
         if self.started:
             return
         self._in_service = False
-        lockstep = self.world is not None and hasattr(next(iter(self.buses.values())), "after_send")
+        lockstep = self.backend.lockstep
         if lockstep:
-            for b in self.buses.values():
-                b.after_send = self._service_now
+            self.backend.set_send_hook(self._service_now)
         else:
             self._bg_stop = False
             self._bg = threading.Thread(target=self._bg_loop, name="rig-startup-pump", daemon=True)
@@ -380,15 +278,13 @@ class Rig:
                              0.1, "drives: no TPDOs after NMT start")
         finally:
             if lockstep:
-                for b in self.buses.values():
-                    b.after_send = None
+                self.backend.set_send_hook(None)
             else:
                 self._bg_stop = True
                 self._bg.join(2.0)
                 self._bg = None
         self.t0 = self.clock.now()
-        if self.world is not None:
-            self.world.t_run0 = self.t0
+        self.backend.run_started(self.t0)
         if self._raw_can is not None:
             self._raw_can.clear()  # start-up traffic is not part of the run log
         if self.loadcell.raw is not None:
@@ -453,12 +349,11 @@ class Rig:
                 if key not in self.__dict__.setdefault("_err_reported", set()):
                     self._err_reported.add(key)
                     self.faults.append(RigFault(t, name, "bus_off", f"cannot send SYNC on '{name}': {e}"))
-        if self.world is not None:
-            self.world.step(t)
+        self.backend.step(t)
         self.clock.tick()
         self._pump()
         t1 = self.clock.now()
-        if self.world is None:
+        if not self.backend.simulated:
             self.loadcell.poll(t1)  # hardware: take what is there now as well
         raw = self._raw_can
         if raw is not None and len(raw) > 200000:  # nobody drains: keep memory bounded
@@ -566,28 +461,10 @@ class Rig:
                 b.shutdown()
             except Exception:  # noqa: BLE001
                 pass
-        if self.world is not None:
-            self.world.close()
+        self.backend.close()
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
-
-
-def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
-             sim_bus: str = "lockstep") -> Rig:
-    """The rig of config `cfg`: the simulated world (kind 'sim') or the real buses (kind 'lab').
-
-    faults: [("ecu_silent", 3.0), ...] or ["ecu_silent@3.0", ...] (simulated rig only).
-    realtime: pace the ticks with the monotonic clock (always on for kind 'lab').
-    sim_bus: 'lockstep' (fast in-process bus, default) or 'python-can' (python-can VirtualBus,
-        slower; start-up then uses the background pump thread like hardware)."""
-    if not isinstance(cfg, RigConfig):
-        raise EpsrigError("open_rig: cfg must be a RigConfig (use rig.config.load_rig)")
-    if faults:
-        from rig.sim.faults import parse_fault
-
-        faults = [parse_fault(f) for f in faults]
-    return Rig(cfg, seed=seed, faults=faults, realtime=realtime, sim_bus=sim_bus)

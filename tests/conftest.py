@@ -14,7 +14,7 @@
 Keyword arguments are procedure parameters (`--set` keys, values as Python numbers/lists/strings);
 `sets=[...]` passes raw `--set` strings (e.g. "rig.limits.x_r_soft=0.05"), `faults=[(kind, t)]`
 injects simulator faults, `params=PATH` picks the EPS params file of the online estimator. Runs go
-through `procedures.engine.run_procedure` in-process (lockstep virtual clock, no live view), exactly
+through `procedures.session.run_procedure` in-process (lockstep virtual clock, no live view), exactly
 what `epsrig run` does, and are cached per session by their arguments in a session temp folder.
 """
 
@@ -58,7 +58,7 @@ class _SimLogs:
 
     def run(self, procedure: str, *, sets: list[str] | tuple = (), faults=(), params: str | None = None,
             **kw):
-        from procedures.engine import run_procedure
+        from procedures.session import run_procedure
 
         set_list = [f"{k}={_toml_value(v)}" for k, v in sorted(kw.items())] + list(sets)
         key = (procedure, tuple(set_list), tuple(tuple(f) for f in faults), params)

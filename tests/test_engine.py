@@ -156,7 +156,7 @@ def test_cli_bad_input_one_line(args, needle):
 
 
 def test_live_view_writes_rrd(tmp_path):
-    from procedures.engine import run_procedure
+    from procedures.session import run_procedure
 
     res = run_procedure("step", sets=["levels=[500]", "t_hold=0.5", "t_pre=0.2", "t_post=0.2"],
                         path=tmp_path / "live.mcap", live=None, spawn=False, progress=False)

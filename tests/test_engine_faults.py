@@ -30,7 +30,7 @@ T_FAULT = 1.5
 def _watchdog_max() -> float:
     """s, the longest stream watchdog of config/rig.sim.toml (the detection bound of a stale stream)."""
     from procedures.safety import SafetyLimits
-    from rig.config import load_rig
+    from procedures.session import load_rig
 
     return max(SafetyLimits.from_rig_config(load_rig("sim")).watchdog.values())
 # a short sine sweep: the rack moves, the estimator runs, every actuator is commanded
@@ -124,9 +124,9 @@ segment = st.tuples(st.floats(-50, 50, allow_nan=False), st.floats(-2e4, 2e4), s
 @given(st.lists(segment, min_size=1, max_size=4), st.booleans())
 def test_random_laws_never_exceed_limits_at_send(segments, nan_law):
     from procedures.base import Procedure, ProcedureParams, Step
-    from procedures.engine import Engine, prepare
+    from procedures.engine import Engine
     from procedures.safety import LM_FORCE, SafetyLayer
-    from rig.rig import open_rig
+    from procedures.session import open_rig, prepare
 
     class Random(Procedure):
         name = "random"
@@ -175,8 +175,8 @@ def test_override_frames_on_the_bus_within_limits(tmp_path):
 
     from epsrig.logfile import LogWriter
     from procedures.base import Procedure, ProcedureParams, Step
-    from procedures.engine import Engine, prepare
-    from rig.rig import open_rig
+    from procedures.engine import Engine
+    from procedures.session import open_rig, prepare
 
     class Greedy(Procedure):
         name = "greedy"

@@ -11,8 +11,10 @@ import pytest
 from epsrig.errors import EpsrigError
 from procedures import PROCEDURES, get, load_params
 from procedures.base import Mech, Tick, chirp_phase, fade, smooth_ramp
-from procedures.engine import parse_faults, plan_duration, split_sets
+from procedures.engine import plan_duration
 from procedures.safety import LM_FORCE, ROBOT_FREE, ROBOT_VELOCITY, Demand, SafetyLimits
+from procedures.session import split_sets
+from rig.sim.faults import parse_fault
 
 MECH = Mech()
 
@@ -64,10 +66,14 @@ def test_set_overrides_validated():
 def test_split_sets_and_faults():
     proc, rig, est = split_sets(["seed=3", "rig.limits.x_r_soft=60mm", "params.friction.k0_pos=0.07"])
     assert proc == ["seed=3"] and rig == ["limits.x_r_soft=60mm"] and est == ["friction.k0_pos=0.07"]
-    assert parse_faults(["ecu_silent@3.0", "estop@1"]) == [("ecu_silent", 3.0), ("estop", 1.0)]
-    for bad in ("ecu_silent", "@3", "x@y", "x@-1"):
+    specs = [parse_fault(f) for f in ("ecu_silent@3.0", "estop@1", "drive_fault:steering_robot@2")]
+    assert [(f.name, f.t) for f in specs] == [("ecu_silent", 3.0), ("estop", 1.0),
+                                              ("drive_fault:steering_robot", 2.0)]
+    for bad in ("ecu_silent", "@3", "x@y", "x@-1", "estop@inf"):
         with pytest.raises(EpsrigError, match="KIND@SECONDS"):
-            parse_faults([bad])
+            parse_fault(bad)
+    with pytest.raises(EpsrigError, match="unknown"):
+        parse_fault("nope@1")
 
 
 def test_preload_id_plan_and_laws():

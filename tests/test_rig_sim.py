@@ -7,8 +7,8 @@ import math
 import can
 import pytest
 
-from rig.config import load_rig
-from rig.rig import (
+from procedures.session import load_rig, open_rig
+from rig.command import (
     LM_FORCE,
     LM_OFF,
     LM_POSITION,
@@ -16,7 +16,6 @@ from rig.rig import (
     ROBOT_POSITION,
     ROBOT_VELOCITY,
     Command,
-    open_rig,
 )
 from rig.sim.bus import LockstepBus
 
@@ -59,7 +58,7 @@ def test_start_read_send_advance():
                                                             "x_r", "delta_sw"))
         assert not any(r.faults for r in rds)
         # phi_rot arrives as wrapped angle + turn count and is unwrapped (several turns by now)
-        true_phi = rig.world.plant.truth["phi_rot"]
+        true_phi = rig.backend.world.plant.truth["phi_rot"]
         assert abs(true_phi) > 2.0 * math.pi
         assert rd.phi_rot == pytest.approx(true_phi, abs=0.01 + 0.005 * abs(rd.omega_rot))
     finally:
@@ -115,7 +114,7 @@ def test_override_timeout_and_ramp():
     rig = make_rig()
     try:
         run(rig, Command(True, 1.0, LM_OFF, 0.0, ROBOT_VELOCITY, 0.0), 100)
-        ecu = rig.world.ecu
+        ecu = rig.backend.world.ecu
         assert ecu.state == 1 and ecu.T_em_demand == pytest.approx(1.0)
         rig.ecu.transmit = lambda t: None  # the PC stops sending override frames
         states, ramp = [], []
@@ -137,8 +136,8 @@ def test_ecu_rejects_bad_crc_repeated_counter_and_driver_survives_garbage():
     rig = make_rig()
     try:
         run(rig, Command(), 20)
-        ecu_emu = rig.world.ecu
-        rogue = LockstepBus(rig.world.buses["ecu"]._channel)
+        ecu_emu = rig.backend.world.ecu
+        rogue = LockstepBus(rig.backend.world.buses["ecu"]._channel)
         codec = ecu_emu.c_ov
         good = codec.encode(0, 0, 1, 2.0)
         from rig.e2e import e2e_protect
@@ -167,7 +166,7 @@ def test_ecu_rejects_bad_crc_repeated_counter_and_driver_survives_garbage():
         assert rig.read().ecu_fault_bits & 0x6  # CRC / counter error bits reported by the ECU
         rogue.shutdown()
         # the drives bus: a short TPDO, an unknown id, an error-free garbage frame
-        rogue2 = LockstepBus(rig.world.buses["linear_motor"]._channel)
+        rogue2 = LockstepBus(rig.backend.world.buses["linear_motor"]._channel)
         for msg in (can.Message(arbitration_id=rig.lm.tpdo_cob[1], data=b"\x27"),
                     can.Message(arbitration_id=0x7E5, data=b"\xff" * 8),
                     can.Message(arbitration_id=0x1FFFFFFF, is_extended_id=True, data=b"")):
@@ -184,7 +183,7 @@ def test_cia402_quick_stop_fault_emcy_and_reset():
     rig = make_rig()
     try:
         run(rig, Command(False, 0.0, LM_FORCE, -800.0, ROBOT_VELOCITY, 0.0), 50)
-        lm_emu = rig.world.lm
+        lm_emu = rig.backend.world.lm
         lm_emu.node.sdo[0x6087].raw = 100000  # torque slope 100 N/ms: the ramp takes 8 ticks
         rig.lm.quick_stop(True)
         rds = run(rig, Command(False, 0.0, LM_FORCE, -800.0, ROBOT_VELOCITY, 0.0), 3)
@@ -217,23 +216,23 @@ def test_cia402_pdo_mapping_modes_and_heartbeat_loss():
     rig = make_rig()
     try:
         # the mapping the driver wrote over SDO is what the drive emulator compiled
-        for drv, emu in ((rig.lm, rig.world.lm), (rig.robot, rig.world.robot)):
+        for drv, emu in ((rig.lm, rig.backend.world.lm), (rig.robot, rig.backend.world.robot)):
             got = {p.cob_id: [e[0] for e in p.entries] for p in emu.tpdos}
             for n, entries, _ in drv.tpdo_layout:
                 assert got[drv.tpdo_cob[n]] == [e[0] for e in entries]
             assert set(emu.rpdos) == set(drv.rpdo_cob.values())
         rds = run(rig, Command(True, 0.0, LM_OFF, 0.0, ROBOT_VELOCITY, 1.5), 300)
         assert sum(r.omega_sw for r in rds[-100:]) / 100 == pytest.approx(1.5, abs=0.03)
-        assert rig.world.robot.mode_display == 3
+        assert rig.backend.world.robot.mode_display == 3
         rds = run(rig, Command(True, 0.0, LM_OFF, 0.0, ROBOT_POSITION, 0.0, delta_sw=0.2), 1500)
-        assert rig.world.robot.mode_display == 1
+        assert rig.backend.world.robot.mode_display == 1
         assert rds[-1].delta_sw == pytest.approx(0.2, abs=0.01)
         assert rds[-1].drive_state["linear_motor"] == "SWITCHED ON"  # LM_OFF: power stage off
         # linear motor profile position (PID on its own encoder, rack friction ~130-300 N)
         rds = run(rig, Command(True, 0.0, LM_POSITION, 0.0, ROBOT_FREE, 0.0, x_lm=0.005), 800)
-        assert rig.world.lm.mode_display == 1 and rds[-1].x_r == pytest.approx(0.005, abs=6e-4)
+        assert rig.backend.world.lm.mode_display == 1 and rds[-1].x_r == pytest.approx(0.005, abs=6e-4)
         assert max(r.x_r for r in rds) < 0.0065  # no large overshoot
-        rig.world.robot.hb_period = 0.0  # the robot stops its heartbeat
+        rig.backend.world.robot.hb_period = 0.0  # the robot stops its heartbeat
         rds = run(rig, Command(), 70)
         faults = [f for r in rds for f in r.faults]
         assert [f.source for f in faults if f.kind == "heartbeat"] == ["steering_robot"]
@@ -260,7 +259,7 @@ def test_loadcell_rate_stop_and_refused_rate():
             lc.command(P.SET_RATE, (3000).to_bytes(2, "little"), rig._wait_until)  # > 2 kHz
         lc.command(P.START, b"", rig._wait_until)
         lc.tare(rig._wait_until)
-        assert rig.world.lc.tared
+        assert rig.backend.world.lc.tared
     finally:
         rig.close()
 
@@ -335,7 +334,8 @@ def test_lab_path_against_free_running_devices():
     th = threading.Thread(target=devices, daemon=True)
     th.start()
     data = sim_cfg.model_dump()
-    data.update(kind="lab", sim=None)
+    data.update(kind="lab")
+    del data["sim"]
     data["buses"] = {"ecu": {"interface": "virtual", "channel": chans["ecu"]},
                      "drives": {"interface": "virtual", "channel": chans["drives"]}}
     data["loadcell"]["port"] = world.loadcell_port

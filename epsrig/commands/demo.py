@@ -36,14 +36,7 @@ def handler(args) -> int:
     from pathlib import Path
 
     from epsrig.cli import say
-    from epsrig.commands.fit import base_params, fit_friction_logs, write_params
     from epsrig.config import logs_dir
-    from epsrig.errors import EpsrigError
-    from estimator.params import load_params
-    from identification import compare as C
-    from identification.diagnose import diagnose
-    from identification.effect_fit import fit_effects, read_log
-    from procedures.engine import run_procedure
 
     t_start = time.monotonic()
     seed = args.seed if args.seed is not None else random.SystemRandom().randrange(1000)
@@ -55,16 +48,46 @@ def handler(args) -> int:
     live = not args.no_live
 
     def run(proc, kv, name, params=None, live_view=False):
-        sets = [f"{k}={v}" for k, v in kv.items()] + rig_sets
-        say(f"\n== epsrig run {proc} ({name})")
-        res = run_procedure(proc, sets=sets, path=out / f"{name}.mcap", live=live_view, progress=None,
-                            params_path=params)
-        if res.code != 0:
-            raise EpsrigError(f"demo: {proc} did not complete: {res.reason}")
-        return str(res.path)
+        return _run(out, rig_sets, proc, kv, name, params, live_view)
 
     say(f"epsrig demo: simulated rig with one hidden effect (seed {seed}); output in {out}")
     pre = run("preload-id", {**PRELOAD, **EXTRA.get(hidden, {})}, "1-preload-id")
+    base_path, P_base = _fit_base(pre, out)
+    sw1 = run("sine-sweep", SWEEP, "2-sine-sweep", params=str(base_path), live_view=live)
+    rep1 = _report_before(pre, sw1, P_base, out)
+    logs, verdict = _diagnose(pre, sw1, P_base)
+    fixed_path, P_fixed = _fit_fixed(logs, P_base, verdict, out)
+    sw2 = run("sine-sweep", SWEEP, "3-sine-sweep-fixed", params=str(fixed_path), live_view=live)
+    rep2 = _report_after(pre, sw1, sw2, P_base, P_fixed, out)
+    say(f"\nthe hidden effect was: {hidden}; diagnose said: {verdict} "
+        f"({'right' if verdict == hidden else 'wrong'})")
+    say(f"logs: {out}/*.mcap\nreports: {rep1}\n         {rep2}\nparams: {base_path}, {fixed_path}")
+    say(f"demo took {time.monotonic() - t_start:.0f} s")
+    return 0 if verdict == hidden else 1
+
+
+def _run(out, rig_sets: list[str], proc: str, kv: dict, name: str, params=None, live_view=False) -> str:
+    """One procedure run on the simulated rig with the hidden effect; the log's path."""
+    from epsrig.cli import say
+    from epsrig.errors import EpsrigError
+    from procedures.session import run_procedure
+
+    sets = [f"{k}={v}" for k, v in kv.items()] + rig_sets
+    say(f"\n== epsrig run {proc} ({name})")
+    res = run_procedure(proc, sets=sets, path=out / f"{name}.mcap", live=live_view, progress=None,
+                        params_path=params)
+    if res.code != 0:
+        raise EpsrigError(f"demo: {proc} did not complete: {res.reason}")
+    return str(res.path)
+
+
+def _fit_base(pre: str, out):
+    """Friction of eq. (3) from the preload-id run: the baseline params file and its params."""
+    from epsrig.cli import say
+    from epsrig.commands.fit import base_params, fit_friction_logs, write_params
+    from epsrig.errors import EpsrigError
+    from estimator.params import load_params
+    from identification.effect_fit import fit_effects, read_log
 
     say("\n== epsrig fit friction (eq. 3 from the constant-speed windows)")
     p0 = base_params(None)
@@ -78,9 +101,15 @@ def handler(args) -> int:
         say(f"  static-window fit failed ({e}); using the sliding-sample fit of eq. (3) instead")
         newp, _ = fit_effects([read_log(pre, p0)], p0, [])
         write_params(base_path, newp.model_dump())
-    P_base = load_params(base_path)
+    return base_path, load_params(base_path)
 
-    sw1 = run("sine-sweep", SWEEP, "2-sine-sweep", params=str(base_path), live_view=live)
+
+def _report_before(pre: str, sw1: str, P_base, out):
+    """Compare report of the baseline params; prints the worst regimes of each log."""
+    from pathlib import Path
+
+    from epsrig.cli import say
+    from identification import compare as C
 
     say("\n== epsrig compare (baseline)")
     doc = C.compare([pre, sw1], [("base.toml", P_base)])
@@ -92,6 +121,14 @@ def handler(args) -> int:
             f"{m['rack_force']['rmse']:.1f} N; worst regimes: " +
             "; ".join(f"{s['regime']} {s['slice']} ({100 * s['share']:.0f} % of error in "
                       f"{100 * s['fraction_of_time']:.0f} % of time)" for s in top))
+    return rep1
+
+
+def _diagnose(pre: str, sw1: str, P_base):
+    """The effect diagnose names from both runs: (the read logs, the verdict)."""
+    from epsrig.cli import say
+    from identification.diagnose import diagnose
+    from identification.effect_fit import read_log
 
     say("\n== epsrig diagnose")
     logs = [read_log(pre, P_base), read_log(sw1, P_base)]
@@ -100,7 +137,15 @@ def handler(args) -> int:
         say(f"  {r['name']:20s} removes {100 * r['error_reduction']:5.1f} % held-out (p = {r['p_value']:.2g})"
             f"{'  significant' if r['significant'] else ''}")
     say(f"  verdict: {dg['verdict']}\n  {dg['explanation']}")
-    verdict = dg["verdict"]
+    return logs, dg["verdict"]
+
+
+def _fit_fixed(logs, P_base, verdict: str, out):
+    """The params refitted with the named effect (the baseline when none was named)."""
+    from epsrig.cli import say
+    from epsrig.commands.fit import write_params
+    from estimator.params import load_params
+    from identification.effect_fit import fit_effects
 
     fixed_path = out / "fixed.toml"
     if verdict != "none":
@@ -110,9 +155,13 @@ def handler(args) -> int:
         say("  " + ", ".join(f"{k} = {v:.4g}" for k, v in fr.effect_params[verdict].items()))
     else:
         write_params(fixed_path, P_base.model_dump())
-    P_fixed = load_params(fixed_path)
+    return fixed_path, load_params(fixed_path)
 
-    sw2 = run("sine-sweep", SWEEP, "3-sine-sweep-fixed", params=str(fixed_path), live_view=live)
+
+def _report_after(pre: str, sw1: str, sw2: str, P_base, P_fixed, out):
+    """Compare report of both params files and the before/after table (with the online estimate)."""
+    from epsrig.cli import say
+    from identification import compare as C
 
     say("\n== epsrig compare --params base.toml --params fixed.toml")
     doc2 = C.compare([pre, sw2], [("base.toml", P_base), ("fixed.toml", P_fixed)])
@@ -130,11 +179,7 @@ def handler(args) -> int:
             note = ""
         say(f"{r['log']:24s} {r['params']:11s} {r['friction_rmse']:19.4f} {r['rack_force_rmse']:19.1f} "
             f"{(f'{on:.1f}' + note) if on is not None else '':>19s}")
-    say(f"\nthe hidden effect was: {hidden}; diagnose said: {verdict} "
-        f"({'right' if verdict == hidden else 'wrong'})")
-    say(f"logs: {out}/*.mcap\nreports: {rep1}\n         {rep2}\nparams: {base_path}, {fixed_path}")
-    say(f"demo took {time.monotonic() - t_start:.0f} s")
-    return 0 if verdict == hidden else 1
+    return rep2
 
 
 def _online_rms(path: str) -> float | None:

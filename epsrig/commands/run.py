@@ -49,11 +49,12 @@ def add_parser(sub) -> None:
 
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
-    from procedures.engine import describe_plan, parse_faults, plan_duration, prepare, run_procedure
+    from procedures.engine import describe_plan, plan_duration
+    from procedures.session import prepare, run_procedure
 
-    faults = parse_faults(args.faults)
     if args.dry_run:
-        prep = prepare(args.procedure, sets=args.sets, rig=args.rig, params_path=args.params)
+        prep = prepare(args.procedure, sets=args.sets, rig=args.rig, params_path=args.params,
+                       faults=args.faults)
         total = plan_duration(prep.steps)
         worst = plan_duration(prep.steps, worst=True)
         if args.json:
@@ -81,7 +82,7 @@ def handler(args) -> int:
     live = False if args.no_live else None
     res = run_procedure(args.procedure, sets=args.sets, rig=args.rig, out=args.out, path=args.log,
                         params_path=args.params, realtime=args.realtime, live=live,
-                        spawn=True if args.viewer else None, faults=faults, rt_priority=args.rt_priority)
+                        spawn=True if args.viewer else None, faults=args.faults, rt_priority=args.rt_priority)
     if args.json:
         emit_json({"path": str(res.path), "code": res.code, "exit_reason": res.reason,
                    "t_fault": res.t_fault, "t_safe": res.t_safe, "results": res.results,

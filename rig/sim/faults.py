@@ -28,7 +28,8 @@ end_stop          the linear motor's controller runs away (+3000 N towards the n
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 from epsrig.errors import EpsrigError
 
@@ -44,17 +45,25 @@ class FaultSpec:
     target: str = ""
     done: bool = False
 
+    @property
+    def name(self) -> str:
+        """KIND or KIND:TARGET, as given on the command line."""
+        return f"{self.kind}:{self.target}" if self.target else self.kind
+
 
 def parse_fault(item) -> FaultSpec:
-    """("kind", t) or "kind@t" / "kind:target@t" -> FaultSpec (EpsrigError naming the item)."""
+    """("kind", t), "kind@t" / "kind:target@t" (``--fault``) or a FaultSpec -> a new FaultSpec
+    (EpsrigError naming the item)."""
     if isinstance(item, FaultSpec):
-        return item
+        return replace(item)
     if isinstance(item, str):
         kind, sep, when = item.partition("@")
         try:
             t = float(when)
         except ValueError:
-            raise EpsrigError(f"--fault {item!r}: expected KIND@SECONDS, e.g. ecu_silent@3.0") from None
+            t = math.nan
+        if not sep or not kind.strip() or not math.isfinite(t) or t < 0:
+            raise EpsrigError(f"--fault {item!r}: expected KIND@SECONDS, e.g. ecu_silent@3.0")
     else:
         try:
             kind, t = item

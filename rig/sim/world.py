@@ -1,4 +1,4 @@
-"""The simulated world: dev B's plant + the device emulators on the same buses as the drivers.
+"""The simulated world: the plant + the device emulators on the same buses as the drivers.
 
 ``World.step(t)`` is one engine tick (1/fs) in lockstep with the rig's virtual clock:
 
@@ -13,7 +13,8 @@
    load-cell DATA frames.
 
 ``service()`` runs step 2 only (no physics, no time): used while the rig starts up, so that
-canopen's blocking SDO requests are answered synchronously (see ``rig.rig.Rig.start``).
+canopen's blocking SDO requests are answered synchronously (see ``rig.rig.Rig.start``). The rig
+reaches the world through ``rig.sim.backend.SimBackend`` only.
 
 The world never imports ``estimator`` or ``identification``.
 """
@@ -21,8 +22,9 @@ The world never imports ``estimator`` or ``identification``.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from rig.config import RigConfig, config_file
+from rig.config import config_file
 from rig.sim.bus import LockstepBus
 from rig.sim.drive_emulator import DriveEmulator
 from rig.sim.ecu_emulator import EcuEmulator
@@ -30,9 +32,12 @@ from rig.sim.faults import FaultSchedule
 from rig.sim.loadcell_emulator import LoadcellEmulator
 from rig.sim.plant import Plant
 
+if TYPE_CHECKING:
+    from rig.sim.backend import SimRigConfig
+
 
 class World:
-    def __init__(self, cfg: RigConfig, seed: int, faults, channels: dict[str, str], clock,
+    def __init__(self, cfg: SimRigConfig, seed: int, faults, channels: dict[str, str], clock,
                  bus_factory=None):
         self.cfg = cfg
         self.clock = clock

@@ -1,0 +1,88 @@
+"""What the engine needs of its collaborators: a rig, its clock, a log sink, a live view and an
+online estimator, as `typing.Protocol`s.
+
+The engine relies on these methods only; `rig.rig.Rig`, `rig.clock.VirtualClock` /
+`MonotonicClock`, `epsrig.logfile.LogWriter`, `procedures.live.LiveView` and
+`estimator.effects.EffectEstimator` implement them, and a test double implements them too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, Protocol
+
+from rig.command import Command, Reading
+
+#: a raw CAN frame of `Rig.drain_raw`: (bus, t, arbitration_id, is_extended, data, is_rx)
+CanFrame = tuple[str, float, int, bool, bytes, bool]
+#: a raw serial chunk of `Rig.drain_raw`: (device, t, data)
+SerialChunk = tuple[str, float, bytes]
+
+
+class Clock(Protocol):
+    """Counts ticks at `fs`; a realtime clock sleeps to each deadline and measures its lateness."""
+
+    fs: float
+    realtime: bool
+
+    def now(self) -> float: ...
+
+    def reanchor(self) -> None:
+        """Count the deadlines of the next ticks from now (a realtime clock that fell behind during
+        start-up does not spend the run catching up)."""
+
+    def lateness_p99(self) -> float:
+        """s, 99th percentile of the tick start lateness so far (0 for a lockstep clock)."""
+
+
+class EngineRig(Protocol):
+    """The rig as the engine drives it (one tick: read, send, advance)."""
+
+    clock: Clock
+
+    def start(self) -> None: ...
+
+    def read(self) -> Reading: ...
+
+    def send(self, cmd: Command) -> None: ...
+
+    def advance(self) -> None: ...
+
+    def safe_state(self, timeout: float = ...) -> float:
+        """Latch the safe state; `timeout=0` returns at once (the caller ticks until `Reading.safe`)."""
+
+    def drain_raw(self) -> tuple[list[CanFrame], list[SerialChunk]]: ...
+
+
+class LogSink(Protocol):
+    """Where a run is recorded (an MCAP log)."""
+
+    @property
+    def closed(self) -> bool: ...
+
+    def add_signals(self, topic: str, names: Sequence[str], units: Mapping[str, str] | None = None) -> None: ...
+
+    def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None: ...
+
+    def write(self, topic: str, t: float, values: Sequence[float]) -> None: ...
+
+    def write_can_batch(self, frames: Iterable[CanFrame]) -> None: ...
+
+    def write_serial(self, device: str, t: float, data: bytes) -> None: ...
+
+    def write_event(self, t: float, kind: str, detail: str = "", **params: Any) -> None: ...
+
+
+class LiveSink(Protocol):
+    """The live view: one row of plotted values per tick, text markers for events."""
+
+    def add(self, t: float, values: Sequence[float]) -> None: ...
+
+    def event(self, t: float, kind: str, detail: str = "") -> None: ...
+
+
+class OnlineEstimator(Protocol):
+    """The online rack-force / friction estimator: one step per tick -> (F_r_hat, T_f_hat)."""
+
+    def step(self, T_sen: float, T_em: float, omega_rot: float, phi_rot: float, *, x_r: float,
+             temp: float, t: float) -> tuple[float, float]: ...

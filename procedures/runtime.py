@@ -1,0 +1,163 @@
+"""Process-level helpers of a run: signals to an abort flag, the progress bar, the realtime
+scheduler priority, driver log records as run events, and the per-tick timing record."""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Protocol
+
+import numpy as np
+
+
+class StopSignals:
+    """SIGINT / SIGTERM → a flag checked once per tick (handlers restored on exit)."""
+
+    def __init__(self):
+        self.reason: str | None = None
+        self._old: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.reason is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt  # second Ctrl-C: give up waiting
+        self.reason = signal.Signals(signum).name
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
+
+
+class Progress:
+    """Step name, percent and ETA on stderr (tqdm; off when stderr is not a terminal)."""
+
+    def __init__(self, total_s: float, enabled: bool | None):
+        self.bar = None
+        if enabled is False or (enabled is None and not sys.stderr.isatty()):
+            return
+        import shutil
+
+        from tqdm import tqdm
+
+        wide = shutil.get_terminal_size((0, 0)).columns >= 40
+        self.bar = tqdm(total=round(total_s, 3), unit="s", file=sys.stderr, dynamic_ncols=wide,
+                        ncols=None if wide else 100,
+                        bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s rig "
+                                   "[{elapsed}<{remaining}]", leave=False, mininterval=0.2)
+        self._shown = 0.0
+
+    def step(self, i: int, n: int, name: str) -> None:
+        if self.bar is not None:
+            self.bar.set_description_str(f"[{i + 1}/{n}] {name}", refresh=False)
+
+    def update(self, t_plan: float) -> None:
+        if self.bar is not None and t_plan - self._shown >= 0.05:
+            self.bar.update(round(t_plan - self._shown, 3))
+            self._shown = t_plan
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class TickTimes:
+    """Wall-clock cost and start lateness of every tick (s), preallocated for the plan's worst case:
+    recording a tick is two array stores."""
+
+    def __init__(self, n_max: int):
+        self.n_max = int(n_max)
+        self.cost = np.zeros(self.n_max)
+        self.lateness = np.zeros(self.n_max)
+
+    def stats(self, n_ticks: int) -> dict:
+        """Mean and p99 tick cost (us), p99 and max lateness (ms; relative to the earliest tick, so
+        a constant offset of the start does not count)."""
+        n = min(n_ticks, self.n_max)
+        cost = self.cost[:n]
+        lat = self.lateness[:n] - (self.lateness[:n].min() if n else 0.0)
+        return {
+            "tick_cost_us_mean": float(cost.mean() * 1e6) if n else math.nan,
+            "tick_cost_us_p99": float(np.percentile(cost, 99) * 1e6) if n else math.nan,
+            "lateness_ms_p99": float(np.percentile(lat, 99) * 1e3) if n else math.nan,
+            "lateness_ms_max": float(lat.max() * 1e3) if n else math.nan,
+        }
+
+
+class RealtimePriority:
+    """SCHED_FIFO for the tick loop of a realtime run (Linux; needs CAP_SYS_NICE, else unchanged).
+
+    On a shared or busy machine the default scheduler deschedules the loop for several ms at a time,
+    which is what makes realtime ticks late; a FIFO priority keeps the 1 kHz loop on schedule (the
+    loop sleeps between ticks, and the kernel's RT throttling bounds it). Restored afterwards."""
+
+    def __init__(self, priority: int):
+        self.priority = int(priority)
+        self.applied = False
+        self._old = None
+
+    def __enter__(self):
+        if self.priority > 0 and hasattr(os, "sched_setscheduler"):
+            try:
+                self._old = (os.sched_getscheduler(0), os.sched_getparam(0))
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                self.applied = True
+            except (OSError, PermissionError):
+                self.applied = False
+        return self
+
+    def __exit__(self, *exc):
+        if self.applied and self._old is not None:
+            try:
+                os.sched_setscheduler(0, self._old[0], self._old[1])
+            except OSError:
+                pass
+        return False
+
+
+class RigMessageSink(Protocol):
+    def rig_message(self, message: str, level: str, logger: str) -> None: ...
+
+
+class _RigLogToEvents(logging.Handler):
+    """Driver log records (logger "rig", WARNING and up) become `rig_log` events of the run."""
+
+    def __init__(self, target: Callable[[], RigMessageSink | None]):
+        super().__init__(logging.WARNING)
+        self._target = target
+
+    def emit(self, record: logging.LogRecord) -> None:
+        sink = self._target()
+        if sink is None:
+            return
+        try:
+            sink.rig_message(record.getMessage(), record.levelname, record.name)
+        except Exception:  # noqa: BLE001 - logging must never break the run
+            pass
+
+
+@contextmanager
+def rig_log_as_events(target: Callable[[], RigMessageSink | None]) -> Iterator[None]:
+    """While inside: warnings of the "rig" logger go to `target().rig_message` (the run's log)
+    instead of stderr, so stderr keeps the one-line exit reason."""
+    handler = _RigLogToEvents(target)
+    rig_logger = logging.getLogger("rig")
+    old_propagate = rig_logger.propagate
+    rig_logger.addHandler(handler)
+    rig_logger.propagate = False
+    try:
+        yield
+    finally:
+        rig_logger.removeHandler(handler)
+        rig_logger.propagate = old_propagate

@@ -1,0 +1,226 @@
+"""One whole run as `epsrig run` does it: prepare (validated parameters, rig config, limits, plan),
+open the rig, the log, the live view and the online estimator, run the engine, close everything.
+
+`run_procedure` is what the CLI, the `sim_log` test fixture and the benchmarks call (in-process).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from epsrig.errors import EpsrigError
+from rig.backend import Backend, HardwareBackend
+from rig.clock import MonotonicClock, VirtualClock
+from rig.config import RigConfig
+from rig.rig import Rig
+from rig.sim.backend import SimBackend, SimRigConfig
+from rig.sim.faults import FaultSpec, parse_fault
+
+from .base import Mech, Procedure, ProcedureParams, Step
+from .engine import Engine, RunResult, plan_duration
+from .runtime import RealtimePriority, rig_log_as_events
+from .safety import SafetyLimits
+
+
+def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
+    """``"sim"``, ``"lab"`` (config/rig.<name>.toml) or a path -> the validated config of the rig its
+    ``kind`` names: :class:`SimRigConfig` (with the [sim] physics) or :class:`RigConfig` (lab).
+
+    ``overrides`` are ``dotted.key=value`` strings (``--set rig.limits.x_r_soft=60mm`` arrives
+    here as ``limits.x_r_soft=60mm``)."""
+    from epsrig.config import apply_overrides, read_toml, resolve, validate
+
+    path = resolve(name_or_path)
+    data = apply_overrides(read_toml(path), overrides)
+    data.setdefault("name", Path(path).stem)
+    model = SimRigConfig if data.get("kind", "sim") == "sim" else RigConfig
+    return validate(data, model, str(path) + (" (with --set)" if overrides else ""))
+
+
+def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
+             sim_bus: str = "lockstep") -> Rig:
+    """The rig of config `cfg` on its backend: the simulated world (kind 'sim') or the lab hardware.
+
+    faults: [("ecu_silent", 3.0), ...] or ["ecu_silent@3.0", ...] (simulated rig only).
+    realtime: pace the ticks with the monotonic clock (always on for kind 'lab').
+    sim_bus: 'lockstep' (fast in-process bus, default) or 'python-can' (python-can VirtualBus,
+        slower; start-up then uses the background pump thread like hardware)."""
+    if not isinstance(cfg, RigConfig):
+        raise EpsrigError("open_rig: cfg must be a RigConfig (use procedures.session.load_rig)")
+    specs = [parse_fault(f) for f in faults or []]
+    sim = cfg.kind == "sim"
+    if sim and not isinstance(cfg, SimRigConfig):
+        raise EpsrigError("open_rig: a simulated rig needs its [sim] physics (use procedures.session.load_rig)")
+    if specs and not sim:
+        raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
+    clock = MonotonicClock(cfg.fs) if (realtime or not sim) else VirtualClock(cfg.fs)
+    backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus) if sim else HardwareBackend(cfg)
+    return Rig(cfg, backend, clock)
+
+
+def split_sets(sets: list[str] | None) -> tuple[list[str], list[str], list[str]]:
+    """`--set` items → (procedure, rig, estimator-params) overrides.
+
+    `rig.KEY=V` goes to the rig config (e.g. `rig.limits.x_r_soft=60mm`), `params.KEY=V` to the EPS
+    params file (e.g. `params.friction.k0_pos=0.07`), anything else is a procedure parameter
+    (including `seed=N`)."""
+    proc, rig, est = [], [], []
+    for s in sets or []:
+        key = s.split("=", 1)[0].strip()
+        if key.startswith("rig."):
+            rig.append(s.strip()[4:])
+        elif key.startswith("params."):
+            est.append(s.strip()[7:])
+        else:
+            proc.append(s)
+    return proc, rig, est
+
+
+@dataclass
+class Prepared:
+    proc: Procedure
+    params: ProcedureParams
+    rig_cfg: RigConfig
+    limits: SafetyLimits
+    mech: Mech
+    eps_params: Any
+    params_path: Path
+    fs: float
+    steps: list[Step]
+    problems: list[str]
+    faults: list[FaultSpec]
+
+
+def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
+            params_path: str | Path | None = None, faults: list | None = None) -> Prepared:
+    """Everything a run needs before it touches a bus: the faults to inject (("ecu_silent", 3.0) or
+    "ecu_silent@3.0", `rig.sim.faults`), validated procedure params, rig config, limits, EPS
+    params, the plan and the problems of the params against the limits."""
+    from epsrig.config import config_dir
+    from estimator.params import load_params as load_eps
+
+    from . import get, load_params
+
+    specs = [parse_fault(f) for f in faults or []]
+    proc = get(name)
+    pset, rset, eset = split_sets(sets)
+    params = load_params(name, pset)
+    rig_cfg = load_rig(rig, rset)
+    limits = SafetyLimits.from_rig_config(rig_cfg)
+    ppath = Path(params_path) if params_path else config_dir() / "eps.toml"
+    eps = load_eps(ppath, eset)
+    m = eps.mechanics
+    mech = Mech(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
+    fs = float(rig_cfg.fs)
+    steps = proc.plan(params, mech)
+    problems = limits.problems() + proc.check(params, limits, mech)
+    return Prepared(proc, params, rig_cfg, limits, mech, eps, ppath, fs, steps, problems, specs)
+
+
+def default_log_path(out: str | Path | None, name: str) -> Path:
+    from epsrig.config import logs_dir
+
+    d = Path(out) if out else logs_dir()
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    base = d / f"{stamp}-{name}"
+    p = base.with_suffix(".mcap")
+    i = 1
+    while p.exists():
+        p = d / f"{stamp}-{name}-{i}.mcap"
+        i += 1
+    return p
+
+
+def _open_log(name: str, prep: Prepared, path: Path, realtime: bool, faults: list[FaultSpec]):
+    """The run's MCAP log with its metadata: what was run, on which rig, with which parameters."""
+    from epsrig.logfile import LogWriter
+
+    return LogWriter(path, metadata={
+        "procedure": name,
+        "procedure_params": prep.params.model_dump(),
+        "rig_config": prep.rig_cfg.model_dump(),
+        "model_params": prep.eps_params.model_dump(),
+        "model_params_file": str(prep.params_path),
+        "seed": int(prep.params.seed),
+        "fs": prep.fs,
+        "realtime": realtime,
+        "faults": [[f.name, f.t] for f in faults],
+        "safety_limits": prep.limits.__dict__,
+        "plan_duration": plan_duration(prep.steps),
+        "plan_duration_max": plan_duration(prep.steps, worst=True),
+    })
+
+
+def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim", out: str | Path | None = None,
+                  path: str | Path | None = None, params_path: str | Path | None = None,
+                  realtime: bool = False, live: bool | None = False, spawn: bool | None = None,
+                  faults: list | None = None, progress: bool | None = None,
+                  estimator: bool = True, write_log: bool = True, rt_priority: int = 20) -> RunResult:
+    """One whole run (what `epsrig run` does): prepare, open the rig, log, run, close.
+
+    `faults`: simulator faults, ("ecu_silent", 3.0) or "ecu_silent@3.0" (`rig.sim.faults`).
+    `live`: None = on (viewer when a display is there, else `.rrd` next to the log), False = off.
+    `rt_priority`: SCHED_FIFO priority of a realtime run (0 = leave the scheduler alone).
+    Raises EpsrigError for bad parameters before anything is opened; a fault or abort during the run
+    is in the returned RunResult (code != 0), with the log closed."""
+    prep = prepare(name, sets=sets, rig=rig, params_path=params_path, faults=faults)
+    if prep.problems:
+        raise EpsrigError(f"{name}: {prep.problems[0]}" + (f" [+{len(prep.problems) - 1} more]"
+                                                            if len(prep.problems) > 1 else ""))
+    specs = prep.faults
+    log_path = Path(path) if path else default_log_path(out, name)
+    writer = _open_log(name, prep, log_path, realtime, specs) if write_log else None
+    est = None
+    if estimator:
+        from estimator.effects import EffectEstimator  # the Estimator + the params' [[effects]]
+
+        est = EffectEstimator(prep.eps_params, fs=prep.fs, fc=True)
+    viewer = None
+    rig_obj: Rig | None = None
+    result: RunResult | None = None
+    eng: Engine | None = None
+    try:
+        with rig_log_as_events(lambda: eng):  # driver warnings go into the log, stderr keeps one line
+            if live is not False:
+                from .live import LiveView
+
+                viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
+                                  fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
+            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime)
+            eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, mech=prep.mech,
+                         estimator=est, writer=writer, live=viewer, progress=progress,
+                         eps_params=prep.eps_params)
+            with RealtimePriority(rt_priority if (realtime or prep.rig_cfg.kind != "sim") else 0) as prio:
+                if writer is not None:
+                    writer.add_metadata({"rt_priority": prio.priority if prio.applied else 0})
+                result = eng.run()
+    except EpsrigError as e:
+        result = RunResult(None, e.exit_code, str(e))
+        raise
+    except Exception as e:
+        result = RunResult(None, 70, f"internal error: {type(e).__name__}: {e}")
+        raise
+    finally:
+        _close(rig_obj, viewer, writer, result)
+    result.path = log_path if write_log else None
+    if viewer is not None:
+        result.stats["live"] = viewer.target
+        result.stats["live_batches"] = viewer.batches
+        result.stats["live_dropped"] = viewer.dropped
+    return result
+
+
+def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None) -> None:
+    """Rig (to its safe state), live view, then the log with the exit reason, whatever happened."""
+    if rig_obj is not None:
+        try:
+            rig_obj.close()
+        except Exception:  # noqa: BLE001
+            pass
+    if viewer is not None:
+        viewer.close()
+    if writer is not None:
+        writer.close(exit_reason=result.reason if result is not None else "error")
