@@ -23,8 +23,9 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from epsrig.config import Section
+from rig.config import Limits
 
-from .safety import Demand, SafetyLimits
+from .safety import Demand
 
 
 class ProcedureParams(Section):
@@ -98,7 +99,7 @@ class Procedure:
     def plan(self, p: Any, mech: Mech) -> list[Step]:
         raise NotImplementedError
 
-    def check(self, p: Any, limits: SafetyLimits, mech: Mech) -> list[str]:
+    def check(self, p: Any, limits: Limits, mech: Mech) -> list[str]:
         """Problems of the parameters against the rig limits (one line each)."""
         return []
 

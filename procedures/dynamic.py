@@ -21,6 +21,7 @@ import math
 from pydantic import Field, model_validator
 
 from epsrig.config import Q
+from rig.config import Limits
 
 from .base import (
     Mech,
@@ -34,7 +35,7 @@ from .base import (
     smooth_ramp,
     spring_damper_force,
 )
-from .safety import LM_FORCE, ROBOT_FREE, SafetyLimits
+from .safety import LM_FORCE, ROBOT_FREE
 
 
 class SpringDamper(ProcedureParams):
@@ -62,7 +63,7 @@ def _eps_spring_damper(k: Tick, p: SpringDamper) -> None:
     k.cmd.robot_mode, k.cmd.omega_sw = ROBOT_FREE, 0.0
 
 
-def _spring_checks(p: SpringDamper, F_peak: float, lim: SafetyLimits, mech: Mech, who: str) -> list[str]:
+def _spring_checks(p: SpringDamper, F_peak: float, lim: Limits, mech: Mech, who: str) -> list[str]:
     """Quasi-static rack excursion and the actuator effort of the spring-damper."""
     out = []
     x = F_peak / p.k_spring
@@ -127,7 +128,7 @@ class SineSweep(Procedure):
                      {"F_amp": p.F_amp, "f0": p.f0, "f1": p.f1, "T_sweep": p.T_sweep}),
                 _quiet("post", p.t_post, p)]
 
-    def check(self, p: SineSweepParams, lim: SafetyLimits, mech: Mech) -> list[str]:
+    def check(self, p: SineSweepParams, lim: Limits, mech: Mech) -> list[str]:
         out = _spring_checks(p, p.F_amp, lim, mech, "eps")
         if p.F_amp > lim.F_lm_max:
             out.append(f"F_amp: {p.F_amp:.0f} N exceeds the linear-motor force limit {lim.F_lm_max:.0f} N")
@@ -175,7 +176,7 @@ class StepForce(Procedure):
         steps.append(_quiet("post", p.t_post, p))
         return steps
 
-    def check(self, p: StepParams, lim: SafetyLimits, mech: Mech) -> list[str]:
+    def check(self, p: StepParams, lim: Limits, mech: Mech) -> list[str]:
         Fm = max(abs(F) for F in p.levels)
         out = _spring_checks(p, Fm, lim, mech, "eps")
         if Fm > lim.F_lm_max:
@@ -240,7 +241,7 @@ class FreqResponse(Procedure):
                       "amplitude": p.amplitude, "input": "T_override", "output": "omega_rot"}),
                 _quiet("post", p.t_post, p, lm)]
 
-    def check(self, p: FreqResponseParams, lim: SafetyLimits, mech: Mech) -> list[str]:
+    def check(self, p: FreqResponseParams, lim: Limits, mech: Mech) -> list[str]:
         out = []
         if p.T_amp > lim.T_override_max:
             out.append(f"T_amp: {p.T_amp:.2f} Nm exceeds the override torque limit "

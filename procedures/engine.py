@@ -24,17 +24,19 @@ import gc
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from epsrig.errors import EpsrigError
 from rig.command import Reading
+from rig.config import Limits
 
 from .base import Mech, Procedure, ProcedureParams, Step, Tick
 from .ports import EngineRig, LiveSink, LogSink, OnlineEstimator
 from .runtime import Progress, StopSignals, TickTimes
-from .safety import Demand, Fault, SafetyLayer, SafetyLimits
+from .safety import Demand, Fault, SafetyLayer
 
 #: /signals: the decoded contract signals of the Reading, one sample per tick
 SIGNAL_NAMES = ("T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "delta_sw", "omega_sw", "temp")
@@ -111,16 +113,19 @@ class _RunState:
 
 
 class Engine:
-    """Runs one procedure plan on an open rig. Construct, then `run()` once."""
+    """Runs one procedure plan on an open rig. Construct, then `run()` once.
+
+    `limits` are the rig config's `[limits]`, `watchdog` the max age (s) of each input stream
+    (`RigConfig.watchdogs.streams()`)."""
 
     def __init__(self, proc: Procedure, params: ProcedureParams, rig: EngineRig, *, fs: float,
-                 limits: SafetyLimits, mech: Mech, estimator: OnlineEstimator | None = None,
+                 limits: Limits, watchdog: Mapping[str, float], mech: Mech, estimator: OnlineEstimator | None = None,
                  writer: LogSink | None = None, live: LiveSink | None = None, progress: bool | None = None,
                  eps_params: Any = None):
         self.proc, self.p, self.rig = proc, params, rig
         self.fs, self.dt = float(fs), 1.0 / float(fs)
         self.mech = mech
-        self.safety = SafetyLayer(limits, self.dt)
+        self.safety = SafetyLayer(limits, watchdog, self.dt)
         self.est, self.w, self.live = estimator, writer, live
         self.steps = proc.plan(params, mech)
         self.progress_enabled = progress
@@ -176,7 +181,7 @@ class Engine:
         """Streams that have not delivered yet are not stale: the watchdogs are armed after the
         first complete reading or after a grace period."""
         ages = rd.age
-        if all(math.isfinite(ages.get(s, math.inf)) for s in self.safety.lim.watchdog) or (
+        if all(math.isfinite(ages.get(s, math.inf)) for s in self.safety.watchdog) or (
                 t_run > WATCHDOG_GRACE_S):
             self.safety.armed_watchdogs = True
 

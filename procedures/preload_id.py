@@ -29,9 +29,10 @@ import math
 from pydantic import Field, model_validator
 
 from epsrig.config import Q
+from rig.config import Limits
 
 from .base import Mech, Procedure, ProcedureParams, Step, Tick, smooth_ramp
-from .safety import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY, SafetyLimits
+from .safety import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY
 
 
 class PreloadIdParams(ProcedureParams):
@@ -151,7 +152,7 @@ class PreloadId(Procedure):
             k.cmd.robot_mode, k.cmd.omega_sw = ROBOT_VELOCITY, k.mech.omega_sw_of(w)
         return Step(f"return {F:.0f} N", "return", p.t_return, law, {"F_preload": F})
 
-    def check(self, p: PreloadIdParams, lim: SafetyLimits, mech: Mech) -> list[str]:
+    def check(self, p: PreloadIdParams, lim: Limits, mech: Mech) -> list[str]:
         out = []
         Fm = max(abs(F) for F in p.preloads)
         if Fm > lim.F_lm_max:

@@ -1,4 +1,4 @@
-"""The safety layer: the only path from a control law to `rig.send` (issue 4, item 3).
+"""The safety layer: the only path from a control law to `rig.send`.
 
 Every tick the engine hands the layer the latest `Reading` and the control law's `Demand`. The layer
 
@@ -16,98 +16,26 @@ Clamping (saturating) an actuator command is not a fault: it is counted per chan
 clamp per channel is reported so that the engine can log a `limit` event.
 
 The layer works on plain data (`Demand`, any object with the `Reading` attributes), so it is unit-
-and property-tested without a rig; `SafetyLimits.from_rig_config` maps the rig's configured limits.
+and property-tested without a rig. Its limits are the rig config's validated `[limits]`
+(`rig.config.Limits`, every key required) and the stream ages of `[watchdogs]`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 # the modes of a `Demand` are the rig Command's: LM_OFF (drive disabled, no force), LM_FORCE (cyclic
 # force mode, F_lm is the set-point); ROBOT_FREE (released, wheel free), ROBOT_VELOCITY (velocity
 # loop on omega_sw). STREAMS: the input streams with watchdogs, each present in `Reading.age`.
 from rig.command import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY, STREAMS, Command  # noqa: F401
+from rig.config import Limits
 
 #: What a control law asks the actuators for in one tick (SI units): the rig's `Command` (override
 #: torque, linear-motor mode and force, steering-robot mode and speed), before the layer's `filter`.
 Demand = Command
-
-
-@dataclass
-class SafetyLimits:
-    """Configured limits of the rig (SI). Commands are clamped to these; measured values beyond the
-    `*_trip` limits and stale streams are faults."""
-
-    x_r_soft: float = 0.070  # m, |x_r| beyond this is a fault (rack travel is +-0.075 m)
-    F_r_max: float = 5000.0  # N, |F_r| measured beyond this is a fault
-    T_override_max: float = 4.0  # Nm, |T_override| command clamp
-    F_lm_max: float = 4000.0  # N, |F_lm| command clamp
-    omega_sw_max: float = 6.0  # rad/s, |omega_sw| command clamp
-    omega_sw_trip: float = 12.0  # rad/s, |omega_sw| measured beyond this is a fault
-    dT_override_max: float = 200.0  # Nm/s, override torque slew-rate limit
-    dF_lm_max: float = 50000.0  # N/s, linear-motor force slew-rate limit
-    domega_sw_max: float = 100.0  # rad/s^2, steering-robot speed slew-rate limit
-    F_lm_track_max: float = 1000.0  # N, |F_r + F_lm sent| beyond this for `track_ticks` = fault
-    track_ticks: int = 5  # ticks (the LM force loop and the load cell lag a few ms behind the command)
-    watchdog: dict[str, float] = field(
-        default_factory=lambda: {"ecu": 0.010, "loadcell": 0.010, "linear_motor": 0.010,
-                                 "steering_robot": 0.010})  # s, max age of each input stream
-
-    def problems(self) -> list[str]:
-        """Inconsistent limits (one line each)."""
-        out = []
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == "watchdog":
-                out += [f"watchdog.{k} must be > 0 s (got {w})" for k, w in v.items() if not w > 0]
-            elif not (isinstance(v, int | float) and v > 0 and math.isfinite(v)):  # noqa: SIM114
-                out.append(f"{f.name} must be a finite number > 0 (got {v})")
-        return out
-
-    @classmethod
-    def from_rig_config(cls, cfg: Any) -> SafetyLimits:
-        """Map `RigConfig.limits` / `RigConfig.watchdogs` (dev C's model) to the layer's limits.
-
-        Field names are looked up by their meaning, so a rig config may spell them its own way
-        (e.g. `x_r_soft` or `x_r_soft_max`); missing ones keep the defaults above.
-        """
-        lim = getattr(cfg, "limits", cfg)
-        out = cls()
-        aliases = {
-            "x_r_soft": ("x_r_soft", "x_r_soft_max", "x_r_max", "rack_soft_limit"),
-            "F_r_max": ("F_r_max", "rack_force_max", "F_r"),
-            "T_override_max": ("T_override_max", "override_torque_max", "T_override"),
-            "F_lm_max": ("F_lm_max", "lm_force_max", "F_lm"),
-            "omega_sw_max": ("omega_sw_max", "steering_speed_max", "omega_sw"),
-            "omega_sw_trip": ("omega_sw_trip", "omega_sw_fault"),
-            "dT_override_max": ("dT_override_max", "T_override_rate", "T_override_slew",
-                                "override_slew_max"),
-            "dF_lm_max": ("dF_lm_max", "F_lm_rate", "F_lm_slew", "lm_slew_max"),
-            "domega_sw_max": ("domega_sw_max", "omega_sw_rate", "omega_sw_slew", "robot_slew_max"),
-            "F_lm_track_max": ("F_lm_track_max", "F_lm_tracking_max"),
-        }
-        found_trip = False
-        for name, keys in aliases.items():
-            for k in keys:
-                v = getattr(lim, k, None)
-                if isinstance(v, int | float) and not isinstance(v, bool):
-                    setattr(out, name, float(v))
-                    found_trip |= name == "omega_sw_trip"
-                    break
-        if not found_trip:
-            out.omega_sw_trip = 2.0 * out.omega_sw_max
-        wd = getattr(cfg, "watchdogs", None) or getattr(cfg, "watchdog", None)
-        if wd is not None:
-            items = wd.items() if isinstance(wd, dict) else (
-                (k, getattr(wd, k)) for k in type(wd).model_fields) if hasattr(type(wd), "model_fields") else ()
-            for k, v in items:
-                if isinstance(v, int | float) and not isinstance(v, bool):
-                    stream = k.removesuffix("_timeout").removesuffix("_s")
-                    if stream in STREAMS:
-                        out.watchdog[stream] = float(v)
-        return out
 
 
 @dataclass
@@ -130,13 +58,13 @@ class SafetyLayer:
 
     CHANNELS = ("T_override", "F_lm", "omega_sw")
 
-    def __init__(self, limits: SafetyLimits, dt: float, drive_names: tuple[str, ...] = ()):
-        bad = limits.problems()
-        if bad:
-            raise ValueError("safety limits: " + "; ".join(bad))
+    def __init__(self, limits: Limits, watchdog: Mapping[str, float], dt: float):
+        missing = [s for s in STREAMS if s not in watchdog]
+        if missing:
+            raise ValueError(f"safety layer: no watchdog for stream {missing[0]}")
         self.lim = limits
+        self.watchdog = dict(watchdog)  # stream -> max age (s)
         self.dt = float(dt)
-        self.drive_names = drive_names
         self.fault: Fault | None = None
         self.prev = Demand()
         self.clamped = dict.fromkeys(self.CHANNELS, 0)
@@ -171,7 +99,7 @@ class SafetyLayer:
                 return Fault(t, "drive_fault", f"drive {name} is in state {s}", {"drive": name})
         if self.armed_watchdogs:
             age = getattr(rd, "age", None) or {}
-            for stream, timeout in self.lim.watchdog.items():
+            for stream, timeout in self.watchdog.items():
                 a = age.get(stream, math.inf)
                 if not a <= timeout:  # also NaN / inf: never received
                     return Fault(t, "watchdog", f"no data from {stream} for {a * 1e3:.1f} ms "

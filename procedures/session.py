@@ -14,7 +14,7 @@ from typing import Any
 from epsrig.errors import EpsrigError
 from rig.backend import Backend, HardwareBackend
 from rig.clock import MonotonicClock, VirtualClock
-from rig.config import RigConfig
+from rig.config import Limits, RigConfig
 from rig.rig import Rig
 from rig.sim.backend import SimBackend, SimRigConfig
 from rig.sim.faults import FaultSpec, parse_fault
@@ -22,7 +22,6 @@ from rig.sim.faults import FaultSpec, parse_fault
 from .base import Mech, Procedure, ProcedureParams, Step
 from .engine import Engine, RunResult, plan_duration
 from .runtime import RealtimePriority, rig_log_as_events
-from .safety import SafetyLimits
 
 
 def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
@@ -84,7 +83,8 @@ class Prepared:
     proc: Procedure
     params: ProcedureParams
     rig_cfg: RigConfig
-    limits: SafetyLimits
+    limits: Limits
+    watchdog: dict[str, float]
     mech: Mech
     eps_params: Any
     params_path: Path
@@ -92,6 +92,10 @@ class Prepared:
     steps: list[Step]
     problems: list[str]
     faults: list[FaultSpec]
+
+    def safety_limits(self) -> dict:
+        """The safety layer's limits and stream watchdogs (s), as logged and shown by --dry-run."""
+        return {**self.limits.model_dump(), "watchdog": dict(self.watchdog)}
 
 
 def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
@@ -109,15 +113,16 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     pset, rset, eset = split_sets(sets)
     params = load_params(name, pset)
     rig_cfg = load_rig(rig, rset)
-    limits = SafetyLimits.from_rig_config(rig_cfg)
+    limits = rig_cfg.limits
     ppath = Path(params_path) if params_path else config_dir() / "eps.toml"
     eps = load_eps(ppath, eset)
     m = eps.mechanics
     mech = Mech(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
     fs = float(rig_cfg.fs)
     steps = proc.plan(params, mech)
-    problems = limits.problems() + proc.check(params, limits, mech)
-    return Prepared(proc, params, rig_cfg, limits, mech, eps, ppath, fs, steps, problems, specs)
+    problems = proc.check(params, limits, mech)
+    return Prepared(proc, params, rig_cfg, limits, rig_cfg.watchdogs.streams(), mech, eps, ppath, fs, steps,
+                    problems, specs)
 
 
 def default_log_path(out: str | Path | None, name: str) -> Path:
@@ -148,7 +153,7 @@ def _open_log(name: str, prep: Prepared, path: Path, realtime: bool, faults: lis
         "fs": prep.fs,
         "realtime": realtime,
         "faults": [[f.name, f.t] for f in faults],
-        "safety_limits": prep.limits.__dict__,
+        "safety_limits": prep.safety_limits(),
         "plan_duration": plan_duration(prep.steps),
         "plan_duration_max": plan_duration(prep.steps, worst=True),
     })
@@ -190,7 +195,8 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                 viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
                                   fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
             rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime)
-            eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, mech=prep.mech,
+            eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, watchdog=prep.watchdog,
+                         mech=prep.mech,
                          estimator=est, writer=writer, live=viewer, progress=progress,
                          eps_params=prep.eps_params)
             with RealtimePriority(rt_priority if (realtime or prep.rig_cfg.kind != "sim") else 0) as prio:

@@ -25,9 +25,10 @@ from pydantic import Field
 
 from epsrig.config import Q
 from estimator.params import StaticFriction
+from rig.config import Limits
 
 from .base import Mech, Procedure, ProcedureParams, Step, Tick, finite, rack_speed, spring_damper_force
-from .safety import LM_FORCE, ROBOT_FREE, SafetyLimits
+from .safety import LM_FORCE, ROBOT_FREE
 
 
 class TorqueInjectionParams(ProcedureParams):
@@ -148,7 +149,7 @@ class TorqueInjection(Procedure):
                          else "breakaway mean (eq. 3)")
         return out
 
-    def check(self, p: TorqueInjectionParams, lim: SafetyLimits, mech: Mech) -> list[str]:
+    def check(self, p: TorqueInjectionParams, lim: Limits, mech: Mech) -> list[str]:
         out = []
         if p.T_max > lim.T_override_max:
             out.append(f"T_max: {p.T_max:.2f} Nm exceeds the override torque limit {lim.T_override_max:.2f} Nm")

@@ -9,8 +9,8 @@ Tables (all quantities SI; strings with units such as ``"10 ms"`` are accepted):
 * ``[linear_motor]``, ``[steering_robot]``: CiA 402 node on a bus: node id, EDS, heartbeat,
   SYNC, units of the drive's position/velocity increments, profile parameters.
 * ``[loadcell]``: serial port, baud rate, stream rate, tare.
-* ``[limits]``: command clamps and measured trip limits (used by the safety layer, dev D).
-* ``[watchdogs]``: max age of each input stream and of the drives' heartbeats.
+* ``[limits]``: command clamps, slew rates and trip limits (the safety layer's; all required).
+* ``[watchdogs]``: max age of each input stream and of the drives' heartbeats (all required).
 * ``[emulation]``: behaviour of the simulated devices (ECU assist law, ramps) - sim only.
 
 The simulated rig's config adds ``[sim]``, the plant physics (:class:`rig.sim.backend.SimRigConfig`);
@@ -27,6 +27,7 @@ from pydantic import Field, model_validator
 
 from epsrig.config import Q, Section, config_dir
 from epsrig.errors import EpsrigError
+from rig.command import STREAMS
 
 
 class CanBusConfig(Section):
@@ -119,28 +120,37 @@ class LoadcellConfig(Section):
 
 
 class Limits(Section):
-    """Limits of the safety layer (procedures/safety.py): command clamps and trip levels."""
+    """The rig's limits: command clamps, slew rates and trip levels of the safety layer
+    (procedures/safety.py) and the safe-state ramp of the rig, one model for both. Every key is
+    required and unknown keys are errors: a rig config that misses a limit refuses to start, no
+    limit is guessed or defaulted."""
 
-    x_r_soft: Q("m", gt=0, le=0.075) = 0.070  # |x_r| beyond = fault (rack end stops at 0.075 m)
-    F_r_max: Q("N", gt=0) = 5000.0  # |F_r| measured beyond = fault
-    T_override_max: Q("Nm", gt=0) = 4.0  # |T_override| command clamp (motor side)
-    F_lm_max: Q("N", gt=0) = 4000.0  # |F_lm| command clamp
-    omega_sw_max: Q("rad/s", gt=0) = 6.0  # |omega_sw| command clamp
-    omega_sw_trip: Q("rad/s", gt=0) = 12.0  # |omega_sw| measured beyond = fault
-    dT_override_max: Q("Nm/s", gt=0) = 200.0  # override torque slew rate
-    dF_lm_max: Q("N/s", gt=0) = 50000.0  # linear-motor force slew rate
-    domega_sw_max: Q("rad/s^2", gt=0) = 100.0  # steering-wheel speed slew rate
-    safe_ramp_time: Q("s", gt=0, le=0.02) = 10e-3  # rig.safe_state(): LM force ramp to zero
+    x_r_soft: Q("m", gt=0, le=0.075, allow_inf_nan=False)  # |x_r| beyond = fault (end stops at 0.075 m)
+    F_r_max: Q("N", gt=0, allow_inf_nan=False)  # |F_r| measured beyond = fault
+    T_override_max: Q("Nm", gt=0, allow_inf_nan=False)  # |T_override| command clamp (motor side)
+    F_lm_max: Q("N", gt=0, allow_inf_nan=False)  # |F_lm| command clamp
+    omega_sw_max: Q("rad/s", gt=0, allow_inf_nan=False)  # |omega_sw| command clamp
+    omega_sw_trip: Q("rad/s", gt=0, allow_inf_nan=False)  # |omega_sw| measured beyond = fault
+    dT_override_max: Q("Nm/s", gt=0, allow_inf_nan=False)  # override torque slew rate
+    dF_lm_max: Q("N/s", gt=0, allow_inf_nan=False)  # linear-motor force slew rate
+    domega_sw_max: Q("rad/s^2", gt=0, allow_inf_nan=False)  # steering-wheel speed slew rate
+    F_lm_track_max: Q("N", gt=0, allow_inf_nan=False)  # |F_r + F_lm sent| beyond for track_ticks = fault
+    track_ticks: int = Field(ge=1, le=1000)  # ticks (the LM force loop and the load cell lag a few ms)
+    safe_ramp_time: Q("s", gt=0, le=0.02)  # rig.safe_state(): LM force ramp to zero
 
 
 class Watchdogs(Section):
-    """Max age of every input stream (s); the safety layer faults beyond them."""
+    """Max age of every input stream (s), all required; the safety layer faults beyond them."""
 
-    ecu: Q("s", gt=0) = 10e-3
-    loadcell: Q("s", gt=0) = 10e-3
-    linear_motor: Q("s", gt=0) = 10e-3
-    steering_robot: Q("s", gt=0) = 10e-3
-    heartbeat: Q("s", gt=0) = 50e-3  # drive heartbeat consumer timeout
+    ecu: Q("s", gt=0, allow_inf_nan=False)
+    loadcell: Q("s", gt=0, allow_inf_nan=False)
+    linear_motor: Q("s", gt=0, allow_inf_nan=False)
+    steering_robot: Q("s", gt=0, allow_inf_nan=False)
+    heartbeat: Q("s", gt=0, allow_inf_nan=False)  # drive heartbeat consumer timeout
+
+    def streams(self) -> dict[str, float]:
+        """stream -> max age (s) of the input streams of `Reading.age`."""
+        return {s: getattr(self, s) for s in STREAMS}
 
 
 class EmulationConfig(Section):
@@ -168,8 +178,8 @@ class RigConfig(Section):
     linear_motor: LinearMotorConfig = LinearMotorConfig()
     steering_robot: SteeringRobotConfig = SteeringRobotConfig()
     loadcell: LoadcellConfig = LoadcellConfig()
-    limits: Limits = Limits()
-    watchdogs: Watchdogs = Watchdogs()
+    limits: Limits
+    watchdogs: Watchdogs
     emulation: EmulationConfig = EmulationConfig()
 
     @model_validator(mode="after")

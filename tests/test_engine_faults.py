@@ -29,10 +29,9 @@ T_FAULT = 1.5
 
 def _watchdog_max() -> float:
     """s, the longest stream watchdog of config/rig.sim.toml (the detection bound of a stale stream)."""
-    from procedures.safety import SafetyLimits
     from procedures.session import load_rig
 
-    return max(SafetyLimits.from_rig_config(load_rig("sim")).watchdog.values())
+    return max(load_rig("sim").watchdogs.streams().values())
 # a short sine sweep: the rack moves, the estimator runs, every actuator is commanded
 SWEEP = {"T_sweep": 4.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5}
 
@@ -149,13 +148,13 @@ def test_random_laws_never_exceed_limits_at_send(segments, nan_law):
     lim = prep.limits
     rig = _Spy(open_rig(prep.rig_cfg, seed=1, faults=[], realtime=False))
     try:
-        eng = Engine(Random(), ProcedureParams(), rig, fs=prep.fs, limits=lim, mech=prep.mech)
+        eng = Engine(Random(), ProcedureParams(), rig, fs=prep.fs, limits=lim, watchdog=prep.watchdog, mech=prep.mech)
         res = eng.run()
     finally:
         rig.close()
     # faults are allowed (a random law may push the rack into its soft limit); limits never broken
     assert rig.sent, res.reason
-    check = SafetyLayer(lim, 1.0 / prep.fs)
+    check = SafetyLayer(lim, prep.watchdog, 1.0 / prep.fs)
     from procedures.safety import Demand
 
     prev = Demand()
@@ -195,7 +194,7 @@ def test_override_frames_on_the_bus_within_limits(tmp_path):
     w = LogWriter(path, metadata={"procedure": "greedy"})
     rig = open_rig(prep.rig_cfg, seed=2, faults=[], realtime=False)
     try:
-        res = Engine(Greedy(), ProcedureParams(), rig, fs=prep.fs, limits=lim, mech=prep.mech, writer=w).run()
+        res = Engine(Greedy(), ProcedureParams(), rig, fs=prep.fs, limits=lim, watchdog=prep.watchdog, mech=prep.mech, writer=w).run()
     finally:
         rig.close()
         w.close()

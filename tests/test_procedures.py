@@ -12,11 +12,13 @@ from epsrig.errors import EpsrigError
 from procedures import PROCEDURES, get, load_params
 from procedures.base import Mech, Tick, chirp_phase, fade, smooth_ramp
 from procedures.engine import plan_duration
-from procedures.safety import LM_FORCE, ROBOT_FREE, ROBOT_VELOCITY, Demand, SafetyLimits
-from procedures.session import split_sets
+from procedures.safety import LM_FORCE, ROBOT_FREE, ROBOT_VELOCITY, Demand
+from procedures.session import load_rig, split_sets
 from rig.sim.faults import parse_fault
 
 MECH = Mech()
+#: the simulated rig's limits (config/rig.sim.toml)
+LIMITS = load_rig("sim").limits
 
 
 def rd(**kw):
@@ -44,7 +46,7 @@ def test_default_plans_fit_default_limits(name):
     p = load_params(name)
     steps = proc.plan(p, MECH)
     assert steps and all(s.duration > 0 for s in steps)
-    assert proc.check(p, SafetyLimits(), MECH) == []
+    assert proc.check(p, LIMITS, MECH) == []
     assert plan_duration(steps) < 180.0  # moderate default run length
 
 
@@ -100,10 +102,10 @@ def test_preload_id_plan_and_laws():
 
 def test_preload_id_check_against_limits():
     p = load_params("preload-id", ["preloads=[0, 6000]"])
-    probs = get("preload-id").check(p, SafetyLimits(), MECH)
+    probs = get("preload-id").check(p, LIMITS, MECH)
     assert any("linear-motor force limit" in x for x in probs)
     p = load_params("preload-id", ["omega_rot=[400]"])
-    probs = get("preload-id").check(p, SafetyLimits(), MECH)
+    probs = get("preload-id").check(p, LIMITS, MECH)
     assert any("omega_sw" in x for x in probs)
 
 
@@ -153,7 +155,7 @@ def test_freq_response_law_and_amplitude():
     T = [abs(run_law(sweep, t).T_override) for t in [i * 1e-3 for i in range(0, 40000, 3)]]
     assert max(T) <= p.T_amp + 1e-9 and max(T) > 0.9 * p.T_amp
     assert max(T[: len(T) // 10]) < 0.15 * p.T_amp  # "ramp": small amplitude at low frequency
-    probs = get("freq-response").check(load_params("freq-response", ["T_amp=10"]), SafetyLimits(), MECH)
+    probs = get("freq-response").check(load_params("freq-response", ["T_amp=10"]), LIMITS, MECH)
     assert any("override torque limit" in x for x in probs)
 
 

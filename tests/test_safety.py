@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from epsrig.errors import EpsrigError
 from procedures.safety import (
     LM_FORCE,
     LM_OFF,
@@ -16,10 +18,24 @@ from procedures.safety import (
     ROBOT_VELOCITY,
     Demand,
     SafetyLayer,
-    SafetyLimits,
 )
+from rig.config import Limits
 
 DT = 1e-3
+REPO = Path(__file__).resolve().parent.parent
+#: a complete set of limits (the values of config/rig.sim.toml, with a 12 rad/s speed trip)
+BASE = dict(x_r_soft=0.070, F_r_max=5000.0, T_override_max=4.0, F_lm_max=4000.0, omega_sw_max=6.0,
+            omega_sw_trip=12.0, dT_override_max=200.0, dF_lm_max=50000.0, domega_sw_max=100.0,
+            F_lm_track_max=1000.0, track_ticks=5, safe_ramp_time=0.01)
+WATCHDOG = {"ecu": 0.010, "loadcell": 0.010, "linear_motor": 0.010, "steering_robot": 0.010}
+
+
+def limits(**kw) -> Limits:
+    return Limits(**{**BASE, **kw})
+
+
+def layer(lim: Limits | None = None) -> SafetyLayer:
+    return SafetyLayer(lim or limits(), WATCHDOG, DT)
 
 
 def reading(t=0.0, **kw):
@@ -32,8 +48,7 @@ def reading(t=0.0, **kw):
 
 
 def test_clamps_and_slew():
-    lim = SafetyLimits(T_override_max=2.0, dT_override_max=100.0, F_lm_max=1000.0, dF_lm_max=1e4)
-    s = SafetyLayer(lim, DT)
+    s = layer(limits(T_override_max=2.0, dT_override_max=100.0, F_lm_max=1000.0, dF_lm_max=1e4))
     out = s.filter(reading(), Demand(True, 10.0, LM_FORCE, 5000.0, ROBOT_FREE, 0.0))
     assert out.T_override == pytest.approx(0.1)  # 100 Nm/s * 1 ms
     assert out.F_lm == pytest.approx(10.0)
@@ -59,7 +74,7 @@ def test_clamps_and_slew():
     ({"age": {"ecu": 0.0, "loadcell": 0.0, "linear_motor": 0.0}}, "watchdog"),  # heartbeat missing
 ])
 def test_input_faults_latch_and_release(kw, kind):
-    s = SafetyLayer(SafetyLimits(), DT)
+    s = layer()
     # a running state: override on, LM pushing, robot turning
     for k in range(50):
         s.filter(reading(k * DT), Demand(True, 1.0, LM_FORCE, 500.0, ROBOT_VELOCITY, 1.0))
@@ -76,24 +91,83 @@ def test_input_faults_latch_and_release(kw, kind):
 
 
 def test_nonfinite_demand_is_a_fault():
-    s = SafetyLayer(SafetyLimits(), DT)
+    s = layer()
     out = s.filter(reading(), Demand(True, math.nan, LM_OFF, 0.0, ROBOT_FREE, 0.0))
     assert s.fault.kind == "control_law"
     assert not out.override_enable
 
 
-def test_from_rig_config_names():
-    cfg = SimpleNamespace(limits=SimpleNamespace(x_r_soft=0.06, F_lm_max=3500.0, T_override_max=3.0),
-                          watchdogs={"ecu_timeout": 0.008, "loadcell": 0.012})
-    lim = SafetyLimits.from_rig_config(cfg)
-    assert lim.x_r_soft == 0.06 and lim.F_lm_max == 3500.0 and lim.T_override_max == 3.0
-    assert lim.watchdog["ecu"] == 0.008 and lim.watchdog["loadcell"] == 0.012
-    assert lim.omega_sw_trip == 2 * lim.omega_sw_max
-
-
 def test_bad_limits_rejected():
     with pytest.raises(ValueError, match="F_lm_max"):
-        SafetyLayer(SafetyLimits(F_lm_max=-1.0), DT)
+        limits(F_lm_max=-1.0)
+    with pytest.raises(ValueError, match="dF_lm_max"):
+        limits(dF_lm_max=math.inf)
+    with pytest.raises(ValueError, match="loadcell"):
+        SafetyLayer(limits(), {k: v for k, v in WATCHDOG.items() if k != "loadcell"}, DT)
+
+
+def _rig_toml(tmp_path, edit) -> Path:
+    """config/rig.sim.toml with its lines passed through `edit(lines, table)` (one line in, the
+    lines to keep out), written to a file of its own."""
+    out, table = [], ""
+    for line in (REPO / "config" / "rig.sim.toml").read_text().splitlines():
+        if line.startswith("["):
+            table = line.split("]")[0].strip("[")
+        out += edit(line, table)
+    p = tmp_path / "rig.test.toml"
+    p.write_text("\n".join(out) + "\n")
+    return p
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda ln, tb: [] if tb == "limits" and ln.startswith("F_lm_track_max") else [ln],
+     "missing required key 'limits.F_lm_track_max'"),
+    (lambda ln, tb: [] if tb == "limits" and ln.startswith("omega_sw_trip") else [ln],
+     "missing required key 'limits.omega_sw_trip'"),
+    (lambda ln, tb: [] if tb == "watchdogs" and ln.startswith("loadcell") else [ln],
+     "missing required key 'watchdogs.loadcell'"),
+    (lambda ln, tb: [ln, 'x_r_hard = "72 mm"'] if ln.startswith("[limits]") else [ln],
+     "unknown key 'limits.x_r_hard'"),
+])
+def test_config_with_missing_or_unknown_limit_refuses(tmp_path, edit, message):
+    """No limit is guessed: the rig config names every limit of the safety layer, or it does not load."""
+    from procedures.session import load_rig, prepare
+
+    path = _rig_toml(tmp_path, edit)
+    for load in (lambda: load_rig(path), lambda: prepare("step", rig=str(path))):
+        with pytest.raises(EpsrigError) as ei:
+            load()
+        assert str(ei.value) == f"{path}: {message}"
+
+
+def test_cli_refuses_to_start_without_a_limit(tmp_path):
+    import subprocess
+    import sys
+
+    path = _rig_toml(tmp_path, lambda ln, tb: [] if tb == "limits" and ln.startswith("dF_lm_max") else [ln])
+    p = subprocess.run([sys.executable, "-m", "epsrig.cli", "run", "step", "--no-live", "--rig", str(path),
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=REPO,
+                       env={**__import__("os").environ, "PYTHONPATH": str(REPO)})
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [f"epsrig: error: {path}: missing required key 'limits.dF_lm_max'"]
+    assert not list(tmp_path.glob("*.mcap"))
+
+
+def test_layer_runs_on_the_configured_limits():
+    """The limits that reach the safety layer are the rig config's, value for value."""
+    from procedures.session import prepare
+
+    prep = prepare("step", sets=["rig.limits.F_lm_track_max=300 N", "rig.limits.track_ticks=2",
+                                 "rig.watchdogs.loadcell=20 ms"])
+    assert prep.limits is prep.rig_cfg.limits and prep.limits.F_lm_track_max == 300.0
+    assert prep.watchdog == {"ecu": 0.01, "loadcell": 0.02, "linear_motor": 0.01, "steering_robot": 0.01}
+    s = SafetyLayer(prep.limits, prep.watchdog, DT)
+    s.filter(reading(0.0), Demand(False, 0.0, LM_FORCE, 50.0, ROBOT_FREE, 0.0))  # 50 N: one slew step
+    s.filter(reading(DT, F_r=250.0), Demand(False, 0.0, LM_FORCE, 50.0, ROBOT_FREE, 0.0))
+    assert s.fault is None  # |F_r + F_lm| = 300 N: at the limit
+    for k in range(2):
+        s.filter(reading((2 + k) * DT, F_r=260.0), Demand(False, 0.0, LM_FORCE, 50.0, ROBOT_FREE, 0.0))
+    assert s.fault is not None and s.fault.kind == "lm_tracking"  # beyond it for track_ticks = 2
 
 
 num = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e4, 1e4))
@@ -108,9 +182,8 @@ bad_input = st.sampled_from([None, "estop", "x_r", "F_r", "omega_sw", "stale", "
 def test_random_laws_never_exceed_limits(seq, T_max, F_max, w_max):
     """Random control laws and random input faults: whatever the law asks, every command that
     leaves the layer is within the limits and the slew rates; after a fault only safe commands."""
-    lim = SafetyLimits(T_override_max=T_max, F_lm_max=F_max, omega_sw_max=w_max,
-                       dT_override_max=50.0, dF_lm_max=2e4, domega_sw_max=50.0)
-    s = SafetyLayer(lim, DT)
+    s = layer(limits(T_override_max=T_max, F_lm_max=F_max, omega_sw_max=w_max,
+                     dT_override_max=50.0, dF_lm_max=2e4, domega_sw_max=50.0))
     prev = Demand()
     faulted = False
     for k, (want, bad) in enumerate(seq):
@@ -149,8 +222,7 @@ def test_random_laws_never_exceed_limits(seq, T_max, F_max, w_max):
 def test_lm_force_tracking_fault():
     """In force mode the load cell sees F_r ~ -F_lm; a lasting large deviation (runaway) is a fault,
     a short one (the force loop's lag) is not."""
-    lim = SafetyLimits(F_lm_track_max=500.0, track_ticks=5)
-    s = SafetyLayer(lim, DT)
+    s = layer(limits(F_lm_track_max=500.0, track_ticks=5))
     for k in range(100):  # ramp to 800 N, load cell following
         s.filter(reading(k * DT, F_r=-s.prev.F_lm), Demand(False, 0.0, LM_FORCE, 800.0, ROBOT_FREE, 0.0))
     assert s.fault is None and s.prev.F_lm == 800.0

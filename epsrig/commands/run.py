@@ -60,7 +60,7 @@ def handler(args) -> int:
         if args.json:
             emit_json({"procedure": args.procedure, "params": prep.params.model_dump(),
                        "duration": total, "duration_max": worst, "n_steps": len(prep.steps), "fs": prep.fs,
-                       "problems": prep.problems, "limits": prep.limits.__dict__,
+                       "problems": prep.problems, "limits": prep.safety_limits(),
                        "steps": describe_plan(prep.steps)})
         else:
             import sys
