@@ -1,5 +1,5 @@
 """`engine_tick_us`: the engine's cost per 1 kHz tick with the online estimator, MCAP logging and the
-rerun live view (saved to .rrd) on, against the same run with all three off (issue 4).
+rerun live view (saved to .rrd) on, against the same run with all three off.
 
 Both runs are the same sine sweep on the simulated rig in lockstep. The per-tick cost is measured by
 the engine from `rig.read()` to just before `rig.advance()` (read, estimator, control law, safety,

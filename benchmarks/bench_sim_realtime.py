@@ -1,4 +1,4 @@
-"""`sim_realtime_factor` and `realtime_lateness_p99_ms` (issue 4).
+"""`sim_realtime_factor` and `realtime_lateness_p99_ms`.
 
 * `sim_realtime_factor`: a 60 s sine sweep through the full stack (drivers, simulated devices and
   plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep: seconds of

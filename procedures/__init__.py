@@ -1,4 +1,4 @@
-"""Procedures run by the engine: parameters (validated) + a plan of steps (issue 4).
+"""Procedures run by the engine: parameters (validated) + a plan of steps.
 
 `PROCEDURES` maps each name (`epsrig run NAME`) to its class; `get(name)` gives an instance or a
 one-line error listing the known names; `load_params(name, overrides)` reads

@@ -4,7 +4,7 @@ A `Procedure` subclass declares
 
 * `Params`: a pydantic `Section` whose defaults are the paper's values; the file
   `config/procedures/<name>.toml` and `--set key=value` overrides are validated against it;
-* `plan(p, ctx)`: the list of `Step`s. Each step has a name, a `phase` (Interface 5: "ramp",
+* `plan(p, ctx)`: the list of `Step`s. Each step has a name, a `phase` (the logged step phase: "ramp",
   "settle", "measure", "return", ...), a duration in seconds (the maximum when the step ends on a
   condition), the parameters that go into its `step` event, and a control law: a callable that
   fills the tick's `Demand` from the `Tick` (reading, estimator output, step time);
@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from epsrig.config import Section
+from rig.command import Reading
 from rig.config import Limits
 
 from .safety import Demand
@@ -60,7 +61,7 @@ class Tick:
 
     t: float = 0.0  # s, run time
     t_step: float = 0.0  # s, time since the step started
-    rd: Any = None  # the rig Reading
+    rd: Reading | None = None  # the rig's reading of this tick
     F_r_hat: float = math.nan  # N, online estimate
     T_f_hat: float = math.nan  # Nm, online estimate
     cmd: Demand = field(default_factory=Demand)

@@ -15,7 +15,7 @@ steering robot stopped), and the engine starts the rig's safe-state sequence in 
 Clamping (saturating) an actuator command is not a fault: it is counted per channel and the first
 clamp per channel is reported so that the engine can log a `limit` event.
 
-The layer works on plain data (`Demand`, any object with the `Reading` attributes), so it is unit-
+The layer works on plain data (`Demand`, an object with the `Reading` attributes), so it is unit-
 and property-tested without a rig. Its limits are the rig config's validated `[limits]`
 (`rig.config.Limits`, every key required) and the stream ages of `[watchdogs]`.
 """
@@ -25,12 +25,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 # the modes of a `Demand` are the rig Command's: LM_OFF (drive disabled, no force), LM_FORCE (cyclic
 # force mode, F_lm is the set-point); ROBOT_FREE (released, wheel free), ROBOT_VELOCITY (velocity
 # loop on omega_sw). STREAMS: the input streams with watchdogs, each present in `Reading.age`.
-from rig.command import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY, STREAMS, Command  # noqa: F401
+from rig.command import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY, STREAMS, Command, Reading  # noqa: F401
 from rig.config import Limits
 
 #: What a control law asks the actuators for in one tick (SI units): the rig's `Command` (override
@@ -74,22 +73,22 @@ class SafetyLayer:
         self._state_norm: dict[str, str] = {}  # drive state text -> normalised (per-tick cache)
 
     # ---- inputs --------------------------------------------------------------------------------
-    def check_inputs(self, rd: Any) -> Fault | None:
+    def check_inputs(self, rd: Reading) -> Fault | None:
         """The first violated input condition of this reading, or None."""
         t = float(rd.t)
-        if getattr(rd, "estop", False):
+        if rd.estop:
             return Fault(t, "estop", "emergency stop pressed")
-        msgs = getattr(rd, "faults", None) or ()
+        msgs = rd.faults
         if msgs:
             m = msgs[0]
             text = m if isinstance(m, str) else getattr(m, "detail", None) or str(m)
             kind = getattr(m, "kind", None) or "rig_fault"
             return Fault(t, str(kind), str(text))
-        bits = getattr(rd, "ecu_fault_bits", 0) or 0
+        bits = rd.ecu_fault_bits or 0
         if bits:
             return Fault(t, "ecu_fault", f"EPS ECU reports fault bits 0x{int(bits):X}")
         norm = self._state_norm
-        for name, state in (getattr(rd, "drive_state", None) or {}).items():
+        for name, state in rd.drive_state.items():
             s = norm.get(state) if type(state) is str else None
             if s is None:
                 s = str(getattr(state, "name", state)).upper().replace(" ", "_")
@@ -98,7 +97,7 @@ class SafetyLayer:
             if "FAULT" in s and "NO_FAULT" not in s:
                 return Fault(t, "drive_fault", f"drive {name} is in state {s}", {"drive": name})
         if self.armed_watchdogs:
-            age = getattr(rd, "age", None) or {}
+            age = rd.age
             for stream, timeout in self.watchdog.items():
                 a = age.get(stream, math.inf)
                 if not a <= timeout:  # also NaN / inf: never received
@@ -155,7 +154,7 @@ class SafetyLayer:
         self.prev = out
         return out
 
-    def filter(self, rd: Any, want: Demand) -> Demand:
+    def filter(self, rd: Reading, want: Demand) -> Demand:
         """One tick: the command that may be sent for `want` given reading `rd`."""
         self.new_clamps = []
         if self.fault is None:

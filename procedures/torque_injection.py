@@ -11,8 +11,8 @@ the speed still small, eq. (3) reduces to T_fs = k0+- (+ the small kw, kr terms,
 with the current parameters), so the mean breakaway torque per direction is the new offset k0+ / k0-.
 
 The prior parameters (to remove the speed and load terms and to report the change) are the run's
-`--params` file. The update uses `estimator.adaptation` when dev E's module provides `torque_injection_update`;
-otherwise the rule above. The new values go into a `result` event (`k0_pos`, `k0_neg`, their spread,
+`--params` file. The update is `estimator.adaptation.torque_injection_update` (the median of the
+breakaway samples, robust to one late detection). The new values go into a `result` event (`k0_pos`, `k0_neg`, their spread,
 the previous values) and into the engine's return value.
 """
 
@@ -24,6 +24,7 @@ import statistics
 from pydantic import Field
 
 from epsrig.config import Q
+from estimator.adaptation import torque_injection_update
 from estimator.params import StaticFriction
 from rig.config import Limits
 
@@ -130,7 +131,6 @@ class TorqueInjection(Procedure):
         recs = shared.get("breakaway", [])
         fr = prior_friction(shared)
         out = {"k0_pos_prior": fr.k0_pos, "k0_neg_prior": fr.k0_neg}
-        upd = _adaptation_update()
         for d, key in ((1, "k0_pos"), (-1, "k0_neg")):
             vals = [r["k0"] for r in recs if r["direction"] == d]
             out[f"n_{key}"] = len(vals)
@@ -138,15 +138,12 @@ class TorqueInjection(Procedure):
                 out[key] = out[f"{key}_prior"]
                 out[f"{key}_std"] = math.nan
                 continue
-            if upd is not None:
-                rs = [r for r in recs if r["direction"] == d]
-                out[key] = float(upd([r["T_1m"] for r in rs], d, fr, omega_rot=[r["omega_rot"] for r in rs],
-                                     F_r=[r["F_r"] for r in rs]))
-            else:
-                out[key] = statistics.fmean(vals)
+            rs = [r for r in recs if r["direction"] == d]
+            out[key] = float(torque_injection_update([r["T_1m"] for r in rs], d, fr,
+                                                     omega_rot=[r["omega_rot"] for r in rs],
+                                                     F_r=[r["F_r"] for r in rs]))
             out[f"{key}_std"] = statistics.stdev(vals) if len(vals) > 1 else 0.0
-        out["method"] = ("estimator.adaptation.torque_injection_update (median, eq. 3)" if upd is not None
-                         else "breakaway mean (eq. 3)")
+        out["method"] = "estimator.adaptation.torque_injection_update (median, eq. 3)"
         return out
 
     def check(self, p: TorqueInjectionParams, lim: Limits, mech: Mech) -> list[str]:
@@ -158,11 +155,3 @@ class TorqueInjection(Procedure):
                        f"{lim.dT_override_max:.2f} Nm/s")
         return out
 
-
-def _adaptation_update():
-    """Dev E's torque-injection update, when `estimator.adaptation` provides one."""
-    try:
-        from estimator import adaptation  # noqa: PLC0415
-    except Exception:  # noqa: BLE001 - optional module
-        return None
-    return getattr(adaptation, "torque_injection_update", None)

@@ -1,4 +1,4 @@
-"""The Rig plug (Interface 3): the only thing the procedure engine touches.
+"""The Rig: the only thing the procedure engine touches (one tick: read, send, advance).
 
     from procedures.session import load_rig, open_rig    # the backend is chosen there
     from rig.rig import Command
@@ -95,6 +95,7 @@ class Rig:
         self._raw_can: list | None = [] if cfg.log_raw else None
         self._raw_serial: list | None = [] if cfg.log_raw else None
         self._closed = False
+        self._err_reported: set[str] = set()  # bus problems reported once each
         self.buses = backend.buses
         port = backend.loadcell_port
         self.ecu = EcuClient(self.buses[cfg.ecu.bus], cfg.ecu, config_file(cfg.ecu.dbc, "ecu.dbc"),
@@ -193,7 +194,7 @@ class Rig:
     def _on_error_frame(self, name: str, msg, t: float) -> None:
         self.stats["error_frames"] += 1
         key = f"error:{name}"
-        if key not in self.__dict__.setdefault("_err_reported", set()):
+        if key not in self._err_reported:
             self._err_reported.add(key)
             busoff = msg.arbitration_id & 0x040
             detail = (f"CAN bus '{name}': controller bus-off" if busoff
@@ -346,7 +347,7 @@ class Rig:
                 net.send_message(net.sync.cob_id, b"")  # SYNC producer: one per tick
             except can.CanError as e:
                 key = f"sync:{name}"
-                if key not in self.__dict__.setdefault("_err_reported", set()):
+                if key not in self._err_reported:
                     self._err_reported.add(key)
                     self.faults.append(RigFault(t, name, "bus_off", f"cannot send SYNC on '{name}': {e}"))
         self.backend.step(t)

@@ -1,4 +1,4 @@
-"""Session fixtures that produce simulated rig logs for everyone's tests (dev D).
+"""Session fixtures that produce simulated rig logs for the tests.
 
     def test_something(sim_log):
         path = sim_log("sine-sweep", T_sweep=6.0, seed=2)      # MCAP path, made once per session

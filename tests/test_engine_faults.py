@@ -1,4 +1,4 @@
-"""Reliability on the simulated rig (issue 4): for every fault kind of the simulator the run ends
+"""Reliability on the simulated rig: for every fault kind of the simulator the run ends
 non-zero with a one-line reason, the safe state is reached within 20 ms of rig time, and the log is
 readable with every sample up to the fault and the fault / abort / safe_state events. Plus Ctrl-C /
 SIGTERM and the safety limits at the Rig.send boundary (hypothesis, random control laws)."""

@@ -1,5 +1,5 @@
 """Procedure parameters and plans on plain data (no rig): defaults, --set validation, control laws,
-step events per Interface 5, checks against the limits."""
+step events with their phases, checks against the limits."""
 
 from __future__ import annotations
 
