@@ -1,5 +1,5 @@
 """`engine_tick_us`: the engine's cost per 1 kHz tick with the online estimator, MCAP logging and the
-rerun live view (saved to .rrd) on, against the same run with all three off (issue 4).
+rerun live view (saved to .rrd) on, against the same run with all three off.
 
 Both runs are the same sine sweep on the simulated rig in lockstep. The per-tick cost is measured by
 the engine from `rig.read()` to just before `rig.advance()` (read, estimator, control law, safety,
@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 def _run(tmp: Path, on: bool, T: float, tag: str) -> dict:
-    from procedures.engine import run_procedure
+    from procedures.session import run_procedure
 
     res = run_procedure("sine-sweep", sets=[f"T_sweep={T}", "t_pre=0.5", "t_post=0.5", "t_fade=0.5"],
                         path=tmp / f"{tag}.mcap", live=None if on else False, spawn=False, progress=False,

@@ -1,4 +1,4 @@
-"""`sim_realtime_factor` and `realtime_lateness_p99_ms` (issue 4).
+"""`sim_realtime_factor` and `realtime_lateness_p99_ms`.
 
 * `sim_realtime_factor`: a 60 s sine sweep through the full stack (drivers, simulated devices and
   plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep: seconds of
@@ -19,7 +19,7 @@ from pathlib import Path
 
 
 def _sweep(tmp: Path, T: float, realtime: bool, tag: str):
-    from procedures.engine import run_procedure
+    from procedures.session import run_procedure
 
     return run_procedure("sine-sweep", sets=[f"T_sweep={T - 1.0}", "t_pre=0.5", "t_post=0.5", "t_fade=0.25"],
                          path=tmp / f"{tag}.mcap", live=False, progress=False, realtime=realtime)

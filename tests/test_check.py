@@ -12,10 +12,11 @@ import can
 import pytest
 
 from epsrig.cli import main
-from rig.check import Check, opened_rig
+from procedures.check import Check, opened_rig
+from procedures.session import load_rig
 from rig.check_canopen import DriveProbe
 from rig.cia402_states import SOD
-from rig.config import config_file, load_rig
+from rig.config import config_file
 from rig.sim.drives.node import CanopenNodeEmulator
 from rig.sim.faults import KINDS
 

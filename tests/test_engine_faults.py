@@ -1,4 +1,4 @@
-"""Reliability on the simulated rig (issue 4): for every fault kind of the simulator the run ends
+"""Reliability on the simulated rig: for every fault kind of the simulator the run ends
 non-zero with a one-line reason, the safe state is reached within 20 ms of rig time, and the log is
 readable with every sample up to the fault and the fault / abort / safe_state events. Plus Ctrl-C /
 SIGTERM and the safety limits at the Rig.send boundary (hypothesis, random control laws)."""
@@ -29,10 +29,9 @@ T_FAULT = 1.5
 
 def _watchdog_max() -> float:
     """s, the longest stream watchdog of config/rig.sim.toml (the detection bound of a stale stream)."""
-    from procedures.safety import SafetyLimits
-    from rig.config import load_rig
+    from procedures.session import load_rig
 
-    return max(SafetyLimits.from_rig_config(load_rig("sim")).watchdog.values())
+    return max(load_rig("sim").watchdogs.streams().values())
 # a short sine sweep: the rack moves, the estimator runs, every actuator is commanded
 SWEEP = {"T_sweep": 4.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5}
 
@@ -124,9 +123,9 @@ segment = st.tuples(st.floats(-50, 50, allow_nan=False), st.floats(-2e4, 2e4), s
 @given(st.lists(segment, min_size=1, max_size=4), st.booleans())
 def test_random_laws_never_exceed_limits_at_send(segments, nan_law):
     from procedures.base import Procedure, ProcedureParams, Step
-    from procedures.engine import Engine, prepare
+    from procedures.engine import Engine
     from procedures.safety import LM_FORCE, SafetyLayer
-    from rig.rig import open_rig
+    from procedures.session import open_rig, prepare
 
     class Random(Procedure):
         name = "random"
@@ -149,13 +148,13 @@ def test_random_laws_never_exceed_limits_at_send(segments, nan_law):
     lim = prep.limits
     rig = _Spy(open_rig(prep.rig_cfg, seed=1, faults=[], realtime=False))
     try:
-        eng = Engine(Random(), ProcedureParams(), rig, fs=prep.fs, limits=lim, mech=prep.mech)
+        eng = Engine(Random(), ProcedureParams(), rig, fs=prep.fs, limits=lim, watchdog=prep.watchdog, mech=prep.mech)
         res = eng.run()
     finally:
         rig.close()
     # faults are allowed (a random law may push the rack into its soft limit); limits never broken
     assert rig.sent, res.reason
-    check = SafetyLayer(lim, 1.0 / prep.fs)
+    check = SafetyLayer(lim, prep.watchdog, 1.0 / prep.fs)
     from procedures.safety import Demand
 
     prev = Demand()
@@ -175,8 +174,8 @@ def test_override_frames_on_the_bus_within_limits(tmp_path):
 
     from epsrig.log import LogWriter
     from procedures.base import Procedure, ProcedureParams, Step
-    from procedures.engine import Engine, prepare
-    from rig.rig import open_rig
+    from procedures.engine import Engine
+    from procedures.session import open_rig, prepare
 
     class Greedy(Procedure):
         name = "greedy"
@@ -195,7 +194,7 @@ def test_override_frames_on_the_bus_within_limits(tmp_path):
     w = LogWriter(path, metadata={"procedure": "greedy"})
     rig = open_rig(prep.rig_cfg, seed=2, faults=[], realtime=False)
     try:
-        res = Engine(Greedy(), ProcedureParams(), rig, fs=prep.fs, limits=lim, mech=prep.mech, writer=w).run()
+        res = Engine(Greedy(), ProcedureParams(), rig, fs=prep.fs, limits=lim, watchdog=prep.watchdog, mech=prep.mech, writer=w).run()
     finally:
         rig.close()
         w.close()

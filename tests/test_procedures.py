@@ -1,5 +1,5 @@
 """Procedure parameters and plans on plain data (no rig): defaults, --set validation, control laws,
-step events per Interface 5, checks against the limits."""
+step events with their phases, checks against the limits."""
 
 from __future__ import annotations
 
@@ -11,10 +11,14 @@ import pytest
 from epsrig.errors import EpsrigError
 from procedures import PROCEDURES, get, load_params
 from procedures.base import Mech, Tick, chirp_phase, fade, smooth_ramp
-from procedures.engine import parse_faults, plan_duration, split_sets
-from procedures.safety import LM_FORCE, ROBOT_FREE, ROBOT_VELOCITY, Demand, SafetyLimits
+from procedures.engine import plan_duration
+from procedures.safety import LM_FORCE, ROBOT_FREE, ROBOT_VELOCITY, Demand
+from procedures.session import load_rig, split_sets
+from rig.sim.faults import parse_fault
 
 MECH = Mech()
+#: the simulated rig's limits (config/rig.sim.toml)
+LIMITS = load_rig("sim").limits
 
 
 def rd(**kw):
@@ -42,7 +46,7 @@ def test_default_plans_fit_default_limits(name):
     p = load_params(name)
     steps = proc.plan(p, MECH)
     assert steps and all(s.duration > 0 for s in steps)
-    assert proc.check(p, SafetyLimits(), MECH) == []
+    assert proc.check(p, LIMITS, MECH) == []
     assert plan_duration(steps) < 180.0  # moderate default run length
 
 
@@ -64,10 +68,14 @@ def test_set_overrides_validated():
 def test_split_sets_and_faults():
     proc, rig, est = split_sets(["seed=3", "rig.limits.x_r_soft=60mm", "params.friction.k0_pos=0.07"])
     assert proc == ["seed=3"] and rig == ["limits.x_r_soft=60mm"] and est == ["friction.k0_pos=0.07"]
-    assert parse_faults(["ecu_silent@3.0", "estop@1"]) == [("ecu_silent", 3.0), ("estop", 1.0)]
-    for bad in ("ecu_silent", "@3", "x@y", "x@-1"):
+    specs = [parse_fault(f) for f in ("ecu_silent@3.0", "estop@1", "drive_fault:steering_robot@2")]
+    assert [(f.name, f.t) for f in specs] == [("ecu_silent", 3.0), ("estop", 1.0),
+                                              ("drive_fault:steering_robot", 2.0)]
+    for bad in ("ecu_silent", "@3", "x@y", "x@-1", "estop@inf"):
         with pytest.raises(EpsrigError, match="KIND@SECONDS"):
-            parse_faults([bad])
+            parse_fault(bad)
+    with pytest.raises(EpsrigError, match="unknown"):
+        parse_fault("nope@1")
 
 
 def test_preload_id_plan_and_laws():
@@ -94,10 +102,10 @@ def test_preload_id_plan_and_laws():
 
 def test_preload_id_check_against_limits():
     p = load_params("preload-id", ["preloads=[0, 6000]"])
-    probs = get("preload-id").check(p, SafetyLimits(), MECH)
+    probs = get("preload-id").check(p, LIMITS, MECH)
     assert any("linear-motor force limit" in x for x in probs)
     p = load_params("preload-id", ["omega_rot=[400]"])
-    probs = get("preload-id").check(p, SafetyLimits(), MECH)
+    probs = get("preload-id").check(p, LIMITS, MECH)
     assert any("omega_sw" in x for x in probs)
 
 
@@ -147,7 +155,7 @@ def test_freq_response_law_and_amplitude():
     T = [abs(run_law(sweep, t).T_override) for t in [i * 1e-3 for i in range(0, 40000, 3)]]
     assert max(T) <= p.T_amp + 1e-9 and max(T) > 0.9 * p.T_amp
     assert max(T[: len(T) // 10]) < 0.15 * p.T_amp  # "ramp": small amplitude at low frequency
-    probs = get("freq-response").check(load_params("freq-response", ["T_amp=10"]), SafetyLimits(), MECH)
+    probs = get("freq-response").check(load_params("freq-response", ["T_amp=10"]), LIMITS, MECH)
     assert any("override torque limit" in x for x in probs)
 
 

@@ -14,9 +14,10 @@ from canopen.profiles.p402 import State402
 from crccheck.crc import Crc8Autosar
 
 from epsrig.config import config_dir
+from procedures.session import load_rig
 from rig import cia402_states as cs
 from rig import loadcell_protocol as P
-from rig.config import config_file, load_rig
+from rig.config import config_file
 from rig.e2e import CounterCheck, codecs_from_dbc, crc8_autosar, e2e_check, e2e_crc, e2e_protect
 from rig.sim.bus import LockstepBus
 from rig.sim.drives.linear_motor import LinearMotorEmulator

@@ -80,12 +80,11 @@ def _human(doc: dict) -> list[str]:
 
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
-    from rig.check import DURATION, check_rig
-    from rig.config import load_rig
-    from rig.sim.faults import parse_fault
+    from procedures.check import DURATION, check_rig
+    from procedures.session import load_rig
 
     cfg = load_rig(args.rig, args.sets or None)
-    faults = [parse_fault(f) for f in args.faults]
+    faults = list(args.faults)  # KIND@SECONDS, parsed where the rig is opened
     rep = check_rig(cfg, seed=args.seed, faults=faults, duration=DURATION if args.duration is None else args.duration)
     doc = rep.to_dict()
     if args.json:

@@ -1,4 +1,4 @@
-"""The simulated world: dev B's plant + the device emulators on the same buses as the drivers.
+"""The simulated world: the plant + the device emulators on the same buses as the drivers.
 
 ``World.step(t)`` is one engine tick (1/fs) in lockstep with the rig's virtual clock:
 
@@ -13,7 +13,8 @@
    load-cell DATA frames.
 
 ``service()`` runs step 2 only (no physics, no time): used while the rig starts up, so that
-canopen's blocking SDO requests are answered synchronously (see ``rig.rig.Rig.start``).
+canopen's blocking SDO requests are answered synchronously (see ``rig.rig.Rig.start``). The rig
+reaches the world through ``rig.sim.backend.SimBackend`` only.
 
 The world never imports ``estimator`` or ``identification``.
 """
@@ -21,18 +22,23 @@ The world never imports ``estimator`` or ``identification``.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from rig.config import RigConfig, config_file
+from rig.config import config_file
 from rig.sim.bus import LockstepBus
-from rig.sim.drive_emulator import DriveEmulator
+from rig.sim.drives.linear_motor import LinearMotorEmulator
+from rig.sim.drives.steering_robot import SteeringRobotEmulator
 from rig.sim.ecu_emulator import EcuEmulator
 from rig.sim.faults import FaultSchedule
 from rig.sim.loadcell_emulator import LoadcellEmulator
 from rig.sim.plant import Plant
 
+if TYPE_CHECKING:
+    from rig.sim.backend import SimRigConfig
+
 
 class World:
-    def __init__(self, cfg: RigConfig, seed: int, faults, channels: dict[str, str], clock,
+    def __init__(self, cfg: SimRigConfig, seed: int, faults, channels: dict[str, str], clock,
                  bus_factory=None):
         self.cfg = cfg
         self.clock = clock
@@ -46,12 +52,10 @@ class World:
         p = cfg.sim.plant
         self.ecu = EcuEmulator(self.buses["ecu"], config_file(cfg.ecu.dbc, "ecu.dbc"), cfg.ecu,
                                cfg.emulation, p.i_pi, p.i_APA, p.T_em_max)
-        self.lm = DriveEmulator(self.buses["linear_motor"], "linear_motor", "linear_motor",
-                                cfg.linear_motor, config_file(cfg.linear_motor.eds, "linear_motor.eds"),
-                                self.dt)
-        self.robot = DriveEmulator(self.buses["steering_robot"], "steering_robot", "steering_robot",
-                                   cfg.steering_robot,
-                                   config_file(cfg.steering_robot.eds, "steering_robot.eds"), self.dt)
+        self.lm = LinearMotorEmulator(self.buses["linear_motor"], "linear_motor", cfg.linear_motor,
+                                      config_file(cfg.linear_motor.eds, "linear_motor.eds"), self.dt)
+        self.robot = SteeringRobotEmulator(self.buses["steering_robot"], "steering_robot", cfg.steering_robot,
+                                           config_file(cfg.steering_robot.eds, "steering_robot.eds"), self.dt)
         self.lc = LoadcellEmulator(cfg.loadcell.baudrate, cfg.emulation.loadcell_overload, seed)
         self.faults = FaultSchedule(faults)
         self.meas = self.plant.measure()

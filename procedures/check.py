@@ -1,6 +1,6 @@
 """``epsrig check``: which devices of a rig answer, and how well, without commanding anything.
 
-The check opens the rig's buses and serial port (``rig.rig.open_rig``), but never starts the rig:
+The check opens the rig's buses and serial port (``procedures.session.open_rig``), but never starts the rig:
 no override frame, no SYNC, no RPDO, no NMT command, no controlword, no tare.  It listens for
 ``duration`` seconds of rig time and asks what can be asked without changing an output:
 
@@ -22,8 +22,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import select
-import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -40,19 +38,6 @@ DURATION = 0.5  # s of rig time the check listens (500 sensor frames at 1 kHz: r
 RATE_TOL = 0.10  # a message or stream rate off by more than this fraction of its nominal rate
 LOST_TOL = 0.01  # alive-counter gaps beyond this fraction of the frames: frames are being lost
 DEVICES = ("ecu", "linear_motor", "steering_robot", "loadcell")
-
-
-def quiet_python_can() -> None:
-    """python-can's PCAN interface warns at import when the optional ``uptime`` package is missing
-    (time stamps then count from boot; the rig stamps frames with its own clock anyway)."""
-    lg = logging.getLogger("can.pcan")
-    if not any(isinstance(f, _UptimeFilter) for f in lg.filters):
-        lg.addFilter(_UptimeFilter())
-
-
-class _UptimeFilter(logging.Filter):
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "uptime library not available" not in record.getMessage()
 
 
 @dataclass
@@ -194,32 +179,18 @@ class _Ticks(Protocol):
 
 
 class _SimTicks:
-    """Rig time on the simulated rig: one world step per tick, the load-cell pty drained after it
-    (the lockstep barrier of the rig's own tick), faults counted from the first tick."""
+    """Rig time on the simulated rig: one idle rig tick each (the devices step, the load-cell bytes
+    of the tick are read), faults counted from the first tick."""
 
     def __init__(self, rig):
-        self.world, self.clock, self.lc = rig.world, rig.clock, rig.loadcell
-        self.world.t_run0 = self.clock.now()
-        self._deficit = 0
+        self.rig = rig
+        rig.backend.run_started(rig.clock.now())
 
     def now(self) -> float:
-        return self.clock.now()
+        return self.rig.clock.now()
 
     def tick(self) -> None:
-        self.world.step(self.clock.now())
-        self.clock.tick()
-        lc = self.lc
-        want = self.world.lc.bytes_written - self._deficit
-        end = None
-        while lc.fd >= 0 and lc.bytes_read < want:
-            if end is None:
-                end = time.monotonic() + 0.2
-            elif time.monotonic() > end:
-                self._deficit += want - lc.bytes_read  # never wait for the same bytes again
-                break
-            select.select([lc.fd], [], [], 0.002)
-            lc.poll(self.clock.now())
-
+        self.rig.idle_tick()
 
 class _LabTicks:
     def __init__(self, rig):
@@ -238,7 +209,7 @@ class Check:
 
     def __init__(self, rig, cfg: RigConfig, duration: float = DURATION):
         self.rig, self.cfg, self.duration = rig, cfg, float(duration)
-        self.ticks: _Ticks = _SimTicks(rig) if rig.world is not None else _LabTicks(rig)
+        self.ticks: _Ticks = _SimTicks(rig) if rig.backend.simulated else _LabTicks(rig)
         self.dt = 1.0 / float(cfg.fs)
         self.sent: list[tuple[str, can.Message]] = []  # every frame the check sent (tests assert on it)
         self.bus_state = {n: {"error_frames": 0, "bus_off": False, "send_errors": 0, "unknown_ids": {}}
@@ -416,9 +387,8 @@ class Check:
 
 def _open_lab_buses(cfg: RigConfig) -> tuple[dict, list[str]]:
     """Every bus the devices use, opened once on its own: each one that cannot open is a problem."""
-    from rig.rig import open_bus
+    from rig.backend import open_bus
 
-    quiet_python_can()
     used = sorted({cfg.ecu.bus, cfg.linear_motor.bus, cfg.steering_robot.bus})
     buses, problems = {}, []
     for n in used:
@@ -440,9 +410,8 @@ def _open_lab_buses(cfg: RigConfig) -> tuple[dict, list[str]]:
 def opened_rig(cfg: RigConfig, seed: int = 0, faults=None):
     """The rig of `cfg` opened for a check (never started), closed after; the drivers' warnings
     are held back meanwhile (they repeat what the report says)."""
-    from rig.rig import open_rig
+    from procedures.session import open_rig
 
-    quiet_python_can()
     rig_log = logging.getLogger("rig")
     level = rig_log.level
     rig_log.setLevel(logging.ERROR)
