@@ -13,12 +13,15 @@ from epsrig.config import config_dir, load_toml, validate
 from epsrig.errors import EpsrigError
 
 from .base import Procedure, ProcedureParams
+from .centre_reversal import CentreReversal
 from .dynamic import FreqResponse, SineSweep, StepForce
+from .low_speed_grid import LowSpeedGrid
 from .preload_id import PreloadId
 from .torque_injection import TorqueInjection
 
 PROCEDURES: dict[str, type[Procedure]] = {
-    c.name: c for c in (PreloadId, SineSweep, StepForce, FreqResponse, TorqueInjection)
+    c.name: c for c in (PreloadId, SineSweep, StepForce, FreqResponse, TorqueInjection, LowSpeedGrid,
+                        CentreReversal)
 }
 
 
