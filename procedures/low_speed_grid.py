@@ -15,15 +15,17 @@ J_1m domega_rot/dt = T_1m - F_r / i_APA - T_f, i.e. 1 / (J_1m s) from torque to 
 
     Kp = J_1m * 2 pi f_c,   Ki = Kp * 2 pi f_c / zero_ratio
 
-the open loop (Kp + Ki/s) / (J_1m s) crosses 0 dB at the bandwidth f_c and the PI zero sits a factor
-`zero_ratio` below it. The proportional gain acts as a viscous damping Kp (Nm s/rad) on the rotor, and
+the open loop (Kp + Ki/s) / (J_1m s) crosses 0 dB near the bandwidth f_c (|L| = sqrt(1 + 1/zero_ratio^2)
+there) and the PI zero sits a factor `zero_ratio` below it. The proportional gain acts as a viscous damping Kp (Nm s/rad) on the rotor, and
 that is what sets the bandwidth: where the friction falls with speed, the rotor loop is unstable
 (stick-slip) unless Kp exceeds the steepest negative slope of the friction curve. For the Stribeck
 curve of eq. (2b), rise exp(-(omega/omega_s)^2), that slope is sqrt(2/e) rise / omega_s, 0.026
-Nm s/rad for a 0.06 Nm rise at omega_s = 2 rad/s; Kp = J_1m 2 pi f_c reaches it at f_c = 30 Hz (the
-default; at 15 Hz the simulated rig with that Stribeck rise limit-cycles at 1.5 rad/s). The loop delay
-(ECU speed filter 2 ms, one engine tick, motor delay 0.5 ms and lag 1.5 ms) bounds f_c from above; the
-simulated rig is stable at 30 Hz with the zero at f_c / 3. The integrator is clamped so that
+Nm s/rad for a 0.06 Nm rise at omega_s = 2 rad/s; Kp = J_1m 2 pi f_c reaches it at f_c = 31 Hz. The
+loop delay (ECU speed filter 2 ms, one engine tick, motor delay 0.5 ms and lag 1.5 ms, ~4-5 ms in
+all: 360 f_c T_d deg of phase) bounds f_c from above. On the simulated rig with that Stribeck rise,
+15 Hz and 30 Hz limit-cycle at 1.5 rad/s without preload, 50 Hz is unstable, and the default 40 Hz
+(Kp = 0.033 Nm s/rad, 1.3 x the slope) with the PI zero a factor 5 below holds every speed (the
+zero costs 11 deg of phase at f_c). The integrator is clamped so that
 |u| <= T_pi_max (anti-windup: it does not integrate further into the clamp), and it carries over
 from step to step, so a measure window starts with the friction already compensated.
 
@@ -42,6 +44,7 @@ from pydantic import Field, model_validator
 from epsrig.config import Q
 
 from .base import Mech, Procedure, ProcedureParams, Step, Tick, finite, smooth_ramp
+from .preload_id import preload_checks, settle_until
 from .safety import LM_FORCE, ROBOT_FREE, SafetyLimits
 
 #: below this speed `fit friction` treats a window as standstill (identification Settings.omega_min)
@@ -54,8 +57,8 @@ class LowSpeedGridParams(ProcedureParams):
     omega_rot: list[float] = Field([0.4, 0.6, 0.8, 1.0, 1.5, 2.0, 3.0, 5.0], min_length=1,
                                    json_schema_extra={"unit": "rad/s"})  # rad/s magnitudes, + and -
     reps: int = Field(1, ge=1, le=100)  # repetitions of each (preload, speed) pair
-    bandwidth: Q("Hz", gt=0, le=60) = 30.0  # speed-loop crossover frequency f_c
-    zero_ratio: Q("1", ge=1, le=50) = 3.0  # PI zero at f_c / zero_ratio
+    bandwidth: Q("Hz", gt=0, le=60) = 40.0  # speed-loop crossover frequency f_c
+    zero_ratio: Q("1", ge=1, le=50) = 5.0  # PI zero at f_c / zero_ratio
     T_pi_max: Q("Nm", gt=0) = 1.0  # clamp of the PI share of the override torque (anti-windup)
     t_preload_ramp: Q("s", gt=0, le=60) = 1.0  # LM force and compensation ramp to a new preload
     t_accel: Q("s", gt=0, le=10) = 0.3  # set-point ramp up to omega_rot
@@ -149,13 +152,7 @@ class LowSpeedGrid(Procedure):
     def _pass(p: LowSpeedGridParams, F: float, w: float, rep: int) -> list[Step]:
         tag = f"{F:.0f} N {w:+.2f} rad/s #{rep}"
         ev = {"omega_rot_target": w, "F_preload": F, "rep": rep, "control": "eps_speed_pi"}
-        tol = max(p.settle_tol * abs(w), 0.1)
-
-        def settled(k: Tick) -> bool:
-            ok = abs(float(k.rd.omega_rot) - w) < tol  # NaN: not settled
-            k.state["n"] = n = k.state.get("n", 0) + 1 if ok else 0
-            return k.t_step >= p.t_settle and n * k.dt >= p.t_settled
-
+        settled = settle_until(w, max(p.settle_tol * abs(w), 0.1), p.t_settle, p.t_settled)
         const = _speed_law(p, F, lambda _k: w)
         return [
             Step(f"accel {tag}", "ramp", p.t_accel,
@@ -175,16 +172,7 @@ class LowSpeedGrid(Procedure):
         return Step(f"return {F:.0f} N", "return", p.t_return, _speed_law(p, F, w_set), {"F_preload": F})
 
     def check(self, p: LowSpeedGridParams, lim: SafetyLimits, mech: Mech) -> list[str]:
-        out = []
-        Fm = max(abs(F) for F in p.preloads)
-        if Fm > lim.F_lm_max:
-            out.append(f"preloads: {Fm:.0f} N exceeds the linear-motor force limit {lim.F_lm_max:.0f} N")
-        if Fm > 0.9 * lim.F_r_max:
-            out.append(f"preloads: {Fm:.0f} N leaves < 10 % margin to the rack force limit "
-                       f"{lim.F_r_max:.0f} N")
-        if Fm / mech.i_APA + p.T_pi_max > lim.T_override_max:
-            out.append(f"T_pi_max: compensation {Fm / mech.i_APA:.2f} Nm + PI {p.T_pi_max:.2f} Nm exceeds "
-                       f"the override torque limit {lim.T_override_max:.2f} Nm")
+        out = preload_checks(p.preloads, lim, mech, p.T_pi_max)
         wm = max(p.omega_rot)
         travel = wm * (p.t_accel / 2 + p.t_settle_max + p.t_measure + p.t_brake / 2) / mech.i_APA
         if travel > 0.8 * lim.x_r_soft:

@@ -20,11 +20,19 @@ the rack back to where it started), then a `return` to the rack centre. A settle
 `t_settle` and ends once the rotor speed has stayed within `settle_tol` of the target for `t_settled`
 (at most `t_settle_max`): after a reversal the torsion bar first winds up to the other side while
 the rotor sticks, which at low speeds takes longer than at high ones.
+
+Preloads may be negative (the linear motor pulls: the load acts the other way on the rack), which
+separates kr+ / kr- from a motor torque-gain error (both scale with |F_r| when all preloads have one
+sign). `order = "given"` runs the preloads and, per preload, the speeds as listed; `order = "random"`
+runs a seeded permutation of both (`order_seed`, by default `seed`), so that a slow drift (e.g.
+temperature) is not aligned with the preload or speed schedule.
 """
 
 from __future__ import annotations
 
 import math
+import random
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -52,12 +60,55 @@ class PreloadIdParams(ProcedureParams):
     t_return: Q("s", gt=0, le=30) = 1.5  # re-centring the rack after each preload
     return_tau: Q("s", gt=0, le=10) = 0.3  # time constant of the re-centring position loop
     return_speed_max: Q("rad/s", gt=0) = 20.0  # rotor speed limit while re-centring
+    order: Literal["given", "random"] = "given"  # schedule of preloads and speeds
+    order_seed: int | None = None  # seed of the "random" schedule (None: `seed`)
 
     @model_validator(mode="after")
     def _check(self):
         if any(w <= 0 for w in self.omega_rot):
             raise ValueError("omega_rot: speeds are magnitudes > 0 rad/s (both directions are run)")
         return self
+
+
+def schedule(p) -> list[tuple[float, list[float]]]:
+    """(preload, speeds) in run order: as listed, or a seeded permutation of the preloads and of
+    the speeds per preload (`order = "random"`)."""
+    if p.order == "given":
+        return [(F, list(p.omega_rot)) for F in p.preloads]
+    rng = random.Random(p.seed if p.order_seed is None else p.order_seed)
+    Fs = list(p.preloads)
+    rng.shuffle(Fs)
+    out = []
+    for F in Fs:
+        ws = list(p.omega_rot)
+        rng.shuffle(ws)
+        out.append((F, ws))
+    return out
+
+
+def preload_checks(preloads: list[float], lim: SafetyLimits, mech: Mech, T_extra: float = 0.0) -> list[str]:
+    """Preloads against the LM force, rack force and override torque limits (compensation
+    |F| / i_APA plus `T_extra` Nm of a controller on top)."""
+    out = []
+    Fm = max(abs(F) for F in preloads)
+    if Fm > lim.F_lm_max:
+        out.append(f"preloads: {Fm:.0f} N exceeds the linear-motor force limit {lim.F_lm_max:.0f} N")
+    if Fm > 0.9 * lim.F_r_max:
+        out.append(f"preloads: {Fm:.0f} N leaves < 10 % margin to the rack force limit {lim.F_r_max:.0f} N")
+    if Fm / mech.i_APA + T_extra > lim.T_override_max:
+        out.append(f"preloads: compensation {Fm / mech.i_APA:.2f} Nm" + (
+            f" + controller {T_extra:.2f} Nm" if T_extra else "") + " exceeds the override torque limit "
+            f"{lim.T_override_max:.2f} Nm")
+    return out
+
+
+def settle_until(w: float, tol: float, t_settle: float, t_settled: float):
+    """`until` of a settle step: at least t_settle, and |omega_rot - w| < tol for t_settled."""
+    def settled(k: Tick) -> bool:
+        ok = abs(float(k.rd.omega_rot) - w) < tol  # NaN: not settled
+        k.state["n"] = n = k.state.get("n", 0) + 1 if ok else 0
+        return k.t_step >= t_settle and n * k.dt >= t_settled
+    return settled
 
 
 def _hold_preload(F_preload: float):
@@ -87,7 +138,7 @@ class PreloadId(Procedure):
         if p.t_zero > 0:
             steps.append(Step("zero check", "zero", p.t_zero, _release, {"F_preload": 0.0}))
         F_prev = 0.0
-        for F in p.preloads:
+        for F, speeds in schedule(p):
             def ramp_law(k: Tick, F0=F_prev, F1=F, T=p.t_preload_ramp):
                 Fp = smooth_ramp(k.t_step, T, F0, F1)
                 _hold_preload(Fp)(k)
@@ -95,7 +146,7 @@ class PreloadId(Procedure):
             steps.append(Step(f"preload {F:.0f} N", "ramp", p.t_preload_ramp, ramp_law,
                               {"F_preload": F, "F_from": F_prev}))
             hold = _hold_preload(F)
-            for w in p.omega_rot:
+            for w in speeds:
                 for rep in range(1, p.reps + 1):
                     for sign in (1.0, -1.0):
                         steps += self._pass(p, mech, F, sign * w, rep, hold)
@@ -127,13 +178,7 @@ class PreloadId(Procedure):
             hold(k)
             k.cmd.robot_mode, k.cmd.omega_sw = ROBOT_VELOCITY, smooth_ramp(k.t_step, p.t_brake, w_sw, 0.0)
 
-        tol = max(p.settle_tol * abs(w), 0.2)
-
-        def settled(k: Tick) -> bool:
-            ok = abs(float(k.rd.omega_rot) - w) < tol  # NaN: not settled
-            k.state["n"] = n = k.state.get("n", 0) + 1 if ok else 0
-            return k.t_step >= p.t_settle and n * k.dt >= p.t_settled
-
+        settled = settle_until(w, max(p.settle_tol * abs(w), 0.2), p.t_settle, p.t_settled)
         out = [Step(f"accel {tag}", "ramp", p.t_accel, accel, dict(ev)),
                Step(f"settle {tag}", "settle", max(p.t_settle_max, p.t_settle), const, dict(ev), until=settled,
                     expected=p.t_settle + 0.15)]
@@ -152,16 +197,7 @@ class PreloadId(Procedure):
         return Step(f"return {F:.0f} N", "return", p.t_return, law, {"F_preload": F})
 
     def check(self, p: PreloadIdParams, lim: SafetyLimits, mech: Mech) -> list[str]:
-        out = []
-        Fm = max(abs(F) for F in p.preloads)
-        if Fm > lim.F_lm_max:
-            out.append(f"preloads: {Fm:.0f} N exceeds the linear-motor force limit {lim.F_lm_max:.0f} N")
-        if Fm > 0.9 * lim.F_r_max:
-            out.append(f"preloads: {Fm:.0f} N leaves < 10 % margin to the rack force limit "
-                       f"{lim.F_r_max:.0f} N")
-        if Fm / mech.i_APA > lim.T_override_max:
-            out.append(f"preloads: compensation {Fm / mech.i_APA:.2f} Nm exceeds the override torque "
-                       f"limit {lim.T_override_max:.2f} Nm")
+        out = preload_checks(p.preloads, lim, mech)
         wm = max(p.omega_rot)
         if mech.omega_sw_of(wm) > lim.omega_sw_max:
             out.append(f"omega_rot: {wm:.1f} rad/s needs omega_sw = {mech.omega_sw_of(wm):.2f} rad/s "
