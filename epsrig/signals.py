@@ -25,7 +25,9 @@ SIGNALS: dict[str, Signal] = {
         Signal("omega_rot", "rad/s", "EPS motor (rotor) speed"),
         Signal("phi_rot", "rad", "EPS motor (rotor) angle, unwrapped"),
         Signal("F_r", "N", "rack force measured by the load cell (sum of tie-rod forces)"),
-        Signal("x_r", "m", "rack position (0 = centre)"),
+        Signal("x_r", "m", "rack position (0 = centre), measured at the tie-rod end by the linear-motor "
+                           "encoder: the rack itself is at phi_rot / i_APA, the two differ by the tie-rod "
+                           "compliance and lash"),
         Signal("delta_sw", "rad", "steering-wheel angle"),
         Signal("omega_sw", "rad/s", "steering-wheel speed"),
         Signal("temp", "degC", "EPS temperature, where available"),
