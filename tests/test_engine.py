@@ -179,7 +179,8 @@ def test_procedures_command():
     p = _cli("procedures", "--json")
     assert p.returncode == 0
     doc = json.loads(p.stdout)["procedures"]
-    assert [d["name"] for d in doc] == ["preload-id", "sine-sweep", "step", "freq-response", "torque-injection"]
+    assert [d["name"] for d in doc] == ["preload-id", "sine-sweep", "step", "freq-response", "torque-injection",
+                                        "low-speed-grid", "centre-reversal"]
     pre = {q["name"]: q for q in doc[0]["params"]}
     assert pre["preloads"]["default"][-1] == 3000.0 and pre["preloads"]["unit"] == "N"
     assert pre["t_measure"]["unit"] == "s"
