@@ -16,7 +16,9 @@ the ball gear, phi_rot = i_APA x_r). In steady contact the joint transmits the l
 
 with C = 1/c_ti + 1/c_sc the compliance of tie-rod joint and ball gear and g0 the (arbitrary) zero of
 phi_rot. The tie rod crosses the dead band while F_r passes zero, so the fit uses only the samples with
-|F_r| >= F_fit_min, where the joint is in contact on one side or the other: a least-squares fit of
+|F_r| >= F_fit_min, where the joint is in contact on one side or the other, and with the rack at rest
+(|omega_rot| <= omega_fit_max): phi_rot passes the ECU filter (~2 ms) and x_r does not, so while the
+rack slides the gap is off by its speed times that delay (9 um at 10 rad/s). a least-squares fit of
 (g0, C, lash) over the hold and reversal steps gives the lash as the jump of the gap between the two
 contact lines, and C as their common slope. Without lash the jump is zero and the gap is the
 compliance line alone. The result (`lash`, `compliance`, their standard errors, the rack position
@@ -51,6 +53,7 @@ class CentreReversalParams(ProcedureParams):
     t_reverse: Q("s", gt=0, le=60) = 2.0  # s     raised-cosine reversal from +F_amp to -F_amp
     t_hold: Q("s", ge=0, le=60) = 1.0  # s     hold at each force level
     F_fit_min: Q("1", gt=0, lt=1) = 0.3  # fraction of F_amp: samples with |F_r| below it are not fitted
+    omega_fit_max: Q("rad/s", gt=0) = 0.5  # samples with the rotor faster than this are not fitted
     k_spring: Q("N/m", gt=0) = 80000.0  # N/m   EPS spring holding the rack at the centre (rack side)
     d_damper: Q("Ns/m", ge=0) = 8000.0  # Ns/m  EPS damper (rack side)
     t_pre: Q("s", ge=0, le=60) = 1.0  # s     quiet time before the first ramp
@@ -58,7 +61,8 @@ class CentreReversalParams(ProcedureParams):
 
 
 def _law(p: CentreReversalParams, F_of, record: bool):
-    """EPS spring-damper on x_r, LM force F_of(tick), wheel free; `record` keeps (F_r, gap, x_r)."""
+    """EPS spring-damper on x_r, LM force F_of(tick), wheel free; `record` keeps the samples with the
+    rack at rest as (F_r, gap, x_r)."""
     def law(k: Tick) -> None:
         c, rd = k.cmd, k.rd
         F = spring_damper_force(float(rd.x_r), rack_speed(rd, k.mech), p.k_spring, p.d_damper)
@@ -67,7 +71,8 @@ def _law(p: CentreReversalParams, F_of, record: bool):
         c.lm_mode, c.F_lm = LM_FORCE, -F_of(k)
         if record:
             F_r, x_r, phi = float(rd.F_r), float(rd.x_r), float(rd.phi_rot)
-            if math.isfinite(F_r) and math.isfinite(x_r) and math.isfinite(phi):
+            at_rest = abs(float(rd.omega_rot)) <= p.omega_fit_max  # NaN: not recorded
+            if at_rest and math.isfinite(F_r) and math.isfinite(x_r) and math.isfinite(phi):
                 k.shared.setdefault("gap", []).append((F_r, phi / k.mech.i_APA - x_r, x_r))
     return law
 
@@ -127,7 +132,8 @@ class CentreReversal(Procedure):
         out = fit_lash(rec[:, 0], rec[:, 1], p.F_fit_min * p.F_amp)
         out["x_r_min"] = float(rec[:, 2].min()) if len(rec) else math.nan
         out["x_r_max"] = float(rec[:, 2].max()) if len(rec) else math.nan
-        out["method"] = "gap phi_rot/i_APA - x_r = g0 + C F_r + lash/2 sign(F_r), |F_r| >= F_fit_min F_amp"
+        out["method"] = ("gap phi_rot/i_APA - x_r = g0 + C F_r + lash/2 sign(F_r), |F_r| >= F_fit_min F_amp, "
+                         "|omega_rot| <= omega_fit_max")
         return out
 
     def check(self, p: CentreReversalParams, lim: SafetyLimits, mech: Mech) -> list[str]:

@@ -225,32 +225,33 @@ CR = {"n_cycles": 1, "t_hold": 0.5, "t_reverse": 1.5, "t_pre": 0.5}
 
 
 def test_centre_reversal_shows_lash(sim_run):
-    """Backlash on (0.3 mm at the centre): the fitted jump of the gap phi_rot/i_APA - x_r is the
-    configured lash at the rack position of the run, within 10 um. Budget: per-sample scatter 2 um
-    over ~4000 samples (se 0.1 um), the ECU filter delay of phi_rot (2 ms) against x_r times the rack
-    speed (< 1 mm/s outside the gap crossing: < 2 um), the belt twist under the EPS spring torque
-    (< 0.1 um) and the lash width over the rack range (x_width 20 mm, |x_r| < 3 mm: < 2 %)."""
-    cfg = load_sim_config()
-    lash = cfg.effects.backlash.lash
+    """Backlash on (0.3 mm at the centre, narrowing as lash exp(-(x_r/x_width)^2) away from it): the
+    fitted jump of the gap phi_rot/i_APA - x_r is the lash over the rack range of the run within
+    3 um. Budget: per-sample scatter 2 um over ~3000 samples (se 0.1 um), the ECU filter delay of
+    phi_rot against x_r times the rack speed of the fitted samples (|omega_rot| <= 0.5 rad/s:
+    0.2 mm/s x 2 ms = 0.4 um), the x_r quantisation (1 um, dithered by its noise: < 0.5 um) and the
+    belt twist under the EPS spring torque (< 0.1 um)."""
+    bl = load_sim_config().effects.backlash
     res = sim_run("centre-reversal", sets=["rig.sim.effects.backlash.enabled=true"], **CR)
     assert res.code == 0, res.reason
     r = res.results
-    assert max(abs(r["x_r_min"]), abs(r["x_r_max"])) < 3e-3
-    assert r["lash"] == pytest.approx(lash, abs=10e-6)
+    x_far = max(abs(r["x_r_min"]), abs(r["x_r_max"]))
+    assert x_far < 3e-3
+    assert bl.lash * math.exp(-(x_far / bl.x_width) ** 2) - 3e-6 <= r["lash"] <= bl.lash + 3e-6
     r_log = LogReader(res.path)
     assert any(e["kind"] == "result" and e["detail"] == "centre-reversal" for e in r_log.events)
 
 
 def test_centre_reversal_without_lash_is_compliance_only(sim_run):
-    """Backlash off: no jump beyond 10 um (the budget above), and the slope of the gap is the
-    compliance of tie-rod joint and ball gear in series, 1/c_ti + 1/c_sc, within 5 % (the belt
-    and the ECU delay add < 1 %)."""
+    """Backlash off: no jump beyond the 3 um budget above, and the slope of the gap is the compliance
+    of tie-rod joint and ball gear in series, 1/c_ti + 1/c_sc, within 2 % (the belt under the EPS
+    spring adds 0.3 %, the delay of the fitted samples < 1 %)."""
     pl = load_sim_config().plant
     res = sim_run("centre-reversal", **CR)
     assert res.code == 0, res.reason
     r = res.results
-    assert abs(r["lash"]) < 10e-6
-    assert r["compliance"] == pytest.approx(1 / pl.c_ti + 1 / pl.c_sc, rel=0.05)
+    assert abs(r["lash"]) < 3e-6
+    assert r["compliance"] == pytest.approx(1 / pl.c_ti + 1 / pl.c_sc, rel=0.02)
 
 
 def test_preload_id_negative_preloads_random_order_on_sim(sim_run):
