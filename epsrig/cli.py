@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import os
 import pkgutil
 import sys
@@ -23,17 +24,29 @@ import epsrig
 from epsrig.errors import EpsrigError
 
 
+def json_values(o: Any) -> Any:
+    """`o` as plain JSON values: NaN/inf become None (JSON has no NaN), numpy scalars and arrays
+    Python numbers and lists, paths strings."""
+    if isinstance(o, float):
+        return float(o) if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {str(k) if not isinstance(k, str) else k: json_values(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [json_values(v) for v in o]
+    if hasattr(o, "tolist"):
+        return json_values(o.tolist())
+    if hasattr(o, "__fspath__"):
+        return os.fspath(o)
+    return o
+
+
 def emit_json(doc: Any) -> None:
-    """Print one JSON document on stdout (numpy scalars and arrays are converted)."""
+    """Print one JSON document on stdout: the one encoder of the CLI (NaN/inf print as null)."""
 
     def default(o: Any) -> Any:
-        if hasattr(o, "tolist"):
-            return o.tolist()
-        if hasattr(o, "__fspath__"):
-            return os.fspath(o)
         raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
-    json.dump(doc, sys.stdout, default=default, indent=1, allow_nan=False)
+    json.dump(json_values(doc), sys.stdout, default=default, indent=1, allow_nan=False)
     sys.stdout.write("\n")
     sys.stdout.flush()
 

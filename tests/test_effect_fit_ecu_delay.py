@@ -71,10 +71,10 @@ def test_cli_ecu_delay_does_not_leak_between_calls(cmd, log, capsys):
     assert effect_fit.ECU_DELAY == ECU_DELAY
     if cmd == "compare":
         # each CLI result is the API's for its own delay
-        from epsrig.commands.fit import finite_json
+        from epsrig.cli import json_values
         from estimator.params import load_params
 
         pl = [(str(config_dir() / "eps.toml"), load_params(config_dir() / "eps.toml"))]
         for doc, d in ((d0, ECU_DELAY), (dD, D)):
-            api = json.loads(json.dumps(finite_json(C.strip_series(C.compare([str(log)], pl, ecu_delay=d)))))
+            api = json.loads(json.dumps(json_values(C.strip_series(C.compare([str(log)], pl, ecu_delay=d)))))
             assert doc == api

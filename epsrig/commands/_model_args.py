@@ -21,10 +21,3 @@ def add_model_args(p) -> None:
                    help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
     p.add_argument("--json", action="store_true")
 
-
-def emit_finite_json(doc) -> None:
-    """--json: one JSON document on stdout, NaN/inf as null."""
-    from epsrig.cli import emit_json
-    from epsrig.commands.fit import finite_json
-
-    emit_json(finite_json(doc))

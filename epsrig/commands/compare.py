@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from epsrig.commands._model_args import add_model_args, emit_finite_json
+from epsrig.commands._model_args import add_model_args
 
 
 def add_parser(sub) -> None:
@@ -17,7 +17,7 @@ def add_parser(sub) -> None:
 
 
 def handler(args) -> int:
-    from epsrig.cli import say
+    from epsrig.cli import emit_json, say
     from estimator.params import load_params
     from identification import compare as C
 
@@ -26,7 +26,7 @@ def handler(args) -> int:
     if args.report:
         say(f"report: {C.write_report(doc, args.report)}")
     if args.json:
-        emit_finite_json(C.strip_series(doc))
+        emit_json(C.strip_series(doc))
         return 0
     say(f"{'log':28s} {'params':24s} {'T_f rmse':>10s} {'fit %':>7s} {'F_r rmse':>9s} {'fit %':>7s} {'max':>8s}")
     for r in doc["summary"]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from epsrig.commands._model_args import add_model_args, emit_finite_json
+from epsrig.commands._model_args import add_model_args
 
 
 def add_parser(sub) -> None:
@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
 
 
 def handler(args) -> int:
-    from epsrig.cli import say
+    from epsrig.cli import emit_json, say
     from estimator.params import load_params
     from identification import effect_fit
     from identification.diagnose import diagnose
@@ -33,7 +33,7 @@ def handler(args) -> int:
         say(f"report: {doc['report']}")
     doc.pop("_residual", None)
     if args.json:
-        emit_finite_json(doc)
+        emit_json(doc)
         return 0
     say(f"baseline held-out residual RMS {doc['baseline']['rmse']:.4f} Nm (nrmse {doc['baseline']['nrmse']:.3f})")
     say(f"{'effect':22s} {'reduction':>9s} {'p':>9s} significant")

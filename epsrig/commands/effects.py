@@ -19,9 +19,7 @@ def handler(args) -> int:
 
     lib = library(args.effect_file)
     if args.json:
-        from epsrig.commands.fit import finite_json
-
-        emit_json(finite_json({"effects": [e.describe() for e in lib.values()]}))
+        emit_json({"effects": [e.describe() for e in lib.values()]})
         return 0
     for e in lib.values():
         say(f"{e.name}  ({e.source})\n  {e.summary}\n  {e.equation}")

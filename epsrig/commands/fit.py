@@ -126,21 +126,6 @@ def write_params(path: str | Path, doc: dict) -> Path:
     return path
 
 
-def finite_json(o: Any) -> Any:
-    """Replace NaN/inf (not valid JSON) by None, recursively; numpy values become Python ones."""
-    import math
-
-    if isinstance(o, dict):
-        return {k: finite_json(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [finite_json(v) for v in o]
-    if hasattr(o, "tolist"):
-        return finite_json(o.tolist())
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
-
-
 def _note(notes: list[str], msg: str, quiet: bool = False) -> None:
     notes.append(msg)
     if not quiet:
@@ -236,7 +221,7 @@ def _friction(args) -> int:
 
         doc["report"] = str(friction_report(args.report, ctx["windows"], ctx["fit"], ctx["map"]))
     if args.json:
-        emit_json(finite_json(doc))
+        emit_json(doc)
     else:
         _print_friction(doc, say)
     return 0
@@ -303,7 +288,7 @@ def _friction_per_log(args, params) -> int:
         r.pop("params_doc", None)
     n_bad = sum("error" in r for r in ordered)
     if args.json:
-        emit_json(finite_json({"logs": ordered, "failed": n_bad}))
+        emit_json({"logs": ordered, "failed": n_bad})
     else:
         names = ("k0_pos", "k0_neg", "kw_pos", "kw_neg", "kr_pos", "kr_neg")
         w = max(12, *(len(Path(r["log"]).name) for r in ordered))
@@ -360,7 +345,7 @@ def _lugre(args) -> int:
 
         doc["report"] = str(lugre_report(args.report, fit))
     if args.json:
-        emit_json(finite_json(doc))
+        emit_json(doc)
     else:
         say(f"LuGre fit on {fit.n} samples: rmse {fit.rmse:.4g} Nm (start {fit.rmse_start:.4g} Nm)")
         for k, v in fit.params.items():
@@ -421,7 +406,7 @@ def _frf(args) -> int:
 
         doc["report"] = str(frf_report(args.report, results[0], params.mechanics.J_1m))
     if args.json:
-        emit_json(finite_json(doc))
+        emit_json(doc)
     else:
         say(f"J_1m = {J:.4e} kg m^2, 95 % CI [{J - h:.4e}, {J + h:.4e}] (nominal "
             f"{params.mechanics.J_1m:.4e}); {int(r0.used.sum())} coherent bins")
