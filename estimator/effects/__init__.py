@@ -23,7 +23,7 @@ import numpy as np
 from epsrig.errors import EpsrigError
 
 from .builtin import BUILTIN
-from .core import TAU_DERIV, Effect, Param, derive, presliding_angle
+from .core import TAU_DERIV, Effect, Param, derive, presliding_angle, user_code_error
 
 __all__ = ["Effect", "Param", "derive", "library", "get_effect", "load_effect_file", "entries_of",
            "effect_terms", "apply_effect_params", "OnlineEffects", "EffectEstimator", "estimate_with_effects",
@@ -46,8 +46,8 @@ def load_effect_file(path: str | Path) -> list[Effect]:
     mod = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(mod)
-    except Exception as e:  # noqa: BLE001 - user code: one line naming the file
-        raise EpsrigError(f"effect file {path}: {type(e).__name__}: {e}") from e
+    except Exception as e:  # noqa: BLE001 - user code: one line naming the file and line
+        raise user_code_error(e, p) from e
     found: list[Effect] = []
     if isinstance(getattr(mod, "EFFECT", None), Effect):
         found.append(mod.EFFECT)

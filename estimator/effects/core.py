@@ -22,17 +22,36 @@ An effect is an `Effect` instance with
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
+import traceback
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+
+from epsrig.errors import EpsrigError
 
 try:  # numba is a project dependency; the fallback keeps the module importable without it
     from numba import njit
 except ImportError:  # pragma: no cover
     def njit(*a, **k):
         return (lambda f: f) if not (a and callable(a[0])) else a[0]
+
+
+def user_code_error(e: BaseException, path: str | Path, what: str = "") -> EpsrigError:
+    """One line for an exception raised by the code of a user effect file: the file, the line of the
+    traceback's last frame inside that file (the user's own code, not numpy's), the exception."""
+    p = str(Path(path).resolve())
+    line = None
+    if isinstance(e, SyntaxError) and e.filename and str(Path(e.filename).resolve()) == p:
+        line = e.lineno
+    for fr in traceback.extract_tb(e.__traceback__):
+        if str(Path(fr.filename).resolve()) == p:
+            line = fr.lineno
+    where = f"{path}, line {line}" if line is not None else str(path)
+    return EpsrigError(f"effect file {where}: {what + ': ' if what else ''}{type(e).__name__}: {e}")
 
 
 @dataclass
@@ -85,6 +104,19 @@ class Effect:
     source: str = "built-in"
     extra: dict = field(default_factory=dict)
 
+    @contextlib.contextmanager
+    def _user_code(self, fn: str) -> Iterator[None]:
+        """Exceptions from the functions of a user-defined effect become one line naming its file."""
+        if self.source == "built-in":
+            yield
+            return
+        try:
+            yield
+        except EpsrigError:
+            raise
+        except Exception as e:  # noqa: BLE001 - user code: one line naming the file and line
+            raise user_code_error(e, self.source, f"{self.name}.{fn}") from e
+
     # -- parameters --------------------------------------------------------------------------------
     @property
     def linear_params(self) -> list[Param]:
@@ -104,28 +136,32 @@ class Effect:
     def init_fixed(self, sig: dict) -> dict[str, float]:
         if self.init_fixed_fn is None:
             return {p.name: float(p.init) for p in self.fixed_params}
-        return {k: float(v) for k, v in self.init_fixed_fn(sig).items()}
+        with self._user_code("init_fixed_fn"):
+            return {k: float(v) for k, v in self.init_fixed_fn(sig).items()}
 
     # -- model -------------------------------------------------------------------------------------
     def columns(self, sig: dict, nl: dict[str, float]) -> dict[str, np.ndarray]:
         if self.columns_fn is None:
             return {}
-        cols = self.columns_fn(sig, nl)
         n = len(sig["t"])
-        return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
+        with self._user_code("columns_fn"):
+            cols = self.columns_fn(sig, nl)
+            return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
 
     def rest_columns(self, sig: dict, nl: dict[str, float]) -> dict[str, np.ndarray]:
         if self.rest_columns_fn is None:
             return {}
-        cols = self.rest_columns_fn(sig, nl)
         n = len(sig["t"])
-        return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
+        with self._user_code("rest_columns_fn"):
+            cols = self.rest_columns_fn(sig, nl)
+            return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
 
     def term(self, sig: dict, p: dict[str, float]) -> np.ndarray:
         """T_extra (Nm, motor side) of this effect with parameters `p`, for the model and the fit."""
         full = {**self.defaults(), **p}
         if self.term_fn is not None:
-            return np.asarray(self.term_fn(sig, full), dtype=float)
+            with self._user_code("term_fn"):
+                return np.asarray(self.term_fn(sig, full), dtype=float)
         out = np.zeros(len(sig["t"]))
         for k, col in self.columns(sig, full).items():
             out = out + full[k] * col
@@ -135,19 +171,22 @@ class Effect:
         """T_extra the rack-force estimator adds (default: `term`; zero for effects that act only
         through `update_params`)."""
         if self.estimator_term_fn is not None:
-            return np.asarray(self.estimator_term_fn(sig, {**self.defaults(), **p}), dtype=float)
+            with self._user_code("estimator_term_fn"):
+                return np.asarray(self.estimator_term_fn(sig, {**self.defaults(), **p}), dtype=float)
         return self.term(sig, p)
 
     def correct_signals(self, sig: dict, p: dict[str, float]) -> dict[str, np.ndarray]:
         if self.signals_fn is None:
             return {}
-        return self.signals_fn(sig, {**self.defaults(), **p})
+        with self._user_code("signals_fn"):
+            return self.signals_fn(sig, {**self.defaults(), **p})
 
     def update_params(self, eps, p: dict[str, float]):
         """EpsParams with this effect's parameter changes applied (a copy)."""
         if self.update_params_fn is None:
             return eps
-        return self.update_params_fn(eps, {**self.defaults(), **p})
+        with self._user_code("update_params_fn"):
+            return self.update_params_fn(eps, {**self.defaults(), **p})
 
     def describe(self) -> dict:
         return {
