@@ -506,42 +506,39 @@ def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=()
     return params_with_fit(params, fr, lib, [lg.name for lg in logs]), fr
 
 
-def fit_friction_with_effects(log_paths: list[str], params, effects: list[str], effect_files=(),
-                              ecu_delay: float | None = ECU_DELAY) -> tuple:
-    """Hook for `epsrig fit friction LOG... --with EFFECT [--effect-file F]` (dev F's command).
+def searched_ranges(fr: FitResult, lib: dict[str, Effect]) -> dict[str, dict]:
+    """Per searched (non-linear) and fixed parameter "<effect>.<param>": how it was found - the grid
+    and bounds of the search, or that it was set from the data. These have no least-squares CI."""
+    out: dict[str, dict] = {}
+    for e in fr.effects:
+        for p in lib[e].nonlinear_params:
+            grid = [float(v) for v in (p.grid or _default_grid(p))]
+            out[f"{e}.{p.name}"] = {"grid": grid, "bounds": [float(p.bounds[0]), float(p.bounds[1])],
+                                    "integer": bool(p.integer)}
+        for p in lib[e].fixed_params:
+            out[f"{e}.{p.name}"] = {"fixed": True, "value": fr.effect_params[e].get(p.name, float(p.init))}
+    return out
 
-    Returns (EpsParams with the effects, json-able doc per the `fit --json` contract)."""
-    logs = [read_log(p, params, ecu_delay=ecu_delay) for p in log_paths]
-    newp, fr = fit_effects(logs, params, effects, effect_files)
-    doc = {"params": dict(fr.values),
-           "ci95": fr.ci95, "rmse": fr.rmse,
-           "effects": [{"name": e, "params": fr.effect_params[e]} for e in fr.effects],
-           "note": "joint fit over the gross-sliding samples of all logs (static and dynamic)"}
-    # the contract's flat keys: base names plus "<effect>.<param>" (also under "effects")
-    return newp, doc
 
-
-def extend_fit_context(ctx: dict, log_paths: list[str], effects: list[str], effect_files=(),
-                       ecu_delay: float | None = ECU_DELAY) -> dict:
-    """`epsrig fit friction ... --with EFFECT`: dev F's fit context (`ctx` of
-    epsrig.commands.fit.fit_friction_logs) extended by the joint fit of eq. (3) + the effects over
-    the gross-sliding samples of all logs (static and dynamic). Updates ctx["doc"] (params with
-    "<effect>.<param>" keys, ci95 as [lo, hi], rmse, effects) and ctx["params_doc"] ([[effects]])."""
+def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str], effect_files=(),
+                     ecu_delay: float | None = ECU_DELAY) -> tuple:
+    """`epsrig fit friction ... --with EFFECT`: eq. (3) refitted jointly with the effects over the
+    gross-sliding samples of all logs (static and dynamic), starting from the params-file dict
+    `params_doc` (not modified). Returns (EpsParams with the effects, FitResult, doc) where doc
+    holds "params" (base names and "<effect>.<param>"), "ci95" ([lo, hi], linear params only),
+    "searched" (grid and bounds of the searched parameters, see `searched_ranges`), "rmse",
+    "effects" and a "note"."""
     from epsrig.config import validate
     from estimator.params import EpsParams
 
-    start = validate(ctx["params_doc"], EpsParams, "fit friction")
+    start = validate(params_doc, EpsParams, "fit friction")
     logs = [read_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
     newp, fr = fit_effects(logs, start, effects, effect_files)
-    doc = ctx["doc"]
-    doc["static_fit"] = {"params": dict(doc["params"]), "ci95": doc.get("ci95"), "rmse": doc.get("rmse")}
-    doc["params"] = {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()}
-    doc["ci95"] = {k: [fr.values[k] - h, fr.values[k] + h] for k, h in fr.ci95.items()}
-    doc["rmse"] = fr.rmse
-    doc["effects"] = [{"name": e, "params": fr.effect_params[e]} for e in fr.effects]
-    doc.setdefault("notes", []).append(
-        f"effects {', '.join(fr.effects)}: eq. (3) refitted jointly with them on {fr.n} gross-sliding "
-        f"blocks of all {len(logs)} log(s) (static and dynamic)")
-    ctx["params_doc"] = newp.model_dump()
-    ctx["effect_fit"] = fr
-    return ctx
+    lib = resolve_effects(fr.effects, list(effect_files) + [ent.file for ent in start.effects if ent.file])
+    doc = {"params": {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()},
+           "ci95": {k: [fr.values[k] - h, fr.values[k] + h] for k, h in fr.ci95.items()},
+           "searched": searched_ranges(fr, lib), "rmse": fr.rmse,
+           "effects": [{"name": e, "params": fr.effect_params[e]} for e in fr.effects],
+           "note": f"effects {', '.join(fr.effects)}: eq. (3) refitted jointly with them on {fr.n} "
+                   f"gross-sliding blocks of all {len(logs)} log(s) (static and dynamic)"}
+    return newp, fr, doc

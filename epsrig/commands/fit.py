@@ -206,15 +206,17 @@ def _friction(args) -> int:
     if args.per_log:
         return _friction_per_log(args, params)
     ctx = fit_friction_logs(args.logs, params, quiet=args.json)
-    # -- model effects (issue 7, identification/effect_fit.py) plug in here: they take `ctx`
-    #    (windows, dynamic logs, baseline fit) and extend ctx["doc"] and ctx["params_doc"].
-    if getattr(args, "with_effects", None):
-        from identification.effect_fit import extend_fit_context
+    doc, params_doc = ctx["doc"], ctx["params_doc"]
+    if args.with_effects:  # eq. (3) refitted jointly with model effects (identification/effect_fit.py)
+        from identification.effect_fit import fit_with_effects
 
-        ctx = extend_fit_context(ctx, args.logs, args.with_effects, args.effect_file)
-    doc = ctx["doc"]
+        newp, _, eff_doc = fit_with_effects(params_doc, args.logs, args.with_effects, args.effect_file)
+        note = eff_doc.pop("note")
+        doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc,
+               "notes": [*doc["notes"], note]}
+        params_doc = newp.model_dump()
     if args.out:
-        write_params(args.out, ctx["params_doc"])
+        write_params(args.out, params_doc)
         doc["out"] = str(args.out)
     if args.report:
         from identification.report import friction_report
@@ -233,9 +235,19 @@ def _print_friction(doc: dict, say) -> None:
         rej = ", ".join(f"{v} {k}" for k, v in sorted(i["rejected"].items()))
         say(f"{i['log']}: {i['windows']} windows from {i['source']}" + (f"; rejected: {rej}" if rej else ""))
     say(f"eq. (3) from {doc['n_windows']} windows, rmse {doc['rmse']:.4g} Nm")
+    searched = doc.get("searched", {})
     for k, v in doc["params"].items():
-        lo, hi = doc["ci95"][k]
-        say(f"  {k:7s} = {v:11.4e} {units.get(k[:2], ''):8s} 95 % CI [{lo:.4e}, {hi:.4e}]")
+        unit = units.get(k[:2], "") if "." not in k else ""
+        if k in doc["ci95"]:
+            lo, hi = doc["ci95"][k]
+            say(f"  {k:7s} = {v:11.4e} {unit:8s} 95 % CI [{lo:.4e}, {hi:.4e}]")
+        elif "grid" in searched.get(k, {}):
+            s = searched[k]
+            g = s["grid"]
+            say(f"  {k:7s} = {v:11.4e} {unit:8s} searched: grid {g[0]:.4g} .. {g[-1]:.4g} ({len(g)} points), "
+                f"bounds [{s['bounds'][0]:.4g}, {s['bounds'][1]:.4g}]")
+        else:
+            say(f"  {k:7s} = {v:11.4e} {unit:8s} (no CI)")
     for k in ("out", "report"):
         if k in doc:
             say(f"{k}: {doc[k]}")
