@@ -8,8 +8,11 @@ minimisation through `lugre_run` / `lugre_kernel`).
 Packed friction vector `fp` (float64[FP_LEN], built by `friction_vector`):
     [k0_pos, k0_neg, kw_pos, kw_neg, kr_pos, kr_neg, sigma0, sigma1_0, omega_sigma1, sigma2, use_map]
 2Q map arrays (built by `friction_maps`): `om_grid` (n,), `F_grid` (m,), `T_pos`, `T_neg` (n, m):
-magnitudes of T_fs at |omega_rot| x |F_r| for omega_rot >= 0 / < 0; bilinear interpolation, held
-constant outside the grid.
+magnitudes of T_fs at |omega_rot| x |F_r| for omega_rot >= 0 / < 0; bilinear interpolation inside
+the grid. Outside it the map continues with eq. (3) of the same direction: below the grid's first
+point with the eq. (3) slopes from the edge value, beyond its last point blending from the edge value
+into eq. (3) over one grid cell (a sweep faster than the preload grid follows eq. 3, never a level
+held flat at the last grid speed; see `t_fs_map`).
 
 Bristle update (eq. 2a) for a speed omega held constant over one step dt is solved exactly:
     a = |omega| sigma0 / T_fs,  z_ss = omega / a = sign(omega) T_fs / sigma0,
@@ -82,9 +85,39 @@ def t_fs_linear(omega, F, k0p, k0n, kwp, kwn, krp, krn):
     return T if T > _T_FS_MIN else _T_FS_MIN
 
 
+@njit(cache=True, inline="always")
+def _edge(x, grid):
+    """(x clamped to the grid, weight of the map's offset from eq. 3 at x): 1 inside and below the
+    grid, falling linearly to 0 over the last cell width beyond it (a one-point grid: 1)."""
+    n = grid.shape[0]
+    hi = grid[n - 1]
+    if x <= hi:
+        return max(x, grid[0]), 1.0
+    if n == 1:
+        return hi, 1.0
+    width = hi - grid[n - 2]
+    w = 1.0 - (x - hi) / width if width > 0.0 else 0.0
+    return hi, w if w > 0.0 else 0.0
+
+
+@njit(cache=True)
+def t_fs_map(aw, aF, om_grid, F_grid, T, k0, kw, kr):
+    """T_fs magnitude from one direction's map at |omega| = aw, |F| = aF (no floor, no adaptation):
+    bilinear inside the grid; outside it eq. (3) of that direction (k0, kw, kr) plus the map's
+    offset from eq. (3) at the nearest grid point, that offset weighted by `_edge` (kept below the
+    grid, faded out over one cell beyond it)."""
+    awc, wx = _edge(aw, om_grid)
+    aFc, wy = _edge(aF, F_grid)
+    if awc == aw and aFc == aF:
+        return bilinear(aw, aF, om_grid, F_grid, T)
+    off = bilinear(awc, aFc, om_grid, F_grid, T) - (k0 + kw * awc + kr * aFc)
+    return k0 + kw * aw + kr * aF + wx * wy * off
+
+
 @njit(cache=True)
 def t_fs(omega, F, fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg):
-    """Static friction level T_fs(omega_rot, F_r) > 0 (Nm): eq. (3) or the 2Q map.
+    """Static friction level T_fs(omega_rot, F_r) > 0 (Nm): eq. (3) or the 2Q map (`t_fs_map`,
+    continued by eq. 3 outside its grid).
 
     k0p / k0n are the offsets in use (they differ from fp when the adaptation of Fig. 13 runs); with
     the map, the adapted offset shifts the whole table of that direction by (k0 - fp[k0]).
@@ -93,9 +126,11 @@ def t_fs(omega, F, fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg):
         aw = abs(omega)
         aF = abs(F)
         if omega >= 0.0:
-            T = bilinear(aw, aF, om_grid, F_grid, T_pos) + (k0p - fp[FP_K0P])
+            T = (t_fs_map(aw, aF, om_grid, F_grid, T_pos, fp[FP_K0P], fp[FP_KWP], fp[FP_KRP])
+                 + (k0p - fp[FP_K0P]))
         else:
-            T = bilinear(aw, aF, om_grid, F_grid, T_neg) + (k0n - fp[FP_K0N])
+            T = (t_fs_map(aw, aF, om_grid, F_grid, T_neg, fp[FP_K0N], fp[FP_KWN], fp[FP_KRN])
+                 + (k0n - fp[FP_K0N]))
         return T if T > _T_FS_MIN else _T_FS_MIN
     return t_fs_linear(omega, F, k0p, k0n, fp[FP_KWP], fp[FP_KWN], fp[FP_KRP], fp[FP_KRN])
 

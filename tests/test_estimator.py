@@ -46,7 +46,7 @@ def test_static_friction_linear_eq3():
     assert T[2] == pytest.approx(0.056)
 
 
-def test_friction_map_bilinear_reproduces_bilinear_table_and_holds_edges():
+def test_friction_map_bilinear_reproduces_bilinear_table_and_continues_with_eq3():
     # a table sampled from a function bilinear in (|omega|, |F|) is reproduced exactly inside the grid
     om, F = [0.0, 5.0, 20.0], [0.0, 1500.0, 3000.0]
 
@@ -64,11 +64,47 @@ def test_friction_map_bilinear_reproduces_bilinear_table_and_holds_edges():
     got = static_friction(w, Fr, p)
     want = np.where(w >= 0, f_pos(np.abs(w), np.abs(Fr)), f_neg(np.abs(w), np.abs(Fr)))
     np.testing.assert_allclose(got, want, rtol=1e-12)
-    # beyond the grid: held at the edge values
-    assert static_friction(50.0, 5000.0, p) == pytest.approx(f_pos(20.0, 3000.0))
+    # beyond the grid's last cell: eq. (3) of params.friction (the map's offset faded out)
+    fr = p.friction
+    assert static_friction(50.0, 5000.0, p) == pytest.approx(fr.k0_pos + fr.kw_pos * 50.0 + fr.kr_pos * 5000.0)
+    # continuous at the edge
+    assert static_friction(20.0 + 1e-9, 3000.0, p) == pytest.approx(f_pos(20.0, 3000.0), rel=1e-9)
     # "linear" source ignores the map
     assert static_friction(2.5, 700.0, p, source="linear") == pytest.approx(
         0.056 + 4.195e-4 * 2.5 + 4.993e-5 * 700)
+
+
+def test_friction_map_sweep_faster_than_its_grid_follows_eq3():
+    """A map measured on |omega| <= 30 rad/s (a preload grid), evaluated on a sweep reaching 100 rad/s:
+    beyond one grid cell past the edge T_fs is eq. (3) (not the level held at 30 rad/s), and the map
+    blends into it without a step; below the grid it keeps its edge offset with the eq. (3) slope."""
+    fr = EpsParams().friction
+    om, F = [2.0, 5.0, 10.0, 20.0, 30.0], [0.0, 1500.0, 3000.0]
+
+    def lin(w, f, pos):
+        return (fr.k0_pos + fr.kw_pos * w + fr.kr_pos * f) if pos else (fr.k0_neg + fr.kw_neg * w + fr.kr_neg * f)
+
+    # the measured map sits 5 mNm above eq. (3) (a curvature eq. 3 does not have)
+    p = EpsParams(friction_map=FrictionMap(omega=om, F=F, T_pos=[[lin(w, f, True) + 0.005 for f in F] for w in om],
+                                           T_neg=[[lin(w, f, False) + 0.005 for f in F] for w in om]))
+    t = np.arange(0.0, 4.0, DT)
+    w = 100.0 * np.sin(2 * np.pi * 0.5 * t)
+    Fr = 2000.0 * np.sin(2 * np.pi * 0.5 * t + 0.3)
+    T_map = static_friction(w, Fr, p)
+    T_lin = static_friction(w, Fr, p, source="linear")
+    fast = np.abs(w) >= 40.0
+    assert fast.sum() > 1000
+    np.testing.assert_allclose(T_map[fast], T_lin[fast], rtol=1e-12)
+    inside = (np.abs(w) >= 2.0) & (np.abs(w) <= 30.0) & (np.abs(Fr) <= 3000.0)
+    np.testing.assert_allclose(T_map[inside] - T_lin[inside], 0.005, atol=1e-12)
+    assert static_friction(0.5, 100.0, p) == pytest.approx(lin(0.5, 100.0, True) + 0.005)
+    same_dir = np.sign(w[1:]) == np.sign(w[:-1])      # (T_fs jumps where the direction changes)
+    assert np.max(np.abs(np.diff(T_map))[same_dir]) < 1e-3  # no step where the blend starts or ends
+    # the LuGre friction torque of the sweep then also follows eq. (3) at high speed (to 2 % of the
+    # 5 mNm map offset: the bristle state relaxes at |omega| sigma0 / T_fs > 1000 1/s there)
+    Tf_map = lugre_run(w, Fr, p, DT)
+    Tf_lin = lugre_run(w, Fr, p, DT, source="linear")
+    np.testing.assert_allclose(Tf_map[fast], Tf_lin[fast], atol=1e-4)
 
 
 def test_lugre_exact_update_constant_speed():
