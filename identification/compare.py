@@ -239,12 +239,12 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
     e_f = fr_meas - fr_mod
     sl = _blocks_of(lg.sliding_full)
     fr_sl = metrics(np.asarray(Tmeas)[sl].mean(axis=1), np.asarray(Tm)[sl].mean(axis=1)) if len(sl) else {}
-    # the estimator sees what it sees online: the ECU signals and the rig's x_r / temp (no F_r)
-    est = estimate_with_effects(params, {k: sig[k] for k in ("t", "T_sen", "T_em", "omega_rot", "phi_rot",
-                                                           "x_r", "temp", "delta_sw", "omega_sw") if k in sig})
+    # the estimator sees the log's signals as read, as `estimate` and the online estimator do (its
+    # output lead syncs F_r_hat with the load cell's F_r as logged, not the ECU-aligned one)
+    est = estimate_with_effects(params, lg.raw)
     F_hat = np.asarray(est["F_r_hat"], float)
-    F = np.asarray(sig["F_r"], float)
-    rack = metrics(F[lg.valid_full], F_hat[lg.valid_full])
+    rack = metrics(lg.raw["F_r"], F_hat)
+    F = np.asarray(lg.raw["F_r"], float)
     e_F = agg(F) - agg(F_hat)
     b = {k: agg(sig[k]) for k in ("t", "omega_rot", "F_r", "domega", "phi_rot") if k in sig}
     if "x_r" in sig:

@@ -35,7 +35,7 @@ import numpy as np
 from scipy.optimize import lsq_linear, minimize_scalar
 
 from epsrig.errors import EpsrigError
-from estimator.effects import Effect, derive, entries_of, library
+from estimator.effects import Effect, derive, effect_signals, entries_of, library
 
 BLOCK = 8              # samples per averaging block (8 ms at 1 kHz)
 LOWPASS = 15.0         # Hz   zero-phase low-pass (2nd-order Butterworth, forward-backward) before
@@ -92,6 +92,9 @@ class LogData:
     rest_blocks: np.ndarray = field(default_factory=lambda: np.zeros((0, BLOCK), int))
     y_rest: np.ndarray = field(default_factory=lambda: np.zeros(0))
     t_rest: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the log's signals as read (estimator.effects.effect_signals, not aligned): what the rack-force
+    #: estimator sees, online and offline, and the load cell's F_r it is compared with
+    raw: dict = field(default_factory=dict)
 
     def agg(self, x: np.ndarray, smooth: bool = True) -> np.ndarray:
         """Block means of a full-rate series (low-passed first: a linear operation, so it commutes
@@ -186,6 +189,7 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     for k in NEEDED:
         if k not in signals:
             raise EpsrigError(f"{name or 'log'}: signal {k} missing (compare/diagnose need {', '.join(NEEDED)})")
+    raw = effect_signals(signals["t"], signals)
     signals = align(signals, ECU_DELAY if ecu_delay is None else float(ecu_delay))
     mech = params.mechanics
     sig = derive(signals, mech, causal=False, params=params)
@@ -206,7 +210,7 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     ok = use[idx].all(axis=1) if nb else np.zeros(0, bool)
     blocks = idx[ok]
     lg = LogData(name, procedure, sig, y, valid, sliding, blocks, np.zeros(0),
-                 sig["t"][blocks].mean(axis=1) if len(blocks) else np.zeros(0))
+                 sig["t"][blocks].mean(axis=1) if len(blocks) else np.zeros(0), raw=raw)
     lg.y = lg.agg(y) if len(blocks) else np.zeros(0)
     lg.rest_blocks = _rest_blocks(signals, sig, valid, events)
     if len(lg.rest_blocks):

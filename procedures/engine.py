@@ -256,7 +256,7 @@ class Engine:
         si = -1
         err: BaseException | None = None
         sig_w = w.write if w is not None else None
-        est_step = est.step if est is not None else None
+        est_step = est.step_tick if est is not None else None
         live_add = live.add if live is not None else None
         pc = time.perf_counter
         wall0 = pc()
@@ -299,8 +299,7 @@ class Engine:
                                 safety.armed_watchdogs = True
                         tick.t, tick.t_step, tick.rd = t, t - t_step0, rd
                         if est_step is not None:
-                            F_hat, T_hat = est_step(rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot,
-                                                     x_r=rd.x_r, temp=rd.temp, t=rd.t)
+                            F_hat, T_hat = est_step(rd)
                             tick.F_r_hat, tick.T_f_hat = F_hat, T_hat
                         if sig_w is not None:  # every sample is logged, also the one showing a fault
                             sig_w("/signals", t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r,
@@ -462,8 +461,7 @@ class Engine:
                                float(bool(rd.override_active)), float(rd.ecu_fault_bits or 0),
                                float(bool(rd.estop)), -1.0))
         if self.est is not None:
-            F_hat, T_hat = self.est.step(rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, x_r=rd.x_r,
-                                         temp=rd.temp, t=rd.t)
+            F_hat, T_hat = self.est.step_tick(rd)
             w.write("/estimator", t, (F_hat, T_hat))
         self._drain_raw()
 

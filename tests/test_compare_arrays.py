@@ -163,8 +163,9 @@ def test_online_effect_terms_equal_offline():
         EffectEntry(name="friction_drift", params={"alpha": -0.01, "theta_ref": 1.0})]})
     off = effect_terms(params, sig)
     fx = OnlineEffects(params)
-    on = np.array([fx.step(sig["t"][k], sig["T_sen"][k], sig["T_em"][k], sig["omega_rot"][k], sig["phi_rot"][k],
-                           sig["F_r"][k], x_r=sig["x_r"][k]) for k in range(len(sig["t"]))])
+    names = ("T_sen", "T_em", "omega_rot", "phi_rot", "x_r")
+    on = np.array([fx.step(sig["t"][k], {n: sig[n][k] for n in names}, F_r=sig["F_r"][k])
+                   for k in range(len(sig["t"]))])
     assert np.max(np.abs(on - off)) < 1e-9
 
 

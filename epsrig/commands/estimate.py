@@ -8,7 +8,8 @@ import argparse
 DESCRIPTION = """\
 Run the rack-force estimator (LuGre friction compensation + dead zone + limiter + linear
 disturbance observer + output filter + time sync, paper Fig. 8) over the decoded signals of a log
-(T_sen, T_em, omega_rot, phi_rot), exactly as it runs online. With F_r in the log, the estimate is
+(T_sen, T_em, omega_rot, phi_rot, and what the params' effects use: x_r, temp, ...), exactly as it
+runs online. With F_r in the log, the estimate is
 compared with the load cell: --json prints {"rmse", "nrmse", "max_abs"} (N; nrmse = rmse / RMS of
 F_r). --smoother adds the RTS smoother on the same extended model (the non-causal reference).
 --out writes a log with /signals (the input signals) and /estimator (F_r_hat, T_f_hat, ...).
@@ -55,6 +56,7 @@ def handler(args) -> int:
     from epsrig.config import resolve
     from epsrig.errors import EpsrigError
     from epsrig.logfile import LogReader
+    from estimator.effects import estimate_with_effects, log_effect_signals
     from estimator.params import load_params
 
     params_path = resolve(args.params)
@@ -66,8 +68,8 @@ def handler(args) -> int:
     if missing:
         raise EpsrigError(f"{args.log}: signal {missing[0]} missing (the estimator needs {', '.join(need)})")
     have_F = "F_r" in names
-    sig = r.signals(need + (["F_r"] if have_F else []))
-    t = np.asarray(sig["t"], float)
+    sig = log_effect_signals(r)  # every signal an effect may use (x_r, temp, ...), as online
+    t = sig["t"]
     if t.size < 2:
         raise EpsrigError(f"{args.log}: fewer than 2 samples on /signals")
     dt = float(np.median(np.diff(t)))
@@ -77,14 +79,7 @@ def handler(args) -> int:
     if abs(fs / params.estimator.fs - 1.0) < 1e-3:  # time-stamp rounding: use the configured rate
         fs = params.estimator.fs
     fc = not args.no_fc
-    if params.effects:
-        from estimator.effects import estimate_with_effects
-
-        out = estimate_with_effects(params, sig, fc, fs=fs, smoother=args.smoother)
-    else:
-        from estimator import estimate_log_arrays
-
-        out = estimate_log_arrays(params, sig, fc, fs=fs, smoother=args.smoother)
+    out = estimate_with_effects(params, sig, fc, fs=fs, smoother=args.smoother)  # no effects: E's kernel alone
 
     doc: dict = {"log": str(args.log), "params": str(params_path), "fc": fc, "n": int(t.size),
                  "fs": fs, "duration": float(t[-1] - t[0])}

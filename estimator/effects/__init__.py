@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +25,12 @@ from epsrig.errors import EpsrigError
 
 from .builtin import BUILTIN
 from .core import TAU_DERIV, Effect, Param, derive, presliding_angle, user_code_error
+from .signals import EFFECT_INPUTS, TickSignals, effect_signals, log_effect_signals, tick_signals
 
 __all__ = ["Effect", "Param", "derive", "library", "get_effect", "load_effect_file", "entries_of",
            "effect_terms", "apply_effect_params", "OnlineEffects", "EffectEstimator", "estimate_with_effects",
-           "corrected_signals",
+           "corrected_signals", "EFFECT_INPUTS", "TickSignals", "effect_signals", "log_effect_signals",
+           "tick_signals",
            "BUILTIN"]
 
 _FILE_CACHE: dict[str, list[Effect]] = {}
@@ -177,8 +180,10 @@ class OnlineEffects:
     `derive()` + the effects' `estimator_term`, with the causal filter states kept here.
 
         fx = OnlineEffects(params)          # None-cost when params.effects is empty (fx.active False)
-        T_extra = fx.step(t, T_sen, T_em, omega_rot, phi_rot, F_r_hat_prev, x_r=.., temp=..)
+        T_extra = fx.step(t, tick_signals(rd), F_r=F_r_hat_prev)
         F_r_hat, T_f_hat = est.step(T_sen, T_em, omega_rot, phi_rot, T_extra=T_extra)
+    `signals`: the tick's values by name (`effect_signals` keeps the EFFECT_INPUTS ones, as offline);
+    the measured F_r among them is not used: load-dependent terms see `F_r` (the estimate).
     Use `apply_effect_params(params)` for the Estimator itself (inertia_error changes J_1m).
     After `step`, `fx.corrections` holds corrected inputs (e.g. {"omega_rot": ...} for a late speed)
     to pass to `est.step` instead of the raw ones."""
@@ -203,17 +208,22 @@ class OnlineEffects:
         self._xf[name] = xn
         return (xn - xf) / self.dt
 
-    def step(self, t, T_sen, T_em, omega_rot, phi_rot, F_r=0.0, x_r=math.nan, temp=math.nan) -> float:
+    def step(self, t: float, signals: Mapping[str, float], F_r: float = 0.0) -> float:
         if not self.active:
             return 0.0
+        sig = effect_signals(t, signals)
+        def val(k):
+            return float(sig[k][0]) if k in sig else math.nan
+        phi_rot = val("phi_rot")
         if not self._init:
             self._xf: dict[str, float] = {}
             self._domega_prev = 0.0
+            self._phi0 = phi_rot if math.isfinite(phi_rot) else 0.0
             self._init = True
         m = self.mech
-        w = 0.0 if not math.isfinite(omega_rot) else float(omega_rot)
-        F0 = 0.0 if not math.isfinite(F_r) else float(F_r)
-        zs = max(float(presliding_angle(np.array([w]), np.array([F0]), self.params)[0]), 1e-6)
+        w = 0.0 if not math.isfinite(val("omega_rot")) else val("omega_rot")
+        F = 0.0 if not math.isfinite(F_r) else float(F_r)
+        zs = max(float(presliding_angle(np.array([w]), np.array([F]), self.params)[0]), 1e-6)
         if w > 0:
             self.u = 1.0 + (self.u - 1.0) * math.exp(-w * self.dt / zs)
         elif w < 0:
@@ -221,21 +231,21 @@ class OnlineEffects:
         dom = self._deriv("omega", w)
         ddom = (dom - self._domega_prev) / self.dt
         self._domega_prev = dom
-        Ts = 0.0 if not math.isfinite(T_sen) else float(T_sen)
-        Te = 0.0 if not math.isfinite(T_em) else float(T_em)
-        F = 0.0 if not math.isfinite(F_r) else float(F_r)
-        x = float(x_r) if math.isfinite(x_r) else float(phi_rot) / m.i_APA
+        Ts = 0.0 if not math.isfinite(val("T_sen")) else val("T_sen")
+        Te = 0.0 if not math.isfinite(val("T_em")) else val("T_em")
+        x_r, temp = val("x_r"), val("temp")
+        x = x_r if math.isfinite(x_r) else (phi_rot - self._phi0) / m.i_APA
         u = self.u
         r = m.i_pi / m.i_APA
         a1 = lambda v: np.array([v], dtype=float)  # noqa: E731
-        sig = {"t": a1(t), "T_sen": a1(Ts), "T_em": a1(Te), "omega_rot": a1(w), "phi_rot": a1(phi_rot),
-               "F_r": a1(F), "x_r": a1(x), "temp": a1(temp), "dt": self.dt, "i_APA": m.i_APA,
-               "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r, "T_1m": a1(Te + r * Ts),
-               "u": a1(u), "u_pos": a1(max(u, 0.0)), "u_neg": a1(min(u, 0.0)), "abs_omega": a1(abs(w)),
-               "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom),
-               "dT_sen": a1(self._deriv("T_sen", Ts)), "dT_em": a1(self._deriv("T_em", Te)),
-               "x_n": a1(x / m.x_r_max), "T_fs_ref": a1(zs * self.params.lugre.sigma0),
-               "theta": a1(temp if math.isfinite(temp) else t)}
+        sig.update({"T_sen": a1(Ts), "T_em": a1(Te), "omega_rot": a1(w), "phi_rot": a1(phi_rot),
+                    "F_r": a1(F), "x_r": a1(x), "temp": a1(temp), "dt": self.dt, "i_APA": m.i_APA,
+                    "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r, "T_1m": a1(Te + r * Ts),
+                    "u": a1(u), "u_pos": a1(max(u, 0.0)), "u_neg": a1(min(u, 0.0)), "abs_omega": a1(abs(w)),
+                    "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom),
+                    "dT_sen": a1(self._deriv("T_sen", Ts)), "dT_em": a1(self._deriv("T_em", Te)),
+                    "x_n": a1(x / m.x_r_max), "T_fs_ref": a1(zs * self.params.lugre.sigma0),
+                    "theta": a1(temp if math.isfinite(temp) else t)})
         total = 0.0
         self.corrections = {}
         for eff, vals in self.entries:
@@ -253,7 +263,7 @@ class EffectEstimator:
     the previous sample's F_r_hat. With no effects it is exactly `Estimator(params, fs, fc)`.
 
         est = EffectEstimator(params, fs=1000.0, fc=True)
-        F_r_hat, T_f_hat = est.step(T_sen, T_em, omega_rot, phi_rot, x_r=.., temp=.., t=..)
+        F_r_hat, T_f_hat = est.step_tick(rd)            # rd: a tick's signals (TickSignals)
     """
 
     def __init__(self, params, fs: float | None = None, fc: bool = True, **kw):
@@ -263,18 +273,23 @@ class EffectEstimator:
         self.fx = OnlineEffects(params, fs=fs or params.estimator.fs)
         self.est = Estimator(apply_effect_params(params) if params.effects else params, fs=fs, fc=fc, **kw)
         self._F = 0.0
-        self._k = 0
 
     def __getattr__(self, name):  # output(), k0, reset() ... of the wrapped estimator
         return getattr(self.est, name)
 
-    def step(self, T_sen, T_em, omega_rot, phi_rot, T_extra: float = 0.0, F_r: float = math.nan,
-             x_r: float = math.nan, temp: float = math.nan, t: float | None = None):
+    def step_tick(self, rd: TickSignals) -> tuple[float, float]:
+        """One tick of the run: every EFFECT_INPUTS signal of `rd` reaches the effects."""
+        return self.step(rd.t, tick_signals(rd))
+
+    def step(self, t: float, signals: Mapping[str, float], T_extra: float = 0.0, F_r: float = math.nan):
+        """One sample from the signals by name (T_sen, T_em, omega_rot, phi_rot and what effects use);
+        `F_r`: the measured rack force for the adaptation's centre check only (see Estimator.step)."""
+        g = signals.get
+        T_sen, T_em, omega_rot, phi_rot = g("T_sen", math.nan), g("T_em", math.nan), g("omega_rot", math.nan), \
+            g("phi_rot", math.nan)
         if not self.fx.active:
             return self.est.step(T_sen, T_em, omega_rot, phi_rot, T_extra=T_extra, F_r=F_r)
-        tt = float(t) if t is not None else self._k * self.fx.dt
-        self._k += 1
-        Tx = self.fx.step(tt, T_sen, T_em, omega_rot, phi_rot, F_r=self._F, x_r=x_r, temp=temp)
+        Tx = self.fx.step(t, signals, F_r=self._F)
         w = self.fx.corrections.get("omega_rot", omega_rot)
         F_hat, T_hat = self.est.step(T_sen, T_em, w, phi_rot, T_extra=T_extra + Tx, F_r=F_r)
         if math.isfinite(F_hat):
