@@ -107,6 +107,12 @@ class EstimatorSettings(Section):
                     (~7.5 mNm = 18 N / i_APA), together ~12 mNm
       q_dF        <= F_amp^2 * omega_max^3 ~ 9e9 N^2/s^3 for the 750 N, 4 Hz validation excitation;
                     1e9 chosen on simulated sweeps (order 2)
+    Defaults are the paper's where it gives one. A setting that compensates a property of one rig
+    is identified from that rig's logs by `epsrig fit` and written to the params file it writes,
+    never left at a value tuned to one rig: `output_lead` (the lag of the ECU signals behind the load
+    cell, 0 = none as in the paper) is identified by `fit lugre` from the sweep: the least-squares
+    lead of F_r_hat (run without lead) on the load cell's F_r, with a block-bootstrap 95 % interval
+    (identification/output_lead.py; [fit.output_lead] records it).
     Standstill: the limiter of eq. (4) (and the bristle freeze) acts only after the SP_A/SP_B window
     has held for standstill_dwell (0.6 s) following motion, so that slow reversals and the start of a
     run, where the load still changes in stick, are not cut (docs/sections/60-estimator.md).
@@ -136,8 +142,9 @@ class EstimatorSettings(Section):
     disturbance_order: int = Field(2, ge=1, le=2)  # eq. (8): 1 = constant (A_d = 0), 2 = with rate
     q_F: Q("N^2/s", gt=0) = 1e3              # spectral density of the rack-force random walk
     q_dF: Q("N^2/s^3", ge=0) = 1e9           # order 2: spectral density of the rack-force rate walk
-    output_lead: Q("s", ge=0, le=0.05) = 0.002  # sync of F_r_hat with the load cell: the ECU signal
-                                             # filter delay (2 ms on the reference rig); order 2 only
+    output_lead: Q("s", ge=0, le=0.05) = 0.0  # sync of F_r_hat with the load cell: the lag of the
+                                             # ECU signals behind it; 0 = paper; `fit lugre` identifies it
+                                             # from the sweep (order 2 only)
     delay_torque: Q("s", ge=0, le=0.2) = 0.0  # delay applied to T_sen, T_em (sync to the speed path)
     delay_speed: Q("s", ge=0, le=0.2) = 0.0   # delay applied to omega_rot, phi_rot (sync to torques)
     adaptation: Adaptation = Adaptation()

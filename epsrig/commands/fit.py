@@ -323,6 +323,7 @@ def _friction_per_log(args, params) -> int:
 def _lugre(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
+    from identification.output_lead import lead_from_logs
     from identification.segments import REQUIRED, Mech, read_log
 
     params = base_params(args.params)
@@ -341,15 +342,27 @@ def _lugre(args) -> int:
             notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
         data.append(prepare(sig, mech, t_range=dynamic_t_range(events)))
     fit = fit_lugre(data, params, names)
-    notes += fit.notes
+    # the rig's ECU delay, as the estimator's output lead: F_r_hat (no lead) against F_r on the sweep
+    try:
+        lead = lead_from_logs(args.logs, params.model_copy(
+            update={"lugre": params.lugre.model_copy(update=fit.params)}))
+    except EpsrigError as e:  # e.g. no phi_rot: the estimator cannot run; the LuGre fit stands
+        lead = None
+        notes.append(f"{e}: estimator.output_lead not identified")
+    notes += fit.notes + (lead.notes if lead else [])
     doc = {"params": fit.params, "ci95": fit.ci95, "rmse": fit.rmse, "rmse_start": fit.rmse_start,
            "fixed": fit.fixed, "n_samples": fit.n, "tau_int": fit.tau_int, "nfev": fit.nfev,
+           "output_lead": lead and {"value": lead.lead, "ci95": lead.ci95, "raw": lead.raw, "n_blocks": lead.n_blocks},
            "notes": notes}
     if args.out:
         pd = params_doc_of(params)
         pd.setdefault("lugre", {}).update(fit.params)
         pd.setdefault("fit", {})["lugre"] = {"logs": [str(x) for x in args.logs], "rmse": fit.rmse,
                                              "ci95": fit.ci95}
+        if lead:
+            pd.setdefault("estimator", {})["output_lead"] = lead.lead
+            pd["fit"]["output_lead"] = {"logs": [str(x) for x in args.logs], "ci95": lead.ci95,
+                                        "method": "least-squares lead of F_r_hat on F_r, block bootstrap"}
         write_params(args.out, pd)
         doc["out"] = str(args.out)
     if args.report:
@@ -363,6 +376,10 @@ def _lugre(args) -> int:
         for k, v in fit.params.items():
             lo, hi = fit.ci95[k]
             say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
+        if lead:
+            lo, hi = lead.ci95
+            say(f"  {'output_lead':12s} = {lead.lead * 1e3:.3g} ms  95 % CI [{lo * 1e3:.3g}, {hi * 1e3:.3g}] ms "
+                "(F_r_hat behind F_r on these logs)")
         for n in notes:
             say(f"note: {n}")
         for k in ("out", "report"):
