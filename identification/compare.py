@@ -22,7 +22,8 @@ import numpy as np
 
 from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
 
-from .effect_fit import BLOCK, ECU_DELAY, LogData, measured_friction, read_log
+from .effect_fit import BLOCK, LogData, prepare_log
+from .measured import ECU_DELAY, measured_friction
 
 Z99 = 2.576
 CCF_INPUTS = ("T_sen", "T_em", "omega_rot", "F_r", "x_r", "temp")
@@ -226,7 +227,7 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
                                                                            strict=True)
                                                     if eff.update_params_fn is None]})
     T_extra = effect_terms(by_term, sig, F_r=np.nan_to_num(sig["F_r"]), estimator=False, causal=False)
-    meas = measured_friction({**sig, "J_1m": p2.mechanics.J_1m})
+    meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas
 
 
@@ -280,7 +281,7 @@ def compare(log_paths: list[str], params_list: list[tuple[str, object]],
     out = {"logs": []}
     base = params_list[0][1]
     for path in log_paths:
-        lg = read_log(path, base, ecu_delay=ecu_delay)
+        lg = prepare_log(path, base, ecu_delay=ecu_delay)
         models = [compare_one(lg, p, label) for label, p in params_list]
         out["logs"].append({"log": str(path), "procedure": lg.procedure,
                             "duration": float(lg.sig["t"][-1] - lg.sig["t"][0]) if len(lg.sig["t"]) else 0.0,

@@ -37,15 +37,12 @@ from scipy.optimize import lsq_linear, minimize_scalar
 from epsrig.errors import EpsrigError
 from estimator.effects import Effect, derive, effect_signals, entries_of, library
 
+from .measured import ECU_DELAY, align, measured_friction, read_log
+
 BLOCK = 8              # samples per averaging block (8 ms at 1 kHz)
 LOWPASS = 15.0         # Hz   zero-phase low-pass (2nd-order Butterworth, forward-backward) before
                        #      the blocks: the 1-mass model of eq. (1) holds below ~10 Hz (paper Fig. 5)
 EDGE = 0.04            # s    sliding stretches are shortened by this at both ends (filter support)
-#: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that
-#: the load cell does not have; F_r and x_r are delayed by it so that eq. (1d) combines one instant.
-#: A property of the ECU (reference ECU: 2 ms). Only the default of the `ecu_delay=` arguments
-#: (read_log, prepare, compare, fit_effects...; the commands' --ecu-delay): never assign to it.
-ECU_DELAY = 2.0e-3
 TRAVEL_MIN = 0.25     # rad   rotor travel since the last reversal before a sample counts as sliding
 TRAVEL_ZSS = 5.0      # 1     ... and at least this many presliding angles T_fs/sigma0 (eq. 2a)
 RIDGE = 1e-4           # relative ridge on the effect parameters (see Problem.solve)
@@ -163,24 +160,6 @@ def _erode(mask: np.ndarray, k: int) -> np.ndarray:
     return binary_erosion(mask, structure=np.ones(2 * k + 1, bool), border_value=0)
 
 
-def measured_friction(sig: dict) -> np.ndarray:
-    """Eq. (1d) solved for T_f with the measured F_r (Nm, motor side)."""
-    return sig["T_1m"] - sig["F_r"] / sig["i_APA"] - sig["J_1m"] * sig["domega"]
-
-
-def align(signals: dict, ecu_delay: float) -> dict:
-    """Delay the load-cell-side signals (F_r, x_r) by the ECU filter delay (linear interpolation)."""
-    if not ecu_delay:
-        return signals
-    t = np.asarray(signals["t"], float)
-    out = dict(signals)
-    for k in ("F_r", "x_r"):
-        if k in out:
-            v = np.asarray(out[k], float)
-            out[k] = np.interp(t - ecu_delay, t, v, left=v[0] if len(v) else 0.0)
-    return out
-
-
 def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = ECU_DELAY,
             events=None) -> LogData:
     """Derive the signals of one log and find its gross-sliding blocks and, with the log's `events`,
@@ -194,7 +173,7 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     mech = params.mechanics
     sig = derive(signals, mech, causal=False, params=params)
     n = len(sig["t"])
-    y = measured_friction(sig)
+    y = measured_friction(signals, mech)
     valid = np.isfinite(y)
     for k in NEEDED:
         valid &= np.isfinite(np.asarray(signals[k], float))
@@ -219,19 +198,11 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     return lg
 
 
-def read_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
-    """Read one log and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
-    from epsrig.logfile import LogReader
-
-    r = LogReader(path)
-    have = set(r.signal_names())
-    missing = [k for k in NEEDED if k not in have]
-    if missing:
-        raise EpsrigError(f"{path}: signal(s) {', '.join(missing)} missing (need {', '.join(NEEDED)})")
-    names = list(NEEDED) + [k for k in OPTIONAL if k in have]
-    sig = r.signals(names)
-    proc = str((r.metadata or {}).get("procedure", ""))
-    return prepare(sig, params, name=str(path), procedure=proc, ecu_delay=ecu_delay, events=r.events)
+def prepare_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
+    """Read one log (`measured.read_log`) and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
+    lg = read_log(path, NEEDED, OPTIONAL)
+    return prepare(lg.signals, params, name=str(path), procedure=lg.procedure, ecu_delay=ecu_delay,
+                   events=lg.events)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -536,7 +507,7 @@ def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str],
     from estimator.params import EpsParams
 
     start = validate(params_doc, EpsParams, "fit friction")
-    logs = [read_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
+    logs = [prepare_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
     newp, fr = fit_effects(logs, start, effects, effect_files)
     lib = resolve_effects(fr.effects, list(effect_files) + [ent.file for ent in start.effects if ent.file])
     doc = {"params": {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()},

@@ -1,7 +1,8 @@
 """LuGre dynamic parameters sigma0, sigma1_0, omega_sigma1 (paper eq. 2, Table 2) from dynamic logs
 (sine sweep, presliding excitation) by simulation-error minimisation.
 
-The friction torque is measured through the 1-mass balance (eq. 1d, `segments.friction_torque`) and
+The friction torque is measured through the 1-mass balance (eq. 1d, `measured.measured_friction`, F_r
+aligned by the ECU filter delay as in every fit) and
 compared with the LuGre model of the estimator (`estimator.friction.lugre_run`, compiled), driven
 by the measured rotor speed and rack force; the bristle state z is simulated, never observed, so the
 residual is a simulation error. The static level T_fs (eq. 3 or the 2Q map) comes from the params
@@ -29,7 +30,8 @@ from scipy.signal import butter, sosfiltfilt
 
 from epsrig.errors import EpsrigError
 
-from .segments import Mech, friction_torque
+from .measured import measured_friction
+from .segments import Mech
 
 LUGRE_NAMES = ("sigma0", "sigma1_0", "omega_sigma1")
 BOUNDS = {"sigma0": (0.05, 500.0), "sigma1_0": (1e-5, 5.0), "omega_sigma1": (0.01, 100.0)}
@@ -71,12 +73,13 @@ def _tau_int(r: np.ndarray, max_lag: int = 2000) -> float:
 
 
 def prepare(sig: dict[str, np.ndarray], mech: Mech, f_cut: float = 40.0, t_range=None):
-    """Measured friction (eq. 1d), low-passed speed and rack force for the fit; returns a dict."""
+    """Measured friction (eq. 1d), low-passed speed and rack force for the fit; returns a dict.
+    `sig`: the signals on one time base (`measured.align`)."""
     t = np.asarray(sig["t"], float)
     fs = 1.0 / float(np.median(np.diff(t)))
     sos = butter(4, min(f_cut, 0.4 * fs), fs=fs, output="sos")
     om_f = sosfiltfilt(sos, sig["omega_rot"])
-    T_meas = friction_torque({**sig, "omega_rot": om_f}, mech, smooth=0.0)
+    T_meas = measured_friction({**sig, "omega_rot": om_f}, mech)
     mask = np.ones(len(t), bool)
     if t_range is not None:
         mask = (t >= t_range[0]) & (t <= t_range[1])

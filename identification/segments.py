@@ -5,7 +5,10 @@ A measuring window is a stretch of a log where the rotor turns at constant speed
 rack preload. In such a window the 1-mass balance of paper eq. (1d) gives the friction torque
 
     T_f = T_1m - F_r / i_APA - J_1m * domega_rot/dt          (eq. 1d solved for T_f)
-    T_1m = T_em + (i_pi / i_APA) * T_sen                      (eq. 1a, `epsrig.signals.T_1m`)
+    T_1m = T_em + (i_pi / i_APA) * T_sen                      (eq. 1a)
+
+(`measured.measured_friction`, on the log as `measured.read_log` reads it, F_r aligned by the ECU
+filter delay as in every other fit).
 
 Windows come from the procedure events when the log has them (Interface 5: a `step` event with
 `phase = "measure"` opens a window that lasts until the next `step` event), otherwise from the
@@ -28,7 +31,8 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from epsrig.errors import EpsrigError
-from epsrig.signals import T_1m
+
+from .measured import ECU_DELAY, align, measured_friction, read_log
 
 #: signals every friction fit needs (eq. 1); `x_r` is used for the end-stop check when present
 REQUIRED = ("T_sen", "T_em", "omega_rot", "F_r")
@@ -137,12 +141,6 @@ def domega_dt(t: np.ndarray, omega: np.ndarray, smooth: float = 0.02) -> np.ndar
     return np.gradient(om, t)
 
 
-def friction_torque(sig: dict[str, np.ndarray], mech: Mech, smooth: float = 0.02) -> np.ndarray:
-    """Per-sample friction torque from the 1-mass balance, eq. (1d) with eq. (1a), in Nm."""
-    t1m = T_1m(sig["T_em"], sig["T_sen"], mech.i_pi, mech.i_APA)
-    return t1m - sig["F_r"] / mech.i_APA - mech.J_1m * domega_dt(sig["t"], sig["omega_rot"], smooth)
-
-
 def _batch_se(x: np.ndarray, n_batches: int) -> float:
     """Standard error of the mean of an autocorrelated series by non-overlapping batch means."""
     n = len(x)
@@ -181,11 +179,7 @@ def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mech, st: Settings, source: str,
     x = T_f[i0:i1]
     if not np.all(np.isfinite(x)):
         return None, "non-finite samples"
-    # mean of J*domega/dt over the window is J*(omega_end - omega_start)/duration: use the smoothed
-    # end values so that the mean does not depend on the noisy per-sample derivative
-    dur = float(t[i1 - 1] - t[i0])
-    t1m = T_1m(sig["T_em"][i0:i1], sig["T_sen"][i0:i1], mech.i_pi, mech.i_APA)
-    T_mean = float(np.mean(t1m - sig["F_r"][i0:i1] / mech.i_APA) - mech.J_1m * (om[-1] - om[0]) / dur)
+    T_mean = float(np.mean(x))
     w = Window(t0=float(t[i0]), t1=float(t[i1 - 1]), i0=int(i0), i1=int(i1), omega=om_mean, F=F_mean,
                T_f=T_mean, spread=float(np.std(x, ddof=1)), se=_batch_se(x, st.n_batches),
                count=int(i1 - i0), source=source)
@@ -211,7 +205,7 @@ def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Me
     t = sig["t"]
     steps = sorted((e for e in events if e.get("kind") == "step"), key=lambda e: e["t"])
     faults = _fault_times(events)
-    T_f = friction_torque(sig, mech)
+    T_f = measured_friction(sig, mech)
     om_s, F_s = _smoothed(sig, st)
     runs = _settled_runs(_steady_mask(sig, mech, st, om_s, F_s)[0], st, _fs(t))
     out = WindowSet([], Counter(), "events")
@@ -293,7 +287,7 @@ def windows_from_signals(sig: dict[str, np.ndarray], mech: Mech, st: Settings | 
     fs = _fs(t)
     om_s, F_s = _smoothed(sig, st)
     steady, _ = _steady_mask(sig, mech, st, om_s, F_s)
-    T_f = friction_torque(sig, mech)
+    T_f = measured_friction(sig, mech)
     faults = _fault_times(events)
     out = WindowSet([], Counter(), "signals")
     for a, b in _settled_runs(steady, st, fs):
@@ -375,42 +369,6 @@ def find_windows(sig: dict[str, np.ndarray], events: list[dict] | None, mech: Me
     return ws
 
 
-def read_log(path: Path | str, names=REQUIRED, optional=OPTIONAL):
-    """Read the signals a fit needs from a log (Interface 1): (signals, events, metadata).
-
-    Raises EpsrigError naming the missing signal and the ones the log has.
-    """
-    from epsrig.logfile import LogReader
-
-    r = LogReader(path)
-    have = set(r.signal_names())
-    missing = [s for s in names if s not in have]
-    if missing:
-        raise EpsrigError(f"{path}: signal(s) {', '.join(missing)} missing (log has "
-                          f"{', '.join(sorted(have)) or 'no signals'})")
-    sig = r.signals(list(names) + [s for s in optional if s in have])
-    sig = fill_gaps({k: np.asarray(v, float) for k, v in sig.items()}, path)
-    return sig, list(r.events or []), dict(r.metadata or {})
-
-
-def fill_gaps(sig: dict[str, np.ndarray], source="log") -> dict[str, np.ndarray]:
-    """Signals are NaN until a stream's first message (and across a dropout): interpolate over them
-    (held at the ends). A signal with no finite sample at all is an error naming it."""
-    t = sig["t"]
-    out = {"t": t}
-    for k, v in sig.items():
-        if k == "t":
-            continue
-        ok = np.isfinite(v)
-        if ok.all():
-            out[k] = v
-        elif not ok.any():
-            raise EpsrigError(f"{source}: signal '{k}' has no finite sample")
-        else:
-            out[k] = np.interp(t, t[ok], v[ok])
-    return out
-
-
 def is_dynamic(metadata: dict) -> bool:
     """True for a log of a dynamic procedure (sweeps, steps): no static-map windows expected."""
     return str(metadata.get("procedure", "")) in DYNAMIC_PROCEDURES
@@ -418,6 +376,7 @@ def is_dynamic(metadata: dict) -> bool:
 
 def log_windows(path: Path | str, mech: Mech, st: Settings | None = None) -> tuple[WindowSet, dict]:
     """Read one log and find its measuring windows: (WindowSet, metadata)."""
-    sig, events, meta = read_log(path)
-    return find_windows(sig, events, mech, st, log=str(path)), meta
+    lg = read_log(path, REQUIRED, OPTIONAL)
+    sig = align(lg.signals, ECU_DELAY)
+    return find_windows(sig, lg.events, mech, st, log=str(path)), lg.metadata
 

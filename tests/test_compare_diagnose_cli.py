@@ -7,7 +7,7 @@ import re
 
 from epsrig.cli import build_parser
 from epsrig.commands import _model_args
-from identification.effect_fit import ECU_DELAY
+from identification.measured import ECU_DELAY
 
 
 def _sub(name):

@@ -17,7 +17,7 @@ from epsrig.config import config_dir
 from estimator.params import load_params
 from identification.compare import compare_one
 from identification.diagnose import diagnose
-from identification.effect_fit import fit_effects, read_log
+from identification.effect_fit import fit_effects, prepare_log
 
 PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1,
            "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0}
@@ -63,7 +63,7 @@ def base_params():
 def _logs(sim_log, sets, pre, params, seed=0):
     lp = sim_log("preload-id", **{**PRELOAD, **pre}, seed=seed, sets=sets)
     ls = sim_log("sine-sweep", **SWEEP, seed=seed, sets=sets)
-    return [read_log(lp, params), read_log(ls, params)]
+    return [prepare_log(lp, params), prepare_log(ls, params)]
 
 
 @pytest.mark.parametrize("name", list(CASES))

@@ -8,7 +8,8 @@ import pytest
 
 from epsrig.errors import EpsrigError
 from identification.linear_fit import fit_linear, wls_random_effect
-from identification.segments import Mech, find_windows, friction_torque, windows_from_signals
+from identification.measured import measured_friction
+from identification.segments import Mech, find_windows, windows_from_signals
 from identification.static_map import build_static_map, cluster_levels
 
 TRUTH = dict(k0_pos=0.056, k0_neg=0.1258, kw_pos=4.195e-4, kw_neg=6.658e-5, kr_pos=4.993e-5,
@@ -80,11 +81,11 @@ def test_friction_torque_balance_exact_without_noise():
     om = 5 * np.sin(2 * np.pi * t)
     T_f = 0.1 * np.sign(om)
     F = 500 * np.cos(t)
-    dom = np.gradient(om, t)
+    dom = 5 * 2 * np.pi * np.cos(2 * np.pi * t)  # the exact derivative
     T_em = 0.3 * np.ones_like(t)
     T_sen = (T_f + F / MECH.i_APA + MECH.J_1m * dom - T_em) * MECH.i_APA / MECH.i_pi
     sig = {"t": t, "T_sen": T_sen, "T_em": T_em, "omega_rot": om, "F_r": F}
-    est = friction_torque(sig, MECH, smooth=0.0)
+    est = measured_friction(sig, MECH)
     assert np.allclose(est[5:-5], T_f[5:-5], atol=1e-6)
 
 

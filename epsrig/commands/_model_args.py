@@ -6,7 +6,7 @@ Not a command: the leading underscore keeps epsrig/cli.py's discovery (`epsrig/c
 
 from __future__ import annotations
 
-#: s, shown in the --ecu-delay help; must equal identification.effect_fit.ECU_DELAY (a test checks it;
+#: s, shown in the --ecu-delay help; must equal identification.measured.ECU_DELAY (a test checks it;
 #: not imported here because that module pulls in numpy/scipy)
 ECU_DELAY_HELP_DEFAULT = 0.002
 
@@ -16,7 +16,7 @@ def add_model_args(p) -> None:
     (the order of the help text)."""
     p.add_argument("logs", nargs="+", metavar="LOG")
     p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
-    # not given: None, which read_log / compare resolve to identification.effect_fit.ECU_DELAY
+    # not given: None, which prepare_log / compare resolve to identification.measured.ECU_DELAY
     p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
                    help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
     p.add_argument("--json", action="store_true")

@@ -42,7 +42,7 @@ def handler(args) -> int:
     from estimator.params import load_params
     from identification import compare as C
     from identification.diagnose import diagnose
-    from identification.effect_fit import fit_effects, read_log
+    from identification.effect_fit import fit_effects, prepare_log
     from procedures.engine import run_procedure
 
     t_start = time.monotonic()
@@ -76,7 +76,7 @@ def handler(args) -> int:
             say(f"  {k:7s} = {v:.4e}")
     except EpsrigError as e:  # the windows of a strongly disturbed run may not pass the static fit
         say(f"  static-window fit failed ({e}); using the sliding-sample fit of eq. (3) instead")
-        newp, _ = fit_effects([read_log(pre, p0)], p0, [])
+        newp, _ = fit_effects([prepare_log(pre, p0)], p0, [])
         write_params(base_path, newp.model_dump())
     P_base = load_params(base_path)
 
@@ -94,7 +94,7 @@ def handler(args) -> int:
                       f"{100 * s['fraction_of_time']:.0f} % of time)" for s in top))
 
     say("\n== epsrig diagnose")
-    logs = [read_log(pre, P_base), read_log(sw1, P_base)]
+    logs = [prepare_log(pre, P_base), prepare_log(sw1, P_base)]
     dg = diagnose(logs, P_base)
     for r in dg["effects"][:4]:
         say(f"  {r['name']:20s} removes {100 * r['error_reduction']:5.1f} % held-out (p = {r['p_value']:.2g})"

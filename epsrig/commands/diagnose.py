@@ -24,7 +24,7 @@ def handler(args) -> int:
     from identification.diagnose import diagnose
 
     params = load_params(args.params)
-    logs = [effect_fit.read_log(p, params, ecu_delay=args.ecu_delay) for p in args.logs]
+    logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in args.logs]
     doc = diagnose(logs, params, effect_files=args.effect_file)
     if args.report:
         from identification.diagnose import write_report

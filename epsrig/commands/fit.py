@@ -323,8 +323,9 @@ def _friction_per_log(args, params) -> int:
 def _lugre(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
+    from identification.measured import ECU_DELAY, align, read_log
     from identification.output_lead import lead_from_logs
-    from identification.segments import REQUIRED, Mech, read_log
+    from identification.segments import REQUIRED, Mech
 
     params = base_params(args.params)
     mech = Mech.from_params(params)
@@ -334,13 +335,10 @@ def _lugre(args) -> int:
         raise EpsrigError(f"--fit: {', '.join(bad) or '(empty)'} not among {', '.join(LUGRE_NAMES)}")
     data, notes = [], []
     for path in args.logs:
-        if not Path(path).exists():
-            raise EpsrigError(f"{path}: no such log file")
-        sig, events, meta = read_log(path, REQUIRED)
-        proc = meta.get("procedure", "")
-        if proc == "preload-id":
+        lg = read_log(path, REQUIRED)
+        if lg.procedure == "preload-id":
             notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
-        data.append(prepare(sig, mech, t_range=dynamic_t_range(events)))
+        data.append(prepare(align(lg.signals, ECU_DELAY), mech, t_range=dynamic_t_range(lg.events)))
     fit = fit_lugre(data, params, names)
     # the rig's ECU delay, as the estimator's output lead: F_r_hat (no lead) against F_r on the sweep
     try:
@@ -396,17 +394,16 @@ def _frf(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.frf import FRF_OPTIONAL, FRF_REQUIRED, analyse
     from identification.lugre_fit import dynamic_t_range
-    from identification.segments import Mech, read_log
+    from identification.measured import read_log
+    from identification.segments import Mech
 
     params = base_params(args.params)
     mech = Mech.from_params(params)
     results = []
     for path in args.logs:
-        if not Path(path).exists():
-            raise EpsrigError(f"{path}: no such log file")
-        sig, events, meta = read_log(path, FRF_REQUIRED, FRF_OPTIONAL)
+        lg = read_log(path, FRF_REQUIRED, FRF_OPTIONAL)
         try:
-            results.append(analyse(sig, mech, t_range=dynamic_t_range(events), coh_min=args.coh_min))
+            results.append(analyse(lg.signals, mech, t_range=dynamic_t_range(lg.events), coh_min=args.coh_min))
         except EpsrigError as e:
             raise EpsrigError(f"{path}: {e}") from None
     # pool: inverse-variance weighted J_1m over the logs

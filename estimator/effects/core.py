@@ -247,7 +247,7 @@ def presliding_angle(omega, F_r, params) -> np.ndarray:
     return np.asarray(T_fs / params.lugre.sigma0, float)
 
 
-def _zero_phase_deriv(x, dt):
+def zero_phase_deriv(x, dt):
     """Zero-phase derivative (Savitzky-Golay, 2nd order over 9 samples): for offline fitting."""
     from scipy.signal import savgol_filter
 
@@ -309,7 +309,7 @@ def derive(signals: dict, mech, causal: bool = True, params=None) -> dict:
     sig["u_neg"] = np.minimum(u, 0.0)
     sig["abs_omega"] = np.abs(w)
     sig["abs_F"] = np.abs(np.nan_to_num(sig["F_r"]))
-    D = (lambda x: _filt_deriv(x, dt, TAU_DERIV)) if causal else (lambda x: _zero_phase_deriv(x, dt))
+    D = (lambda x: _filt_deriv(x, dt, TAU_DERIV)) if causal else (lambda x: zero_phase_deriv(x, dt))
     sig["domega"] = D(w)
     sig["dT_sen"] = D(np.nan_to_num(sig["T_sen"]))
     sig["dT_em"] = D(np.nan_to_num(sig["T_em"]))
