@@ -112,7 +112,11 @@ class EstimatorSettings(Section):
     never left at a value tuned to one rig: `output_lead` (the lag of the ECU signals behind the load
     cell, 0 = none as in the paper) is identified by `fit lugre` from the sweep: the least-squares
     lead of F_r_hat (run without lead) on the load cell's F_r, with a block-bootstrap 95 % interval
-    (identification/output_lead.py; [fit.output_lead] records it).
+    (identification/output_lead.py; [fit.output_lead] records it). `sigma_phi` and `sigma_omega`
+    (the measurement noise of R) are measured by `fit lugre` at the rest before the sweep
+    (identification/sensor_noise.py; [fit.sensor_noise]); their defaults below are those of the
+    reference rig's sensors and only a starting point. `sigma_T` also carries the unmodelled
+    torque of the model, so it is a tuning of the model, not a property a rest reveals.
     Standstill: the limiter of eq. (4) (and the bristle freeze) acts only after the SP_A/SP_B window
     has held for standstill_dwell (0.6 s) following motion, so that slow reversals and the start of a
     run, where the load still changes in stick, are not cut (docs/sections/60-estimator.md).

@@ -78,3 +78,21 @@ def test_fit_lugre_writes_the_lead(sweeps, tmp_path, capsys):
     p = load_params(out)
     assert p.estimator.output_lead == pytest.approx(doc["output_lead"]["value"]) and p.estimator.output_lead > 0.003
     assert p.fit["output_lead"]["ci95"] == pytest.approx(doc["output_lead"]["ci95"])
+
+
+def test_fit_lugre_measures_the_sensor_noise(sim_log, tmp_path, capsys):
+    """The observer's R from the rig's own rest: a rig with 3x the speed noise and a resolver angle
+    noise well above its LSB (truth: the simulator's sensor settings) gets its own sigma_omega and
+    sigma_phi (quantisation adds LSB^2/12: 2.2e-8 rad^2 to 1e-6)."""
+    log = sim_log("sine-sweep", sets=["rig.sim.sensors.noise_omega_rot=0.3", "rig.sim.sensors.noise_phi_rot=1e-3"],
+                  **SWEEP)
+    out = tmp_path / "p.toml"
+    code = main(["fit", "lugre", str(log), "--params", str(config_dir() / "eps.toml"), "--json", "--out", str(out)])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    doc = json.loads(cap.out)
+    est = load_params(out).estimator
+    assert est.sigma_omega == pytest.approx(0.3, rel=0.1)
+    assert est.sigma_phi == pytest.approx(1.01e-3, rel=0.1)
+    lo, hi = doc["sensor_noise"]["ci95"]["sigma_omega"]
+    assert lo < 0.3 < hi and hi - lo < 0.1

@@ -324,7 +324,6 @@ def _lugre(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
     from identification.measured import ECU_DELAY, align, read_log
-    from identification.output_lead import lead_from_logs
     from identification.segments import REQUIRED, Mech
 
     params = base_params(args.params)
@@ -333,34 +332,27 @@ def _lugre(args) -> int:
     bad = [n for n in names if n not in LUGRE_NAMES]
     if bad or not names:
         raise EpsrigError(f"--fit: {', '.join(bad) or '(empty)'} not among {', '.join(LUGRE_NAMES)}")
-    data, notes = [], []
+    data, notes, logs = [], [], []
     for path in args.logs:
-        lg = read_log(path, REQUIRED)
+        lg = read_log(path, REQUIRED, ("phi_rot",))
+        logs.append(lg)
         if lg.procedure == "preload-id":
             notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
         data.append(prepare(align(lg.signals, ECU_DELAY), mech, t_range=dynamic_t_range(lg.events)))
     fit = fit_lugre(data, params, names)
-    # the rig's ECU delay, as the estimator's output lead: F_r_hat (no lead) against F_r on the sweep
-    try:
-        lead = lead_from_logs(args.logs, params.model_copy(
-            update={"lugre": params.lugre.model_copy(update=fit.params)}))
-    except EpsrigError as e:  # e.g. no phi_rot: the estimator cannot run; the LuGre fit stands
-        lead = None
-        notes.append(f"{e}: estimator.output_lead not identified")
-    notes += fit.notes + (lead.notes if lead else [])
+    est_upd, est_doc, est_fit, est_lines = rig_estimator_settings(
+        logs, params.model_copy(update={"lugre": params.lugre.model_copy(update=fit.params)}), notes)
+    notes += fit.notes
     doc = {"params": fit.params, "ci95": fit.ci95, "rmse": fit.rmse, "rmse_start": fit.rmse_start,
            "fixed": fit.fixed, "n_samples": fit.n, "tau_int": fit.tau_int, "nfev": fit.nfev,
-           "output_lead": lead and {"value": lead.lead, "ci95": lead.ci95, "raw": lead.raw, "n_blocks": lead.n_blocks},
-           "notes": notes}
+           **est_doc, "notes": notes}
     if args.out:
         pd = params_doc_of(params)
         pd.setdefault("lugre", {}).update(fit.params)
+        pd.setdefault("estimator", {}).update(est_upd)
         pd.setdefault("fit", {})["lugre"] = {"logs": [str(x) for x in args.logs], "rmse": fit.rmse,
                                              "ci95": fit.ci95}
-        if lead:
-            pd.setdefault("estimator", {})["output_lead"] = lead.lead
-            pd["fit"]["output_lead"] = {"logs": [str(x) for x in args.logs], "ci95": lead.ci95,
-                                        "method": "least-squares lead of F_r_hat on F_r, block bootstrap"}
+        pd["fit"].update(est_fit)
         write_params(args.out, pd)
         doc["out"] = str(args.out)
     if args.report:
@@ -374,16 +366,51 @@ def _lugre(args) -> int:
         for k, v in fit.params.items():
             lo, hi = fit.ci95[k]
             say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
-        if lead:
-            lo, hi = lead.ci95
-            say(f"  {'output_lead':12s} = {lead.lead * 1e3:.3g} ms  95 % CI [{lo * 1e3:.3g}, {hi * 1e3:.3g}] ms "
-                "(F_r_hat behind F_r on these logs)")
+        for line in est_lines:
+            say(line)
         for n in notes:
             say(f"note: {n}")
         for k in ("out", "report"):
             if k in doc:
                 say(f"{k}: {doc[k]}")
     return 0
+
+
+def rig_estimator_settings(logs, params, notes: list[str]) -> tuple[dict, dict, dict, list[str]]:
+    """The estimator settings that belong to the rig the dynamic `logs` come from: the measurement
+    noise (sigma_omega, sigma_phi) from their rest, then the output lead from the sweep with it.
+    Returns ([estimator] updates, JSON doc entries, [fit] records, text lines); what cannot be
+    identified is left as it is, with a note."""
+    from identification.output_lead import lead_from_logs
+    from identification.sensor_noise import fit_sensor_noise
+
+    upd, doc, rec, lines = {}, {}, {}, []
+    noise = fit_sensor_noise(logs)
+    if noise is None:
+        notes.append("no rest before a measure step: estimator.sigma_omega, sigma_phi not identified")
+    else:
+        notes += noise.notes
+        upd = {k: v for k, v in (("sigma_omega", noise.sigma_omega), ("sigma_phi", noise.sigma_phi)) if v > 0}
+        doc["sensor_noise"] = {"values": upd, "ci95": noise.ci95, "n": noise.n}
+        rec["sensor_noise"] = {"logs": [lg.path for lg in logs], "ci95": noise.ci95,
+                               "method": "std at rest before the measure step, chi-square CI"}
+        lines += [f"  {k:12s} = {v:.3g}  95 % CI [{noise.ci95[k][0]:.3g}, {noise.ci95[k][1]:.3g}] (at rest)"
+                  for k, v in upd.items()]
+    try:  # the lag of the ECU signals behind the load cell, as the output lead
+        lead = lead_from_logs([lg.path for lg in logs], params.model_copy(
+            update={"estimator": params.estimator.model_copy(update=upd)}))
+    except EpsrigError as e:  # e.g. no phi_rot: the estimator cannot run; the rest stands
+        notes.append(f"{e}: estimator.output_lead not identified")
+        return upd, doc, rec, lines
+    notes += lead.notes
+    upd["output_lead"] = lead.lead
+    doc["output_lead"] = {"value": lead.lead, "ci95": lead.ci95, "raw": lead.raw, "n_blocks": lead.n_blocks}
+    rec["output_lead"] = {"logs": [lg.path for lg in logs], "ci95": lead.ci95,
+                          "method": "least-squares lead of F_r_hat on F_r, block bootstrap"}
+    lo, hi = lead.ci95
+    lines.append(f"  {'output_lead':12s} = {lead.lead * 1e3:.3g} ms  95 % CI [{lo * 1e3:.3g}, {hi * 1e3:.3g}] ms "
+                 "(F_r_hat behind F_r on these logs)")
+    return upd, doc, rec, lines
 
 
 # ---------------------------------------------------------------------------------------------------
