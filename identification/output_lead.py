@@ -13,6 +13,10 @@ load cell over a record with lead 0 is the least-squares slope
 the quantity `estimate` reports; the lag at the peak of the cross-correlation of F_r and F_r_hat
 estimates the same delay, but on a 0-4 Hz sweep that peak is so flat that an 8 s record leaves a
 95 % interval of several ms, against a few tenths of a ms here.
+The slope also takes up model errors that correlate with the force rate (an unmodelled friction
+term that follows the load shifts it by milliseconds): it is identified with the model the estimator
+will run, so `fit lugre` runs on the params `fit friction` (and its effects) wrote, and is run
+again after an effect is added.
 The 95 % interval comes from a moving-block bootstrap: the record is cut into blocks of BLOCK_S
 seconds (longer than the correlation time of the estimation error), each block contributes its
 partial sums, blocks are resampled with replacement and the slope is formed again; the interval is

@@ -56,8 +56,14 @@ SENSOR_ONLY = {"torque_offset"}
 
 
 @pytest.fixture(scope="module")
-def base_params():
-    return load_params(config_dir() / "eps.toml")
+def base_params(sim_log):
+    """The params file with the rig's output lead identified (as `fit lugre` does) on a sweep of
+    the rig without hidden effect: the lead is a property of the rig, not of the paper's model."""
+    from identification.output_lead import lead_from_logs
+
+    p = load_params(config_dir() / "eps.toml")
+    lead = lead_from_logs([str(sim_log("sine-sweep", **SWEEP, seed=0, sets=[]))], p).lead
+    return p.model_copy(update={"estimator": p.estimator.model_copy(update={"output_lead": lead})})
 
 
 def _logs(sim_log, sets, pre, params, seed=0):
