@@ -21,19 +21,16 @@ from typing import Any
 
 import epsrig
 from epsrig.errors import EpsrigError
+from epsrig.jsonable import json_values
 
 
 def emit_json(doc: Any) -> None:
-    """Print one JSON document on stdout (numpy scalars and arrays are converted)."""
+    """Print one JSON document on stdout: the one encoder of the CLI (NaN/inf print as null)."""
 
     def default(o: Any) -> Any:
-        if hasattr(o, "tolist"):
-            return o.tolist()
-        if hasattr(o, "__fspath__"):
-            return os.fspath(o)
         raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
-    json.dump(doc, sys.stdout, default=default, indent=1, allow_nan=False)
+    json.dump(json_values(doc), sys.stdout, default=default, indent=1, allow_nan=False)
     sys.stdout.write("\n")
     sys.stdout.flush()
 

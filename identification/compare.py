@@ -22,7 +22,8 @@ import numpy as np
 
 from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
 
-from .effect_fit import BLOCK, ECU_DELAY, LogData, measured_friction, read_log
+from .effect_fit import BLOCK, LogData, prepare_log
+from .measured import ECU_DELAY, measured_friction
 
 Z99 = 2.576
 CCF_INPUTS = ("T_sen", "T_em", "omega_rot", "F_r", "x_r", "temp")
@@ -226,7 +227,7 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
                                                                            strict=True)
                                                     if eff.update_params_fn is None]})
     T_extra = effect_terms(by_term, sig, F_r=np.nan_to_num(sig["F_r"]), estimator=False, causal=False)
-    meas = measured_friction({**sig, "J_1m": p2.mechanics.J_1m})
+    meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas
 
 
@@ -239,12 +240,12 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
     e_f = fr_meas - fr_mod
     sl = _blocks_of(lg.sliding_full)
     fr_sl = metrics(np.asarray(Tmeas)[sl].mean(axis=1), np.asarray(Tm)[sl].mean(axis=1)) if len(sl) else {}
-    # the estimator sees what it sees online: the ECU signals and the rig's x_r / temp (no F_r)
-    est = estimate_with_effects(params, {k: sig[k] for k in ("t", "T_sen", "T_em", "omega_rot", "phi_rot",
-                                                           "x_r", "temp", "delta_sw", "omega_sw") if k in sig})
+    # the estimator sees the log's signals as read, as `estimate` and the online estimator do (its
+    # output lead syncs F_r_hat with the load cell's F_r as logged, not the ECU-aligned one)
+    est = estimate_with_effects(params, lg.raw)
     F_hat = np.asarray(est["F_r_hat"], float)
-    F = np.asarray(sig["F_r"], float)
-    rack = metrics(F[lg.valid_full], F_hat[lg.valid_full])
+    rack = metrics(lg.raw["F_r"], F_hat)
+    F = np.asarray(lg.raw["F_r"], float)
     e_F = agg(F) - agg(F_hat)
     b = {k: agg(sig[k]) for k in ("t", "omega_rot", "F_r", "domega", "phi_rot") if k in sig}
     if "x_r" in sig:
@@ -280,7 +281,7 @@ def compare(log_paths: list[str], params_list: list[tuple[str, object]],
     out = {"logs": []}
     base = params_list[0][1]
     for path in log_paths:
-        lg = read_log(path, base, ecu_delay=ecu_delay)
+        lg = prepare_log(path, base, ecu_delay=ecu_delay)
         models = [compare_one(lg, p, label) for label, p in params_list]
         out["logs"].append({"log": str(path), "procedure": lg.procedure,
                             "duration": float(lg.sig["t"][-1] - lg.sig["t"][0]) if len(lg.sig["t"]) else 0.0,

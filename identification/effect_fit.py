@@ -35,17 +35,14 @@ import numpy as np
 from scipy.optimize import lsq_linear, minimize_scalar
 
 from epsrig.errors import EpsrigError
-from estimator.effects import Effect, derive, entries_of, library
+from estimator.effects import Effect, derive, effect_signals, entries_of, library
+
+from .measured import ECU_DELAY, align, measured_friction, read_log
 
 BLOCK = 8              # samples per averaging block (8 ms at 1 kHz)
 LOWPASS = 15.0         # Hz   zero-phase low-pass (2nd-order Butterworth, forward-backward) before
                        #      the blocks: the 1-mass model of eq. (1) holds below ~10 Hz (paper Fig. 5)
 EDGE = 0.04            # s    sliding stretches are shortened by this at both ends (filter support)
-#: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that
-#: the load cell does not have; F_r and x_r are delayed by it so that eq. (1d) combines one instant.
-#: A property of the ECU (reference ECU: 2 ms). Only the default of the `ecu_delay=` arguments
-#: (read_log, prepare, compare, fit_effects...; the commands' --ecu-delay): never assign to it.
-ECU_DELAY = 2.0e-3
 TRAVEL_MIN = 0.25     # rad   rotor travel since the last reversal before a sample counts as sliding
 TRAVEL_ZSS = 5.0      # 1     ... and at least this many presliding angles T_fs/sigma0 (eq. 2a)
 RIDGE = 1e-4           # relative ridge on the effect parameters (see Problem.solve)
@@ -92,6 +89,9 @@ class LogData:
     rest_blocks: np.ndarray = field(default_factory=lambda: np.zeros((0, BLOCK), int))
     y_rest: np.ndarray = field(default_factory=lambda: np.zeros(0))
     t_rest: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the log's signals as read (estimator.effects.effect_signals, not aligned): what the rack-force
+    #: estimator sees, online and offline, and the load cell's F_r it is compared with
+    raw: dict = field(default_factory=dict)
 
     def agg(self, x: np.ndarray, smooth: bool = True) -> np.ndarray:
         """Block means of a full-rate series (low-passed first: a linear operation, so it commutes
@@ -160,24 +160,6 @@ def _erode(mask: np.ndarray, k: int) -> np.ndarray:
     return binary_erosion(mask, structure=np.ones(2 * k + 1, bool), border_value=0)
 
 
-def measured_friction(sig: dict) -> np.ndarray:
-    """Eq. (1d) solved for T_f with the measured F_r (Nm, motor side)."""
-    return sig["T_1m"] - sig["F_r"] / sig["i_APA"] - sig["J_1m"] * sig["domega"]
-
-
-def align(signals: dict, ecu_delay: float) -> dict:
-    """Delay the load-cell-side signals (F_r, x_r) by the ECU filter delay (linear interpolation)."""
-    if not ecu_delay:
-        return signals
-    t = np.asarray(signals["t"], float)
-    out = dict(signals)
-    for k in ("F_r", "x_r"):
-        if k in out:
-            v = np.asarray(out[k], float)
-            out[k] = np.interp(t - ecu_delay, t, v, left=v[0] if len(v) else 0.0)
-    return out
-
-
 def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = ECU_DELAY,
             events=None) -> LogData:
     """Derive the signals of one log and find its gross-sliding blocks and, with the log's `events`,
@@ -186,11 +168,12 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     for k in NEEDED:
         if k not in signals:
             raise EpsrigError(f"{name or 'log'}: signal {k} missing (compare/diagnose need {', '.join(NEEDED)})")
+    raw = effect_signals(signals["t"], signals)
     signals = align(signals, ECU_DELAY if ecu_delay is None else float(ecu_delay))
     mech = params.mechanics
     sig = derive(signals, mech, causal=False, params=params)
     n = len(sig["t"])
-    y = measured_friction(sig)
+    y = measured_friction(signals, mech)
     valid = np.isfinite(y)
     for k in NEEDED:
         valid &= np.isfinite(np.asarray(signals[k], float))
@@ -206,7 +189,7 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     ok = use[idx].all(axis=1) if nb else np.zeros(0, bool)
     blocks = idx[ok]
     lg = LogData(name, procedure, sig, y, valid, sliding, blocks, np.zeros(0),
-                 sig["t"][blocks].mean(axis=1) if len(blocks) else np.zeros(0))
+                 sig["t"][blocks].mean(axis=1) if len(blocks) else np.zeros(0), raw=raw)
     lg.y = lg.agg(y) if len(blocks) else np.zeros(0)
     lg.rest_blocks = _rest_blocks(signals, sig, valid, events)
     if len(lg.rest_blocks):
@@ -215,19 +198,11 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     return lg
 
 
-def read_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
-    """Read one log and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
-    from epsrig.log import LogReader
-
-    r = LogReader(path)
-    have = set(r.signal_names())
-    missing = [k for k in NEEDED if k not in have]
-    if missing:
-        raise EpsrigError(f"{path}: signal(s) {', '.join(missing)} missing (need {', '.join(NEEDED)})")
-    names = list(NEEDED) + [k for k in OPTIONAL if k in have]
-    sig = r.signals(names)
-    proc = str((r.metadata or {}).get("procedure", ""))
-    return prepare(sig, params, name=str(path), procedure=proc, ecu_delay=ecu_delay, events=r.events)
+def prepare_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
+    """Read one log (`measured.read_log`) and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
+    lg = read_log(path, NEEDED, OPTIONAL)
+    return prepare(lg.signals, params, name=str(path), procedure=lg.procedure, ecu_delay=ecu_delay,
+                   events=lg.events)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -506,42 +481,39 @@ def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=()
     return params_with_fit(params, fr, lib, [lg.name for lg in logs]), fr
 
 
-def fit_friction_with_effects(log_paths: list[str], params, effects: list[str], effect_files=(),
-                              ecu_delay: float | None = ECU_DELAY) -> tuple:
-    """Hook for `epsrig fit friction LOG... --with EFFECT [--effect-file F]` (dev F's command).
+def searched_ranges(fr: FitResult, lib: dict[str, Effect]) -> dict[str, dict]:
+    """Per searched (non-linear) and fixed parameter "<effect>.<param>": how it was found - the grid
+    and bounds of the search, or that it was set from the data. These have no least-squares CI."""
+    out: dict[str, dict] = {}
+    for e in fr.effects:
+        for p in lib[e].nonlinear_params:
+            grid = [float(v) for v in (p.grid or _default_grid(p))]
+            out[f"{e}.{p.name}"] = {"grid": grid, "bounds": [float(p.bounds[0]), float(p.bounds[1])],
+                                    "integer": bool(p.integer)}
+        for p in lib[e].fixed_params:
+            out[f"{e}.{p.name}"] = {"fixed": True, "value": fr.effect_params[e].get(p.name, float(p.init))}
+    return out
 
-    Returns (EpsParams with the effects, json-able doc per the `fit --json` contract)."""
-    logs = [read_log(p, params, ecu_delay=ecu_delay) for p in log_paths]
-    newp, fr = fit_effects(logs, params, effects, effect_files)
-    doc = {"params": dict(fr.values),
-           "ci95": fr.ci95, "rmse": fr.rmse,
-           "effects": [{"name": e, "params": fr.effect_params[e]} for e in fr.effects],
-           "note": "joint fit over the gross-sliding samples of all logs (static and dynamic)"}
-    # the contract's flat keys: base names plus "<effect>.<param>" (also under "effects")
-    return newp, doc
 
-
-def extend_fit_context(ctx: dict, log_paths: list[str], effects: list[str], effect_files=(),
-                       ecu_delay: float | None = ECU_DELAY) -> dict:
-    """`epsrig fit friction ... --with EFFECT`: dev F's fit context (`ctx` of
-    epsrig.commands.fit.fit_friction_logs) extended by the joint fit of eq. (3) + the effects over
-    the gross-sliding samples of all logs (static and dynamic). Updates ctx["doc"] (params with
-    "<effect>.<param>" keys, ci95 as [lo, hi], rmse, effects) and ctx["params_doc"] ([[effects]])."""
+def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str], effect_files=(),
+                     ecu_delay: float | None = ECU_DELAY) -> tuple:
+    """`epsrig fit friction ... --with EFFECT`: eq. (3) refitted jointly with the effects over the
+    gross-sliding samples of all logs (static and dynamic), starting from the params-file dict
+    `params_doc` (not modified). Returns (EpsParams with the effects, FitResult, doc) where doc
+    holds "params" (base names and "<effect>.<param>"), "ci95" ([lo, hi], linear params only),
+    "searched" (grid and bounds of the searched parameters, see `searched_ranges`), "rmse",
+    "effects" and a "note"."""
     from epsrig.config import validate
     from estimator.params import EpsParams
 
-    start = validate(ctx["params_doc"], EpsParams, "fit friction")
-    logs = [read_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
+    start = validate(params_doc, EpsParams, "fit friction")
+    logs = [prepare_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
     newp, fr = fit_effects(logs, start, effects, effect_files)
-    doc = ctx["doc"]
-    doc["static_fit"] = {"params": dict(doc["params"]), "ci95": doc.get("ci95"), "rmse": doc.get("rmse")}
-    doc["params"] = {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()}
-    doc["ci95"] = {k: [fr.values[k] - h, fr.values[k] + h] for k, h in fr.ci95.items()}
-    doc["rmse"] = fr.rmse
-    doc["effects"] = [{"name": e, "params": fr.effect_params[e]} for e in fr.effects]
-    doc.setdefault("notes", []).append(
-        f"effects {', '.join(fr.effects)}: eq. (3) refitted jointly with them on {fr.n} gross-sliding "
-        f"blocks of all {len(logs)} log(s) (static and dynamic)")
-    ctx["params_doc"] = newp.model_dump()
-    ctx["effect_fit"] = fr
-    return ctx
+    lib = resolve_effects(fr.effects, list(effect_files) + [ent.file for ent in start.effects if ent.file])
+    doc = {"params": {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()},
+           "ci95": {k: [fr.values[k] - h, fr.values[k] + h] for k, h in fr.ci95.items()},
+           "searched": searched_ranges(fr, lib), "rmse": fr.rmse,
+           "effects": [{"name": e, "params": fr.effect_params[e]} for e in fr.effects],
+           "note": f"effects {', '.join(fr.effects)}: eq. (3) refitted jointly with them on {fr.n} "
+                   f"gross-sliding blocks of all {len(logs)} log(s) (static and dynamic)"}
+    return newp, fr, doc

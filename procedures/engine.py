@@ -3,7 +3,7 @@
 Per tick (rig time advances only through `rig.advance()`):
 
     rd = rig.read()                       sensors
-    F_r_hat, T_f_hat = est.step(...)      online estimator, logged on /estimator
+    F_r_hat, T_f_hat = est.step_tick(rd)  online estimator (every signal its effects use), on /estimator
     step.law(tick)                        the procedure's control law fills a Demand
     cmd = safety.filter(rd, demand)       limits, slew rates, watchdogs, e-stop (procedures/safety.py)
     rig.send(cmd)                         the only call that reaches an actuator
@@ -240,7 +240,7 @@ class Engine:
         rig, safety, tick, demand, stopper = self.rig, self.safety, st.tick, st.demand, st.stopper
         w, est, live = self.w, self.est, self.live
         sig_w = w.write if w is not None else None
-        est_step = est.step if est is not None else None
+        est_step = est.step_tick if est is not None else None
         live_add = live.add if live is not None else None
         times, n_max, t_first, wall0 = st.times, st.times.n_max, st.t_first, st.wall0
         pc = time.perf_counter
@@ -261,8 +261,7 @@ class Engine:
                 self._arm_watchdogs(rd, t - t_first)
             tick.t, tick.t_step, tick.rd = t, t - t_step0, rd
             if est_step is not None:
-                tick.F_r_hat, tick.T_f_hat = est_step(rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot,
-                                                      x_r=rd.x_r, temp=rd.temp, t=rd.t)
+                tick.F_r_hat, tick.T_f_hat = est_step(rd)
             if sig_w is not None:  # every sample is logged, also the one showing a fault
                 sig_w("/signals", t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r,
                                       rd.delta_sw, rd.omega_sw, rd.temp))
@@ -392,7 +391,6 @@ class Engine:
                                 rd.omega_sw, rd.temp))
         self._log_status(t, rd, -1.0)
         if self.est is not None:
-            F_hat, T_hat = self.est.step(rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, x_r=rd.x_r,
-                                         temp=rd.temp, t=rd.t)
+            F_hat, T_hat = self.est.step_tick(rd)
             w.write("/estimator", t, (F_hat, T_hat))
         self._drain_raw()

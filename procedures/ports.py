@@ -82,7 +82,7 @@ class LiveSink(Protocol):
 
 
 class OnlineEstimator(Protocol):
-    """The online rack-force / friction estimator: one step per tick -> (F_r_hat, T_f_hat)."""
+    """The online rack-force / friction estimator: one step per tick -> (F_r_hat, T_f_hat), from the
+    tick's Reading (every signal the model's effects use reaches them)."""
 
-    def step(self, T_sen: float, T_em: float, omega_rot: float, phi_rot: float, *, x_r: float,
-             temp: float, t: float) -> tuple[float, float]: ...
+    def step_tick(self, rd: Reading) -> tuple[float, float]: ...

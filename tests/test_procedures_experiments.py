@@ -10,10 +10,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from epsrig.logfile import LogReader
 from scipy.ndimage import uniform_filter1d
 
 from epsrig.errors import EpsrigError
+from epsrig.log import LogReader
 from procedures import get, load_params
 from procedures.base import Mech, Tick
 from procedures.centre_reversal import fit_lash

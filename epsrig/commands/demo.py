@@ -87,7 +87,7 @@ def _fit_base(pre: str, out):
     from epsrig.commands.fit import base_params, fit_friction_logs, write_params
     from epsrig.errors import EpsrigError
     from estimator.params import load_params
-    from identification.effect_fit import fit_effects, read_log
+    from identification.effect_fit import fit_effects, prepare_log
 
     say("\n== epsrig fit friction (eq. 3 from the constant-speed windows)")
     p0 = base_params(None)
@@ -99,7 +99,7 @@ def _fit_base(pre: str, out):
             say(f"  {k:7s} = {v:.4e}")
     except EpsrigError as e:  # the windows of a strongly disturbed run may not pass the static fit
         say(f"  static-window fit failed ({e}); using the sliding-sample fit of eq. (3) instead")
-        newp, _ = fit_effects([read_log(pre, p0)], p0, [])
+        newp, _ = fit_effects([prepare_log(pre, p0)], p0, [])
         write_params(base_path, newp.model_dump())
     return base_path, load_params(base_path)
 
@@ -128,10 +128,10 @@ def _diagnose(pre: str, sw1: str, P_base):
     """The effect diagnose names from both runs: (the read logs, the verdict)."""
     from epsrig.cli import say
     from identification.diagnose import diagnose
-    from identification.effect_fit import read_log
+    from identification.effect_fit import prepare_log
 
     say("\n== epsrig diagnose")
-    logs = [read_log(pre, P_base), read_log(sw1, P_base)]
+    logs = [prepare_log(pre, P_base), prepare_log(sw1, P_base)]
     dg = diagnose(logs, P_base)
     for r in dg["effects"][:4]:
         say(f"  {r['name']:20s} removes {100 * r['error_reduction']:5.1f} % held-out (p = {r['p_value']:.2g})"

@@ -126,21 +126,6 @@ def write_params(path: str | Path, doc: dict) -> Path:
     return path
 
 
-def finite_json(o: Any) -> Any:
-    """Replace NaN/inf (not valid JSON) by None, recursively; numpy values become Python ones."""
-    import math
-
-    if isinstance(o, dict):
-        return {k: finite_json(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [finite_json(v) for v in o]
-    if hasattr(o, "tolist"):
-        return finite_json(o.tolist())
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
-
-
 def _note(notes: list[str], msg: str, quiet: bool = False) -> None:
     notes.append(msg)
     if not quiet:
@@ -221,22 +206,24 @@ def _friction(args) -> int:
     if args.per_log:
         return _friction_per_log(args, params)
     ctx = fit_friction_logs(args.logs, params, quiet=args.json)
-    # -- model effects (issue 7, identification/effect_fit.py) plug in here: they take `ctx`
-    #    (windows, dynamic logs, baseline fit) and extend ctx["doc"] and ctx["params_doc"].
-    if getattr(args, "with_effects", None):
-        from identification.effect_fit import extend_fit_context
+    doc, params_doc = ctx["doc"], ctx["params_doc"]
+    if args.with_effects:  # eq. (3) refitted jointly with model effects (identification/effect_fit.py)
+        from identification.effect_fit import fit_with_effects
 
-        ctx = extend_fit_context(ctx, args.logs, args.with_effects, args.effect_file)
-    doc = ctx["doc"]
+        newp, _, eff_doc = fit_with_effects(params_doc, args.logs, args.with_effects, args.effect_file)
+        note = eff_doc.pop("note")
+        doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc,
+               "notes": [*doc["notes"], note]}
+        params_doc = newp.model_dump()
     if args.out:
-        write_params(args.out, ctx["params_doc"])
+        write_params(args.out, params_doc)
         doc["out"] = str(args.out)
     if args.report:
         from identification.report import friction_report
 
         doc["report"] = str(friction_report(args.report, ctx["windows"], ctx["fit"], ctx["map"]))
     if args.json:
-        emit_json(finite_json(doc))
+        emit_json(doc)
     else:
         _print_friction(doc, say)
     return 0
@@ -248,9 +235,19 @@ def _print_friction(doc: dict, say) -> None:
         rej = ", ".join(f"{v} {k}" for k, v in sorted(i["rejected"].items()))
         say(f"{i['log']}: {i['windows']} windows from {i['source']}" + (f"; rejected: {rej}" if rej else ""))
     say(f"eq. (3) from {doc['n_windows']} windows, rmse {doc['rmse']:.4g} Nm")
+    searched = doc.get("searched", {})
     for k, v in doc["params"].items():
-        lo, hi = doc["ci95"][k]
-        say(f"  {k:7s} = {v:11.4e} {units.get(k[:2], ''):8s} 95 % CI [{lo:.4e}, {hi:.4e}]")
+        unit = units.get(k[:2], "") if "." not in k else ""
+        if k in doc["ci95"]:
+            lo, hi = doc["ci95"][k]
+            say(f"  {k:7s} = {v:11.4e} {unit:8s} 95 % CI [{lo:.4e}, {hi:.4e}]")
+        elif "grid" in searched.get(k, {}):
+            s = searched[k]
+            g = s["grid"]
+            say(f"  {k:7s} = {v:11.4e} {unit:8s} searched: grid {g[0]:.4g} .. {g[-1]:.4g} ({len(g)} points), "
+                f"bounds [{s['bounds'][0]:.4g}, {s['bounds'][1]:.4g}]")
+        else:
+            say(f"  {k:7s} = {v:11.4e} {unit:8s} (no CI)")
     for k in ("out", "report"):
         if k in doc:
             say(f"{k}: {doc[k]}")
@@ -303,7 +300,7 @@ def _friction_per_log(args, params) -> int:
         r.pop("params_doc", None)
     n_bad = sum("error" in r for r in ordered)
     if args.json:
-        emit_json(finite_json({"logs": ordered, "failed": n_bad}))
+        emit_json({"logs": ordered, "failed": n_bad})
     else:
         names = ("k0_pos", "k0_neg", "kw_pos", "kw_neg", "kr_pos", "kr_neg")
         w = max(12, *(len(Path(r["log"]).name) for r in ordered))
@@ -326,7 +323,8 @@ def _friction_per_log(args, params) -> int:
 def _lugre(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
-    from identification.segments import REQUIRED, Mech, read_log
+    from identification.measured import ECU_DELAY, align, read_log
+    from identification.segments import REQUIRED, Mech
 
     params = base_params(args.params)
     mech = Mech.from_params(params)
@@ -334,25 +332,27 @@ def _lugre(args) -> int:
     bad = [n for n in names if n not in LUGRE_NAMES]
     if bad or not names:
         raise EpsrigError(f"--fit: {', '.join(bad) or '(empty)'} not among {', '.join(LUGRE_NAMES)}")
-    data, notes = [], []
+    data, notes, logs = [], [], []
     for path in args.logs:
-        if not Path(path).exists():
-            raise EpsrigError(f"{path}: no such log file")
-        sig, events, meta = read_log(path, REQUIRED)
-        proc = meta.get("procedure", "")
-        if proc == "preload-id":
+        lg = read_log(path, REQUIRED, ("phi_rot",))
+        logs.append(lg)
+        if lg.procedure == "preload-id":
             notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
-        data.append(prepare(sig, mech, t_range=dynamic_t_range(events)))
+        data.append(prepare(align(lg.signals, ECU_DELAY), mech, t_range=dynamic_t_range(lg.events)))
     fit = fit_lugre(data, params, names)
+    est_upd, est_doc, est_fit, est_lines = rig_estimator_settings(
+        logs, params.model_copy(update={"lugre": params.lugre.model_copy(update=fit.params)}), notes)
     notes += fit.notes
     doc = {"params": fit.params, "ci95": fit.ci95, "rmse": fit.rmse, "rmse_start": fit.rmse_start,
            "fixed": fit.fixed, "n_samples": fit.n, "tau_int": fit.tau_int, "nfev": fit.nfev,
-           "notes": notes}
+           **est_doc, "notes": notes}
     if args.out:
         pd = params_doc_of(params)
         pd.setdefault("lugre", {}).update(fit.params)
+        pd.setdefault("estimator", {}).update(est_upd)
         pd.setdefault("fit", {})["lugre"] = {"logs": [str(x) for x in args.logs], "rmse": fit.rmse,
                                              "ci95": fit.ci95}
+        pd["fit"].update(est_fit)
         write_params(args.out, pd)
         doc["out"] = str(args.out)
     if args.report:
@@ -360,18 +360,57 @@ def _lugre(args) -> int:
 
         doc["report"] = str(lugre_report(args.report, fit))
     if args.json:
-        emit_json(finite_json(doc))
+        emit_json(doc)
     else:
         say(f"LuGre fit on {fit.n} samples: rmse {fit.rmse:.4g} Nm (start {fit.rmse_start:.4g} Nm)")
         for k, v in fit.params.items():
             lo, hi = fit.ci95[k]
             say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
+        for line in est_lines:
+            say(line)
         for n in notes:
             say(f"note: {n}")
         for k in ("out", "report"):
             if k in doc:
                 say(f"{k}: {doc[k]}")
     return 0
+
+
+def rig_estimator_settings(logs, params, notes: list[str]) -> tuple[dict, dict, dict, list[str]]:
+    """The estimator settings that belong to the rig the dynamic `logs` come from: the measurement
+    noise (sigma_omega, sigma_phi) from their rest, then the output lead from the sweep with it.
+    Returns ([estimator] updates, JSON doc entries, [fit] records, text lines); what cannot be
+    identified is left as it is, with a note."""
+    from identification.output_lead import lead_from_logs
+    from identification.sensor_noise import fit_sensor_noise
+
+    upd, doc, rec, lines = {}, {}, {}, []
+    noise = fit_sensor_noise(logs)
+    if noise is None:
+        notes.append("no rest before a measure step: estimator.sigma_omega, sigma_phi not identified")
+    else:
+        notes += noise.notes
+        upd = {k: v for k, v in (("sigma_omega", noise.sigma_omega), ("sigma_phi", noise.sigma_phi)) if v > 0}
+        doc["sensor_noise"] = {"values": upd, "ci95": noise.ci95, "n": noise.n}
+        rec["sensor_noise"] = {"logs": [lg.path for lg in logs], "ci95": noise.ci95,
+                               "method": "std at rest before the measure step, chi-square CI"}
+        lines += [f"  {k:12s} = {v:.3g}  95 % CI [{noise.ci95[k][0]:.3g}, {noise.ci95[k][1]:.3g}] (at rest)"
+                  for k, v in upd.items()]
+    try:  # the lag of the ECU signals behind the load cell, as the output lead
+        lead = lead_from_logs([lg.path for lg in logs], params.model_copy(
+            update={"estimator": params.estimator.model_copy(update=upd)}))
+    except EpsrigError as e:  # e.g. no phi_rot: the estimator cannot run; the rest stands
+        notes.append(f"{e}: estimator.output_lead not identified")
+        return upd, doc, rec, lines
+    notes += lead.notes
+    upd["output_lead"] = lead.lead
+    doc["output_lead"] = {"value": lead.lead, "ci95": lead.ci95, "raw": lead.raw, "n_blocks": lead.n_blocks}
+    rec["output_lead"] = {"logs": [lg.path for lg in logs], "ci95": lead.ci95,
+                          "method": "least-squares lead of F_r_hat on F_r, block bootstrap"}
+    lo, hi = lead.ci95
+    lines.append(f"  {'output_lead':12s} = {lead.lead * 1e3:.3g} ms  95 % CI [{lo * 1e3:.3g}, {hi * 1e3:.3g}] ms "
+                 "(F_r_hat behind F_r on these logs)")
+    return upd, doc, rec, lines
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -382,17 +421,16 @@ def _frf(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.frf import FRF_OPTIONAL, FRF_REQUIRED, analyse
     from identification.lugre_fit import dynamic_t_range
-    from identification.segments import Mech, read_log
+    from identification.measured import read_log
+    from identification.segments import Mech
 
     params = base_params(args.params)
     mech = Mech.from_params(params)
     results = []
     for path in args.logs:
-        if not Path(path).exists():
-            raise EpsrigError(f"{path}: no such log file")
-        sig, events, meta = read_log(path, FRF_REQUIRED, FRF_OPTIONAL)
+        lg = read_log(path, FRF_REQUIRED, FRF_OPTIONAL)
         try:
-            results.append(analyse(sig, mech, t_range=dynamic_t_range(events), coh_min=args.coh_min))
+            results.append(analyse(lg.signals, mech, t_range=dynamic_t_range(lg.events), coh_min=args.coh_min))
         except EpsrigError as e:
             raise EpsrigError(f"{path}: {e}") from None
     # pool: inverse-variance weighted J_1m over the logs
@@ -421,7 +459,7 @@ def _frf(args) -> int:
 
         doc["report"] = str(frf_report(args.report, results[0], params.mechanics.J_1m))
     if args.json:
-        emit_json(finite_json(doc))
+        emit_json(doc)
     else:
         say(f"J_1m = {J:.4e} kg m^2, 95 % CI [{J - h:.4e}, {J + h:.4e}] (nominal "
             f"{params.mechanics.J_1m:.4e}); {int(r0.used.sum())} coherent bins")

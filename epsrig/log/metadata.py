@@ -5,39 +5,16 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
-import os
 import subprocess
 from pathlib import Path
 from typing import Any
 
-
-def _json_default(o: Any) -> Any:
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    if hasattr(o, "__fspath__"):
-        return os.fspath(o)
-    if hasattr(o, "model_dump"):
-        return o.model_dump()
-    if isinstance(o, set | frozenset):
-        return sorted(o)
-    return str(o)
-
-
-def _finite(o: Any) -> Any:
-    """JSON for Foxglove: non-finite floats become null (JSON has no NaN)."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {str(k): _finite(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_finite(v) for v in o]
-    return o
+from epsrig.jsonable import json_values
 
 
 def dumps(o: Any) -> str:
     """A metadata value or event payload as strict JSON (arrays as lists, NaN as null)."""
-    return json.dumps(_finite(json.loads(json.dumps(o, default=_json_default))), allow_nan=False)
+    return json.dumps(json_values(o), default=str, allow_nan=False)
 
 
 def loads(v: str) -> Any:
