@@ -10,9 +10,10 @@ import sys
 
 import numpy as np
 
-from procedures.engine import plan_duration, prepare
+from procedures.engine import plan_duration
 from procedures.live import ENTITIES, NAMES, RESIDUAL, LiveView
 from procedures.live_blueprint import ROWS_PER_CHUNK, blueprint
+from procedures.session import prepare
 
 RERUN = [sys.executable, "-m", "rerun"]
 ORIGINS = {"/rack_force", "/residual", "/friction", "/speed", "/torque", "/command", "/position"}

@@ -37,7 +37,7 @@ def test_all_off_by_default_preset_all_and_set_overrides():
     pinned = load_sim_config(overrides=["mismatch.preset=all", "mismatch.two_mass.enabled=false"])
     assert "two_mass" not in pinned.mismatch.enabled() and len(pinned.mismatch.enabled()) == 6
     # the engine's --set path: rig.* keys go to the rig config
-    from procedures.engine import prepare
+    from procedures.session import prepare
 
     prep = prepare("sine-sweep", sets=["rig.sim.mismatch.ecu_lowpass.enabled=true",
                                        "rig.sim.mismatch.ecu_lowpass.cutoff=80Hz"])
