@@ -20,6 +20,7 @@ import sys
 from typing import Any
 
 import epsrig
+from epsrig import notes
 from epsrig.errors import EpsrigError
 from epsrig.jsonable import json_values
 
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "func"):
         parser.print_help(sys.stderr)
         return 2
+    notes.begin()
     try:
         code = args.func(args)
         return int(code or 0)

@@ -28,7 +28,7 @@ def _check(faults=(), sets=()):
     cfg = load_rig("sim", ["log_raw=false", *sets])
     with opened_rig(cfg, faults=list(faults)) as rig:
         chk = Check(rig, cfg, DUR)
-        return chk.run(), {"world": rig.world, "sent": list(chk.sent)}
+        return chk.run(), {"world": rig.backend.world, "sent": list(chk.sent)}
 
 
 def test_healthy_sim_rig_and_nothing_commanded():

@@ -24,7 +24,7 @@ def handler(args) -> int:
     from epsrig.cli import emit_json, say
     from epsrig.errors import EpsrigError
     from epsrig.log.importers import export_csv
-    from epsrig.log.notes import tell_once
+    from epsrig.notes import tell_once
 
     names = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
     if args.signals is not None and not names:

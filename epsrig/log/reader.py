@@ -29,10 +29,10 @@ import numpy as np
 
 from epsrig.errors import EpsrigError
 from epsrig.log.metadata import loads
-from epsrig.log.notes import tell
 from epsrig.log.records import OP_MESSAGE
 from epsrig.log.scan import McapScan, _RChan, _RChunk
 from epsrig.log.schema import CAN_DATA_MAX
+from epsrig.notes import tell_once
 from epsrig.signals import unit_of
 
 
@@ -49,7 +49,7 @@ class LogReader(McapScan):
         self._events: list[dict] | None = None
         super().__init__(path)
         for note in self.notes:
-            tell(note)
+            tell_once(note)
 
     # -- decoding ------------------------------------------------------------------------------------
     def _fixed_ok(self, ch: _RChan, c: _RChunk, data) -> bool:

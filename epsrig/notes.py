@@ -1,11 +1,17 @@
-"""Notes about odd logs (cut short by a crash, footer missing), said on stderr by the reader that
-finds them, so every command that reads a log says them without code of its own."""
+"""Notes about odd inputs (a log cut short by a crash, a footer missing), said on stderr by the
+reader that finds them, so every command that reads a log says them without code of its own, once
+per command however often the command opens the file (`begin` starts a command)."""
 
 from __future__ import annotations
 
 import sys
 
 _told: set[str] = set()
+
+
+def begin() -> None:
+    """A new command starts: every note may be said again (the CLI calls this for each command)."""
+    _told.clear()
 
 
 def tell(note: str) -> None:
