@@ -40,13 +40,16 @@ def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = Non
 
 
 def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
-             sim_bus: str = "lockstep") -> Rig:
+             sim_bus: str = "lockstep", loadcell_link: str | None = None) -> Rig:
     """The rig of config `cfg` on its backend: the simulated world (kind 'sim') or the lab hardware.
 
     faults: [("ecu_silent", 3.0), ...] or ["ecu_silent@3.0", ...] (simulated rig only).
     realtime: pace the ticks with the monotonic clock (always on for kind 'lab').
     sim_bus: 'lockstep' (fast in-process bus, default) or 'python-can' (python-can VirtualBus,
-        slower; start-up then uses the background pump thread like hardware)."""
+        slower; start-up then uses the background pump thread like hardware).
+    loadcell_link: the simulated load cell's serial line, 'url' (pyserial URL of an in-memory line,
+        the default in lockstep) or 'pty' (a pseudo-terminal, the default with `realtime`): the same
+        bytes either way."""
     if not isinstance(cfg, RigConfig):
         raise EpsrigError("open_rig: cfg must be a RigConfig (use procedures.session.load_rig)")
     specs = [parse_fault(f) for f in faults or []]
@@ -56,7 +59,8 @@ def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
     if specs and not sim:
         raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
     clock = MonotonicClock(cfg.fs) if (realtime or not sim) else VirtualClock(cfg.fs)
-    backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus) if sim else HardwareBackend(cfg)
+    link = loadcell_link or ("pty" if realtime else "url")
+    backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus, link) if sim else HardwareBackend(cfg)
     return Rig(cfg, backend, clock)
 
 
@@ -163,12 +167,14 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                   path: str | Path | None = None, params_path: str | Path | None = None,
                   realtime: bool = False, live: bool | None = False, spawn: bool | None = None,
                   faults: list | None = None, progress: bool | None = None,
-                  estimator: bool = True, write_log: bool = True, rt_priority: int = 20) -> RunResult:
+                  estimator: bool = True, write_log: bool = True, rt_priority: int = 20,
+                  loadcell_link: str | None = None) -> RunResult:
     """One whole run (what `epsrig run` does): prepare, open the rig, log, run, close.
 
     `faults`: simulator faults, ("ecu_silent", 3.0) or "ecu_silent@3.0" (`rig.sim.faults`).
     `live`: None = on (viewer when a display is there, else `.rrd` next to the log), False = off.
     `rt_priority`: SCHED_FIFO priority of a realtime run (0 = leave the scheduler alone).
+    `loadcell_link`: the simulated load cell's line, 'url' or 'pty' (default: `open_rig`'s).
     Raises EpsrigError for bad parameters before anything is opened; a fault or abort during the run
     is in the returned RunResult (code != 0), with the log closed."""
     prep = prepare(name, sets=sets, rig=rig, params_path=params_path, faults=faults)
@@ -194,7 +200,8 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
 
                 viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
                                   fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
-            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime)
+            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime,
+                               loadcell_link=loadcell_link)
             eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, watchdog=prep.watchdog,
                          mech=prep.mech,
                          estimator=est, writer=writer, live=viewer, progress=progress,

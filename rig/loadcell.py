@@ -1,7 +1,10 @@
 """Load-cell amplifier client over pyserial (protocol: ``rig/loadcell_protocol.py``).
 
-``open()`` opens the configured port with pyserial (``loadcell.port``, ``loadcell.baudrate``;
-in the simulated rig the emulator's pseudo-terminal), ``start(wait_until)`` stops a running
+``open()`` opens the configured port with pyserial's ``serial_for_url`` (``loadcell.port``,
+``loadcell.baudrate``): a device file (a USB adapter, the simulated rig's pseudo-terminal) or a URL of
+a pyserial protocol handler (the lockstep simulation's in-memory line). A device file is read through
+its file descriptor (``os.read``: pyserial's ``read`` adds a ``select`` per call on the 1 kHz path),
+a URL port through its ``Serial`` API; ``start(wait_until)`` stops a running
 stream, sets the rate, tares (optional) and starts the stream, each command confirmed by its ACK.
 ``poll(t)`` reads whatever bytes are there (non-blocking), parses frames with resynchronisation
 after garbage, and updates ``F_r`` (N) and ``t_update`` (rig time of the last valid DATA frame).
@@ -49,12 +52,13 @@ class LoadcellClient:
 
     def open(self) -> None:
         try:
-            self.port = serial.Serial(self.port_path, baudrate=self.cfg.baudrate, timeout=0,
-                                      write_timeout=0.2)
+            self.port = serial.serial_for_url(self.port_path, baudrate=self.cfg.baudrate, timeout=0,
+                                              write_timeout=0.2)
         except (serial.SerialException, OSError, ValueError) as e:
             raise EpsrigError(f"loadcell.port {self.port_path!r}: cannot open: {e}") from None
-        self.fd = self.port.fileno()
-        os.set_blocking(self.fd, False)
+        if isinstance(self.port, serial.Serial):  # the platform's device-file port
+            self.fd = self.port.fileno()
+            os.set_blocking(self.fd, False)
 
     def close(self) -> None:
         if self.port is not None:
@@ -63,6 +67,7 @@ class LoadcellClient:
             except Exception:  # noqa: BLE001 - teardown
                 pass
             self.port = None
+        self.fd = -1
 
     # ---- commands -------------------------------------------------------------------------------
     def send_command(self, ftype: int, payload: bytes = b"") -> None:
@@ -103,13 +108,16 @@ class LoadcellClient:
     # ---- cyclic ---------------------------------------------------------------------------------
     def poll(self, t: float) -> int:
         """Read and parse what arrived; returns the number of bytes read."""
-        if self.fd < 0:
-            return 0
         try:
-            data = os.read(self.fd, 65536)
+            if self.fd >= 0:
+                data = os.read(self.fd, 65536)
+            elif self.port is not None:
+                data = self.port.read(65536)
+            else:
+                return 0
         except BlockingIOError:
             return 0
-        except OSError as e:
+        except (serial.SerialException, OSError) as e:
             self._fault("serial", f"read error on {self.port_path}: {e}")
             return 0
         if not data:

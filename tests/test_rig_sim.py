@@ -356,3 +356,46 @@ def test_lab_path_against_free_running_devices():
         th.join(2.0)
         world.close()
         sys.setswitchinterval(old_switch)
+
+
+def _fingerprint(path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "log_fingerprint", Path(__file__).resolve().parent.parent / "scripts" / "log_fingerprint.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.fingerprint(path)
+
+
+def test_loadcell_links_log_the_same_bytes(tmp_path):
+    """The lockstep load cell on pyserial's URL mechanism (in memory) and on a pty: one seeded sweep
+    with garbage on the line (the run ends on its fault) gives byte-identical logs on every channel."""
+    from procedures.session import run_procedure
+
+    prints = {}
+    for link in ("url", "pty"):
+        res = run_procedure("sine-sweep", sets=["T_sweep=1.5", "t_pre=0.3", "t_post=0.3", "t_fade=0.2", "seed=3"],
+                            path=tmp_path / f"{link}.mcap", live=False, progress=False, loadcell_link=link,
+                            faults=[("loadcell_garbage", 0.5)])
+        prints[link] = _fingerprint(res.path)
+    assert "/serial/loadcell" in prints["url"] and prints["url"]["/serial/loadcell"][0] > 500
+    assert prints["url"] == prints["pty"]
+
+
+def test_loadcell_url_port_opens_and_refuses_unknown():
+    rig = open_rig(load_rig("sim", ["log_raw=false"]))
+    try:
+        assert rig.loadcell.port_path.startswith("epsrigsim://loadcell/")
+        rig.start()
+        rd = run(rig, PRELOAD, 50)[-1]
+        assert rd.F_r == pytest.approx(600.0, abs=60.0) and rig.loadcell.stats["crc_errors"] == 0
+    finally:
+        rig.close()
+    from epsrig.errors import EpsrigError
+    from rig.loadcell import LoadcellClient
+
+    lc = LoadcellClient(load_rig("sim").loadcell, "epsrigsim://loadcell/nowhere", None, [])
+    with pytest.raises(EpsrigError, match="nowhere.*no simulated device"):
+        lc.open()

@@ -3,7 +3,9 @@ physics) and the world behind the rig's buses and load-cell port.
 
 The rig's drivers are the same as on the lab rig; they see the emulated devices through in-process
 CAN buses (`LockstepBus`, or python-can's VirtualBus with ``sim_bus="python-can"``) and the load-cell
-emulator's pseudo-terminal. With lockstep buses every frame the rig sends is answered at once
+emulator's serial line: a pseudo-terminal (``loadcell_link="pty"``, what a realtime run uses) or the
+in-memory line of pyserial URL ``epsrigsim://loadcell/...`` (``"url"``, lockstep: the same bytes
+without the kernel's tty work). With lockstep buses every frame the rig sends is answered at once
 (`set_send_hook`), so start-up is synchronous and deterministic.
 """
 
@@ -39,7 +41,8 @@ class SimBackend:
 
     simulated = True
 
-    def __init__(self, cfg: SimRigConfig, clock, seed: int = 0, faults=None, sim_bus: str = "lockstep"):
+    def __init__(self, cfg: SimRigConfig, clock, seed: int = 0, faults=None, sim_bus: str = "lockstep",
+                 loadcell_link: str = "pty"):
         used = used_buses(cfg)
         uid = f"{os.getpid()}.{next(_uid)}"  # channels of this rig only (several rigs in one process)
         channels = {n: f"{cfg.buses[n].channel}#{uid}" for n in used}
@@ -51,7 +54,7 @@ class SimBackend:
             def mk(ch):
                 return can.Bus(interface="virtual", channel=ch, preserve_timestamps=False)
         self.buses: dict[str, can.BusABC] = {n: mk(channels[n]) for n in used}
-        self.world = World(cfg, seed, faults or [], channels, clock, bus_factory=mk)
+        self.world = World(cfg, seed, faults or [], channels, clock, bus_factory=mk, loadcell_link=loadcell_link)
         self.world.driver_buses = self.buses
         self.loadcell_port = self.world.loadcell_port if cfg.loadcell.port == "auto" else cfg.loadcell.port
 

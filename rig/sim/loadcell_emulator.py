@@ -1,8 +1,10 @@
-"""Emulated load-cell amplifier on a pseudo-terminal pair (protocol: ``rig/loadcell_protocol.py``).
+"""Emulated load-cell amplifier on a serial line (protocol: ``rig/loadcell_protocol.py``).
 
-``os.openpty()`` gives a master/slave pair; the emulator owns the master, the driver opens the
-slave *path* (``slave_path``, e.g. ``/dev/pts/7``) with pyserial exactly like a USB-serial
-adapter.  Per tick the emulator reads and answers commands, and while streaming emits DATA frames
+Two links, the same bytes: ``link="pty"`` - ``os.openpty()`` gives a master/slave pair; the
+emulator owns the master, the driver opens the slave *path* (``port``, e.g. ``/dev/pts/7``) with
+pyserial exactly like a USB-serial adapter (what a realtime run and driver development need);
+``link="url"`` - an in-memory line (``rig.sim.protocol_epsrigsim``) the driver opens through
+pyserial's URL mechanism (``port`` = ``epsrigsim://loadcell/...``): no system calls, for lockstep.  Per tick the emulator reads and answers commands, and while streaming emits DATA frames
 at the configured rate from the plant's measured load-cell force (``Plant.measure()["F_r"]``).
 
 The amplifier models: tare (average of the next n samples, subtracted from then on), rate limited
@@ -21,19 +23,31 @@ import tty
 import numpy as np
 
 from rig import loadcell_protocol as P
+from rig.sim.protocol_epsrigsim import MemoryLine
+
+LINKS = ("pty", "url")
 
 
 class LoadcellEmulator:
-    def __init__(self, baudrate: int, overload: float, seed: int = 0):
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        tty.setraw(self.master)
-        os.set_blocking(self.master, False)
-        # readiness check before the per-tick read: the driver sends commands rarely, and a
-        # poll(0) is cheaper than a read that fails with EAGAIN (an exception per tick)
-        self._rx_poll = select.poll()
-        self._rx_poll.register(self.master, select.POLLIN)
-        self.slave_path = os.ttyname(self.slave)
+    def __init__(self, baudrate: int, overload: float, seed: int = 0, link: str = "pty"):
+        if link not in LINKS:
+            raise ValueError(f"load-cell link {link!r} unknown (known: {', '.join(LINKS)})")
+        self.link = link
+        self.line: MemoryLine | None = None
+        self.master = self.slave = -1
+        if link == "url":
+            self.line = MemoryLine("loadcell")
+            self.port = self.line.url
+        else:
+            self.master, self.slave = os.openpty()
+            tty.setraw(self.slave)
+            tty.setraw(self.master)
+            os.set_blocking(self.master, False)
+            # readiness check before the per-tick read: the driver sends commands rarely, and a
+            # poll(0) is cheaper than a read that fails with EAGAIN (an exception per tick)
+            self._rx_poll = select.poll()
+            self._rx_poll.register(self.master, select.POLLIN)
+            self.port = os.ttyname(self.slave)
         self.baudrate = int(baudrate)
         self.overload = float(overload)
         self.parser = P.FrameParser()
@@ -54,6 +68,9 @@ class LoadcellEmulator:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            if self.line is not None:
+                self.line.close()
+                return
             for fd in (self.master, self.slave):
                 try:
                     os.close(fd)
@@ -61,6 +78,11 @@ class LoadcellEmulator:
                     pass
 
     def _write(self, data: bytes) -> None:
+        line = self.line
+        if line is not None:
+            line.to_driver += data
+            self.bytes_written += len(data)
+            return
         try:
             n = os.write(self.master, data)
         except (BlockingIOError, OSError):
@@ -70,12 +92,25 @@ class LoadcellEmulator:
     def _ack(self, cmd: int, result: int) -> None:
         self._write(P.encode_frame(P.ACK, bytes((cmd, result))))
 
-    def process_rx(self, t: float) -> None:
+    def _read(self) -> bytes:
+        line = self.line
+        if line is not None:
+            data = bytes(line.to_device[:4096])
+            del line.to_device[:4096]
+            return data
         if not self._rx_poll.poll(0):  # nothing to read (errors/hang-up also show up here)
-            return
+            return b""
         try:
-            data = os.read(self.master, 4096)
+            return os.read(self.master, 4096)
         except (BlockingIOError, OSError):
+            return b""
+
+    def process_rx(self, t: float) -> None:
+        line = self.line
+        if line is not None and not line.to_device:  # the common case of a tick: no command
+            return
+        data = self._read()
+        if not data:
             return
         if self.dropout:
             return

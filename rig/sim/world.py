@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 
 class World:
     def __init__(self, cfg: SimRigConfig, seed: int, faults, channels: dict[str, str], clock,
-                 bus_factory=None):
+                 bus_factory=None, loadcell_link: str = "pty"):
         self.cfg = cfg
         self.clock = clock
         self.dt = 1.0 / cfg.fs
@@ -56,7 +56,8 @@ class World:
                                       config_file(cfg.linear_motor.eds, "linear_motor.eds"), self.dt)
         self.robot = SteeringRobotEmulator(self.buses["steering_robot"], "steering_robot", cfg.steering_robot,
                                            config_file(cfg.steering_robot.eds, "steering_robot.eds"), self.dt)
-        self.lc = LoadcellEmulator(cfg.loadcell.baudrate, cfg.emulation.loadcell_overload, seed)
+        self.lc = LoadcellEmulator(cfg.loadcell.baudrate, cfg.emulation.loadcell_overload, seed,
+                                   link=loadcell_link)
         self.faults = FaultSchedule(faults)
         self.meas = self.plant.measure()
         self.driver_buses: dict[str, object] = {}  # the rig's endpoints (for bus_off)
@@ -65,7 +66,7 @@ class World:
 
     @property
     def loadcell_port(self) -> str:
-        return self.lc.slave_path
+        return self.lc.port
 
     def set_bus_off(self, bus_name: str) -> None:
         b = self.driver_buses.get(bus_name)
