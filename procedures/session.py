@@ -17,6 +17,7 @@ from rig.clock import MonotonicClock, VirtualClock
 from rig.config import Limits, RigConfig
 from rig.rig import Rig
 from rig.sim.backend import SimBackend, SimRigConfig
+from rig.sim.direct import DirectRig
 from rig.sim.faults import FaultSpec, parse_fault
 
 from .base import Mech, Procedure, ProcedureParams, Step
@@ -25,23 +26,36 @@ from .runtime import RealtimePriority, rig_log_as_events
 
 
 def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
-    """``"sim"``, ``"lab"`` (config/rig.<name>.toml) or a path -> the validated config of the rig its
-    ``kind`` names: :class:`SimRigConfig` (with the [sim] physics) or :class:`RigConfig` (lab).
+    """``"sim"``, ``"sim-direct"``, ``"lab"`` (config/rig.<name>.toml) or a path -> the validated config
+    of the rig its ``kind`` names: :class:`SimRigConfig` (with the [sim] physics) or :class:`RigConfig`
+    (lab). A top-level ``extends = "sim"`` reads that config first and puts this file's keys over it.
 
     ``overrides`` are ``dotted.key=value`` strings (``--set rig.limits.x_r_soft=60mm`` arrives
     here as ``limits.x_r_soft=60mm``)."""
     from epsrig.config import apply_overrides, read_toml, resolve, validate
 
     path = resolve(name_or_path)
-    data = apply_overrides(read_toml(path), overrides)
+    data = read_toml(path)
+    base = data.pop("extends", None)  # a config of its own on top of another one (e.g. sim-direct on sim)
+    if base is not None:
+        data = _merged(read_toml(resolve(base)), data)
+    data = apply_overrides(data, overrides)
     data.setdefault("name", Path(path).stem)
     model = SimRigConfig if data.get("kind", "sim") == "sim" else RigConfig
     return validate(data, model, str(path) + (" (with --set)" if overrides else ""))
 
 
+def _merged(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
              sim_bus: str = "lockstep", loadcell_link: str | None = None) -> Rig:
-    """The rig of config `cfg` on its backend: the simulated world (kind 'sim') or the lab hardware.
+    """The rig of config `cfg` on its backend: the simulated world (kind 'sim') or the lab hardware;
+    a sim config with ``transport = "direct"`` gives the signal-level rig (`rig.sim.direct.DirectRig`).
 
     faults: [("ecu_silent", 3.0), ...] or ["ecu_silent@3.0", ...] (simulated rig only).
     realtime: pace the ticks with the monotonic clock (always on for kind 'lab').
@@ -59,6 +73,8 @@ def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
     if specs and not sim:
         raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
     clock = MonotonicClock(cfg.fs) if (realtime or not sim) else VirtualClock(cfg.fs)
+    if sim and cfg.transport == "direct":
+        return DirectRig(cfg, seed, specs, clock)
     link = loadcell_link or ("pty" if realtime else "url")
     backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus, link) if sim else HardwareBackend(cfg)
     return Rig(cfg, backend, clock)
@@ -143,6 +159,16 @@ def default_log_path(out: str | Path | None, name: str) -> Path:
     return p
 
 
+def _transport_metadata(cfg: RigConfig) -> dict:
+    """How the rig reached its devices, and whether the log can hold raw frames."""
+    if cfg.kind != "sim":
+        return {"rig_transport": "hardware", "raw_channels": bool(cfg.log_raw)}
+    if cfg.transport == "direct":
+        return {"rig_transport": "direct", "raw_channels": False,
+                "raw_channels_note": "signal-level simulated rig: no CAN frames or serial bytes exist"}
+    return {"rig_transport": "protocol", "raw_channels": bool(cfg.log_raw)}
+
+
 def _open_log(name: str, prep: Prepared, path: Path, realtime: bool, faults: list[FaultSpec]):
     """The run's MCAP log with its metadata: what was run, on which rig, with which parameters."""
     from epsrig.log import LogWriter
@@ -151,6 +177,7 @@ def _open_log(name: str, prep: Prepared, path: Path, realtime: bool, faults: lis
         "procedure": name,
         "procedure_params": prep.params.model_dump(),
         "rig_config": prep.rig_cfg.model_dump(),
+        **_transport_metadata(prep.rig_cfg),
         "model_params": prep.eps_params.model_dump(),
         "model_params_file": str(prep.params_path),
         "seed": int(prep.params.seed),

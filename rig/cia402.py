@@ -395,13 +395,7 @@ class Cia402Drive:
             if self._pp_toggle:
                 cw |= CW_NEW_SETPOINT | CW_IMMEDIATE
                 self._pp_toggle = False
-        tgt = self.target
-        if self.mode == CST:
-            cyc = int(round(cfg.direction * tgt / cfg.rated_torque * 1000.0))
-            cyc = -32768 if cyc < -32768 else (32767 if cyc > 32767 else cyc)
-        else:
-            cyc = int(round(cfg.direction * tgt / cfg.velocity_unit))
-        r1 = self._rfmt[1].pack(cw, self.mode, cyc)
+        r1 = self._rfmt[1].pack(cw, self.mode, self.cyclic_target())
         key = self.target_position
         if key != self._r2_key:
             self._r2_key = key
@@ -414,6 +408,14 @@ class Cia402Drive:
             if refresh or self._last_r.get(n) != data:
                 self._last_r[n] = data
                 self._send(self.rpdo_cob[n], data, t)
+
+    def cyclic_target(self) -> int:
+        """The cyclic set-point in drive units: per mille of rated force (CST) or velocity increments."""
+        cfg = self.cfg
+        if self.mode == CST:
+            cyc = int(round(cfg.direction * self.target / cfg.rated_torque * 1000.0))
+            return -32768 if cyc < -32768 else (32767 if cyc > 32767 else cyc)
+        return int(round(cfg.direction * self.target / cfg.velocity_unit))
 
     def _send(self, cob: int, data: bytes, t: float) -> None:
         try:

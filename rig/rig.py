@@ -116,6 +116,10 @@ class Rig:
         if cfg.log_raw:
             self.loadcell.raw = []
         self._build_dispatch()
+        self._init_run_state()
+
+    def _init_run_state(self) -> None:
+        """The command, safe-state latch and counters of a rig not yet started."""
         self.cmd = Command()
         self.t0 = 0.0
         self.started = False
@@ -127,6 +131,7 @@ class Rig:
         self._lock = threading.RLock()
         self._bg: threading.Thread | None = None
         self._bg_stop = False
+        self._in_service = False
 
     # ---- buses ----------------------------------------------------------------------------------
     def _sender(self, bus_name: str):
@@ -463,6 +468,10 @@ class Rig:
                 self.safe_state()
         except Exception as e:  # noqa: BLE001 - closing must not mask the run's result
             log.warning("rig: safe state at close failed: %s", e)
+        self._release()
+
+    def _release(self) -> None:
+        """Close the load-cell port, the buses and the backend."""
         self.loadcell.close()
         for b in self.buses.values():
             try:

@@ -335,7 +335,7 @@ def test_lab_path_against_free_running_devices():
     th.start()
     data = sim_cfg.model_dump()
     data.update(kind="lab")
-    del data["sim"]
+    del data["sim"], data["transport"]
     data["buses"] = {"ecu": {"interface": "virtual", "channel": chans["ecu"]},
                      "drives": {"interface": "virtual", "channel": chans["drives"]}}
     data["loadcell"]["port"] = world.loadcell_port

@@ -33,6 +33,9 @@ class SimRigConfig(RigConfig):
     :class:`rig.sim.config.SimConfig`)."""
 
     kind: Literal["sim"] = "sim"
+    #: "protocol": the drivers over CAN, CANopen and a serial line to the emulated devices;
+    #: "direct": decoded signals straight to the devices (`rig.sim.direct`), no frames, no bytes
+    transport: Literal["protocol", "direct"] = "protocol"
     sim: SimConfig = Field(default_factory=SimConfig)
 
 

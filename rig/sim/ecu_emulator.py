@@ -35,6 +35,15 @@ ASSIST, OVERRIDE, RAMP_OUT, FAULT = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
 
 
+def wrap_phi(phi: float) -> tuple[float, int]:
+    """Rotor angle (rad) -> (angle within the turn, turns), as the sensor frame carries it."""
+    turns = math.floor(phi / _TWO_PI)
+    wrapped = phi - turns * _TWO_PI
+    if wrapped >= _TWO_PI - 4.8e-5:  # rounds up to 2*pi: carry into the turn count
+        wrapped, turns = 0.0, turns + 1
+    return wrapped, turns
+
+
 class EcuEmulator:
     def __init__(self, bus: can.BusABC, dbc_path, ecu_cfg, emu_cfg, i_pi: float, i_APA: float,
                  T_em_max: float):
@@ -95,17 +104,19 @@ class EcuEmulator:
                 self.rejected += 1
                 self.t_cnt_err = t
                 continue
-            self.t_valid = t
-            enable = bool(v[self._ov["OverrideEnable"]])
-            T = float(v[self._ov["T_override"]])
-            if abs(T) > self.T_em_max:
-                T = math.copysign(self.T_em_max, T)
-                self.t_clipped = t
-            if enable:
-                self.state = OVERRIDE
-                self.T_req = T
-            elif self.state == OVERRIDE:
-                self._ramp_out()
+            self.accept(t, bool(v[self._ov["OverrideEnable"]]), float(v[self._ov["T_override"]]))
+
+    def accept(self, t: float, enable: bool, T: float) -> None:
+        """A valid override command (enable, T_override in Nm) received at t."""
+        self.t_valid = t
+        if abs(T) > self.T_em_max:
+            T = math.copysign(self.T_em_max, T)
+            self.t_clipped = t
+        if enable:
+            self.state = OVERRIDE
+            self.T_req = T
+        elif self.state == OVERRIDE:
+            self._ramp_out()
 
     def _ramp_out(self) -> None:
         self.state = RAMP_OUT
@@ -174,11 +185,7 @@ class EcuEmulator:
     def transmit(self, t: float, meas: dict) -> None:
         if self.silent:
             return
-        phi = meas["phi_rot"]
-        turns = math.floor(phi / _TWO_PI)
-        wrapped = phi - turns * _TWO_PI
-        if wrapped >= _TWO_PI - 4.8e-5:  # rounds up to 2*pi: carry into the turn count
-            wrapped, turns = 0.0, turns + 1
+        wrapped, turns = wrap_phi(meas["phi_rot"])
         self._send(self.c_s1, 0, self.c_s1.encode(0, 0, meas["T_sen"], meas["T_em"], meas["omega_rot"]))
         self._send(self.c_s2, 1, self.c_s2.encode(0, 0, wrapped, turns, meas["temp"]))
         if t >= self.t_next_status - 1e-9:

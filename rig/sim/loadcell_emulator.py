@@ -28,8 +28,48 @@ from rig.sim.protocol_epsrigsim import MemoryLine
 LINKS = ("pty", "url")
 
 
-class LoadcellEmulator:
+class LoadcellAmplifier:
+    """What the amplifier does with the measured force, whatever the line: tare (the mean of the
+    next n samples, subtracted from then on), the sample rate, the sample counter, the overload bit."""
+
+    def __init__(self, overload: float):
+        self.overload = float(overload)
+        self.rate = 1000.0
+        self.streaming = False
+        self.seq = 0
+        self.n_due = 0.0
+        self.tare_offset = 0.0
+        self.tared = False
+        self.tare_n = 0
+        self.tare_acc: list[float] = []
+        self.dropout = False
+
+    def samples(self, F_meas: float, dt: float) -> list[tuple[int, float, int]]:
+        """The samples (seq, F in N, status bits) taken in a tick of dt; none while not streaming."""
+        if self.tare_n:
+            self.tare_acc.append(F_meas)
+            if len(self.tare_acc) >= self.tare_n:
+                self.tare_offset = sum(self.tare_acc) / len(self.tare_acc)
+                self.tare_n = 0
+                self.tared = True
+        if not self.streaming:
+            return []
+        self.n_due += self.rate * dt
+        out = []
+        while self.n_due >= 1.0 - 1e-9:
+            self.n_due -= 1.0
+            status = ((P.ST_OVERLOAD if abs(F_meas) > self.overload else 0)
+                      | (P.ST_TARED if self.tared else 0) | (P.ST_TARING if self.tare_n else 0))
+            out.append((self.seq, F_meas - self.tare_offset, status))
+            self.seq = (self.seq + 1) & 0xFFFF
+        return out
+
+
+class LoadcellEmulator(LoadcellAmplifier):
+    """The amplifier on a serial line (module docstring)."""
+
     def __init__(self, baudrate: int, overload: float, seed: int = 0, link: str = "pty"):
+        super().__init__(overload)
         if link not in LINKS:
             raise ValueError(f"load-cell link {link!r} unknown (known: {', '.join(LINKS)})")
         self.link = link
@@ -49,19 +89,9 @@ class LoadcellEmulator:
             self._rx_poll.register(self.master, select.POLLIN)
             self.port = os.ttyname(self.slave)
         self.baudrate = int(baudrate)
-        self.overload = float(overload)
         self.parser = P.FrameParser()
-        self.rate = 1000.0
-        self.streaming = False
-        self.seq = 0
-        self.n_due = 0.0
-        self.tare_offset = 0.0
-        self.tared = False
-        self.tare_n = 0
-        self.tare_acc: list[float] = []
         self.bytes_written = 0
         self.rng = np.random.default_rng(np.random.PCG64(seed ^ 0x10AD))
-        self.dropout = False
         self.garbage_until = -1.0
         self._closed = False
 
@@ -148,30 +178,14 @@ class LoadcellEmulator:
         """Emit the DATA frames due in this tick (rate / fs per tick, accumulated)."""
         if self.dropout:
             return
-        if self.tare_n:
-            self.tare_acc.append(F_meas)
-            if len(self.tare_acc) >= self.tare_n:
-                self.tare_offset = sum(self.tare_acc) / len(self.tare_acc)
-                self.tare_n = 0
-                self.tared = True
-        if not self.streaming:
+        due = self.samples(F_meas, dt)
+        if not due:
             self._garbage(t)
             return
-        self.n_due += self.rate * dt
-        out = b""
-        while self.n_due >= 1.0 - 1e-9:
-            self.n_due -= 1.0
-            F = F_meas - self.tare_offset
-            status = ((P.ST_OVERLOAD if abs(F_meas) > self.overload else 0)
-                      | (P.ST_TARED if self.tared else 0) | (P.ST_TARING if self.tare_n else 0))
-            out += P.encode_data(self.seq, F, status)
-            self.seq = (self.seq + 1) & 0xFFFF
-        if out:
-            if t < self.garbage_until:
-                out = self._corrupt(out)
-            self._write(out)
-        else:
-            self._garbage(t)
+        out = b"".join(P.encode_data(seq, F, status) for seq, F, status in due)
+        if t < self.garbage_until:
+            out = self._corrupt(out)
+        self._write(out)
 
     def _garbage(self, t: float) -> None:
         if t < self.garbage_until:

@@ -37,6 +37,16 @@ if TYPE_CHECKING:
     from rig.sim.backend import SimRigConfig
 
 
+def physics_step(plant: Plant, ecu, lm, robot, meas: dict, t: float, dt: float) -> dict:
+    """Steps 3-4 of a tick: the devices' actuator outputs from the last measurement, the physics;
+    returns the new measurement (``Plant.measure()``)."""
+    T_dem = ecu.demand(t, meas["T_sen"], dt)
+    F_lm, _, _ = lm.output(t, meas)
+    _, mode, w_cmd = robot.output(t, meas)
+    plant.step(dt, T_dem, F_lm, mode, w_cmd)
+    return plant.measure()
+
+
 class World:
     def __init__(self, cfg: SimRigConfig, seed: int, faults, channels: dict[str, str], clock,
                  bus_factory=None, loadcell_link: str = "pty"):
@@ -91,12 +101,7 @@ class World:
         robot.process_rx(t)
         lc.process_rx(t)
         dt = self.dt
-        meas = self.meas
-        T_dem = ecu.demand(t, meas["T_sen"], dt)
-        F_lm, _, _ = lm.output(t, meas)
-        _, mode, w_cmd = robot.output(t, meas)
-        self.plant.step(dt, T_dem, F_lm, mode, w_cmd)
-        self.meas = meas = self.plant.measure()
+        self.meas = meas = physics_step(self.plant, ecu, lm, robot, self.meas, t, dt)
         t1 = t + dt
         ecu.transmit(t1, meas)
         lm.after_step(t1, meas["x_r"], None)

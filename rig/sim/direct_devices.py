@@ -1,0 +1,304 @@
+"""The devices of the signal-level simulated rig (``rig.sim.direct``): the rig's device clients and
+the emulated devices exchange decoded values, no frames and no bytes.
+
+Each client has the attributes and methods of its protocol driver that the rig reads and commands
+(`rig.ecu.EcuClient`, `rig.cia402.Cia402Drive`, `rig.loadcell.LoadcellClient`), so `rig.rig.Rig`'s
+tick, safe-state and reading code runs unchanged on top. What the protocol would round is rounded
+here the same way: CAN signals to their DBC scale and raw range, drive values to their increments
+(position, velocity, per mille of rated force), the load cell to its 1 mN. The device behaviour is the
+emulators' own (`EcuEmulator`'s override/assist state machine, the CiA 402 emulators' state machine,
+modes, loops and faults); what a value does in a tick is taken over at the same point of the tick
+as the protocol's (after the scheduled faults, before the physics), and sensor values reach the
+client when their frames would: after the tick (ECU, drives) or one tick later (the serial link).
+"""
+
+from __future__ import annotations
+
+import math
+
+import canopen
+from canopen.emcy import EmcyError
+
+from epsrig.errors import EpsrigError
+from rig import loadcell_protocol as P
+from rig.cia402 import Cia402Drive
+from rig.cia402_states import (
+    CW_FAULT_RESET,
+    CW_IMMEDIATE,
+    CW_NEW_SETPOINT,
+    FAULT,
+    MODE_NAMES,
+    NMT_OPERATIONAL,
+    OE,
+    PP,
+    controlword_towards,
+    state_of,
+)
+from rig.ecu import EcuClient, RigFault
+from rig.sim.drives.linear_motor import LinearMotorEmulator
+from rig.sim.drives.steering_robot import SteeringRobotEmulator
+from rig.sim.ecu_emulator import wrap_phi
+from rig.sim.loadcell_emulator import LoadcellAmplifier
+
+_TWO_PI = 2.0 * math.pi
+
+
+def quantiser(signal):
+    """The physical value a DBC signal carries for a value v: rounded to the scale, saturated to
+    the raw range, as `rig.e2e.FrameCodec` encodes and decodes it."""
+    n, scale, offset = signal.length, float(signal.scale), float(signal.offset)
+    lo = -(1 << (n - 1)) if signal.is_signed else 0
+    hi = (1 << (n - 1)) - 1 if signal.is_signed else (1 << n) - 1
+
+    def q(v: float) -> float:
+        r = int(round((v - offset) / scale))
+        r = lo if r < lo else (hi if r > hi else r)
+        return r * scale + offset
+    return q
+
+
+def _no_frames(msg) -> None:
+    raise AssertionError("the signal-level rig sends no frames")
+
+
+def _quantisers(codec) -> dict:
+    return {s.name: quantiser(s) for s in codec.message.signals}
+
+
+class DirectEcu(EcuClient):
+    """The ECU client (`EcuClient`'s values and override clamp) on the emulated ECU (`EcuEmulator`
+    with no bus): the override command goes to its state machine every ``override_period``, the
+    sensor values come back DBC-rounded."""
+
+    def __init__(self, emu, cfg, dbc_path, clock, faults: list):
+        super().__init__(None, cfg, dbc_path, clock, tx=_no_frames, faults=faults)
+        self.emu = emu
+        q_ov, q1, q2 = _quantisers(emu.c_ov), _quantisers(emu.c_s1), _quantisers(emu.c_s2)
+        self._q_T = q_ov["T_override"]
+        self._q = (q1["T_sen"], q1["T_em"], q1["omega_rot"], q2["phi_rot_wrapped"], q2["phi_rot_turns"],
+                   q2["temp"])
+        self._pending: tuple[bool, float] | None = None
+
+    def transmit(self, t: float) -> None:
+        if t < self._t_next_tx - 1e-9:
+            return
+        self._t_next_tx = t + self.cfg.override_period
+        self._pending = (self.enable, self._q_T(self.T_override))
+        self.stats["tx"] += 1
+
+    def take_over(self, t: float) -> None:
+        """The ECU acts on the command of this tick (what its receive path does with a valid frame)."""
+        p, self._pending = self._pending, None
+        if p is not None and not self.emu.silent:
+            self.emu.accept(t, *p)
+
+    def receive(self, t: float, meas: dict) -> None:
+        """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick."""
+        emu = self.emu
+        if emu.silent:
+            return
+        q = self._q
+        wrapped, turns = wrap_phi(meas["phi_rot"])
+        self.T_sen, self.T_em, self.omega_rot = q[0](meas["T_sen"]), q[1](meas["T_em"]), q[2](meas["omega_rot"])
+        self.phi_rot = _TWO_PI * q[4](turns) + q[3](wrapped)
+        self.temp = q[5](meas["temp"])
+        self.t_s1 = self.t_s2 = t
+        if t >= emu.t_next_status - 1e-9:
+            emu.t_next_status = t + emu.status_period
+            self.override_state = emu.state
+            self.fault_bits = emu.fault_bits(t)
+            self.t_status = t
+
+
+class _NoFrames:
+    """A drive emulator that sends nothing: its actual values are read by the client after each tick
+    and its emergency messages go to `on_emcy` (code, error register)."""
+
+    on_emcy = None
+
+    def _transmit(self, t: float) -> None:
+        """No TPDOs, no heartbeat: the client reads the values."""
+
+    def _emcy(self, code: int) -> None:
+        self.error_code = code
+        reg = 0x01 | {0x2: 0x02, 0x3: 0x04, 0x4: 0x08, 0x8: 0x10}.get(code >> 12, 0x80)
+        self.error_register = reg
+        if self.on_emcy is not None:
+            self.on_emcy(code, reg)
+
+
+class DirectLinearMotor(_NoFrames, LinearMotorEmulator):
+    pass
+
+
+class DirectSteeringRobot(_NoFrames, SteeringRobotEmulator):
+    pass
+
+
+class DirectDrive(Cia402Drive):
+    """The CiA 402 client on an emulated drive: the driver's command and supervision logic (wanted
+    state -> controlword per tick, fault messages from the state, EMCY and limit switches), the
+    set-points and actual values in drive increments written to / read from the drive's objects."""
+
+    def __init__(self, name: str, kind: str, emu, cfg, eds_path, clock, faults: list):
+        super().__init__(name, kind, canopen.Network(), cfg, eds_path, clock, faults)
+        self.emu = emu
+        emu.on_emcy = self._emcy
+        self._set = [emu.rpdo_setter(i, 0) for i in (0x607A, 0x6040, 0x6060, 0x6071 if self.is_lm else 0x60FF)]
+        g = emu.tpdo_getter
+        self._get = (g(0x6041, 0), g(0x6064, 0), g(0x6077 if self.is_lm else 0x2100, 0), g(0x606C, 0),
+                     g(0x60FD, 0))
+        self._pending: tuple | None = None
+        self._last: tuple | None = None
+        self._n_sync = 0
+        self._hb_period = float(cfg.heartbeat_period)
+        # increments -> SI, the protocol driver's factors (the same products, the same rounding)
+        d = cfg.direction
+        self._k = (d * cfg.position_unit, cfg.position_offset,
+                   d * cfg.rated_torque * 1e-3 if self.is_lm else 10.0 * d * cfg.velocity_unit,
+                   d * cfg.velocity_unit)
+
+    def _emcy(self, code: int, register: int) -> None:
+        self._on_emcy(EmcyError(code, register, b"", self.clock.now()))
+
+    def configure(self, wait_until) -> None:
+        """The drive parameters, mode and state machine to OPERATION ENABLED (what the protocol
+        driver writes over SDO, written to the drive's object dictionary)."""
+        cfg, emu = self.cfg, self.emu
+        who = f"{self.name} (node {cfg.node_id})"
+        od = emu.node.sdo
+        uv = cfg.velocity_unit
+        writes = {0x1017: int(round(cfg.heartbeat_period * 1000)), 0x6076: int(round(cfg.rated_torque * 1000)),
+                  0x6072: min(0xFFFF, int(round(cfg.max_torque / cfg.rated_torque * 1000))),
+                  0x6081: int(round(cfg.profile_velocity / uv)), 0x6083: int(round(cfg.profile_acceleration / uv)),
+                  0x6084: int(round(cfg.profile_acceleration / uv)),
+                  0x6085: int(round(cfg.quick_stop_deceleration / uv)), 0x605A: int(cfg.quick_stop_option)}
+        if 0x2010 in emu.od:
+            writes[0x2010] = int(round(cfg.sync_watchdog * 1000))
+        if self.is_lm:
+            writes[0x6087] = int(round(cfg.force_slope / cfg.rated_torque * 1000))
+        for idx, v in writes.items():
+            od[idx].raw = v
+        emu.process_rx(self.clock.now())  # the drive re-reads its parameters
+        self._set[2](self.mode)
+        if emu.mode_display != self.mode:
+            raise EpsrigError(f"{who}: mode of operation {MODE_NAMES[self.mode]} not confirmed")
+        for _ in range(8):
+            st = state_of(emu.statusword())
+            if st == OE:
+                break
+            self._set[1](self._towards_oe(st))
+        self._set_statusword(emu.statusword())
+        if self.state != OE:
+            raise EpsrigError(f"{who}: start-up failed: state {self.state}")
+        self.configured = True
+        self.nmt_state = NMT_OPERATIONAL
+        self.t_heartbeat = self.clock.now()
+
+    def _towards_oe(self, st: str) -> int:
+        return CW_FAULT_RESET if st == FAULT else controlword_towards(st, OE)
+
+    def transmit(self, t: float) -> None:
+        """The set-points of this tick, taken over by the drive at the tick (on change, and every
+        50 ms as the protocol driver refreshes its RPDOs)."""
+        if not self.configured:
+            return
+        cw = self._controlword()
+        if self.mode == PP and self._pp_toggle:
+            cw |= CW_NEW_SETPOINT | CW_IMMEDIATE
+            self._pp_toggle = False
+        vals = (self._from_pos(self.target_position), cw, self.mode, self.cyclic_target())
+        refresh = t >= self._t_refresh
+        if refresh:
+            self._t_refresh = t + 0.05
+        if refresh or vals != self._last:
+            self._last = vals
+            self._pending = vals
+
+    def take_over(self) -> None:
+        p, self._pending = self._pending, None
+        if p is not None:
+            for setter, v in zip(self._set, p, strict=True):
+                setter(v)
+
+    def receive(self, t: float) -> None:
+        """The actual values the drive's TPDOs carry after the tick (TPDO1 every tick, TPDO2 every
+        10th), and its heartbeat."""
+        k_x, x0, k_2, k_v = self._k
+        g = self._get
+        sw = g[0]()
+        if sw != self.statusword:
+            self._set_statusword(sw)
+        self.position = g[1]() * k_x + x0
+        if self.is_lm:
+            self.torque = g[2]() * k_2
+        else:
+            self.velocity = g[2]() * k_2
+        self.t_tpdo[1] = t
+        self._n_sync += 1
+        if self._n_sync >= 10:
+            self._n_sync = 0
+            if self.is_lm:
+                self.velocity = g[3]() * k_v
+            di = g[4]()
+            if di != self.digital_inputs:
+                self._set_inputs(di)
+            self.t_tpdo[2] = t
+        if t - self.t_heartbeat >= self._hb_period - 1e-9:
+            self.t_heartbeat = t
+
+
+class DirectLoadcell(LoadcellAmplifier):
+    """The load-cell client and its amplifier in one: the amplifier's tare, rate, overload bit and
+    dropout (`LoadcellAmplifier`); a sample, rounded to the DATA frame's 1 mN, reaches the client one
+    tick after it was taken, as over the serial link."""
+
+    port_path = "(signal-level)"
+
+    def __init__(self, cfg, overload: float, clock, faults: list):
+        super().__init__(overload)
+        self.cfg, self.clock, self.faults = cfg, clock, faults
+        self.raw = None
+        self.F_r = math.nan
+        self.status = 0
+        self.t_update = -math.inf
+        self.stats = {"frames": 0, "lost_samples": 0, "garbage_bytes": 0, "crc_errors": 0, "overload": 0}
+        self._sent: list[tuple[int, float, int]] = []  # the samples of the last tick
+
+    def open(self) -> None:
+        """Nothing to open."""
+
+    def close(self) -> None:
+        """Nothing held."""
+
+    def start(self, wait_until) -> None:
+        cfg = self.cfg
+        r = int(round(cfg.rate))
+        if not (1 <= r <= 2000 and r * P.DATA_FRAME_BYTES * 10 <= cfg.baudrate):
+            raise EpsrigError("loadcell: SET_RATE refused (code 2); check loadcell.rate / baudrate")
+        self.rate = float(r)
+        self.streaming, self.n_due = True, 0.0
+        if cfg.tare_on_start:
+            n = cfg.tare_samples
+            self.tare_n, self.tare_acc = n, []
+            wait_until(lambda: bool(self.status & P.ST_TARED) and not self.status & P.ST_TARING,
+                       max(cfg.command_timeout, 4 * n / cfg.rate), "loadcell: tare did not complete")
+
+    def transmit(self, t: float, F_meas: float, dt: float) -> None:
+        if not self.dropout:
+            self._sent += self.samples(F_meas, dt)
+
+    def poll(self, t: float) -> int:
+        """The samples sent during the previous tick arrive now."""
+        due, self._sent = self._sent, []
+        for _seq, F, status in due:
+            mN = int(round(F * 1000.0))
+            mN = -0x80000000 if mN < -0x80000000 else (0x7FFFFFFF if mN > 0x7FFFFFFF else mN)
+            self.F_r = mN * 1e-3 * self.cfg.scale
+            if status & P.ST_OVERLOAD and not self.status & P.ST_OVERLOAD:
+                self.stats["overload"] += 1
+                self.faults.append(RigFault(self.clock.now(), "loadcell", "overload", "amplifier reports overload"))
+            self.status = status
+            self.t_update = t
+            self.stats["frames"] += 1
+        return len(due)
