@@ -33,9 +33,8 @@ class SimRigConfig(RigConfig):
     :class:`rig.sim.config.SimConfig`)."""
 
     kind: Literal["sim"] = "sim"
-    #: "protocol": the drivers over CAN, CANopen and a serial line to the emulated devices;
-    #: "direct": decoded signals straight to the devices (`rig.sim.direct`), no frames, no bytes
-    transport: Literal["protocol", "direct"] = "protocol"
+    transport: Literal["protocol", "direct"] = "protocol"  # "protocol": the drivers over CAN, CANopen
+    #                                                        and serial; "direct": decoded signals, no frames
     sim: SimConfig = Field(default_factory=SimConfig)
 
 
