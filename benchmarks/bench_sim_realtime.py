@@ -1,49 +1,97 @@
-"""`sim_realtime_factor` and `realtime_lateness_p99_ms`.
+"""`sim_realtime_factor`, `sim_direct_realtime_factor`, the load-cell link and `realtime_lateness_p99_ms`.
 
 * `sim_realtime_factor`: a 60 s sine sweep through the full stack (drivers, simulated devices and
-  plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep: seconds of
-  rig time per second of wall time, the better of two runs. Target >= 10 (the peer).
-* `loadcell_pty_us`: the kernel floor of the lockstep load-cell link - one 12-byte DATA frame
-  written to the pty master and read from the slave (opened with pyserial, like the driver) with
-  ~100 us of other work in between, as in a tick - against the 100 us a tick may take for a factor
-  of 10 (ratio = the share of that budget the pty takes before any Python runs).
-* `realtime_lateness_p99_ms`: the same sweep with `--realtime` (monotonic clock, 1 kHz): p99 of the
-  tick start lateness against its deadline. Target <= 1 ms (the peer), and no watchdog trip (the run
-  must complete).
+  plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep, the load
+  cell on its in-memory pyserial URL line (the default): seconds of rig time per second of wall time,
+  the better of two runs. The same sweep with the load cell on a pty (``pty_runs``) is measured in the
+  same run, alternating, as the before/after pair. Target >= 8 (10 the goal).
+* `sim_direct_realtime_factor`: the same sweep on the signal-level rig (``--rig sim-direct``: same
+  plant, engine, estimator and logging, no frames or bytes), better of two runs. Target >= 50.
+* `loadcell_link_pty_us`, `loadcell_link_url_us`: the lockstep load-cell link per tick - one 12-byte
+  DATA frame written by the emulator's side and read by the driver's side (pty: the master fd written,
+  the slave opened with pyserial and read through its fd, like the driver; URL: the in-memory line
+  and pyserial's ``Serial.read`` of the handler), with ~100 us of other work in between, as in a tick.
+* Peer of all four: the plant alone (`Plant.step` + `measure` once per 1 ms tick from Python, what
+  the worlds call), measured in this run: the ratio is the value over the plant's (x: the share of
+  the plant's speed the whole rig keeps; us: the link's cost in plant ticks). Targets are kept as
+  ``target``.
+* `realtime_lateness_p99_ms`: the same sweep with `--realtime` (monotonic clock, 1 kHz, load cell on
+  the pty): p99 of the tick start lateness against its deadline. Target <= 1 ms (the peer), and no
+  watchdog trip (the run must complete).
 """
 
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
 
 
-def _sweep(tmp: Path, T: float, realtime: bool, tag: str):
+def _sweep(tmp: Path, T: float, realtime: bool, tag: str, rig: str = "sim", link: str | None = None):
     from procedures.session import run_procedure
 
     return run_procedure("sine-sweep", sets=[f"T_sweep={T - 1.0}", "t_pre=0.5", "t_post=0.5", "t_fade=0.25"],
-                         path=tmp / f"{tag}.mcap", live=False, progress=False, realtime=realtime)
+                         rig=rig, path=tmp / f"{tag}.mcap", live=False, progress=False, realtime=realtime,
+                         loadcell_link=link)
 
 
-def _pty_us(n: int) -> float:
+def _plant_factor(T: float) -> float:
+    """The plant alone, once per tick from Python: simulated s per wall s (best of 3)."""
+    import math
+
+    from rig.sim.config import SimConfig
+    from rig.sim.plant import Plant
+
+    dt = 1e-3
+    best = 0.0
+    for _ in range(3):
+        plant = Plant(SimConfig(), 0, dt=dt)
+        n = int(T / dt)
+        t0 = time.perf_counter()
+        for k in range(n):
+            F = 750.0 * math.sin(0.002 * k)
+            plant.step(dt, -F / 7000.0, F, 1, 0.2)
+            plant.measure()
+        best = max(best, n * dt / (time.perf_counter() - t0))
+    return best
+
+
+def _link_us(n: int, link: str) -> float:
     import os
-    import time
 
     import serial
 
     from rig.sim.loadcell_emulator import LoadcellEmulator
 
-    emu = LoadcellEmulator(460800, overload=1e9)  # the simulated rig's pty pair (raw, master non-blocking)
-    port = serial.Serial(emu.slave_path, 460800, timeout=0)  # opened like rig.loadcell does
-    fd = port.fileno()
-    os.set_blocking(fd, False)
+    emu = LoadcellEmulator(460800, overload=1e9, link=link)  # the simulated rig's line of that kind
+    port = serial.serial_for_url(emu.port, 460800, timeout=0)  # opened like rig.loadcell does
+    if link == "pty":
+        fd = port.fileno()
+        os.set_blocking(fd, False)
+
+        def write(b):
+            os.write(emu.master, b)
+
+        def read():
+            try:
+                return len(os.read(fd, 4096))
+            except BlockingIOError:
+                return 0
+    else:
+        buf = emu.line.to_driver
+
+        def write(b):
+            buf.extend(b)
+
+        def read():
+            return len(port.read(65536))
     frame = bytes(12)
     pc = time.perf_counter
     cost = 0.0
     try:
         for _ in range(n):
             a = pc()
-            os.write(emu.master, frame)
+            write(frame)
             b = pc()
             end = b + 100e-6
             while pc() < end:  # the rest of a tick
@@ -51,10 +99,7 @@ def _pty_us(n: int) -> float:
             c = pc()
             got = 0
             while got < len(frame):
-                try:
-                    got += len(os.read(fd, 4096))
-                except BlockingIOError:
-                    pass
+                got += read()
             cost += (b - a) + (pc() - c)
     finally:
         port.close()
@@ -62,30 +107,47 @@ def _pty_us(n: int) -> float:
     return cost / n * 1e6
 
 
+def _factor(r) -> float:
+    return r.stats["rig_s"] / r.stats["wall_s"]
+
+
 def run(quick: bool = False) -> dict:
     T = 10.0 if quick else 60.0
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         _sweep(tmp, 2.0, False, "warmup")
-        # two lockstep runs, the better one counts: the shared machine's stalls only ever slow a run
-        locks = [_sweep(tmp, T, False, f"lockstep{i}") for i in range(2)]
+        _sweep(tmp, 2.0, False, "warmup-direct", rig="sim-direct")
+        # two runs of each, alternating; the better one counts: the shared machine's stalls only slow a run
+        url, pty, direct = [], [], []
+        for i in range(2):
+            url.append(_sweep(tmp, T, False, f"url{i}", link="url"))
+            pty.append(_sweep(tmp, T, False, f"pty{i}", link="pty"))
+            direct.append(_sweep(tmp, T, False, f"direct{i}", rig="sim-direct"))
         rt = _sweep(tmp, T, True, "realtime")
-    factors = [r.stats["rig_s"] / r.stats["wall_s"] for r in locks]
-    factor = max(factors)
+    plant = _plant_factor(5.0 if quick else 20.0)
+    plant_us = 1e3 / plant  # us of wall time per 1 ms tick
+    peer = f"plant alone {plant:.0f} x"
+    f_url, f_pty, f_dir = ([_factor(r) for r in rs] for rs in (url, pty, direct))
+    n = 500 if quick else 3000
+    link = {k: _link_us(n, k) for k in ("pty", "url")}
     p99 = rt.stats.get("clock_lateness_ms_p99", rt.stats["lateness_ms_p99"])
-    pty = _pty_us(500 if quick else 3000)
-    return {
-        "loadcell_pty_us": {"value": round(pty, 2), "unit": "us/tick", "peer": "100 us tick budget at 10x",
-                            "ratio": round(pty / 100.0, 3)},
-        "sim_realtime_factor": {"value": round(factor, 2), "unit": "x", "peer": "target 10",
-                                "ratio": round(factor / 10.0, 3),
-                                "completed": all(r.code == 0 for r in locks),
-                                "runs": [round(f, 2) for f in factors]},
-        "realtime_lateness_p99_ms": {"value": round(p99, 4), "unit": "ms", "peer": "target 1 ms",
-                                     "ratio": round(p99 / 1.0, 3), "completed": rt.code == 0,
-                                     "exit_reason": rt.reason,
-                                     "max_ms": round(rt.stats.get("lateness_ms_max", float("nan")), 3)},
-    }
+    out = {
+        f"loadcell_link_{k}_us": {"value": round(v, 2), "unit": "us/tick", "peer": f"plant alone {plant_us:.1f} us/tick",
+                                  "ratio": round(v / plant_us, 3)}
+        for k, v in link.items()}
+    out["sim_realtime_factor"] = {"value": round(max(f_url), 2), "unit": "x", "peer": peer,
+                                  "ratio": round(max(f_url) / plant, 4), "target": 8.0,
+                                  "completed": all(r.code == 0 for r in url), "runs": [round(f, 2) for f in f_url],
+                                  "pty_value": round(max(f_pty), 2), "pty_runs": [round(f, 2) for f in f_pty]}
+    out["sim_direct_realtime_factor"] = {"value": round(max(f_dir), 2), "unit": "x", "peer": peer,
+                                         "ratio": round(max(f_dir) / plant, 4), "target": 50.0,
+                                         "completed": all(r.code == 0 for r in direct),
+                                         "runs": [round(f, 2) for f in f_dir]}
+    out["realtime_lateness_p99_ms"] = {"value": round(p99, 4), "unit": "ms", "peer": "target 1 ms",
+                                       "ratio": round(p99 / 1.0, 3), "completed": rt.code == 0,
+                                       "exit_reason": rt.reason,
+                                       "max_ms": round(rt.stats.get("lateness_ms_max", float("nan")), 3)}
+    return out
 
 
 if __name__ == "__main__":
