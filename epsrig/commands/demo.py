@@ -28,6 +28,9 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed of the effect draw and of the rig")
     p.add_argument("--effect", default=None, help=f"hide this effect instead of a random one of {', '.join(DEMO_EFFECTS)}")
     p.add_argument("--no-live", action="store_true", help="no rerun live view")
+    p.add_argument("--rig", choices=("sim-direct", "sim"), default="sim-direct",
+                   help="simulated rig: 'sim-direct' (default: signal level, the same signals many times "
+                        "faster; no protocol matters in this story) or 'sim' (CAN, CANopen and serial)")
     p.set_defaults(func=handler)
 
 
@@ -48,9 +51,14 @@ def handler(args) -> int:
     live = not args.no_live
 
     def run(proc, kv, name, params=None, live_view=False):
-        return _run(out, rig_sets, proc, kv, name, params, live_view)
+        return _run(out, args.rig, rig_sets, proc, kv, name, params, live_view)
 
     say(f"epsrig demo: simulated rig with one hidden effect (seed {seed}); output in {out}")
+    if args.rig == "sim-direct":
+        say("rig: sim-direct, the signal-level simulated rig (the same plant and decoded signals, no CAN "
+            "frames or serial bytes: protocols do not matter here); --rig sim runs the full protocol stack")
+    else:
+        say("rig: sim, the simulated rig through the drivers over CAN, CANopen and serial")
     pre = run("preload-id", {**PRELOAD, **EXTRA.get(hidden, {})}, "1-preload-id")
     base_path, P_base = _fit_base(pre, out)
     sw1 = run("sine-sweep", SWEEP, "2-sine-sweep", params=str(base_path), live_view=live)
@@ -66,15 +74,16 @@ def handler(args) -> int:
     return 0 if verdict == hidden else 1
 
 
-def _run(out, rig_sets: list[str], proc: str, kv: dict, name: str, params=None, live_view=False) -> str:
-    """One procedure run on the simulated rig with the hidden effect; the log's path."""
+def _run(out, rig: str, rig_sets: list[str], proc: str, kv: dict, name: str, params=None,
+         live_view=False) -> str:
+    """One procedure run on simulated rig `rig` with the hidden effect; the log's path."""
     from epsrig.cli import say
     from epsrig.errors import EpsrigError
     from procedures.session import run_procedure
 
     sets = [f"{k}={v}" for k, v in kv.items()] + rig_sets
-    say(f"\n== epsrig run {proc} ({name})")
-    res = run_procedure(proc, sets=sets, path=out / f"{name}.mcap", live=live_view, progress=None,
+    say(f"\n== epsrig run {proc} --rig {rig} ({name})")
+    res = run_procedure(proc, sets=sets, rig=rig, path=out / f"{name}.mcap", live=live_view, progress=None,
                         params_path=params)
     if res.code != 0:
         raise EpsrigError(f"demo: {proc} did not complete: {res.reason}")
