@@ -23,7 +23,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist worksteal  # two workers (pytest-xdist); simulated logs are shared
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks --write-docs
