@@ -13,13 +13,20 @@
 
 Keyword arguments are procedure parameters (`--set` keys, values as Python numbers/lists/strings);
 `sets=[...]` passes raw `--set` strings (e.g. "rig.limits.x_r_soft=0.05"), `faults=[(kind, t)]`
-injects simulator faults, `params=PATH` picks the EPS params file of the online estimator. Runs go
-through `procedures.session.run_procedure` in-process (lockstep virtual clock, no live view), exactly
-what `epsrig run` does, and are cached per session by their arguments in a session temp folder.
+injects simulator faults, `params=PATH` picks the EPS params file of the online estimator, `rig=`
+the simulated rig: "sim" (the protocol rig, the default of `sim_run` / `sim_log`) or "sim-direct"
+(the signal-level rig: the same decoded signals, no frames; what the SHORT presets use, since the
+analysis tests need the physics, not the protocols). Runs go through
+`procedures.session.run_procedure` in-process (lockstep virtual clock, no live view), exactly what
+`epsrig run` does, and are cached by their arguments. `sim_log` logs are built once per test run,
+also across pytest-xdist workers: the first worker that needs one builds it under a file lock in a
+folder all workers share, the others wait and read it.
 """
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
 from pathlib import Path
 
@@ -52,66 +59,90 @@ def _toml_value(v) -> str:
 
 
 class _SimLogs:
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, shared: Path):
         self.root = root
+        self.shared = shared  # the same folder for every xdist worker of this run
         self.cache: dict = {}
 
+    @staticmethod
+    def _key(procedure, sets, faults, params, rig, kw):
+        set_list = [f"{k}={_toml_value(v)}" for k, v in sorted(kw.items())] + list(sets)
+        return set_list, (procedure, tuple(set_list), tuple(tuple(f) for f in faults), params, rig)
+
     def run(self, procedure: str, *, sets: list[str] | tuple = (), faults=(), params: str | None = None,
-            **kw):
+            rig: str = "sim", **kw):
         from procedures.session import run_procedure
 
-        set_list = [f"{k}={_toml_value(v)}" for k, v in sorted(kw.items())] + list(sets)
-        key = (procedure, tuple(set_list), tuple(tuple(f) for f in faults), params)
+        set_list, key = self._key(procedure, sets, faults, params, rig, kw)
         if key not in self.cache:
             path = self.root / f"{procedure}-{len(self.cache):03d}.mcap"
             self.cache[key] = run_procedure(procedure, sets=set_list, path=path, live=False, progress=False,
-                                            faults=[tuple(f) for f in faults], params_path=params)
+                                            faults=[tuple(f) for f in faults], params_path=params, rig=rig)
         return self.cache[key]
+
+    def log(self, procedure: str, *, sets=(), faults=(), params=None, rig: str = "sim", **kw) -> tuple[Path, int, str]:
+        """(path, exit code, reason) of a run, built by whichever worker asks first."""
+        from procedures.session import run_procedure
+
+        set_list, key = self._key(procedure, sets, faults, params, rig, kw)
+        name = f"{procedure}-{hashlib.sha256(repr(key).encode()).hexdigest()[:16]}"
+        path, done = self.shared / f"{name}.mcap", self.shared / f"{name}.json"
+        with open(self.shared / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not done.exists():
+                res = run_procedure(procedure, sets=set_list, path=path, live=False, progress=False,
+                                    faults=[tuple(f) for f in faults], params_path=params, rig=rig)
+                done.write_text(json.dumps({"code": res.code, "reason": res.reason}))
+        doc = json.loads(done.read_text())
+        return path, doc["code"], doc["reason"]
 
 
 @pytest.fixture(scope="session")
-def _sim_logs(tmp_path_factory) -> _SimLogs:
-    return _SimLogs(tmp_path_factory.mktemp("sim_logs"))
+def _sim_logs(tmp_path_factory, worker_id) -> _SimLogs:
+    base = tmp_path_factory.getbasetemp()
+    shared = (base.parent if worker_id != "master" else base) / "sim_logs_shared"
+    shared.mkdir(exist_ok=True)
+    return _SimLogs(tmp_path_factory.mktemp("sim_logs"), shared)
 
 
 @pytest.fixture(scope="session")
 def sim_run(_sim_logs):
-    """Factory: `sim_run(procedure, faults=(), sets=(), params=None, **params)` → RunResult."""
+    """Factory: `sim_run(procedure, faults=(), sets=(), params=None, rig="sim", **params)` → RunResult."""
     return _sim_logs.run
 
 
 @pytest.fixture(scope="session")
 def sim_log(_sim_logs):
-    """Factory: `sim_log(procedure, **params)` → path of a completed simulated run's MCAP log
+    """Factory: `sim_log(procedure, rig="sim", **params)` → path of a completed simulated run's MCAP log
     (fails the test when the run did not complete)."""
     def make(procedure: str, **kw) -> Path:
-        res = _sim_logs.run(procedure, **kw)
-        if res.code != 0 and not kw.get("faults"):
-            pytest.fail(f"simulated {procedure} run did not complete: {res.reason}")
-        return res.path
+        path, code, reason = _sim_logs.log(procedure, **kw)
+        if code != 0 and not kw.get("faults"):
+            pytest.fail(f"simulated {procedure} run did not complete: {reason}")
+        return path
     return make
 
 
 @pytest.fixture(scope="session")
 def preload_log(sim_log) -> Path:
-    return sim_log("preload-id", **SHORT["preload-id"])
+    return sim_log("preload-id", rig="sim-direct", **SHORT["preload-id"])
 
 
 @pytest.fixture(scope="session")
 def sine_sweep_log(sim_log) -> Path:
-    return sim_log("sine-sweep", **SHORT["sine-sweep"])
+    return sim_log("sine-sweep", rig="sim-direct", **SHORT["sine-sweep"])
 
 
 @pytest.fixture(scope="session")
 def step_log(sim_log) -> Path:
-    return sim_log("step", **SHORT["step"])
+    return sim_log("step", rig="sim-direct", **SHORT["step"])
 
 
 @pytest.fixture(scope="session")
 def freq_response_log(sim_log) -> Path:
-    return sim_log("freq-response", **SHORT["freq-response"])
+    return sim_log("freq-response", rig="sim-direct", **SHORT["freq-response"])
 
 
 @pytest.fixture(scope="session")
 def torque_injection_log(sim_log) -> Path:
-    return sim_log("torque-injection", **SHORT["torque-injection"])
+    return sim_log("torque-injection", rig="sim-direct", **SHORT["torque-injection"])

@@ -61,8 +61,8 @@ def base_params():
 
 
 def _logs(sim_log, sets, pre, params, seed=0):
-    lp = sim_log("preload-id", **{**PRELOAD, **pre}, seed=seed, sets=sets)
-    ls = sim_log("sine-sweep", **SWEEP, seed=seed, sets=sets)
+    lp = sim_log("preload-id", **{**PRELOAD, **pre}, seed=seed, sets=sets, rig="sim-direct")
+    ls = sim_log("sine-sweep", **SWEEP, seed=seed, sets=sets, rig="sim-direct")
     return [read_log(lp, params), read_log(ls, params)]
 
 

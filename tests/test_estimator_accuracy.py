@@ -99,7 +99,7 @@ def test_sine_sweep_online_log_matches_offline(sine_sweep_log):
 
 @pytest.fixture(scope="module")
 def long_step(sim_log):
-    path = sim_log("step", levels=[1000.0, 0.0, -1000.0, 0.0], t_hold=6.5, t_pre=0.5, t_post=0.5)
+    path = sim_log("step", levels=[1000.0, 0.0, -1000.0, 0.0], t_hold=6.5, t_pre=0.5, t_post=0.5, rig="sim-direct")
     r = LogReader(path)
     s = r.signals(SIG)
     holds = [e["t"] for e in r.events if e["kind"] == "step" and e["params"].get("phase") == "hold"]

@@ -38,7 +38,7 @@ def fit_json(argv, capsys) -> dict:
 
 @pytest.fixture(scope="module")
 def default_preload_log(sim_log):
-    return sim_log("preload-id", seed=0)
+    return sim_log("preload-id", seed=0, rig="sim-direct")  # the physics, not the protocols
 
 
 @pytest.mark.slow  # one default preload-id run through the full stack: ~40 s, shared by the next test
