@@ -431,6 +431,11 @@ def check_rig(cfg: RigConfig, seed: int = 0, faults=None, duration: float = DURA
         raise EpsrigError(f"--duration must be > 0 s (got {duration})")
     if faults and cfg.kind != "sim":
         raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
+    from procedures.session import signal_level
+
+    if signal_level(cfg):
+        raise EpsrigError("check: the signal-level rig (transport = 'direct') has no buses or serial port "
+                          "to check; use --rig sim")
     # the files the config names, before any bus opens (a failing open_rig leaves its buses open)
     config_file(cfg.ecu.dbc, "ecu.dbc")
     for n in ("linear_motor", "steering_robot"):

@@ -45,6 +45,11 @@ def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = Non
     return validate(data, model, str(path) + (" (with --set)" if overrides else ""))
 
 
+def signal_level(cfg: RigConfig) -> bool:
+    """The config is of the signal-level simulated rig (no buses, no serial port: `rig.sim.direct`)."""
+    return isinstance(cfg, SimRigConfig) and cfg.transport == "direct"
+
+
 def _merged(base: dict, top: dict) -> dict:
     out = dict(base)
     for k, v in top.items():
@@ -73,7 +78,7 @@ def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
     if specs and not sim:
         raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
     clock = MonotonicClock(cfg.fs) if (realtime or not sim) else VirtualClock(cfg.fs)
-    if sim and cfg.transport == "direct":
+    if signal_level(cfg):
         return DirectRig(cfg, seed, specs, clock)
     link = loadcell_link or ("pty" if realtime else "url")
     backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus, link) if sim else HardwareBackend(cfg)

@@ -89,3 +89,10 @@ def test_transport_key_and_sim_direct_config_agree():
     a, b = load_rig("sim-direct"), load_rig("sim", ['transport="direct"'])
     assert a.transport == b.transport == "direct"
     assert a.model_dump(exclude={"name"}) == b.model_dump(exclude={"name"})
+
+
+def test_check_refuses_the_signal_level_rig():
+    from procedures.check import check_rig
+
+    with pytest.raises(EpsrigError, match="signal-level rig .* no buses or serial port .* --rig sim"):
+        check_rig(load_rig("sim-direct"))
