@@ -82,7 +82,7 @@ def check_faults(specs) -> None:
 class DirectRig(Rig):
     """`rig.rig.Rig` on the signal-level world (module docstring)."""
 
-    def __init__(self, cfg, seed: int = 0, faults=None, clock=None):
+    def __init__(self, cfg, seed: int, faults, clock):
         specs = [parse_fault(f) for f in faults or []]
         check_faults(specs)
         self.cfg = cfg
@@ -100,8 +100,8 @@ class DirectRig(Rig):
         self.ecu = DirectEcu(ecu_emu, cfg.ecu, config_file(cfg.ecu.dbc, "ecu.dbc"), clock, self.faults)
         self.ecu.T_limit = cfg.limits.T_override_max
         drives = []
-        for name, emu_cls in (("linear_motor", DirectLinearMotor), ("steering_robot", DirectSteeringRobot)):
-            dcfg = getattr(cfg, name)
+        for name, dcfg, emu_cls in (("linear_motor", cfg.linear_motor, DirectLinearMotor),
+                                    ("steering_robot", cfg.steering_robot, DirectSteeringRobot)):
             eds = config_file(dcfg.eds, f"{name}.eds")
             emu = emu_cls(self._dead_bus, name, dcfg, eds, dt)
             drives.append(DirectDrive(name, name, emu, dcfg, eds, clock, self.faults))
