@@ -67,8 +67,8 @@ def base_params(sim_log):
 
 
 def _logs(sim_log, sets, pre, params, seed=0):
-    lp = sim_log("preload-id", **{**PRELOAD, **pre}, seed=seed, sets=sets)
-    ls = sim_log("sine-sweep", **SWEEP, seed=seed, sets=sets)
+    lp = sim_log("preload-id", **{**PRELOAD, **pre}, seed=seed, sets=sets, rig="sim-direct")
+    ls = sim_log("sine-sweep", **SWEEP, seed=seed, sets=sets, rig="sim-direct")
     return [prepare_log(lp, params), prepare_log(ls, params)]
 
 

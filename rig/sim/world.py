@@ -37,9 +37,19 @@ if TYPE_CHECKING:
     from rig.sim.backend import SimRigConfig
 
 
+def physics_step(plant: Plant, ecu, lm, robot, meas: dict, t: float, dt: float) -> dict:
+    """Steps 3-4 of a tick: the devices' actuator outputs from the last measurement, the physics;
+    returns the new measurement (``Plant.measure()``)."""
+    T_dem = ecu.demand(t, meas["T_sen"], dt)
+    F_lm, _, _ = lm.output(t, meas)
+    _, mode, w_cmd = robot.output(t, meas)
+    plant.step(dt, T_dem, F_lm, mode, w_cmd)
+    return plant.measure()
+
+
 class World:
     def __init__(self, cfg: SimRigConfig, seed: int, faults, channels: dict[str, str], clock,
-                 bus_factory=None):
+                 bus_factory=None, loadcell_link: str = "pty"):
         self.cfg = cfg
         self.clock = clock
         self.dt = 1.0 / cfg.fs
@@ -56,7 +66,8 @@ class World:
                                       config_file(cfg.linear_motor.eds, "linear_motor.eds"), self.dt)
         self.robot = SteeringRobotEmulator(self.buses["steering_robot"], "steering_robot", cfg.steering_robot,
                                            config_file(cfg.steering_robot.eds, "steering_robot.eds"), self.dt)
-        self.lc = LoadcellEmulator(cfg.loadcell.baudrate, cfg.emulation.loadcell_overload, seed)
+        self.lc = LoadcellEmulator(cfg.loadcell.baudrate, cfg.emulation.loadcell_overload, seed,
+                                   link=loadcell_link)
         self.faults = FaultSchedule(faults)
         self.meas = self.plant.measure()
         self.driver_buses: dict[str, object] = {}  # the rig's endpoints (for bus_off)
@@ -65,7 +76,7 @@ class World:
 
     @property
     def loadcell_port(self) -> str:
-        return self.lc.slave_path
+        return self.lc.port
 
     def set_bus_off(self, bus_name: str) -> None:
         b = self.driver_buses.get(bus_name)
@@ -90,12 +101,7 @@ class World:
         robot.process_rx(t)
         lc.process_rx(t)
         dt = self.dt
-        meas = self.meas
-        T_dem = ecu.demand(t, meas["T_sen"], dt)
-        F_lm, _, _ = lm.output(t, meas)
-        _, mode, w_cmd = robot.output(t, meas)
-        self.plant.step(dt, T_dem, F_lm, mode, w_cmd)
-        self.meas = meas = self.plant.measure()
+        self.meas = meas = physics_step(self.plant, ecu, lm, robot, self.meas, t, dt)
         t1 = t + dt
         ecu.transmit(t1, meas)
         lm.after_step(t1, meas["x_r"], None)
