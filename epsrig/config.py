@@ -204,14 +204,18 @@ def load_toml(path: Path | str, model: type[M], overrides: list[str] | None = No
 
 
 def resolve(name_or_path: str | Path, suffix: str = ".toml", subdir: str = "") -> Path:
-    """A config name ('sim', 'eps') or a path to a file: the file that is meant, or a clear error."""
+    """A config name ('sim', 'eps': config/<name>.toml or config/rig.<name>.toml) or a path to a file:
+    the file that is meant, or a clear error. A path (a folder part or a suffix) is never looked up
+    in the config folder, so that a mistyped path is not silently replaced by a config file."""
     p = Path(name_or_path)
-    if p.suffix and p.exists():
+    if p.is_file():
         return p
-    base = config_dir() / subdir if subdir else config_dir()
-    for cand in (base / f"{p.name}{suffix}", base / f"rig.{p.name}{suffix}", base / p.name):
-        if cand.exists():
-            return cand
     if p.exists():
-        return p
+        raise EpsrigError(f"{name_or_path}: is a folder, not a file")
+    if p.suffix or len(p.parts) > 1:
+        raise EpsrigError(f"{name_or_path}: file not found")
+    base = config_dir() / subdir if subdir else config_dir()
+    for cand in (base / f"{p.name}{suffix}", base / f"rig.{p.name}{suffix}"):
+        if cand.is_file():
+            return cand
     raise EpsrigError(f"{name_or_path}: no such file (looked in {base} too)")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from epsrig.config import Q, Section, load_toml
+from epsrig.config import Q, Section, load_toml, resolve
 
 
 class Mechanics(Section):
@@ -166,6 +166,7 @@ class EpsParams(Section):
 
 
 def load_params(path: Path | str, overrides: list[str] | None = None) -> EpsParams:
-    """Load and validate a params file (config/eps.toml or one written by `epsrig fit`)."""
-    return load_toml(path, EpsParams, overrides)
+    """Load and validate a params file (config/eps.toml or one written by `epsrig fit`); `path` is a
+    file or a config name ('eps'), resolved as every config is (`epsrig.config.resolve`)."""
+    return load_toml(resolve(path), EpsParams, overrides)
 

@@ -103,7 +103,7 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     """Everything a run needs before it touches a bus: the faults to inject (("ecu_silent", 3.0) or
     "ecu_silent@3.0", `rig.sim.faults`), validated procedure params, rig config, limits, EPS
     params, the plan and the problems of the params against the limits."""
-    from epsrig.config import config_dir
+    from epsrig.config import resolve
     from estimator.params import load_params as load_eps
 
     from . import get, load_params
@@ -114,7 +114,7 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     params = load_params(name, pset)
     rig_cfg = load_rig(rig, rset)
     limits = rig_cfg.limits
-    ppath = Path(params_path) if params_path else config_dir() / "eps.toml"
+    ppath = resolve(params_path or "eps")
     eps = load_eps(ppath, eset)
     m = eps.mechanics
     mech = Mech(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
@@ -177,7 +177,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                                                             if len(prep.problems) > 1 else ""))
     specs = prep.faults
     log_path = Path(path) if path else default_log_path(out, name)
-    writer = _open_log(name, prep, log_path, realtime, specs) if write_log else None
+    writer = None
     est = None
     if estimator:
         from estimator.effects import EffectEstimator  # the Estimator + the params' [[effects]]
@@ -189,12 +189,14 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     eng: Engine | None = None
     try:
         with rig_log_as_events(lambda: eng):  # driver warnings go into the log, stderr keeps one line
+            # the rig first: a rig that cannot open leaves no log or recording of a run that never started
+            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime)
+            writer = _open_log(name, prep, log_path, realtime, specs) if write_log else None
             if live is not False:
                 from .live import LiveView
 
                 viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
                                   fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
-            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime)
             eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, watchdog=prep.watchdog,
                          mech=prep.mech,
                          estimator=est, writer=writer, live=viewer, progress=progress,

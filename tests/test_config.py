@@ -155,3 +155,38 @@ def test_resolve_names_and_paths(tmp_path, monkeypatch):
     monkeypatch.setenv("EPSRIG_CONFIG_DIR", str(tmp_path))
     assert resolve("mine") == f
     assert "no such file" in _error(lambda: resolve("nothing_here"))
+
+
+def test_resolve_never_swaps_a_mistyped_path_for_a_config_file(tmp_path):
+    """`--params somewhere/eps.toml` that does not exist must not quietly load config/eps.toml."""
+    missing = tmp_path / "eps.toml"
+    assert _error(lambda: resolve(missing)) == f"{missing}: file not found"
+    assert "is a folder" in _error(lambda: resolve(tmp_path))
+
+
+def test_params_names_resolve_the_same_for_every_loader():
+    """`--params eps` means config/eps.toml for estimate, compare, diagnose, fit and run alike: they
+    all go through estimator.params.load_params -> epsrig.config.resolve."""
+    from epsrig.commands.fit import base_params
+    from estimator.params import load_params
+    from procedures.session import prepare
+
+    by_name, by_path = load_params("eps"), load_params(config_dir() / "eps.toml")
+    assert by_name == by_path
+    assert base_params("eps") == by_path
+    assert prepare("step", params_path="eps").params_path == config_dir() / "eps.toml"
+
+
+def test_lab_rig_config_loads_and_validates():
+    """The shipped example of the real rig is a valid lab config: two buses, the ECU, both CANopen
+    drives and the load cell, with limits inside the safety model's bounds."""
+    from procedures.session import load_rig
+    from rig.config import RigConfig
+
+    cfg = load_rig("lab")
+    assert type(cfg) is RigConfig and cfg.kind == "lab" and cfg.name == "rig.lab"
+    assert set(cfg.buses) == {"ecu", "drives"}
+    assert cfg.ecu.bus == "ecu" and cfg.linear_motor.bus == "drives" == cfg.steering_robot.bus
+    assert cfg.linear_motor.node_id != cfg.steering_robot.node_id
+    assert cfg.limits.omega_sw_max < cfg.limits.omega_sw_trip
+    assert cfg.loadcell.port == "/dev/ttyUSB0" and cfg.fs == 1000.0

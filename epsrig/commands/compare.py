@@ -18,10 +18,11 @@ def add_parser(sub) -> None:
 
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
+    from epsrig.config import resolve
     from estimator.params import load_params
     from identification import compare as C
 
-    plist = [(str(p), load_params(p)) for p in args.params]
+    plist = [(str(resolve(p)), load_params(p)) for p in args.params]
     doc = C.compare(args.logs, plist, ecu_delay=args.ecu_delay)
     if args.report:
         say(f"report: {C.write_report(doc, args.report)}")

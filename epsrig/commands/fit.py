@@ -78,10 +78,10 @@ def _common(p, params_required: bool = False) -> None:
 def base_params(path: str | None):
     """The validated params to start from: `--params` or config/eps.toml. The returned model
     carries the file's own table as `_doc` (see `params_doc_of`)."""
-    from epsrig.config import config_dir, read_toml
+    from epsrig.config import read_toml, resolve
     from estimator.params import load_params
 
-    path = path or (config_dir() / "eps.toml")
+    path = resolve(path or "eps")
     params = load_params(path)
     object.__setattr__(params, "_epsrig_doc", read_toml(path))
     return params
