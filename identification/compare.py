@@ -191,6 +191,7 @@ def ccf(e: np.ndarray, x: np.ndarray, maxlag: int) -> np.ndarray:
 
 
 def whiteness(e: np.ndarray, inputs: dict[str, np.ndarray], maxlag: int = 40) -> dict:
+    maxlag = max(1, min(maxlag, len(e) // 2))  # a lag needs overlapping samples (short records)
     n = int(np.isfinite(e).sum())
     band = Z99 / math.sqrt(max(n, 1))
     a = acf(e, maxlag)

@@ -222,7 +222,8 @@ class Problem:
     def __init__(self, logs: list[LogData], lib: dict[str, Effect]):
         self.logs = [lg for lg in logs if len(lg.y)]
         if not self.logs:
-            raise EpsrigError("no usable sliding samples in the logs (the rotor never turned "
+            raise EpsrigError(f"{', '.join(lg.name for lg in logs) or 'no logs'}: no usable sliding samples "
+                              "(the rotor never turned "
                               f"{TRAVEL_MIN} rad in one direction with all of {', '.join(NEEDED)} valid)")
         self.lib = lib
         # rows: the sliding blocks of all logs (kind 0), then the zero-check blocks (kind 1)

@@ -72,9 +72,9 @@ def _tau_int(r: np.ndarray, max_lag: int = 2000) -> float:
     return max(1.0, 1.0 + 2.0 * s)
 
 
-def prepare(sig: dict[str, np.ndarray], mech: Mech, f_cut: float = 40.0, t_range=None):
+def prepare(sig: dict[str, np.ndarray], mech: Mech, f_cut: float = 40.0, t_range=None, name: str = "record"):
     """Measured friction (eq. 1d), low-passed speed and rack force for the fit; returns a dict.
-    `sig`: the signals on one time base (`measured.align`)."""
+    `sig`: the signals on one time base (`measured.align`); `name` (the log) names it in errors."""
     t = np.asarray(sig["t"], float)
     fs = 1.0 / float(np.median(np.diff(t)))
     sos = butter(4, min(f_cut, 0.4 * fs), fs=fs, output="sos")
@@ -83,7 +83,7 @@ def prepare(sig: dict[str, np.ndarray], mech: Mech, f_cut: float = 40.0, t_range
     mask = np.ones(len(t), bool)
     if t_range is not None:
         mask = (t >= t_range[0]) & (t <= t_range[1])
-    return {"t": t, "dt": 1.0 / fs, "sos": sos, "omega": om_f, "F_r": np.asarray(sig["F_r"], float),
+    return {"name": name, "t": t, "dt": 1.0 / fs, "sos": sos, "omega": om_f, "F_r": np.asarray(sig["F_r"], float),
             "T_meas": sosfiltfilt(sos, T_meas), "mask": mask}
 
 
@@ -113,7 +113,8 @@ def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4
         m[len(m) - ne:] = False
         sel = np.flatnonzero(m)[::decimate]
         if sel.size < 20:
-            raise EpsrigError(f"dynamic record too short for the LuGre fit ({sel.size} samples scored)")
+            raise EpsrigError(f"{d.get('name', 'record')}: dynamic record too short for the LuGre fit "
+                              f"({sel.size} samples scored, need 20)")
         idx.append(sel)
 
     def simulate(theta) -> list[np.ndarray]:

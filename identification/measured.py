@@ -26,6 +26,9 @@ from estimator.effects.core import zero_phase_deriv
 #: A property of the ECU (reference ECU: 2 ms). Only the default of the `ecu_delay=` arguments
 #: (read_log, prepare, compare, fit_effects...; the commands' --ecu-delay): never assign to it.
 ECU_DELAY = 2.0e-3
+#: shortest record the zero-phase filters of the identification process: a 4th-order sosfiltfilt
+#: pads 15 samples on each side (Savitzky-Golay derivative: 9), so 2 * 15 + 1 with a margin
+MIN_SAMPLES = 32
 #: the load-cell-side signals (not filtered by the ECU)
 LOADCELL_SIDE = ("F_r", "x_r")
 
@@ -68,8 +71,9 @@ def read_log(path: Path | str, names, optional=()) -> IdentLog:
                           f"{', '.join(sorted(have)) or 'no signals'})")
     sig = {k: np.asarray(v, float) for k, v in
            r.signals(list(names) + [s for s in optional if s in have and s not in names]).items()}
-    if len(sig["t"]) < 2:
-        raise EpsrigError(f"{path}: fewer than 2 samples in /signals")
+    if len(sig["t"]) < MIN_SAMPLES:
+        raise EpsrigError(f"{path}: {len(sig['t'])} samples in /signals (an identification needs at least "
+                          f"{MIN_SAMPLES})")
     sig = {k: v for k, v in sig.items() if k in names or k == "t" or np.isfinite(v).any()}  # an empty optional: absent
     sig = fill_gaps(sig, path)
     return IdentLog(str(path), sig, list(r.events or []), dict(r.metadata or {}))

@@ -176,9 +176,12 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False) -> dict:
     if not windows:
         n_rej = sum(sum(i["rejected"].values()) for i in info)
         why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
-        raise EpsrigError(f"no usable measuring window in {len(paths)} log(s) ({len(dynamic)} dynamic, "
+        raise EpsrigError(f"{', '.join(map(str, paths))}: no usable measuring window ({len(dynamic)} dynamic, "
                           f"{n_rej} candidate windows rejected{': ' + why if why else ''})")
-    fit = fit_linear(windows)
+    try:
+        fit = fit_linear(windows)
+    except EpsrigError as e:  # the windows' shortfall is the logs'
+        raise EpsrigError(f"{', '.join(map(str, paths))}: {e}") from None
     notes += fit.notes
     smap = build_static_map(windows, fit)
     p = fit.params
@@ -203,6 +206,14 @@ def _friction(args) -> int:
     from epsrig.cli import emit_json, say
 
     params = base_params(args.params)
+    if args.with_effects or args.effect_file:  # a bad effect name or effect file stops before the fit
+        from estimator.effects import library
+
+        lib = library(args.effect_file)
+        unknown = [n for n in args.with_effects if n not in lib]
+        if unknown:
+            raise EpsrigError(f"--with {unknown[0]}: unknown effect (known: {', '.join(sorted(lib))}; "
+                              "see `epsrig effects`)")
     if args.per_log:
         return _friction_per_log(args, params)
     ctx = fit_friction_logs(args.logs, params, quiet=args.json)
@@ -338,7 +349,7 @@ def _lugre(args) -> int:
         logs.append(lg)
         if lg.procedure == "preload-id":
             notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
-        data.append(prepare(align(lg.signals, ECU_DELAY), mech, t_range=dynamic_t_range(lg.events)))
+        data.append(prepare(align(lg.signals, ECU_DELAY), mech, t_range=dynamic_t_range(lg.events), name=str(path)))
     fit = fit_lugre(data, params, names)
     est_upd, est_doc, est_fit, est_lines = rig_estimator_settings(
         logs, params.model_copy(update={"lugre": params.lugre.model_copy(update=fit.params)}), notes)

@@ -49,7 +49,7 @@ def load_effect_file(path: str | Path) -> list[Effect]:
     mod = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(mod)
-    except Exception as e:  # noqa: BLE001 - user code: one line naming the file and line
+    except (Exception, SystemExit) as e:  # noqa: BLE001 - user code: one line naming the file and line
         raise user_code_error(e, p) from e
     found: list[Effect] = []
     if isinstance(getattr(mod, "EFFECT", None), Effect):

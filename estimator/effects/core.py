@@ -114,7 +114,7 @@ class Effect:
             yield
         except EpsrigError:
             raise
-        except Exception as e:  # noqa: BLE001 - user code: one line naming the file and line
+        except (Exception, SystemExit) as e:  # noqa: BLE001 - user code: one line naming the file and line
             raise user_code_error(e, self.source, f"{self.name}.{fn}") from e
 
     # -- parameters --------------------------------------------------------------------------------
