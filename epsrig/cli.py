@@ -66,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "func"):
         parser.print_help(sys.stderr)
         return 2
+    from epsrig.log.notes import forget
+
+    forget()
     try:
         code = args.func(args)
         return int(code or 0)

@@ -19,3 +19,9 @@ def tell_once(note: str) -> None:
     got back from a reader together with its own."""
     if note not in _told:
         tell(note)
+
+
+def forget() -> None:
+    """A new command starts (the CLI's `main`): notes said by an earlier one in this process are
+    said again when they come up."""
+    _told.clear()

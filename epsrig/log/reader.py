@@ -29,7 +29,7 @@ import numpy as np
 
 from epsrig.errors import EpsrigError
 from epsrig.log.metadata import loads
-from epsrig.log.notes import tell
+from epsrig.log.notes import tell_once
 from epsrig.log.records import OP_MESSAGE
 from epsrig.log.scan import McapScan, _RChan, _RChunk
 from epsrig.log.schema import CAN_DATA_MAX
@@ -41,15 +41,15 @@ class LogReader(McapScan):
 
     The file is scanned from the start (not through the summary), so a file cut short by a crash
     reads up to its last complete record: ``truncated`` is then True and ``notes`` says where it
-    ends; each note is said on stderr when the file is opened (epsrig.log.notes), so every
-    command that reads a log says it.  A file that is not MCAP raises EpsrigError naming the file.
+    ends; each note is said on stderr when the file is first opened (epsrig.log.notes), so every
+    command that reads a log says it once.  A file that is not MCAP raises EpsrigError naming the file.
     """
 
     def __init__(self, path: str | os.PathLike):
         self._events: list[dict] | None = None
         super().__init__(path)
-        for note in self.notes:
-            tell(note)
+        for note in self.notes:  # once per command, also when a command opens the log twice
+            tell_once(note)
 
     # -- decoding ------------------------------------------------------------------------------------
     def _fixed_ok(self, ch: _RChan, c: _RChunk, data) -> bool:
