@@ -306,7 +306,7 @@ class Engine:
         t = st.t
         self.stats.update({"ticks": st.k_tick, "wall_s": time.perf_counter() - st.wall0,
                            "rig_s": (t - st.t_first) if math.isfinite(t) else 0.0})
-        self.stats.update(st.times.stats(st.k_tick))
+        self.stats.update(st.times.stats(st.k_tick, 1.0 / self.fs))
         self.stats["clamped"] = dict(self.safety.clamped)
         clk = self.rig.clock
         if clk.realtime:

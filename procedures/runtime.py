@@ -81,18 +81,33 @@ class TickTimes:
         self.cost = np.zeros(self.n_max)
         self.lateness = np.zeros(self.n_max)
 
-    def stats(self, n_ticks: int) -> dict:
-        """Mean and p99 tick cost (us), p99 and max lateness (ms; relative to the earliest tick, so
-        a constant offset of the start does not count)."""
+    def stats(self, n_ticks: int, period: float) -> dict:
+        """Mean and p99 tick cost (us), p50, p99 and max lateness (ms; relative to the earliest
+        tick, so a constant offset of the start does not count) and the overruns: ticks whose work
+        took longer than the tick `period` (s), so that the next tick could not start on time."""
         n = min(n_ticks, self.n_max)
         cost = self.cost[:n]
         lat = self.lateness[:n] - (self.lateness[:n].min() if n else 0.0)
         return {
             "tick_cost_us_mean": float(cost.mean() * 1e6) if n else math.nan,
             "tick_cost_us_p99": float(np.percentile(cost, 99) * 1e6) if n else math.nan,
+            "lateness_ms_p50": float(np.percentile(lat, 50) * 1e3) if n else math.nan,
             "lateness_ms_p99": float(np.percentile(lat, 99) * 1e3) if n else math.nan,
             "lateness_ms_max": float(lat.max() * 1e3) if n else math.nan,
+            "overruns": int(np.count_nonzero(cost > period)),
         }
+
+
+def run_timing(stats: dict, live_batches: int | None, live_dropped: int | None) -> dict:
+    """How well a realtime run kept time, as its log's ``run_end`` metadata records it (``timing``)
+    and `epsrig info` prints it: tick lateness (ms), overruns, ticks, and the live-view batches
+    dropped because the viewer could not keep up (None without a live view)."""
+    return {"ticks": int(stats.get("ticks", 0)),
+            "lateness_ms": {q: stats.get(f"lateness_ms_{q}", math.nan) for q in ("p50", "p99", "max")},
+            "overruns": int(stats.get("overruns", 0)),
+            "tick_cost_us": {"mean": stats.get("tick_cost_us_mean", math.nan),
+                             "p99": stats.get("tick_cost_us_p99", math.nan)},
+            "live_batches": live_batches, "live_dropped": live_dropped}
 
 
 class RealtimePriority:

@@ -21,7 +21,7 @@ from rig.sim.faults import FaultSpec, parse_fault
 
 from .base import Mech, Procedure, ProcedureParams, Step
 from .engine import Engine, RunResult, plan_duration
-from .runtime import RealtimePriority, rig_log_as_events
+from .runtime import RealtimePriority, rig_log_as_events, run_timing
 
 
 def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
@@ -212,7 +212,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
         result = RunResult(None, 70, f"internal error: {type(e).__name__}: {e}")
         raise
     finally:
-        _close(rig_obj, viewer, writer, result)
+        _close(rig_obj, viewer, writer, result, timed=realtime or prep.rig_cfg.kind != "sim")
     result.path = log_path if write_log else None
     if viewer is not None:
         result.stats["live"] = viewer.target
@@ -221,8 +221,9 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     return result
 
 
-def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None) -> None:
-    """Rig (to its safe state), live view, then the log with the exit reason, whatever happened."""
+def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None, timed: bool = False) -> None:
+    """Rig (to its safe state), live view, then the log with the exit reason, whatever happened;
+    a realtime run's log also gets its timing (`runtime.run_timing`)."""
     if rig_obj is not None:
         try:
             rig_obj.close()
@@ -231,4 +232,8 @@ def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | No
     if viewer is not None:
         viewer.close()
     if writer is not None:
-        writer.close(exit_reason=result.reason if result is not None else "error")
+        timing = None
+        if timed and result is not None and "ticks" in result.stats:
+            timing = {"timing": run_timing(result.stats, viewer.batches if viewer is not None else None,
+                                           viewer.dropped if viewer is not None else None)}
+        writer.close(exit_reason=result.reason if result is not None else "error", metadata=timing)

@@ -13,7 +13,8 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true",
                    help='one JSON document on stdout: {"file", "duration", "truncated", "notes", '
                    '"exit_reason", "metadata", "channels", "signals", "events": [{"t", "kind", "detail", '
-                   '"params"}]}')
+                   '"params"}], "timing": realtime runs: {"lateness_ms": {"p50", "p99", "max"}, "overruns", '
+                   '"ticks", "live_batches", "live_dropped"}, else null}')
     p.set_defaults(func=handler)
 
 
@@ -23,7 +24,8 @@ def describe(path) -> dict:
     with LogReader(path) as r:
         return {"file": str(path), "duration": r.duration, "truncated": r.truncated, "notes": list(r.notes),
                 "exit_reason": r.exit_reason, "metadata": r.metadata, "channels": r.channels(),
-                "signals": r.signal_names(), "units": r.units(), "events": r.events}
+                "signals": r.signal_names(), "units": r.units(), "events": r.events,
+                "timing": r.run_end.get("timing")}
 
 
 def _short(v, n: int = 70) -> str:
@@ -31,6 +33,22 @@ def _short(v, n: int = 70) -> str:
 
     s = v if isinstance(v, str) else json.dumps(v)
     return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def _timing_lines(timing: dict | None) -> list[str]:
+    """How well a realtime run kept time (the run_end `timing` the session records)."""
+    if not timing:
+        return []
+    lat = timing.get("lateness_ms") or {}
+
+    def ms(q: str) -> str:
+        v = lat.get(q)
+        return f"{v:.3f}" if isinstance(v, int | float) else "-"
+
+    live = ("no live view" if timing.get("live_batches") is None else
+            f"live view: {timing.get('live_dropped')} of {timing.get('live_batches')} batches dropped")
+    return [f"  timing       tick lateness p50 {ms('p50')} ms, p99 {ms('p99')} ms, max {ms('max')} ms; "
+            f"{timing.get('overruns')} overruns in {timing.get('ticks')} ticks; {live}"]
 
 
 def handler(args) -> int:
@@ -44,6 +62,7 @@ def handler(args) -> int:
            f"  duration     {doc['duration']:.3f} s",
            f"  truncated    {'yes' if doc['truncated'] else 'no'}",
            f"  exit reason  {doc['exit_reason'] if doc['exit_reason'] is not None else '(log not closed)'}",
+           *_timing_lines(doc["timing"]),
            "  metadata"]
     for k, v in doc["metadata"].items():
         out.append(f"    {k:<18} {_short(v)}")

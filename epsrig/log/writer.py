@@ -301,12 +301,14 @@ class LogWriter(ChunkWriter):
         rec = struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), ch.id, ch.seq, lt, lt) + payload
         self._append(ch, lt, rec)
 
-    def close(self, exit_reason: str = "completed") -> None:
-        """Write pending chunks, the ``run_end`` metadata (exit reason), the summary and the footer."""
+    def close(self, exit_reason: str = "completed", metadata: Mapping[str, Any] | None = None) -> None:
+        """Write pending chunks, the ``run_end`` metadata (exit reason and `metadata`, e.g. a realtime
+        run's timing), the summary and the footer."""
         if self._closed:
             return
         self.flush()
-        self.add_metadata({"exit_reason": str(exit_reason), "ended_utc": utc_now()}, name="run_end")
+        self.add_metadata({**(metadata or {}), "exit_reason": str(exit_reason), "ended_utc": utc_now()},
+                          name="run_end")
         self._finish()
 
     def __enter__(self) -> LogWriter:
