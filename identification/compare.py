@@ -316,33 +316,22 @@ def write_report(doc: dict, out_dir: str | Path) -> Path:
     """PNG plots and one self-contained HTML page (images embedded) for a `compare` document:
     summary (before/after) table, regime tables, overlays with the worst windows marked, residual
     against each signal, ACF/CCF."""
-    import html
-
     import matplotlib
 
-    from .report import save_figure
+    from .report import Report
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    parts = ["<html><head><meta charset='utf-8'><title>epsrig compare</title><style>body{font-family:sans-serif}"
-             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}</style></head><body>",
-             "<h1>Model against measurement</h1><h2>Before / after</h2><table><tr><th>log</th><th>params</th>"
-             "<th>T_f RMSE (Nm)</th><th>fit %</th><th>F_r RMSE (N)</th><th>fit %</th><th>max (N)</th></tr>"]
-    for r in doc["summary"]:
-        parts.append(f"<tr><td>{html.escape(r['log'])}</td><td>{html.escape(r['params'])}</td>"
-                     f"<td>{r['friction_rmse']:.4f}</td><td>{r['friction_fit_pct']:.1f}</td>"
-                     f"<td>{r['rack_force_rmse']:.1f}</td><td>{r['rack_force_fit_pct']:.1f}</td>"
-                     f"<td>{r['rack_force_max_abs']:.1f}</td></tr>")
-    parts.append("</table>")
+    rep = Report(out_dir, "Model against measurement", verdict_of(doc))
+    rep.table(["log", "params", "T_f RMSE (Nm)", "fit %", "F_r RMSE (N)", "fit %", "max (N)"],
+              [[r["log"], r["params"], f"{r['friction_rmse']:.4f}", f"{r['friction_fit_pct']:.1f}",
+                f"{r['rack_force_rmse']:.1f}", f"{r['rack_force_fit_pct']:.1f}", f"{r['rack_force_max_abs']:.1f}"]
+               for r in doc["summary"]], head="Before / after")
 
-    def img(fig, name):
-        parts.append(f"<p><img src='data:image/png;base64,{save_figure(fig, out, name, dpi=90)[1]}'></p>")
-
+    img = rep.figure
     for li, L in enumerate(doc["logs"]):
-        parts.append(f"<h2>{html.escape(L['log'])} ({html.escape(L['procedure'])})</h2>")
+        rep.section(f"{L['log']} ({L['procedure']})")
         fig, ax = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
         for m in L["models"]:
             s = m["_series"]
@@ -362,22 +351,25 @@ def write_report(doc: dict, out_dir: str | Path) -> Path:
         ax[1].legend(fontsize=7)
         img(fig, f"log{li}_overlay.png")
         for m in L["models"]:
-            parts.append(f"<h3>{html.escape(m['params'])}: friction error by regime</h3><table><tr><th>regime</th>"
-                         "<th>slice</th><th>time %</th><th>RMSE (Nm)</th><th>bias</th><th>share of error %</th></tr>")
-            for r in m["slices"]["friction"]:
-                parts.append(f"<tr><td>{html.escape(r['regime'])}</td><td>{html.escape(r['slice'])}</td>"
-                             f"<td>{100 * r['fraction_of_time']:.1f}</td><td>{r['rmse']:.4f}</td>"
-                             f"<td>{r['bias']:.4f}</td><td>{100 * r['share']:.1f}</td></tr>")
-            parts.append("</table>")
+            rep.table(["regime", "slice", "time %", "RMSE (Nm)", "bias", "share of error %"],
+                      [[r["regime"], r["slice"], f"{100 * r['fraction_of_time']:.1f}", f"{r['rmse']:.4f}",
+                        f"{r['bias']:.4f}", f"{100 * r['share']:.1f}"] for r in m["slices"]["friction"]],
+                      head=f"{m['params']}: friction error by regime", level=3)
         m = L["models"][0]
         s = m["_series"]
         e = s["T_f_meas"] - s["T_f_model"]
         sigs = {k: v for k, v in s["signals"].items() if k in ("omega_rot", "F_r", "x_r", "phi_rot", "domega", "temp", "t")}
-        fig, axs = plt.subplots(1, len(sigs), figsize=(3 * len(sigs), 2.6), sharey=True)
-        for a, (k, v) in zip(np.atleast_1d(axs), sigs.items(), strict=False):
+        ncol = min(4, len(sigs))  # rows of four: the figure stays the width of the page
+        nrow = -(-len(sigs) // ncol)
+        fig, axs = plt.subplots(nrow, ncol, figsize=(11, 2.6 * nrow), sharey=True, squeeze=False)
+        for a, (k, v) in zip(axs.flat, sigs.items(), strict=False):
             a.plot(v, e, ".", ms=1)
             a.set_xlabel(k)
-        np.atleast_1d(axs)[0].set_ylabel("friction residual (Nm)")
+        for a in list(axs.flat)[len(sigs):]:
+            a.set_visible(False)
+        for a in axs[:, 0]:
+            a.set_ylabel("friction residual (Nm)")
+        fig.tight_layout()
         img(fig, f"log{li}_resid_vs_signals.png")
         w = m["whiteness"]["friction"]
         fig, ax = plt.subplots(1, 2, figsize=(11, 3))
@@ -393,7 +385,25 @@ def write_report(doc: dict, out_dir: str | Path) -> Path:
         ax[1].legend(fontsize=7)
         ax[1].set_title("cross-correlation with inputs")
         img(fig, f"log{li}_acf_ccf.png")
-    parts.append("</body></html>")
-    page = out / "report.html"
-    page.write_text("\n".join(parts))
-    return page
+    return rep.write()
+
+
+def verdict_of(doc: dict) -> str:
+    """The report's first line: with two params files, how much the second lowers the errors on
+    each log; with one, how well the model fits."""
+    rows = doc["summary"]
+    names = list(dict.fromkeys(r["params"] for r in rows))
+    if len(names) < 2:
+        first = {r["log"]: r for r in reversed(rows)}  # one line per log
+        return "; ".join(f"{log}: friction fit {r['friction_fit_pct']:.1f} %, rack-force RMSE "
+                         f"{r['rack_force_rmse']:.1f} N" for log, r in reversed(first.items()))
+    a, b = names[0], names[1]
+    out = []
+    for log in dict.fromkeys(r["log"] for r in rows):
+        ra = next(r for r in rows if r["log"] == log and r["params"] == a)
+        rb = next(r for r in rows if r["log"] == log and r["params"] == b)
+        df = 100 * (1 - rb["friction_rmse"] / ra["friction_rmse"]) if ra["friction_rmse"] > 0 else 0.0
+        dF = 100 * (1 - rb["rack_force_rmse"] / ra["rack_force_rmse"]) if ra["rack_force_rmse"] > 0 else 0.0
+        out.append(f"{log}: {b} against {a}: friction RMSE {'-' if df >= 0 else '+'}{abs(df):.0f} %, "
+                   f"rack-force RMSE {'-' if dF >= 0 else '+'}{abs(dF):.0f} %")
+    return "; ".join(out)

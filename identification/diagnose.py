@@ -270,32 +270,27 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
 
     import matplotlib
 
-    from .report import save_figure
+    from .report import Report
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    parts = ["<html><head><meta charset='utf-8'><title>epsrig diagnose</title><style>body{font-family:sans-serif}"
-             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}</style></head><body>",
-             f"<h1>Diagnose: verdict <code>{html.escape(doc['verdict'])}</code></h1>",
-             f"<p>{html.escape(doc['explanation'])}</p>",
-             f"<p>Baseline held-out residual RMS {doc['baseline']['rmse']:.4g} Nm. Test: "
+    rep = Report(out_dir, "Diagnose: which effect is missing", f"verdict: {doc['verdict']}. {doc['explanation']}")
+    parts = rep.parts
+    parts += [f"<p>Baseline held-out residual RMS {doc['baseline']['rmse']:.4g} Nm. Test: "
              f"{html.escape(doc['test']['method'])}, folds {doc['test']['folds']}, alpha {doc['test']['alpha']} / "
              f"{doc['test']['bonferroni_m']}, minimum error reduction {doc['test']['min_error_reduction']}, "
              f"minimum RMS removed {doc['test']['min_rms_removed']} Nm.</p>",
-             "<table><tr><th>effect</th><th>error reduction</th><th>p</th><th>folds improved</th>"
+             "<div class='scroll'><table><tr><th>effect</th><th>error reduction</th><th>p</th><th>folds improved</th>"
              "<th>significant</th><th>params</th></tr>"]
     for r in doc["effects"]:
         ps = ", ".join(f"{k}={v:.4g}" for k, v in r["params"].items())
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{100 * r['error_reduction']:.1f} %</td>"
                      f"<td>{r['p_value']:.2g}</td><td>{r['folds_improved']}/{r['folds']}</td>"
                      f"<td>{'yes' if r['significant'] else 'no'}</td><td>{html.escape(ps)}</td></tr>")
-    parts.append("</table>")
+    parts.append("</table></div>")
 
-    def img(fig, name):
-        parts.append(f"<p><img src='data:image/png;base64,{save_figure(fig, out, name, dpi=90)[1]}'></p>")
+    img = rep.figure
 
     fig, ax = plt.subplots(1, 2, figsize=(12, 3.5))
     ax[0].barh([r["name"] for r in doc["effects"]][::-1], [r["error_reduction"] for r in doc["effects"]][::-1],
@@ -326,11 +321,9 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
         ax.set_ylabel("residual (Nm)")
         ax.legend(fontsize=7)
         img(fig, "residual_time.png")
-    parts.append("<h2>Where</h2><table><tr><th>regime</th><th>slice</th><th>time %</th><th>share of error %</th></tr>")
+    parts.append("<h2>Where</h2><div class='scroll'><table><tr><th>regime</th><th>slice</th><th>time %</th><th>share of error %</th></tr>")
     for r in doc["where"]:
         parts.append(f"<tr><td>{html.escape(r['regime'])}</td><td>{html.escape(r['slice'])}</td>"
                      f"<td>{100 * r['fraction_of_time']:.1f}</td><td>{100 * r['share']:.1f}</td></tr>")
-    parts.append("</table></body></html>")
-    page = out / "report.html"
-    page.write_text("\n".join(parts))
-    return page
+    parts.append("</table></div>")
+    return rep.write()

@@ -39,21 +39,68 @@ def save_figure(fig, outdir: Path, name: str, dpi: int = 110) -> tuple[str, str]
     return name, base64.b64encode(data).decode("ascii")
 
 
-def _page(outdir: Path, title: str, sections: list[tuple[str, str]], images: list[tuple[str, str, str]]
-          ) -> Path:
-    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
-             "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
-             "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}"
-             "img{max-width:100%}</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
+#: fits a 1366 px laptop screen: the page is at most 1280 px wide, images scale down to it, wide
+#: tables scroll inside their own box instead of widening the page
+_CSS = ("body{font-family:sans-serif;max-width:1280px;margin:auto;padding:0 1em;line-height:1.35}"
+        "h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.4em}h3{font-size:1.05em}"
+        ".verdict{font-size:1.1em;background:#eef5ee;border-left:5px solid #4a4;padding:.6em 1em}"
+        ".scroll{overflow-x:auto;max-width:100%}"
+        "table{border-collapse:collapse;font-size:.92em}td,th{border:1px solid #bbb;padding:3px 8px;"
+        "text-align:right}td:first-child,th:first-child{text-align:left}"
+        "figure{margin:.8em 0}img{max-width:100%;height:auto}figcaption{font-size:.9em;color:#444}")
+
+
+class Report:
+    """One self-contained HTML page (`report.html`: every image inline as base64, so it works
+    offline as one file; the PNGs are also saved next to it). The page opens with the verdict,
+    then the blocks in the order they were added (the first one the before/after table)."""
+
+    def __init__(self, outdir: str | Path, title: str, verdict: str = ""):
+        self.out = Path(outdir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.title = title
+        self.verdict = verdict
+        self.parts: list[str] = []
+
+    def section(self, head: str, body: str = "", level: int = 2) -> None:
+        """A heading (none if empty) and a block of HTML (already escaped)."""
+        self.parts.append((f"<h{level}>{html.escape(head)}</h{level}>" if head else "") + body)
+
+    def text(self, s: str) -> None:
+        self.parts.append(f"<p>{html.escape(s)}</p>")
+
+    def table(self, header: list[str], rows: list[list], head: str = "", level: int = 2) -> None:
+        self.section(head, _table(header, rows), level)
+
+    def figure(self, fig, name: str, caption: str = "", dpi: int = 100) -> None:
+        """A matplotlib figure: saved as `name` and inlined."""
+        self.image(*save_figure(fig, self.out, name, dpi=dpi), caption)
+
+    def image(self, name: str, b64: str, caption: str = "") -> None:
+        """A PNG already saved as `name` (base64 `b64`), inlined."""
+        cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
+        self.parts.append(f"<figure><img alt='{html.escape(name)}' src='data:image/png;base64,{b64}'>{cap}</figure>")
+
+    def write(self) -> Path:
+        verdict = f"<p class='verdict'>{html.escape(self.verdict)}</p>" if self.verdict else ""
+        page = ["<!doctype html><html><head><meta charset='utf-8'>"
+                "<meta name='viewport' content='width=device-width, initial-scale=1'>",
+                f"<title>{html.escape(self.title)}</title><style>{_CSS}</style></head><body>",
+                f"<h1>{html.escape(self.title)}</h1>", verdict, *self.parts, "</body></html>"]
+        path = self.out / "report.html"
+        path.write_text("\n".join(page), encoding="utf-8")
+        return path
+
+
+def _page(outdir: Path, title: str, sections: list[tuple[str, str]], images: list[tuple[str, str, str]],
+          verdict: str = "") -> Path:
+    """A fit's page: the verdict, the tables (sections), then the figures (already saved)."""
+    rep = Report(outdir, title, verdict)
     for head, body in sections:
-        parts.append(f"<h2>{html.escape(head)}</h2>{body}")
+        rep.section(head, body)
     for cap, name, b64 in images:
-        parts.append(f"<figure><img alt='{html.escape(name)}' src='data:image/png;base64,{b64}'>"
-                     f"<figcaption>{html.escape(cap)}</figcaption></figure>")
-    parts.append("</body></html>")
-    path = outdir / "report.html"
-    path.write_text("\n".join(parts), encoding="utf-8")
-    return path
+        rep.image(name, b64, cap)
+    return rep.write()
 
 
 def _table(header: list[str], rows: list[list]) -> str:
@@ -62,7 +109,7 @@ def _table(header: list[str], rows: list[list]) -> str:
 
     h = "".join(f"<th>{html.escape(x)}</th>" for x in header)
     b = "".join("<tr>" + "".join(f"<td>{cell(v)}</td>" for v in r) + "</tr>" for r in rows)
-    return f"<table><tr>{h}</tr>{b}</table>"
+    return f"<div class='scroll'><table><tr>{h}</tr>{b}</table></div>"
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -144,7 +191,8 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
     sections = [("Parameters (eq. 3)", _table(["parameter", "value", "CI low", "CI high", "std err"], rows)),
                 ("Fit metrics", _table(["metric", "value"], [[k, v] for k, v in met.items()])),
                 ("Notes", "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in fit.notes) + "</ul>")]
-    return _page(out, title, sections, images)
+    verdict = f"eq. (3) fitted to {len(windows)} constant-speed windows: residual RMS {fit.rmse:.4g} Nm"
+    return _page(out, title, sections, images, verdict)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -175,7 +223,9 @@ def lugre_report(outdir, fit, title: str = "LuGre dynamic friction identificatio
                 ("Fit", _table(["metric", "value"], [["rmse (Nm)", fit.rmse], ["rmse at start", fit.rmse_start],
                                                      ["samples", fit.n], ["tau_int", fit.tau_int]])),
                 ("Notes", "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in fit.notes) + "</ul>")]
-    return _page(out, title, sections, images)
+    verdict = (f"LuGre parameters (eq. 2) fitted: simulation-error RMS {fit.rmse_start:.4g} Nm at the start, "
+               f"{fit.rmse:.4g} Nm fitted")
+    return _page(out, title, sections, images, verdict)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -227,4 +277,5 @@ def frf_report(outdir, res, J_nominal: float | None = None, title: str = "Plant 
     sections = [("Fitted", _table(["quantity", "value", "CI low", "CI high"], rows)),
                 ("Model error (median relative |H| error, coherent bins)", _table(["model", "error"], me)),
                 ("Notes", "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in res.notes) + "</ul>")]
-    return _page(out, title, sections, images)
+    verdict = f"J_1m = {res.J_1m:.4g} kg m^2 (95 % CI {res.ci95_J[0]:.4g} .. {res.ci95_J[1]:.4g})"
+    return _page(out, title, sections, images, verdict)
