@@ -22,7 +22,7 @@ from rig.sim.faults import FaultSpec, parse_fault
 
 from .base import Mech, Procedure, ProcedureParams, Step
 from .engine import Engine, RunResult, plan_duration
-from .runtime import RealtimePriority, rig_log_as_events
+from .runtime import RealtimePriority, rig_log_as_events, run_timing
 
 
 def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
@@ -128,7 +128,7 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     """Everything a run needs before it touches a bus: the faults to inject (("ecu_silent", 3.0) or
     "ecu_silent@3.0", `rig.sim.faults`), validated procedure params, rig config, limits, EPS
     params, the plan and the problems of the params against the limits."""
-    from epsrig.config import config_dir
+    from epsrig.config import resolve
     from estimator.params import load_params as load_eps
 
     from . import get, load_params
@@ -139,7 +139,7 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     params = load_params(name, pset)
     rig_cfg = load_rig(rig, rset)
     limits = rig_cfg.limits
-    ppath = Path(params_path) if params_path else config_dir() / "eps.toml"
+    ppath = resolve(params_path or "eps")
     eps = load_eps(ppath, eset)
     m = eps.mechanics
     mech = Mech(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
@@ -215,7 +215,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                                                             if len(prep.problems) > 1 else ""))
     specs = prep.faults
     log_path = Path(path) if path else default_log_path(out, name)
-    writer = _open_log(name, prep, log_path, realtime, specs) if write_log else None
+    writer = None
     est = None
     if estimator:
         from estimator.effects import EffectEstimator  # the Estimator + the params' [[effects]]
@@ -227,13 +227,15 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     eng: Engine | None = None
     try:
         with rig_log_as_events(lambda: eng):  # driver warnings go into the log, stderr keeps one line
+            # the rig first: a rig that cannot open leaves no log or recording of a run that never started
+            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime,
+                               loadcell_link=loadcell_link)
+            writer = _open_log(name, prep, log_path, realtime, specs) if write_log else None
             if live is not False:
                 from .live import LiveView
 
                 viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
                                   fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
-            rig_obj = open_rig(prep.rig_cfg, seed=int(prep.params.seed), faults=specs, realtime=realtime,
-                               loadcell_link=loadcell_link)
             eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, watchdog=prep.watchdog,
                          mech=prep.mech,
                          estimator=est, writer=writer, live=viewer, progress=progress,
@@ -249,7 +251,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
         result = RunResult(None, 70, f"internal error: {type(e).__name__}: {e}")
         raise
     finally:
-        _close(rig_obj, viewer, writer, result)
+        _close(rig_obj, viewer, writer, result, timed=realtime or prep.rig_cfg.kind != "sim")
     result.path = log_path if write_log else None
     if viewer is not None:
         result.stats["live"] = viewer.target
@@ -258,8 +260,9 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     return result
 
 
-def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None) -> None:
-    """Rig (to its safe state), live view, then the log with the exit reason, whatever happened."""
+def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None, timed: bool = False) -> None:
+    """Rig (to its safe state), live view, then the log with the exit reason, whatever happened;
+    a realtime run's log also gets its timing (`runtime.run_timing`)."""
     if rig_obj is not None:
         try:
             rig_obj.close()
@@ -268,4 +271,8 @@ def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | No
     if viewer is not None:
         viewer.close()
     if writer is not None:
-        writer.close(exit_reason=result.reason if result is not None else "error")
+        timing = None
+        if timed and result is not None and "ticks" in result.stats:
+            timing = {"timing": run_timing(result.stats, viewer.batches if viewer is not None else None,
+                                           viewer.dropped if viewer is not None else None)}
+        writer.close(exit_reason=result.reason if result is not None else "error", metadata=timing)

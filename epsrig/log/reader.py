@@ -41,8 +41,8 @@ class LogReader(McapScan):
 
     The file is scanned from the start (not through the summary), so a file cut short by a crash
     reads up to its last complete record: ``truncated`` is then True and ``notes`` says where it
-    ends; each note is said on stderr when the file is opened (epsrig.log.notes), so every
-    command that reads a log says it.  A file that is not MCAP raises EpsrigError naming the file.
+    ends; each note is said on stderr when the file is first opened (epsrig.notes), so every
+    command that reads a log says it once.  A file that is not MCAP raises EpsrigError naming the file.
     """
 
     def __init__(self, path: str | os.PathLike):
