@@ -192,7 +192,8 @@ def _score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray) -> dict:
     rmse1 = math.sqrt(sse1.sum() / n) if n else math.nan
     return {"error_reduction": float(red), "p_value": p, "t": tstat, "folds_improved": int((d > 0).sum()),
             "folds": int(len(d)), "rms_removed": float(rmse0 - rmse1) if n else 0.0,
-            "rmse_heldout": float(rmse1), "rmse_baseline": float(rmse0), "blocks": int(n)}
+            "rmse_heldout": float(rmse1), "rmse_baseline": float(rmse0), "blocks": int(n),
+            "fold_sse": [float(v) for v in sse1]}
 
 
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,

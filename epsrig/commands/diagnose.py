@@ -20,12 +20,13 @@ def add_parser(sub) -> None:
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
     from estimator.params import load_params
-    from identification import effect_fit
+    from identification import effect_fit, experiment_design
     from identification.diagnose import diagnose
 
     params = load_params(args.params)
     logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in args.logs]
     doc = diagnose(logs, params, effect_files=args.effect_file)
+    doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file))
     if args.report:
         from identification.diagnose import write_report
 
@@ -41,4 +42,6 @@ def handler(args) -> int:
         say(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} {'yes' if r['significant'] else 'no'}")
     say("signals: " + ", ".join(f"{s['name']} {100 * s['explained']:.0f}%" for s in doc["signals"][:6]))
     say(f"verdict: {doc['verdict']}\n{doc['explanation']}")
+    for line in experiment_design.text_lines(doc):
+        say(line)
     return 0

@@ -1,0 +1,446 @@
+"""What the logs cannot tell, and the experiment that can (`diagnose`'s `ambiguous`, `unexcited`,
+`next_experiments` and `lash_test`).
+
+Inputs: the document `identification.diagnose.diagnose` returns (per candidate the fitted parameters
+and, per kind of observation, the held-out SSE of every fold) and the prepared logs it was computed
+on (`effect_fit.LogData`), so nothing here refits a candidate.
+
+Ambiguous (two reasons):
+- scores: the best candidate and every other candidate that removes at least AMBIG_MIN_REDUCTION of
+  the held-out error are compared fold by fold, d_k = ln(SSE_other,k / SSE_best,k), by a two-sided
+  paired t-test (df = folds - 1); p >= AMBIG_ALPHA means the logs do not rank the two.
+- collinear columns: the regressors of two effects (at their fitted non-linear parameters) span
+  nearly the same direction on these logs - the largest principal cosine between the two column
+  spaces exceeds COLLINEAR (0.9). Uncentred, because the model has no intercept: it is the angle the
+  least-squares solve sees. The eq. (3) gains count as a group of their own (k0, kw, kr), so a
+  torque-sensor offset in pure sliding (exactly u+ - u-, a shift of k0+ against k0-) shows here, and a
+  motor torque-gain error (T_extra = g T_em, not a library effect: `torque_gain`) against kr+/kr-.
+
+Unexcited: an effect whose regressor the logs barely move, with the figure (see `EXCITATION`).
+Next experiments: for every unexcited effect and every ambiguous group, the procedure (and its
+parameters) that adds the missing excitation, as an `epsrig run` line to paste.
+
+Lash test: a centre-reversal (or any log with the rack at rest under low force of both signs) shows
+lash directly as the jump of the gap g = phi_rot / i_APA - x_r between the two contact lines,
+g = g0 + C F_r + (lash/2) sign(F_r) (docs/how-to/experiments.md); the friction balance does not see
+it. The jump term is tested like a diagnose candidate: blocked K-fold CV in time, one-sided paired
+t-test on the fold log ratios, and a minimum error reduction.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+
+import numpy as np
+from scipy import stats
+
+from estimator.effects import entries_of, library
+
+from .effect_fit import BASE_NAMES, LogData, Problem
+
+AMBIG_ALPHA = 0.05
+#: candidates below this held-out error reduction are not grouped by score (nothing to tell apart)
+AMBIG_MIN_REDUCTION = 0.1
+COLLINEAR = 0.9
+#: rad/s  Stribeck: steady sliding below this speed (omega_s = 2 rad/s: exp(-(1.5/2)^2) = 57 % of the
+#:        rise; a 2 rad/s window with its speed noise does not count)
+LOW_SPEED = 1.5
+MIN_LOW_BLOCKS = 100          # blocks (0.8 s at 8 ms) of steady sliding below LOW_SPEED
+#: backlash: the rack at rest (|omega_rot| < REST_OMEGA) near the centre (|x_r| < CENTRE_X) under a low
+#: force of either sign (LASH_F_MIN <= |F_r| <= LASH_F_MAX), at least MIN_REST_S on each side
+REST_OMEGA = 0.5              # rad/s
+CENTRE_X = 0.01               # m
+LASH_F_MIN, LASH_F_MAX = 50.0, 1000.0   # N
+MIN_REST_S = 0.5              # s
+NEG_F = 100.0                 # N     a preload counts as negative below -NEG_F
+MIN_NEG_SHARE = 0.05          #       share of sliding blocks with F_r < -NEG_F
+MIN_TEMP_SPAN = 5.0           # degC
+MIN_X_SPAN = 0.5              #       share of x_r_max the sliding rack must cover (position_friction)
+MIN_REVS = 2.0                # rotor revolutions in sliding (rotor_angle_ripple)
+MIN_LOAD_LEVELS = 3           # distinct |F_r| levels (250 N bins) in sliding (load_quadratic)
+#: m/s^2-free figures for the dynamic effects: the torque a 10 % inertia error or a 2 ms delay (the ECU filter's order) would
+#: leave, against diagnose's minimum RMS removed (0.5 mNm)
+MIN_ABS = 0.5e-3
+LASH_K = 10
+LASH_MIN_REDUCTION = 0.25
+LASH_MIN = 20e-6              # m     smallest lash worth naming (the rack position resolution is ~1 um)
+
+#: procedure, parameters (the `--set` values, as the CLI takes them), quick variant (simulated rig)
+EXPERIMENTS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
+    "stribeck": ("low-speed-grid", {},
+                 {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[0.4, 0.8, 1.5, 3.0]",
+                  "t_measure": "0.5", "t_return": "1.0"}),
+    "backlash": ("centre-reversal", {}, {"n_cycles": "2", "t_hold": "0.8"}),
+    "torque_gain": ("preload-id", {"preloads": "[-3000.0, -1500.0, 0.0, 1500.0, 3000.0]", "order": "random"},
+                    {"preloads": "[-3000.0, 0.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
+                     "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
+    "friction_drift": ("preload-id", {"order": "random"},
+                       {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
+                        "reps": "2", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
+    "torque_offset": ("preload-id", {"t_zero": "1.0"},
+                      {"preloads": "[0.0, 3000.0]", "omega_rot": "[5.0]", "t_zero": "1.0", "reps": "1",
+                       "t_measure": "0.4", "t_return": "1.0"}),
+    "position_friction": ("preload-id", {"omega_rot": "[5.0, 40.0]", "t_measure": "1.5"},
+                          {"preloads": "[0.0, 3000.0]", "omega_rot": "[5.0, 40.0]", "t_measure": "1.5",
+                           "reps": "1", "t_return": "1.0"}),
+    "load_quadratic": ("preload-id", {}, {"preloads": "[0.0, 750.0, 1500.0, 2250.0, 3000.0]",
+                                          "omega_rot": "[5.0, 20.0]", "reps": "1", "t_measure": "0.4",
+                                          "t_return": "1.0"}),
+    "rotor_angle_ripple": ("preload-id", {"omega_rot": "[2.0, 5.0, 20.0]"},
+                           {"preloads": "[0.0, 1500.0]", "omega_rot": "[2.0, 5.0, 20.0]", "reps": "1",
+                            "t_measure": "0.4", "t_return": "1.0"}),
+    "inertia_error": ("sine-sweep", {}, {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"}),
+    "signal_delay": ("sine-sweep", {}, {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"}),
+}
+#: what each group of eq. (3) gains is called in `ambiguous`
+BASE_GROUPS = {"k0": ("k0_pos", "k0_neg"), "kw": ("kw_pos", "kw_neg"), "kr": ("kr_pos", "kr_neg")}
+
+
+def _cat(logs: list[LogData], name: str, rest: bool = True) -> np.ndarray | None:
+    if not all(name in lg.sig for lg in logs):
+        return None
+    parts = [lg.agg(lg.sig[name]) for lg in logs]
+    if rest:
+        parts += [lg.agg_rest(lg.sig[name]) for lg in logs]
+    return np.concatenate(parts)
+
+
+# -- excitation -------------------------------------------------------------------------------------
+def excitation(logs: list[LogData], zero_blocks: int) -> dict[str, dict]:
+    """Per effect: the figure that shows how well the logs excite its regressor, and whether that is
+    enough ("excited"). Block figures count gross-sliding blocks of all logs."""
+    logs = [lg for lg in logs if len(lg.y)]
+    w = _cat(logs, "omega_rot", rest=False)
+    F = _cat(logs, "F_r", rest=False)
+    n = len(w)
+    dt_blk = float(logs[0].sig["dt"]) * logs[0].blocks.shape[1] if logs else 0.0
+    out: dict[str, dict] = {}
+    low = int((np.abs(w) < LOW_SPEED).sum())
+    out["stribeck"] = {"excited": low >= MIN_LOW_BLOCKS, "value": low, "threshold": MIN_LOW_BLOCKS,
+                       "figure": f"{low} blocks ({low * dt_blk:.1f} s) of steady sliding below {LOW_SPEED} rad/s "
+                                 f"(needs {MIN_LOW_BLOCKS})"}
+    pos, neg = _rest_centre(logs)
+    out["backlash"] = {"excited": min(pos, neg) >= MIN_REST_S, "value": min(pos, neg), "threshold": MIN_REST_S,
+                       "figure": f"rack at rest near the centre (|x_r| < {CENTRE_X * 1e3:.0f} mm) under a low force: "
+                                 f"{pos:.2f} s with F_r > 0, {neg:.2f} s with F_r < 0 (needs {MIN_REST_S} s each side)"}
+    sh = float((F < -NEG_F).mean()) if n else 0.0
+    out["torque_gain"] = {"excited": sh >= MIN_NEG_SHARE, "value": sh, "threshold": MIN_NEG_SHARE,
+                          "figure": f"{100 * sh:.1f} % of the sliding blocks under a negative load F_r < -{NEG_F:.0f} N "
+                                    f"(needs {100 * MIN_NEG_SHARE:.0f} %): with one load sign a torque-gain error "
+                                    "scales like kr+ against kr-"}
+    temp = _cat(logs, "temp", rest=False)
+    if temp is not None and np.isfinite(temp).any():
+        span = float(np.nanmax(temp) - np.nanmin(temp))
+        out["friction_drift"] = {"excited": span >= MIN_TEMP_SPAN, "value": span, "threshold": MIN_TEMP_SPAN,
+                                 "figure": f"temperature span {span:.1f} degC in sliding (needs {MIN_TEMP_SPAN} degC)"}
+    out["torque_offset"] = {"excited": zero_blocks > 0, "value": zero_blocks, "threshold": 1,
+                            "figure": f"{zero_blocks} zero-check blocks (at rest, wheel free, no force): without them "
+                                      "a sensor offset is a shift of k0+ against k0-"}
+    x = _cat(logs, "x_r", rest=False)
+    if x is not None:
+        xmax = float(logs[0].sig["x_r_max"])
+        cover = float(np.nanmax(np.abs(x)) / xmax) if n else 0.0
+        out["position_friction"] = {"excited": cover >= MIN_X_SPAN, "value": cover, "threshold": MIN_X_SPAN,
+                                    "figure": f"sliding rack reaches {100 * cover:.0f} % of x_r_max "
+                                              f"(needs {100 * MIN_X_SPAN:.0f} %)"}
+    revs = float(np.abs(w).sum() * dt_blk / (2 * math.pi))
+    out["rotor_angle_ripple"] = {"excited": revs >= MIN_REVS, "value": revs, "threshold": MIN_REVS,
+                                 "figure": f"{revs:.1f} rotor revolutions in sliding (needs {MIN_REVS:.0f})"}
+    lev = len(np.unique(np.round(np.abs(F) / 250.0))) if n else 0
+    out["load_quadratic"] = {"excited": lev >= MIN_LOAD_LEVELS, "value": lev, "threshold": MIN_LOAD_LEVELS,
+                             "figure": f"{lev} load levels |F_r| (250 N bins) in sliding (needs {MIN_LOAD_LEVELS})"}
+    dw = _cat(logs, "domega", rest=False)
+    J = float(logs[0].sig["J_1m"])
+    tin = 0.1 * J * float(np.sqrt(np.mean(dw * dw))) if n else 0.0
+    out["inertia_error"] = {"excited": tin >= MIN_ABS, "value": tin, "threshold": MIN_ABS,
+                            "figure": f"a 10 % inertia error leaves {1e3 * tin:.2f} mNm RMS in sliding "
+                                      f"(needs {1e3 * MIN_ABS} mNm)"}
+    dte = _cat(logs, "dT_em", rest=False)
+    if dte is not None:
+        td = 2e-3 * float(np.sqrt(np.mean(dte * dte))) if n else 0.0
+        out["signal_delay"] = {"excited": td >= MIN_ABS, "value": td, "threshold": MIN_ABS,
+                               "figure": f"a 2 ms delay of T_em leaves {1e3 * td:.2f} mNm RMS in sliding "
+                                         f"(needs {1e3 * MIN_ABS} mNm)"}
+    return out
+
+
+def _rest_centre(logs: list[LogData]) -> tuple[float, float]:
+    """Seconds with the rack at rest near the centre under a low positive / negative force."""
+    pos = neg = 0.0
+    for lg in logs:
+        s = lg.sig
+        if "x_r" not in s:
+            continue
+        m = lg.valid_full & (np.abs(s["omega_rot"]) < REST_OMEGA) & (np.abs(s["x_r"]) < CENTRE_X)
+        aF = np.abs(s["F_r"])
+        m &= (aF >= LASH_F_MIN) & (aF <= LASH_F_MAX)
+        pos += float((m & (s["F_r"] > 0)).sum()) * s["dt"]
+        neg += float((m & (s["F_r"] < 0)).sum()) * s["dt"]
+    return pos, neg
+
+
+# -- ambiguity --------------------------------------------------------------------------------------
+def _paired_p(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sided paired t-test of ln(a_k / b_k) = 0 over the folds both have."""
+    ok = (a > 0) & (b > 0)
+    d = np.log(a[ok] / b[ok])
+    if len(d) < 2 or np.std(d, ddof=1) == 0:
+        return 1.0 if not len(d) or np.all(d == 0) else 0.0
+    tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(len(d))))
+    return float(2 * stats.t.sf(abs(tstat), len(d) - 1))
+
+
+def score_groups(rows: list[dict]) -> list[dict]:
+    """The best candidate and the others the held-out fold scores do not rank against it."""
+    rel = [r for r in rows if r["error_reduction"] >= AMBIG_MIN_REDUCTION and "sliding" in r.get("by_kind", {})
+           and "fold_sse" in r["by_kind"]["sliding"]]
+    if len(rel) < 2:
+        return []
+    best = max(rel, key=lambda r: r["by_kind"]["sliding"]["error_reduction"])
+    b = np.asarray(best["by_kind"]["sliding"]["fold_sse"], float)
+    group, ps = [best["name"]], []
+    for r in rel:
+        if r is best:
+            continue
+        p = _paired_p(np.asarray(r["by_kind"]["sliding"]["fold_sse"], float), b)
+        if p >= AMBIG_ALPHA:
+            group.append(r["name"])
+            ps.append(f"{r['name']} p = {p:.2g}")
+    if len(group) < 2:
+        return []
+    return [{"effects": group, "kind": "scores",
+             "reason": f"held-out sliding errors of {', '.join(group)} not significantly different "
+                       f"(two-sided paired t-test over the folds against {best['name']}: {'; '.join(ps)})"}]
+
+
+def _orth(A: np.ndarray) -> np.ndarray:
+    U, s, _ = np.linalg.svd(A, full_matrices=False)
+    return U[:, s > 1e-9 * (s[0] if len(s) else 1.0)] if len(s) and s[0] > 0 else U[:, :0]
+
+
+def max_cosine(A: np.ndarray, B: np.ndarray) -> float:
+    """Largest principal cosine between the column spaces of A and B (uncentred)."""
+    QA, QB = _orth(A), _orth(B)
+    if not QA.shape[1] or not QB.shape[1]:
+        return 0.0
+    return float(np.linalg.svd(QA.T @ QB, compute_uv=False)[0])
+
+
+def columns(prob: Problem, rows: list[dict]) -> dict[str, np.ndarray]:
+    """Each candidate's regressor columns at its fitted non-linear parameters (all rows), the eq. (3)
+    groups and the torque-gain column g T_em."""
+    cols: dict[str, np.ndarray] = {}
+    for r in rows:
+        eff = prob.lib[r["name"]]
+        nl = {p.name: float(r["params"].get(p.name, p.init)) for p in eff.nonlinear_params}
+        _, M = prob.eff_cols(r["name"], nl)
+        if M.shape[1] == 0 and eff.columns_fn is None:
+            M = prob.eff_offset(r["name"], {**nl, **r["params"]})[:, None]
+        if M.shape[1]:
+            cols[r["name"]] = M
+    for g, names in BASE_GROUPS.items():
+        cols[g] = prob.B[:, [BASE_NAMES.index(k) for k in names]]
+    te = _cat(prob.logs, "T_em", rest=False)
+    if te is not None:   # the zero check (override off) does not see a gain error
+        cols["torque_gain"] = np.concatenate([te, np.zeros(len(prob.y) - prob.n_slide)])[:, None]
+    return cols
+
+
+def _kind_cosine(A: np.ndarray, B: np.ndarray, kinds: np.ndarray) -> float:
+    """Principal cosine on every kind of rows where one of the two predicts something; the smallest
+    counts (a kind where only one of them acts, e.g. the zero check for a sensor offset against the
+    eq. (3) gains, tells them apart)."""
+    cs = []
+    for g in np.unique(kinds):
+        m = kinds == g
+        na, nb = np.linalg.norm(A[m]), np.linalg.norm(B[m])
+        if na == 0 and nb == 0:
+            continue
+        cs.append(max_cosine(A[m], B[m]) if na > 0 and nb > 0 else 0.0)
+    return min(cs) if cs else 0.0
+
+
+def collinear_groups(cols: dict[str, np.ndarray], kinds: np.ndarray) -> list[dict]:
+    """Connected groups of effects (and eq. 3 gain groups) whose columns are pairwise collinear."""
+    ok = np.all(np.isfinite(np.column_stack(list(cols.values()))), axis=1)
+    names = list(cols)
+    pairs = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if a in BASE_GROUPS and b in BASE_GROUPS:
+                continue
+            c = _kind_cosine(cols[a][ok], cols[b][ok], kinds[ok])
+            if c > COLLINEAR:
+                pairs.append((a, b, c))
+    comp: dict[str, set[str]] = {}
+    for a, b, _ in pairs:
+        merged = comp.get(a, {a}) | comp.get(b, {b})
+        for m in merged:
+            comp[m] = merged
+    out, seen = [], set()
+    for a, _b, _ in pairs:
+        grp = comp[a]
+        if id(grp) in seen:
+            continue
+        seen.add(id(grp))
+        cos = "; ".join(f"{x}~{y} {c:.3f}" for x, y, c in pairs if x in grp)
+        out.append({"effects": sorted(grp), "kind": "collinear",
+                    "cosine": max(c for x, _, c in pairs if x in grp),
+                    "reason": f"fitted columns collinear on these logs (|corr| > {COLLINEAR}, uncentred: {cos})"})
+    return out
+
+
+# -- lash from the gap ------------------------------------------------------------------------------
+def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
+    """Held-out test of the lash jump in g = phi_rot/i_APA - x_r at rest under low force (module
+    docstring); None when no log has the rack at rest under both force signs."""
+    X, g, fold, lid = [], [], [], []
+    for i, lg in enumerate(logs):
+        s = lg.sig
+        if "x_r" not in s or "phi_rot" not in s:
+            continue
+        aF = np.abs(s["F_r"])
+        m = (lg.valid_full & np.isfinite(s["phi_rot"]) & (np.abs(s["omega_rot"]) < REST_OMEGA)
+             & (np.abs(s["x_r"]) < CENTRE_X) & (aF >= LASH_F_MIN) & (aF <= LASH_F_MAX))
+        if (m & (s["F_r"] > 0)).sum() * s["dt"] < MIN_REST_S or (m & (s["F_r"] < 0)).sum() * s["dt"] < MIN_REST_S:
+            continue
+        idx = np.flatnonzero(m)
+        X.append(np.column_stack([s["F_r"][idx], 0.5 * np.sign(s["F_r"][idx])]))
+        g.append(s["phi_rot"][idx] / s["i_APA"] - s["x_r"][idx])
+        fold.append(np.minimum(np.arange(len(idx)) * k // len(idx), k - 1))
+        lid.append(np.full(len(idx), i))
+    if not X:
+        return None
+    X, g, fold, lid = (np.concatenate(v) for v in (X, g, fold, lid))
+    D = (lid[:, None] == np.unique(lid)[None, :]).astype(float)   # g0 per log (phi_rot has its own zero)
+    A0, A1 = np.column_stack([D, X[:, 0]]), np.column_stack([D, X])
+    sse0, sse1 = np.zeros(k), np.zeros(k)
+    for j in range(k):
+        te = fold == j
+        for A, sse in ((A0, sse0), (A1, sse1)):
+            th = np.linalg.lstsq(A[~te], g[~te], rcond=None)[0]
+            r = g[te] - A[te] @ th
+            sse[j] = float(r @ r)
+    th, *_ = np.linalg.lstsq(A1, g, rcond=None)
+    r = g - A1 @ th
+    cov = float(r @ r) / max(len(g) - A1.shape[1], 1) * np.linalg.pinv(A1.T @ A1)
+    d = np.log(np.maximum(sse0, 1e-300) / np.maximum(sse1, 1e-300))
+    tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(k))) if np.std(d, ddof=1) > 0 else math.inf
+    p = float(stats.t.sf(tstat, k - 1))
+    red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
+    lash = float(th[-1])
+    return {"effect": "backlash", "lash": lash, "lash_se": float(math.sqrt(max(cov[-1, -1], 0.0))),
+            "compliance": float(th[-2]), "error_reduction": red, "p_value": p, "samples": int(len(g)),
+            "logs": [logs[int(i)].name for i in np.unique(lid)],
+            "significant": bool(p < AMBIG_ALPHA and red >= LASH_MIN_REDUCTION and lash >= LASH_MIN),
+            "test": "gap phi_rot/i_APA - x_r = g0 + C F_r (+ lash/2 sign F_r) at rest, |F_r| in "
+                    f"[{LASH_F_MIN:.0f}, {LASH_F_MAX:.0f}] N, blocked {k}-fold CV, one-sided paired t-test"}
+
+
+# -- the advice -------------------------------------------------------------------------------------
+def command(procedure: str, params: dict[str, str], rig: str = "sim") -> str:
+    """The `epsrig run` line of a suggestion (values quoted for a POSIX shell)."""
+    sets = " ".join(f"--set {shlex.quote(f'{k}={v}')}" for k, v in params.items())
+    return f"epsrig run {procedure} --rig {shlex.quote(rig)}" + (f" {sets}" if sets else "")
+
+
+#: effects whose experiment breaks their confound with the eq. (3) gains by design (a second load
+#: sign, a random schedule, the zero check, low speeds, force reversals at rest); for the others
+#: (e.g. load_quadratic against kr: F^2 against |F| stay collinear on any load grid) only more data helps
+BREAKS_CONFOUND = {"torque_gain", "friction_drift", "torque_offset", "stribeck", "backlash"}
+
+
+def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "sim",
+                     quick: bool = False) -> list[dict]:
+    """One suggestion per distinct (procedure, parameters), with every effect it separates."""
+    why: dict[str, list[str]] = {}
+    sep: dict[str, set[str]] = {}
+    lacking = {u["effect"] for u in unexcited}
+    for u in unexcited:
+        why.setdefault(u["effect"], []).append(u["figure"])
+        sep.setdefault(u["effect"], set()).add(u["effect"])
+    for g in ambiguous:
+        base = [m for m in g["effects"] if m in BASE_GROUPS]
+        for e in g["effects"]:
+            if e not in EXPERIMENTS or not ((base and e in BREAKS_CONFOUND) or e in lacking):
+                continue
+            why.setdefault(e, []).append(g["reason"])
+            sep.setdefault(e, set()).update(base + [e] if base else g["effects"])
+    out: dict[str, dict] = {}
+    for e in sorted(why):
+        proc, full, short = EXPERIMENTS[e]
+        s = out.setdefault(proc, {"procedure": proc, "params": {}, "separates": [], "why": []})
+        s["params"] = merge_params(s["params"], short if quick else full)
+        s["separates"] = sorted(set(s["separates"]) | sep[e])
+        s["why"] += [w for w in why[e] if w not in s["why"]]
+    res = list(out.values())
+    for s in res:
+        s["why"] = "; ".join(s["why"])
+        s["command"] = command(s["procedure"], s["params"], rig)
+    return res
+
+
+def merge_params(a: dict[str, str], b: dict[str, str]) -> dict[str, str]:
+    """One run of a procedure that does what two suggestions ask: lists (preloads, speeds) united,
+    numbers (durations, repetitions) the larger, `order = random` over `given`."""
+    import json
+
+    out = dict(a)
+    for k, v in b.items():
+        if k not in out or out[k] == v:
+            out[k] = v
+        elif v.startswith("["):
+            out[k] = json.dumps(sorted(set(json.loads(out[k])) | set(json.loads(v))))
+        else:
+            try:
+                out[k] = v if float(v) > float(out[k]) else out[k]
+            except ValueError:
+                out[k] = "random" if "random" in (v, out[k]) else v
+    return out
+
+
+def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "sim",
+           quick: bool = False) -> dict:
+    """`ambiguous`, `unexcited`, `next_experiments` and `lash_test` for a diagnose document `doc`
+    computed on `logs` with `params` (the same effect files)."""
+    files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
+    lib = library(files)
+    keep = {e.name for e, _ in entries_of(params)}
+    prob = Problem(logs, lib)
+    zero = int(doc.get("data", {}).get("zero_check_blocks", 0))
+    exc = excitation(prob.logs, zero)
+    cand = {r["name"] for r in doc["effects"]} | {"torque_gain"}
+    unexcited = [{"effect": e, **v} for e, v in exc.items() if not v["excited"] and e in cand and e not in keep]
+    ambiguous = score_groups(doc["effects"]) + collinear_groups(columns(prob, doc["effects"]), prob.kind)
+    lash = lash_test(prob.logs)
+    if lash is not None and lash["significant"]:
+        unexcited = [u for u in unexcited if u["effect"] != "backlash"]
+    return {"ambiguous": ambiguous, "unexcited": unexcited, "lash_test": lash,
+            "next_experiments": next_experiments(unexcited, ambiguous, rig, quick)}
+
+
+def named(doc: dict) -> list[str]:
+    """Effects the logs name: diagnose's verdict and a significant lash test."""
+    out = [] if doc.get("verdict", "none") == "none" else [doc["verdict"]]
+    lt = doc.get("lash_test")
+    if lt and lt["significant"] and "backlash" not in out:
+        out.append("backlash")
+    return out
+
+
+def text_lines(adv: dict) -> list[str]:
+    """The advice as the text output of `epsrig diagnose` prints it."""
+    lines = []
+    for g in adv["ambiguous"]:
+        lines.append(f"ambiguous: {' / '.join(g['effects'])}: {g['reason']}")
+    for u in adv["unexcited"]:
+        lines.append(f"unexcited: {u['effect']}: {u['figure']}")
+    lt = adv.get("lash_test")
+    if lt:
+        lines.append(f"lash test: lash {1e3 * lt['lash']:.3f} +- {1e3 * lt['lash_se']:.3f} mm, held-out error "
+                     f"reduction {100 * lt['error_reduction']:.0f} % (p = {lt['p_value']:.2g})"
+                     f"{': backlash named' if lt['significant'] else ''}")
+    for s in adv["next_experiments"]:
+        lines.append(f"next experiment (separates {', '.join(s['separates'])}): {s['command']}\n    why: {s['why']}")
+    return lines
