@@ -66,8 +66,9 @@ LASH_K = 10
 LASH_MIN_REDUCTION = 0.25
 LASH_MIN = 20e-6              # m     smallest lash worth naming (the rack position resolution is ~1 um)
 
-#: procedure, parameters (the `--set` values, as the CLI takes them), quick variant (simulated rig)
-EXPERIMENTS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
+#: procedure, parameters (the `--set` values, as the CLI takes them), quick variant (simulated rig;
+#: None: none that still excites the effect)
+EXPERIMENTS: dict[str, tuple[str, dict[str, str], dict[str, str] | None]] = {
     "stribeck": ("low-speed-grid", {},
                  {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[0.4, 0.8, 1.5, 3.0]",
                   "t_measure": "0.5", "t_return": "1.0"}),
@@ -77,13 +78,12 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
                      "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
     "friction_drift": ("preload-id", {"order": "random"},
                        {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
-                        "reps": "2", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
+                        "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
     "torque_offset": ("preload-id", {"t_zero": "1.0"},
                       {"preloads": "[0.0, 3000.0]", "omega_rot": "[5.0]", "t_zero": "1.0", "reps": "1",
                        "t_measure": "0.4", "t_return": "1.0"}),
-    "position_friction": ("preload-id", {"omega_rot": "[5.0, 40.0]", "t_measure": "1.5"},
-                          {"preloads": "[0.0, 3000.0]", "omega_rot": "[5.0, 40.0]", "t_measure": "1.5",
-                           "reps": "1", "t_return": "1.0"}),
+    # long strokes cannot be made short: no quick variant (a quick investigation lists it, runs none)
+    "position_friction": ("preload-id", {"omega_rot": "[5.0, 40.0]", "t_measure": "1.5"}, None),
     "load_quadratic": ("preload-id", {}, {"preloads": "[0.0, 750.0, 1500.0, 2250.0, 3000.0]",
                                           "omega_rot": "[5.0, 20.0]", "reps": "1", "t_measure": "0.4",
                                           "t_return": "1.0"}),
@@ -109,7 +109,9 @@ def _cat(logs: list[LogData], name: str, rest: bool = True) -> np.ndarray | None
 # -- excitation -------------------------------------------------------------------------------------
 def excitation(logs: list[LogData], zero_blocks: int) -> dict[str, dict]:
     """Per effect: the figure that shows how well the logs excite its regressor, and whether that is
-    enough ("excited"). Block figures count gross-sliding blocks of all logs."""
+    enough ("excited"). Block figures count gross-sliding blocks of all logs; the rest figures
+    (backlash) count every log, also one without sliding (a centre-reversal)."""
+    pos, neg = _rest_centre(logs)
     logs = [lg for lg in logs if len(lg.y)]
     w = _cat(logs, "omega_rot", rest=False)
     F = _cat(logs, "F_r", rest=False)
@@ -120,7 +122,6 @@ def excitation(logs: list[LogData], zero_blocks: int) -> dict[str, dict]:
     out["stribeck"] = {"excited": low >= MIN_LOW_BLOCKS, "value": low, "threshold": MIN_LOW_BLOCKS,
                        "figure": f"{low} blocks ({low * dt_blk:.1f} s) of steady sliding below {LOW_SPEED} rad/s "
                                  f"(needs {MIN_LOW_BLOCKS})"}
-    pos, neg = _rest_centre(logs)
     out["backlash"] = {"excited": min(pos, neg) >= MIN_REST_S, "value": min(pos, neg), "threshold": MIN_REST_S,
                        "figure": f"rack at rest near the centre (|x_r| < {CENTRE_X * 1e3:.0f} mm) under a low force: "
                                  f"{pos:.2f} s with F_r > 0, {neg:.2f} s with F_r < 0 (needs {MIN_REST_S} s each side)"}
@@ -352,8 +353,10 @@ BREAKS_CONFOUND = {"torque_gain", "friction_drift", "torque_offset", "stribeck",
 
 
 def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "sim",
-                     quick: bool = False) -> list[dict]:
-    """One suggestion per distinct (procedure, parameters), with every effect it separates."""
+                     quick: bool = False, rows: list[dict] | None = None) -> list[dict]:
+    """One suggestion per procedure (the parameters of its effects merged), with every effect it
+    separates; first the ones that separate the candidates removing most of the held-out error
+    (`rows`: diagnose's effects)."""
     why: dict[str, list[str]] = {}
     sep: dict[str, set[str]] = {}
     lacking = {u["effect"] for u in unexcited}
@@ -370,11 +373,14 @@ def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "s
     out: dict[str, dict] = {}
     for e in sorted(why):
         proc, full, short = EXPERIMENTS[e]
+        if quick and short is None:
+            continue
         s = out.setdefault(proc, {"procedure": proc, "params": {}, "separates": [], "why": []})
         s["params"] = merge_params(s["params"], short if quick else full)
         s["separates"] = sorted(set(s["separates"]) | sep[e])
         s["why"] += [w for w in why[e] if w not in s["why"]]
-    res = list(out.values())
+    red = {r["name"]: max(r["error_reduction"], 0.0) for r in rows or []}
+    res = sorted(out.values(), key=lambda s: -max(red.get(e, 0.0) for e in s["separates"]))
     for s in res:
         s["why"] = "; ".join(s["why"])
         s["command"] = command(s["procedure"], s["params"], rig)
@@ -409,15 +415,15 @@ def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "
     keep = {e.name for e, _ in entries_of(params)}
     prob = Problem(logs, lib)
     zero = int(doc.get("data", {}).get("zero_check_blocks", 0))
-    exc = excitation(prob.logs, zero)
+    exc = excitation(logs, zero)
     cand = {r["name"] for r in doc["effects"]} | {"torque_gain"}
     unexcited = [{"effect": e, **v} for e, v in exc.items() if not v["excited"] and e in cand and e not in keep]
     ambiguous = score_groups(doc["effects"]) + collinear_groups(columns(prob, doc["effects"]), prob.kind)
-    lash = lash_test(prob.logs)
+    lash = lash_test(logs)
     if lash is not None and lash["significant"]:
         unexcited = [u for u in unexcited if u["effect"] != "backlash"]
     return {"ambiguous": ambiguous, "unexcited": unexcited, "lash_test": lash,
-            "next_experiments": next_experiments(unexcited, ambiguous, rig, quick)}
+            "next_experiments": next_experiments(unexcited, ambiguous, rig, quick, doc["effects"])}
 
 
 def named(doc: dict) -> list[str]:

@@ -1,0 +1,294 @@
+"""`epsrig investigate --rig sim|lab`: the identification loop as one command.
+
+standard pair (preload-id + sine-sweep) -> fit eq. (3) -> diagnose (what it names, what it cannot
+tell, `next_experiments`) -> run the suggested experiments (asking before each on a real rig) ->
+diagnose all logs together -> refit with the named effects -> validate on a fresh sine sweep -> one
+HTML report with the before/after table and the chain of evidence (which log showed what).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: short standard pair for `--quick` (the simulated rig: the whole loop in a few minutes)
+QUICK_PAIR = {
+    "preload-id": {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[2.0, 5.0, 20.0]", "reps": "1",
+                   "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"},
+    "sine-sweep": {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"},
+}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("investigate", help="run the standard pair, diagnose, run the experiments that "
+                       "separate what it cannot tell, refit and validate on a fresh sweep (one report)",
+                       description="The identification loop as one command: preload-id + sine-sweep, fit, "
+                                   "diagnose, the suggested experiments (asked before each on a real rig "
+                                   "unless --yes), diagnose of all logs, refit with the named effects, "
+                                   "validation on a fresh sine sweep, one HTML report.")
+    p.add_argument("--rig", default="sim", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    p.add_argument("--out", metavar="DIR", help="folder for logs, params files and the report "
+                   "(default logs/investigate-<time>)")
+    p.add_argument("--seed", type=int, default=0, help="simulated rig seed of the first run (each run adds 1)")
+    p.add_argument("--quick", action="store_true", help="short procedure settings (simulated rig)")
+    p.add_argument("--yes", action="store_true", help="run the suggested experiments without asking")
+    p.add_argument("--max-experiments", type=int, default=4, metavar="N",
+                   help="run at most N suggested experiments (default 4)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="passed to every run (e.g. rig.sim.effects.stribeck.enabled=true)")
+    p.set_defaults(func=handler)
+
+
+@dataclass
+class Investigation:
+    """What the loop found: the logs, the diagnoses and the evidence chain."""
+
+    out: Path
+    logs: list[str] = field(default_factory=list)
+    evidence: list[dict] = field(default_factory=list)
+    before: dict | None = None
+    after: dict | None = None
+    named: list[str] = field(default_factory=list)
+    table: list[dict] = field(default_factory=list)
+    report: Path | None = None
+    seconds: float = 0.0
+
+
+def handler(args) -> int:
+    from epsrig.cli import say
+
+    inv = investigate(args.rig, sets=args.sets, out=args.out, seed=args.seed, quick=args.quick,
+                      yes=args.yes, max_experiments=args.max_experiments)
+    say(f"named: {', '.join(inv.named) or 'none'}; report: {inv.report}; took {inv.seconds:.0f} s")
+    return 0
+
+
+def investigate(rig: str = "sim", *, sets=(), out=None, seed: int = 0, quick: bool = False, yes: bool = False,
+                max_experiments: int = 4, ask=None, live: bool = False) -> Investigation:
+    """The whole loop (module docstring); `ask(question) -> bool` confirms each suggested experiment on
+    a real rig (default: the terminal; `yes` skips it)."""
+    from epsrig.cli import say
+    from epsrig.config import logs_dir
+    from procedures.session import load_rig
+
+    t0 = time.monotonic()
+    inv = Investigation(Path(out) if out else logs_dir() / time.strftime("investigate-%Y%m%d-%H%M%S"))
+    inv.out.mkdir(parents=True, exist_ok=True)
+    sim = load_rig(rig).kind == "sim"
+    runner = _Runner(inv, rig, list(sets), seed, live)
+    say(f"epsrig investigate on rig '{rig}'; output in {inv.out}")
+    pre = runner.run("preload-id", QUICK_PAIR["preload-id"] if quick else {}, "standard pair")
+    sweep = runner.run("sine-sweep", QUICK_PAIR["sine-sweep"] if quick else {}, "standard pair")
+    base_path, P_base = _fit_base(pre, inv.out)
+    inv.before = _diagnose(inv, [pre, sweep], P_base, rig, quick, "standard pair")
+    for i, s in enumerate(inv.before["next_experiments"][:max_experiments]):
+        if not (yes or sim) and not (ask or _ask)(f"run {s['command']}  (separates {', '.join(s['separates'])})?"):
+            inv.evidence.append({"step": "skipped", "log": "", "showed": f"{s['command']} (not confirmed)"})
+            continue
+        runner.run(s["procedure"], s["params"], f"suggested: separates {', '.join(s['separates'])}",
+                   name=f"{3 + i}-{s['procedure']}")
+    inv.after = _diagnose(inv, list(inv.logs), P_base, rig, quick, "all logs")
+    inv.named = _named(inv.after)
+    fixed_path, P_fixed = _refit(inv, P_base)
+    fresh = runner.run("sine-sweep", QUICK_PAIR["sine-sweep"] if quick else {}, "validation (fresh sweep)",
+                       name="9-fresh-sine-sweep", params_path=str(fixed_path), record=False)
+    inv.table = _validate(fresh, P_base, P_fixed, _refit_plain(inv, P_base))
+    for r in inv.table:
+        say(f"  {r['params']:15s} rack force RMS {r['rack_force_rmse']:7.1f} N, friction RMSE "
+            f"{r['friction_rmse']:.4f} Nm on the fresh sweep")
+    inv.seconds = time.monotonic() - t0
+    inv.report = write_report(inv, base_path, fixed_path)
+    return inv
+
+
+def _ask(question: str) -> bool:
+    try:
+        return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+    except EOFError:
+        return False
+
+
+class _Runner:
+    """Runs procedures through the session (as `epsrig run` does) and records each log."""
+
+    def __init__(self, inv: Investigation, rig: str, sets: list[str], seed: int, live: bool):
+        self.inv, self.rig, self.sets, self.seed, self.live = inv, rig, sets, seed, live
+        self.n = 0
+
+    def run(self, proc: str, params: dict[str, str], why: str, name: str | None = None, params_path=None,
+            record: bool = True) -> str:
+        from epsrig.cli import say
+        from epsrig.errors import EpsrigError
+        from procedures.session import run_procedure
+
+        self.n += 1
+        name = name or f"{self.n}-{proc}"
+        sets = [f"{k}={v}" for k, v in params.items()] + self.sets + [f"seed={self.seed + self.n - 1}"]
+        say(f"\n== epsrig run {proc} --rig {self.rig} " + " ".join(f"--set {s}" for s in sets) + f"   ({why})")
+        res = run_procedure(proc, sets=sets, rig=self.rig, path=self.inv.out / f"{name}.mcap", live=self.live,
+                            progress=None, params_path=params_path)
+        if res.code != 0:
+            raise EpsrigError(f"investigate: {proc} did not complete: {res.reason} (log: {res.path})",
+                              exit_code=res.code)
+        if record:
+            self.inv.logs.append(str(res.path))
+            self.inv.evidence.append({"step": f"run {proc}", "log": Path(res.path).name, "showed": why})
+        return str(res.path)
+
+
+def _fit_base(pre: str, out: Path):
+    """Eq. (3) from the preload-id windows (the sliding-sample fit when the windows do not pass)."""
+    from epsrig.cli import say
+    from epsrig.commands.fit import base_params, fit_friction_logs, write_params
+    from epsrig.errors import EpsrigError
+    from estimator.params import load_params
+    from identification.effect_fit import fit_effects, prepare_log
+
+    say("\n== epsrig fit friction (eq. 3 from the constant-speed windows)")
+    p0 = base_params(None)
+    path = out / "base.toml"
+    try:
+        write_params(path, fit_friction_logs([pre], p0, quiet=True)["params_doc"])
+    except EpsrigError as e:
+        say(f"  static-window fit failed ({e}); using the sliding-sample fit of eq. (3) instead")
+        write_params(path, fit_effects([prepare_log(pre, p0)], p0, [])[0].model_dump())
+    return path, load_params(path)
+
+
+def _diagnose(inv: Investigation, paths: list[str], P, rig: str, quick: bool, label: str) -> dict:
+    """diagnose + experiment_design on `paths`; records what it showed in the evidence chain."""
+    from epsrig.cli import say
+    from identification import experiment_design as X
+    from identification.diagnose import diagnose
+    from identification.effect_fit import prepare_log
+
+    say(f"\n== epsrig diagnose ({label}: {', '.join(Path(p).name for p in paths)})")
+    logs = [prepare_log(p, P) for p in paths]
+    doc = diagnose(logs, P)
+    doc.pop("_residual", None)
+    doc.update(X.advise(doc, logs, P, rig=rig, quick=quick))
+    for r in doc["effects"][:3]:
+        say(f"  {r['name']:20s} removes {100 * r['error_reduction']:5.1f} % held-out (p = {r['p_value']:.2g})"
+            f"{'  significant' if r['significant'] else ''}")
+    say(f"  verdict: {doc['verdict']}")
+    for line in X.text_lines(doc):
+        say("  " + line)
+    names = ", ".join(Path(p).name for p in paths)
+    best = doc["effects"][0] if doc["effects"] else None
+    showed = (f"verdict {doc['verdict']}" + (f"; best candidate {best['name']} removes "
+                                              f"{100 * best['error_reduction']:.0f} % (p = {best['p_value']:.2g})"
+                                              if best else ""))
+    inv.evidence.append({"step": f"diagnose ({label})", "log": names, "showed": showed})
+    for g in doc["ambiguous"]:
+        inv.evidence.append({"step": "ambiguous", "log": names, "showed": f"{' / '.join(g['effects'])}: {g['reason']}"})
+    for u in doc["unexcited"]:
+        inv.evidence.append({"step": "unexcited", "log": names, "showed": f"{u['effect']}: {u['figure']}"})
+    lt = doc.get("lash_test")
+    if lt:
+        inv.evidence.append({"step": "lash test", "log": ", ".join(Path(p).name for p in lt["logs"]),
+                             "showed": f"lash {1e3 * lt['lash']:.3f} +- {1e3 * lt['lash_se']:.3f} mm, held-out "
+                                       f"error reduction {100 * lt['error_reduction']:.0f} % (p = {lt['p_value']:.2g})"
+                                       f"{'; names backlash' if lt['significant'] else ''}"})
+    return doc
+
+
+def _named(doc: dict) -> list[str]:
+    from identification.experiment_design import named
+
+    return named(doc)
+
+
+def _refit(inv: Investigation, P_base):
+    """fit friction --with the named effects on all logs (the baseline params when none is named)."""
+    from epsrig.cli import say
+    from epsrig.commands.fit import write_params
+    from estimator.params import load_params
+    from identification.effect_fit import fit_effects, prepare_log
+
+    path = inv.out / "fixed.toml"
+    if not inv.named:
+        write_params(path, P_base.model_dump())
+        return path, load_params(path)
+    say(f"\n== epsrig fit friction --with {' --with '.join(inv.named)} (all logs)")
+    logs = [prepare_log(p, P_base) for p in inv.logs]
+    newp, fr = fit_effects(logs, P_base, inv.named)
+    write_params(path, newp.model_dump())
+    for e in inv.named:
+        say(f"  {e}: " + ", ".join(f"{k} = {v:.4g}" for k, v in fr.effect_params[e].items()))
+    return path, load_params(path)
+
+
+def _refit_plain(inv: Investigation, P_base):
+    """Eq. (3) alone refitted on all logs: what the named effects add on the same data."""
+    from identification.effect_fit import fit_effects, prepare_log
+
+    return fit_effects([prepare_log(p, P_base) for p in inv.logs], P_base, [])[0]
+
+
+def _validate(fresh: str, P_base, P_fixed, P_plain) -> list[dict]:
+    """Friction and rack-force errors on the fresh sweep: the standard pair's params ("before"), eq. (3)
+    refitted on all logs without effects ("all logs, eq. 3") and with the named ones ("after")."""
+    from identification.compare import compare_one
+    from identification.effect_fit import prepare_log
+
+    lg = prepare_log(fresh, P_base)
+    rows = []
+    for label, P in (("before", P_base), ("all logs, eq. 3", P_plain), ("after", P_fixed)):
+        m = compare_one(lg, P, label)
+        rows.append({"params": label, "log": Path(fresh).name, "rack_force_rmse": m["rack_force"]["rmse"],
+                     "friction_rmse": m["friction"]["rmse"],
+                     "effects": [e.name for e in P.effects]})
+    return rows
+
+
+def write_report(inv: Investigation, base_path: Path, fixed_path: Path) -> Path:
+    """One self-contained HTML page (identification.report's page builder): the before/after table,
+    the chain of evidence and both diagnoses."""
+    import html
+
+    from identification.report import _page, _plt, _table, save_figure
+
+    def eff_rows(doc):
+        return [[r["name"], 100 * r["error_reduction"], r["p_value"], "yes" if r["significant"] else "no"]
+                for r in doc["effects"]]
+
+    b, p, a = inv.table
+    fell = a["rack_force_rmse"] < b["rack_force_rmse"]
+    sections = [
+        ("Result", f"<p>Named: <b>{html.escape(', '.join(inv.named) or 'none')}</b>. On the fresh sweep the "
+                   f"rack-force RMS error went from {b['rack_force_rmse']:.1f} N ({html.escape(base_path.name)}) to "
+                   f"{a['rack_force_rmse']:.1f} N ({html.escape(fixed_path.name)}): "
+                   f"{'it fell' if fell else 'it did not fall'}; eq. (3) alone refitted on all logs gives "
+                   f"{p['rack_force_rmse']:.1f} N (what the named effects add on the same data). "
+                   f"Took {inv.seconds:.0f} s.</p>"),
+        ("Before / after (fresh sine sweep)", _table(
+            ["params", "effects", "log", "rack-force RMS (N)", "friction RMSE (Nm)"],
+            [[r["params"], ", ".join(r["effects"]) or "-", r["log"], r["rack_force_rmse"], r["friction_rmse"]]
+             for r in inv.table])),
+        ("Chain of evidence", _table(["step", "log(s)", "what it showed"],
+                                     [[e["step"], e["log"], e["showed"]] for e in inv.evidence])),
+        ("Experiments suggested on the standard pair", _table(
+            ["procedure", "separates", "why", "command"],
+            [[s["procedure"], ", ".join(s["separates"]), s["why"], s["command"]]
+             for s in inv.before["next_experiments"]])),
+        ("Diagnose: standard pair", _table(["effect", "held-out error reduction %", "p", "significant"],
+                                           eff_rows(inv.before))),
+        ("Diagnose: all logs", _table(["effect", "held-out error reduction %", "p", "significant"],
+                                      eff_rows(inv.after))),
+    ]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    names = [r["name"] for r in inv.after["effects"]]
+    red0 = {r["name"]: r["error_reduction"] for r in inv.before["effects"]}
+    y = list(range(len(names)))
+    ax.barh([v + 0.2 for v in y], [red0.get(n, 0.0) for n in names], 0.4, label="standard pair", color="tab:gray")
+    ax.barh([v - 0.2 for v in y], [r["error_reduction"] for r in inv.after["effects"]], 0.4,
+            label="all logs", color="tab:green")
+    ax.set_yticks(y, names)
+    ax.axvline(inv.after["test"]["min_error_reduction"], color="r", ls="--")
+    ax.set_xlabel("held-out error reduction")
+    ax.legend()
+    img = save_figure(fig, inv.out, "investigate_effects.png", dpi=90)
+    return _page(inv.out, "epsrig investigate", sections,
+                 [("held-out error reduction per effect, before and after the suggested experiments", *img)])
