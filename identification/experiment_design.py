@@ -349,6 +349,9 @@ def command(procedure: str, params: dict[str, str], rig: str = "sim") -> str:
 #: effects whose experiment breaks their confound with the eq. (3) gains by design (a second load
 #: sign, a random schedule, the zero check, low speeds, force reversals at rest); for the others
 #: (e.g. load_quadratic against kr: F^2 against |F| stay collinear on any load grid) only more data helps
+#: unexcited effects no procedure excites: no procedure heats the gear, so a small temperature span
+#: needs a longer or warmer session (a random schedule still separates drift from the preload order)
+NO_PROCEDURE_EXCITES = {"friction_drift"}
 BREAKS_CONFOUND = {"torque_gain", "friction_drift", "torque_offset", "stribeck", "backlash"}
 
 
@@ -361,6 +364,8 @@ def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "s
     sep: dict[str, set[str]] = {}
     lacking = {u["effect"] for u in unexcited}
     for u in unexcited:
+        if u["effect"] in NO_PROCEDURE_EXCITES:
+            continue
         why.setdefault(u["effect"], []).append(u["figure"])
         sep.setdefault(u["effect"], set()).add(u["effect"])
     for g in ambiguous:
