@@ -292,6 +292,27 @@ def collinear_groups(cols: dict[str, np.ndarray], kinds: np.ndarray) -> list[dic
     return out
 
 
+def torque_gain(prob: Problem, col: np.ndarray | None) -> dict | None:
+    """Relative motor torque-gain error e (the motor applies (1 + e) T_em, the ECU reports T_em): the
+    measured friction (eq. 1d) is then short by e T_em, so e is minus the coefficient of T_em fitted
+    with the eq. (3) gains on the sliding rows. With one load sign the two are collinear (see
+    `collinear_groups`) and the figure is not determined (`determined` false)."""
+    if col is None:
+        return None
+    ns = prob.n_slide
+    A = np.column_stack([prob.B[:ns], col[:ns, 0]])
+    y = prob.y[:ns]
+    ok = np.all(np.isfinite(A), axis=1) & np.isfinite(y)
+    A, y = A[ok], y[ok]
+    th, *_ = np.linalg.lstsq(A, y, rcond=None)
+    r = y - A @ th
+    cov = float(r @ r) / max(len(y) - A.shape[1], 1) * np.linalg.pinv(A.T @ A)
+    cos = max_cosine(prob.B[:ns][ok][:, [BASE_NAMES.index(k) for k in BASE_GROUPS["kr"]]], A[:, -1:])
+    return {"gain_error": float(-th[-1]), "gain_error_se": float(math.sqrt(max(cov[-1, -1], 0.0))),
+            "cosine_with_kr": cos, "determined": bool(cos <= COLLINEAR),
+            "kr_pos": float(th[BASE_NAMES.index("kr_pos")]), "kr_neg": float(th[BASE_NAMES.index("kr_neg")])}
+
+
 # -- lash from the gap ------------------------------------------------------------------------------
 def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
     """Held-out test of the lash jump in g = phi_rot/i_APA - x_r at rest under low force (module
@@ -423,11 +444,13 @@ def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "
     exc = excitation(logs, zero)
     cand = {r["name"] for r in doc["effects"]} | {"torque_gain"}
     unexcited = [{"effect": e, **v} for e, v in exc.items() if not v["excited"] and e in cand and e not in keep]
-    ambiguous = score_groups(doc["effects"]) + collinear_groups(columns(prob, doc["effects"]), prob.kind)
+    cols = columns(prob, doc["effects"])
+    ambiguous = score_groups(doc["effects"]) + collinear_groups(cols, prob.kind)
     lash = lash_test(logs)
     if lash is not None and lash["significant"]:
         unexcited = [u for u in unexcited if u["effect"] != "backlash"]
     return {"ambiguous": ambiguous, "unexcited": unexcited, "lash_test": lash,
+            "torque_gain": torque_gain(prob, cols.get("torque_gain")),
             "next_experiments": next_experiments(unexcited, ambiguous, rig, quick, doc["effects"])}
 
 
@@ -452,6 +475,10 @@ def text_lines(adv: dict) -> list[str]:
         lines.append(f"lash test: lash {1e3 * lt['lash']:.3f} +- {1e3 * lt['lash_se']:.3f} mm, held-out error "
                      f"reduction {100 * lt['error_reduction']:.0f} % (p = {lt['p_value']:.2g})"
                      f"{': backlash named' if lt['significant'] else ''}")
+    tg = adv.get("torque_gain")
+    if tg and tg["determined"]:
+        lines.append(f"motor torque-gain error {100 * tg['gain_error']:+.2f} +- {100 * tg['gain_error_se']:.2f} % "
+                     f"(kr+ {tg['kr_pos']:.3e}, kr- {tg['kr_neg']:.3e} Nm/N fitted with it)")
     for s in adv["next_experiments"]:
         lines.append(f"next experiment (separates {', '.join(s['separates'])}): {s['command']}\n    why: {s['why']}")
     return lines

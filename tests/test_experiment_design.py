@@ -169,3 +169,28 @@ def test_centre_reversal_names_backlash_by_the_lash_test(pair, sim_log):
     lt0 = X.advise(doc, logs + [without], P)["lash_test"]
     assert not lt0["significant"] and abs(lt0["lash"]) < 2e-5, lt0
     assert not math.isnan(lt0["compliance"])
+
+
+def test_negative_preloads_separate_a_torque_gain_error_from_kr(sim_log):
+    """A 3 % motor torque-constant error against the asymmetric kr+ / kr- of the plant: with one load
+    sign the gain column is collinear with kr (undetermined); with both it is fitted within 1 %."""
+    from identification.diagnose import diagnose
+    from identification.effect_fit import prepare_log
+
+    P = load_params(config_dir() / "eps.toml")
+    sets = ["rig.sim.mismatch.torque_constant.enabled=true", "rig.sim.mismatch.torque_constant.error=0.03"]
+    kw = {"omega_rot": [5.0, 20.0], "reps": 1, "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0,
+          "order": "random"}
+    out = {}
+    for name, pre in (("one sign", [0.0, 1500.0, 3000.0]), ("both", [-3000.0, 0.0, 3000.0])):
+        logs = [prepare_log(sim_log("preload-id", preloads=pre, **kw, sets=sets), P)]
+        doc = diagnose(logs, P, candidates=["torque_offset"])
+        out[name] = X.advise(doc, logs, P)
+    one, both = out["one sign"], out["both"]
+    assert not one["torque_gain"]["determined"]
+    assert any({"kr", "torque_gain"} <= set(g["effects"]) for g in one["ambiguous"])
+    assert "torque_gain" in {u["effect"] for u in one["unexcited"]}
+    tg = both["torque_gain"]
+    assert tg["determined"] and abs(tg["gain_error"] - 0.03) < 0.01, tg
+    assert not any("torque_gain" in g["effects"] for g in both["ambiguous"])
+    assert tg["kr_pos"] > 0 and tg["kr_neg"] > 0
