@@ -140,8 +140,9 @@ def test_standard_pair_reports_what_it_cannot_excite(pair):
     adv = X.advise(doc, logs, P)
     un = {u["effect"]: u for u in adv["unexcited"]}
     # preload-id at >= 2 rad/s and a sweep: no steady sliding at low speed, no rest at the centre
-    # under both force signs, one load sign
-    assert {"stribeck", "backlash", "torque_gain"} <= set(un), sorted(un)
+    # under both force signs (the sweep's negative forces keep torque_gain off this list, but its
+    # column stays collinear with kr: below)
+    assert {"stribeck", "backlash"} <= set(un), sorted(un)
     assert all(u["figure"] for u in un.values())
     by = {s["procedure"]: s for s in adv["next_experiments"]}
     assert "stribeck" in by["low-speed-grid"]["separates"]
