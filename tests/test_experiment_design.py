@@ -195,3 +195,18 @@ def test_negative_preloads_separate_a_torque_gain_error_from_kr(sim_log):
     assert tg["determined"] and abs(tg["gain_error"] - 0.03) < 0.01, tg
     assert not any("torque_gain" in g["effects"] for g in both["ambiguous"])
     assert tg["kr_pos"] > 0 and tg["kr_neg"] > 0
+
+
+def test_diagnose_json_and_text_carry_the_advice(sim_log, capsys):
+    import json
+
+    paths = [str(sim_log("preload-id", **PRELOAD)), str(sim_log("sine-sweep", **SWEEP))]
+    params = str(config_dir() / "eps.toml")
+    assert main(["diagnose", *paths, "--params", params, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert {"ambiguous", "unexcited", "next_experiments", "lash_test", "torque_gain"} <= set(doc)
+    for s in doc["next_experiments"]:
+        assert set(s) >= {"procedure", "params", "separates", "why", "command"}
+    assert main(["diagnose", *paths, "--params", params]) == 0
+    err = capsys.readouterr().err
+    assert "next experiment (separates" in err and "epsrig run low-speed-grid" in err

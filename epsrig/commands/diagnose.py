@@ -13,6 +13,7 @@ def add_parser(sub) -> None:
     p.add_argument("--params", required=True, metavar="PARAMS.toml")
     p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
                    help="user-defined effects to include as candidates (repeatable)")
+    p.add_argument("--rig", default="sim", help="rig named in the suggested `epsrig run` lines (default sim)")
     add_model_args(p)
     p.set_defaults(func=handler)
 
@@ -26,7 +27,7 @@ def handler(args) -> int:
     params = load_params(args.params)
     logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in args.logs]
     doc = diagnose(logs, params, effect_files=args.effect_file)
-    doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file))
+    doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file, rig=args.rig))
     if args.report:
         from identification.diagnose import write_report
 
