@@ -90,6 +90,7 @@ def investigate(rig: str = "sim", *, sets=(), out=None, seed: int = 0, quick: bo
                    name=f"{3 + i}-{s['procedure']}")
     inv.after = _diagnose(inv, list(inv.logs), P_base, rig, quick, "all logs")
     inv.named = _named(inv.after)
+    _attribute(inv)
     fixed_path, P_fixed = _refit(inv, P_base)
     fresh = runner.run("sine-sweep", QUICK_PAIR["sine-sweep"] if quick else {}, "validation (fresh sweep)",
                        name="9-fresh-sine-sweep", params_path=str(fixed_path), record=False)
@@ -191,6 +192,25 @@ def _diagnose(inv: Investigation, paths: list[str], P, rig: str, quick: bool, la
                                        f"error reduction {100 * lt['error_reduction']:.0f} % (p = {lt['p_value']:.2g})"
                                        f"{'; names backlash' if lt['significant'] else ''}"})
     return doc
+
+
+def _attribute(inv: Investigation) -> None:
+    """Which log showed each named effect: the standard pair when it already named it, else the
+    suggested experiment of its procedure that was run to separate it."""
+    from identification.experiment_design import EXPERIMENTS
+
+    pair = [e["log"] for e in inv.evidence[:2]]
+    rows = {r["name"]: r for r in inv.after["effects"]}
+    for e in inv.named:
+        if e in _named(inv.before):
+            src = pair
+        else:
+            proc = EXPERIMENTS[e][0] if e in EXPERIMENTS else ""
+            src = [x["log"] for x in inv.evidence if x["step"] == f"run {proc}" and e in x["showed"]]
+        lt = inv.after.get("lash_test")
+        how = (f"lash test: lash {1e3 * lt['lash']:.3f} mm" if e == "backlash" and lt and lt["significant"]
+               else f"diagnose: removes {100 * rows[e]['error_reduction']:.0f} % of the held-out error")
+        inv.evidence.append({"step": f"named {e}", "log": ", ".join(src) or "all logs", "showed": how})
 
 
 def _named(doc: dict) -> list[str]:
