@@ -37,8 +37,8 @@ def test_shared_options_are_the_same_in_both_commands():
     assert oc["ecu_delay"][3] is None  # not given -> the reference ECU's delay, resolved in the handler
     # each command keeps its own options, in the order of the help text
     assert [a.dest for a in pc._actions] == ["help", "params", "logs", "report", "ecu_delay", "json"]
-    assert [a.dest for a in pd._actions] == ["help", "params", "effect_file", "logs", "report", "ecu_delay",
-                                              "json"]
+    assert [a.dest for a in pd._actions] == ["help", "params", "effect_file", "rig", "logs", "report",
+                                              "ecu_delay", "json"]
     assert pc.get_default("func").__module__ == "epsrig.commands.compare"
     assert pd.get_default("func").__module__ == "epsrig.commands.diagnose"
 
