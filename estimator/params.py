@@ -11,10 +11,25 @@ from epsrig.config import Q, Section, load_toml
 
 
 class Mechanics(Section):
-    i_APA: Q("rad/m", gt=0) = 2400.0
-    i_pi: Q("rad/m", gt=0) = 125.0
-    J_1m: Q("kg m^2", gt=0) = 1.32e-4
-    x_r_max: Q("m", gt=0, le=0.5) = 0.075
+    """The mechanics of eq. (1): gear ratios, the 1-mass effective inertia and the rack travel.
+
+    The one mechanics type of the project: `[mechanics]` of a params file, what the procedures'
+    control laws (`Tick.mech`) and the identification (eq. 1d) take.
+    """
+
+    i_APA: Q("rad/m", gt=0) = 2400.0      # rack to rotor ratio, phi_rot = i_APA x_r
+    i_pi: Q("rad/m", gt=0) = 125.0        # pinion ratio, delta_sw = i_pi x_r
+    J_1m: Q("kg m^2", gt=0) = 1.32e-4     # 1-mass effective inertia, motor side (eq. 1b)
+    x_r_max: Q("m", gt=0, le=0.5) = 0.075  # rack travel to each side (end stops at +-x_r_max)
+
+    @property
+    def m_rack(self) -> float:
+        """Rack-side equivalent mass of the 1-mass model, J_1m * i_APA^2 (kg)."""
+        return self.J_1m * self.i_APA ** 2
+
+    def omega_sw_of(self, omega_rot: float) -> float:
+        """Steering-wheel speed that moves the rotor at omega_rot: omega_sw = omega_rot*i_pi/i_APA."""
+        return omega_rot * self.i_pi / self.i_APA
 
 
 class StaticFriction(Section):

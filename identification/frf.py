@@ -49,8 +49,9 @@ from scipy.signal import coherence, csd, welch
 
 from epsrig.errors import EpsrigError
 from epsrig.signals import T_1m
+from estimator.params import Mechanics
 
-from .segments import Mech, domega_dt
+from .segments import domega_dt
 
 FRF_REQUIRED = ("T_em", "T_sen", "omega_rot", "F_r")
 FRF_OPTIONAL = ("x_r", "phi_rot", "delta_sw", "omega_sw")
@@ -125,7 +126,7 @@ def fit_inverse_1m(f, H, weight, clip: float = 4.0):
     return b, float(beta[0]), float(beta[1]), cov, rel, dof, keep
 
 
-def _lm_spring(sig, mech: Mech):
+def _lm_spring(sig, mech: Mechanics):
     """Linear-motor spring-damper on the rack: F_r = k x_r + d v_r + F0 by least squares."""
     if "x_r" not in sig:
         return float("nan"), float("nan")
@@ -136,7 +137,7 @@ def _lm_spring(sig, mech: Mech):
     return float(beta[0]), float(beta[1])
 
 
-def _column(sig, mech: Mech):
+def _column(sig, mech: Mechanics):
     """J_sw, c_sen, b_sen from the steering-wheel signals (wheel free), or None."""
     if not all(k in sig for k in ("delta_sw", "omega_sw", "phi_rot")):
         return None
@@ -152,13 +153,13 @@ def _column(sig, mech: Mech):
     return {"J_sw": J, "c_sen": float(c), "b_sen": float(max(b, 0.0))}
 
 
-def model_1mass(f, J_c, b, k_lm, d_lm, mech: Mech):
+def model_1mass(f, J_c, b, k_lm, d_lm, mech: Mechanics):
     s = 2j * np.pi * f
     i2 = mech.i_APA**2
     return s / (J_c * s**2 + (b + d_lm / i2) * s + k_lm / i2)
 
 
-def model_2mass(f, J_1m, b, k_lm, d_lm, col: dict, mech: Mech):
+def model_2mass(f, J_1m, b, k_lm, d_lm, col: dict, mech: Mechanics):
     """T_em -> omega_rot of the 2-mass model: column J_sw on the torsion bar, rack side 1-mass."""
     s = 2j * np.pi * f
     r = mech.i_pi / mech.i_APA
@@ -173,7 +174,7 @@ def model_2mass(f, J_1m, b, k_lm, d_lm, col: dict, mech: Mech):
     return s * phi_per_T
 
 
-def analyse(sig: dict[str, np.ndarray], mech: Mech, t_range=None, nperseg: int | None = None,
+def analyse(sig: dict[str, np.ndarray], mech: Mechanics, t_range=None, nperseg: int | None = None,
             coh_min: float = 0.9, f_band=(0.3, 8.0), col_params: dict | None = None,
             ci_rel_max: float = J_CI_REL_MAX) -> FrfResult:
     """Frequency response, J_1m fit and model responses from a freq-response record; refuses (EpsrigError)

@@ -29,9 +29,9 @@ from scipy.optimize import least_squares
 from scipy.signal import butter, sosfiltfilt
 
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 
 from .measured import measured_friction
-from .segments import Mech
 
 LUGRE_NAMES = ("sigma0", "sigma1_0", "omega_sigma1")
 BOUNDS = {"sigma0": (0.05, 500.0), "sigma1_0": (1e-5, 5.0), "omega_sigma1": (0.01, 100.0)}
@@ -72,7 +72,7 @@ def _tau_int(r: np.ndarray, max_lag: int = 2000) -> float:
     return max(1.0, 1.0 + 2.0 * s)
 
 
-def prepare(sig: dict[str, np.ndarray], mech: Mech, f_cut: float = 40.0, t_range=None):
+def prepare(sig: dict[str, np.ndarray], mech: Mechanics, f_cut: float = 40.0, t_range=None):
     """Measured friction (eq. 1d), low-passed speed and rack force for the fit; returns a dict.
     `sig`: the signals on one time base (`measured.align`)."""
     t = np.asarray(sig["t"], float)

@@ -14,12 +14,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from epsrig.errors import EpsrigError
 from estimator.effects.core import zero_phase_deriv
+from estimator.params import Mechanics
 
 #: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that
 #: the load cell does not have; F_r and x_r are delayed by it so that eq. (1d) combines one instant.
@@ -28,14 +28,6 @@ from estimator.effects.core import zero_phase_deriv
 ECU_DELAY = 2.0e-3
 #: the load-cell-side signals (not filtered by the ECU)
 LOADCELL_SIDE = ("F_r", "x_r")
-
-
-class Mechanics(Protocol):
-    """What eq. (1) needs (EpsParams.mechanics and segments.Mech have it)."""
-
-    i_APA: float
-    i_pi: float
-    J_1m: float
 
 
 @dataclass

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 
 from .measured import ECU_DELAY, align, measured_friction, read_log
 
@@ -39,21 +40,6 @@ REQUIRED = ("T_sen", "T_em", "omega_rot", "F_r")
 OPTIONAL = ("x_r", "phi_rot")
 #: procedures whose logs are dynamic (no constant-speed windows): left out of the static map
 DYNAMIC_PROCEDURES = ("sine-sweep", "step", "freq-response", "torque-injection")
-
-
-@dataclass
-class Mech:
-    """The mechanics eq. (1) needs (a subset of `EpsParams.mechanics`)."""
-
-    i_APA: float = 2400.0
-    i_pi: float = 125.0
-    J_1m: float = 1.32e-4
-    x_r_max: float = 0.075
-
-    @classmethod
-    def from_params(cls, params) -> Mech:
-        m = params.mechanics
-        return cls(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m, x_r_max=m.x_r_max)
 
 
 @dataclass
@@ -154,7 +140,7 @@ def _batch_se(x: np.ndarray, n_batches: int) -> float:
     return max(se_batch, se_white)
 
 
-def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mech, st: Settings, source: str,
+def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mechanics, st: Settings, source: str,
            faults: np.ndarray) -> tuple[Window | None, str]:
     """Accept or reject the window [i0, i1) and compute its statistics."""
     t = sig["t"]
@@ -198,7 +184,7 @@ def _fault_times(events) -> np.ndarray:
                     float)
 
 
-def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Mech,
+def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Mechanics,
                         st: Settings | None = None) -> WindowSet:
     """Windows from procedure events (Interface 5): a `measure` step until the next `step` event."""
     st = st or Settings()
@@ -272,7 +258,7 @@ def _rolling_std(x: np.ndarray, n: int) -> np.ndarray:
     return np.sqrt(np.maximum(m2 - m * m, 0.0))
 
 
-def windows_from_signals(sig: dict[str, np.ndarray], mech: Mech, st: Settings | None = None,
+def windows_from_signals(sig: dict[str, np.ndarray], mech: Mechanics, st: Settings | None = None,
                          events: list[dict] | None = None) -> WindowSet:
     """Windows from the signals alone: stretches of steady speed and steady rack force.
 
@@ -331,7 +317,7 @@ def _clip_to_runs(runs: list[tuple[int, int]], i0: int, i1: int) -> tuple[int, i
     return best
 
 
-def _steady_mask(sig, mech: Mech, st: Settings, om_s, F_s) -> tuple[np.ndarray, int]:
+def _steady_mask(sig, mech: Mechanics, st: Settings, om_s, F_s) -> tuple[np.ndarray, int]:
     """Per-sample steadiness of speed and rack force (see `windows_from_signals`); (mask, n)."""
     fs = _fs(sig["t"])
     n = max(3, int(round(st.steady_len * fs)))
@@ -353,7 +339,7 @@ def _steady_mask(sig, mech: Mech, st: Settings, om_s, F_s) -> tuple[np.ndarray, 
     return steady, n
 
 
-def find_windows(sig: dict[str, np.ndarray], events: list[dict] | None, mech: Mech,
+def find_windows(sig: dict[str, np.ndarray], events: list[dict] | None, mech: Mechanics,
                  st: Settings | None = None, log: str = "") -> WindowSet:
     """Windows from events when the log has `measure` steps, otherwise from the signals alone."""
     for name in REQUIRED + ("t",):
@@ -374,7 +360,7 @@ def is_dynamic(metadata: dict) -> bool:
     return str(metadata.get("procedure", "")) in DYNAMIC_PROCEDURES
 
 
-def log_windows(path: Path | str, mech: Mech, st: Settings | None = None) -> tuple[WindowSet, dict]:
+def log_windows(path: Path | str, mech: Mechanics, st: Settings | None = None) -> tuple[WindowSet, dict]:
     """Read one log and find its measuring windows: (WindowSet, metadata)."""
     lg = read_log(path, REQUIRED, OPTIONAL)
     sig = align(lg.signals, ECU_DELAY)

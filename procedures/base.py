@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from epsrig.config import Section
+from estimator.params import Mechanics
 from rig.command import Reading
 from rig.config import Limits
 
@@ -33,24 +34,6 @@ class ProcedureParams(Section):
     """Parameters every procedure has."""
 
     seed: int = 0  # seed of the simulated rig (sensor noise, plant variation); ignored on hardware
-
-
-@dataclass
-class Mech:
-    """The mechanics the control laws need (from the EPS params, eq. 1)."""
-
-    i_APA: float = 2400.0  # rad/m rack to rotor ratio
-    i_pi: float = 125.0  # rad/m pinion ratio
-    J_1m: float = 1.32e-4  # kg m^2 1-mass effective inertia, motor side (eq. 1b)
-
-    @property
-    def m_rack(self) -> float:
-        """Rack-side equivalent mass of the 1-mass model, J_1m * i_APA^2 (kg)."""
-        return self.J_1m * self.i_APA ** 2
-
-    def omega_sw_of(self, omega_rot: float) -> float:
-        """Steering-wheel speed that moves the rotor at omega_rot: omega_sw = omega_rot*i_pi/i_APA."""
-        return omega_rot * self.i_pi / self.i_APA
 
 
 @dataclass
@@ -67,7 +50,7 @@ class Tick:
     cmd: Demand = field(default_factory=Demand)
     state: dict = field(default_factory=dict)
     shared: dict = field(default_factory=dict)
-    mech: Mech = field(default_factory=Mech)
+    mech: Mechanics = field(default_factory=Mechanics)
     dt: float = 1e-3
 
 
@@ -97,10 +80,10 @@ class Procedure:
     paper: ClassVar[str] = ""  # where in the paper the procedure comes from
     Params: ClassVar[type[ProcedureParams]] = ProcedureParams
 
-    def plan(self, p: Any, mech: Mech) -> list[Step]:
+    def plan(self, p: Any, mech: Mechanics) -> list[Step]:
         raise NotImplementedError
 
-    def check(self, p: Any, limits: Limits, mech: Mech) -> list[str]:
+    def check(self, p: Any, limits: Limits, mech: Mechanics) -> list[str]:
         """Problems of the parameters against the rig limits (one line each)."""
         return []
 
@@ -145,7 +128,7 @@ def spring_damper_force(x_r: float, v_r: float, k: float, d: float, x0: float = 
     return -(k * (x_r - x0) + d * v_r)
 
 
-def rack_speed(rd: Any, mech: Mech) -> float:
+def rack_speed(rd: Any, mech: Mechanics) -> float:
     """Rack speed (m/s) from the rotor speed: v_r = omega_rot / i_APA (phi_rot = i_APA x_r)."""
     w = float(rd.omega_rot)
     return w / mech.i_APA if math.isfinite(w) else 0.0

@@ -33,10 +33,10 @@ import numpy as np
 from pydantic import Field
 
 from epsrig.config import Q
+from estimator.params import Mechanics
 from rig.config import Limits
 
 from .base import (
-    Mech,
     Procedure,
     ProcedureParams,
     Step,
@@ -100,7 +100,7 @@ class CentreReversal(Procedure):
     paper = "1-mass model eq. (1); tie-rod joint of the 5-mass model (Fig. 2)"
     Params = CentreReversalParams
 
-    def plan(self, p: CentreReversalParams, mech: Mech) -> list[Step]:
+    def plan(self, p: CentreReversalParams, mech: Mechanics) -> list[Step]:
         A = p.F_amp
 
         def ramp(F0: float, F1: float, T: float):
@@ -137,7 +137,7 @@ class CentreReversal(Procedure):
                          "|omega_rot| <= omega_fit_max")
         return out
 
-    def check(self, p: CentreReversalParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: CentreReversalParams, lim: Limits, mech: Mechanics) -> list[str]:
         out = []
         if p.F_amp > lim.F_lm_max:
             out.append(f"F_amp: {p.F_amp:.0f} N exceeds the linear-motor force limit {lim.F_lm_max:.0f} N")

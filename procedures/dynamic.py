@@ -21,10 +21,10 @@ import math
 from pydantic import Field, model_validator
 
 from epsrig.config import Q
+from estimator.params import Mechanics
 from rig.config import Limits
 
 from .base import (
-    Mech,
     Procedure,
     ProcedureParams,
     Step,
@@ -63,7 +63,7 @@ def _eps_spring_damper(k: Tick, p: SpringDamper) -> None:
     k.cmd.robot_mode, k.cmd.omega_sw = ROBOT_FREE, 0.0
 
 
-def _spring_checks(p: SpringDamper, F_peak: float, lim: Limits, mech: Mech, who: str) -> list[str]:
+def _spring_checks(p: SpringDamper, F_peak: float, lim: Limits, mech: Mechanics, who: str) -> list[str]:
     """Quasi-static rack excursion and the actuator effort of the spring-damper."""
     out = []
     x = F_peak / p.k_spring
@@ -117,7 +117,7 @@ class SineSweep(Procedure):
     paper = "Results, Fig. 9-11"
     Params = SineSweepParams
 
-    def plan(self, p: SineSweepParams, mech: Mech) -> list[Step]:
+    def plan(self, p: SineSweepParams, mech: Mechanics) -> list[Step]:
         def sweep(k: Tick):
             _eps_spring_damper(k, p)
             t = k.t_step
@@ -128,7 +128,7 @@ class SineSweep(Procedure):
                      {"F_amp": p.F_amp, "f0": p.f0, "f1": p.f1, "T_sweep": p.T_sweep}),
                 _quiet("post", p.t_post, p)]
 
-    def check(self, p: SineSweepParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: SineSweepParams, lim: Limits, mech: Mechanics) -> list[str]:
         out = _spring_checks(p, p.F_amp, lim, mech, "eps")
         if p.F_amp > lim.F_lm_max:
             out.append(f"F_amp: {p.F_amp:.0f} N exceeds the linear-motor force limit {lim.F_lm_max:.0f} N")
@@ -154,7 +154,7 @@ class StepForce(Procedure):
     paper = "Results, Fig. 12"
     Params = StepParams
 
-    def plan(self, p: StepParams, mech: Mech) -> list[Step]:
+    def plan(self, p: StepParams, mech: Mechanics) -> list[Step]:
         steps = [_quiet("pre", p.t_pre, p)]
         prev = 0.0
         for i, F in enumerate(p.levels):
@@ -176,7 +176,7 @@ class StepForce(Procedure):
         steps.append(_quiet("post", p.t_post, p))
         return steps
 
-    def check(self, p: StepParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: StepParams, lim: Limits, mech: Mechanics) -> list[str]:
         Fm = max(abs(F) for F in p.levels)
         out = _spring_checks(p, Fm, lim, mech, "eps")
         if Fm > lim.F_lm_max:
@@ -228,7 +228,7 @@ class FreqResponse(Procedure):
     paper = "Validation of Steering System Models, Fig. 5-6"
     Params = FreqResponseParams
 
-    def plan(self, p: FreqResponseParams, mech: Mech) -> list[Step]:
+    def plan(self, p: FreqResponseParams, mech: Mechanics) -> list[Step]:
         lm = _lm_spring_damper(p)
 
         def sweep(k: Tick):
@@ -241,7 +241,7 @@ class FreqResponse(Procedure):
                       "amplitude": p.amplitude, "input": "T_override", "output": "omega_rot"}),
                 _quiet("post", p.t_post, p, lm)]
 
-    def check(self, p: FreqResponseParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: FreqResponseParams, lim: Limits, mech: Mechanics) -> list[str]:
         out = []
         if p.T_amp > lim.T_override_max:
             out.append(f"T_amp: {p.T_amp:.2f} Nm exceeds the override torque limit "

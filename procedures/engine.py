@@ -30,10 +30,11 @@ from pathlib import Path
 from typing import Any
 
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 from rig.command import Reading
 from rig.config import Limits
 
-from .base import Mech, Procedure, ProcedureParams, Step, Tick
+from .base import Procedure, ProcedureParams, Step, Tick
 from .ports import EngineRig, LiveSink, LogSink, OnlineEstimator
 from .runtime import Progress, StopSignals, TickTimes
 from .safety import Demand, Fault, SafetyLayer
@@ -119,7 +120,7 @@ class Engine:
     (`RigConfig.watchdogs.streams()`)."""
 
     def __init__(self, proc: Procedure, params: ProcedureParams, rig: EngineRig, *, fs: float,
-                 limits: Limits, watchdog: Mapping[str, float], mech: Mech, estimator: OnlineEstimator | None = None,
+                 limits: Limits, watchdog: Mapping[str, float], mech: Mechanics, estimator: OnlineEstimator | None = None,
                  writer: LogSink | None = None, live: LiveSink | None = None, progress: bool | None = None,
                  eps_params: Any = None):
         self.proc, self.p, self.rig = proc, params, rig

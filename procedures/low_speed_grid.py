@@ -42,9 +42,10 @@ import math
 from pydantic import Field, model_validator
 
 from epsrig.config import Q
+from estimator.params import Mechanics
 from rig.config import Limits
 
-from .base import Mech, Procedure, ProcedureParams, Step, Tick, finite, smooth_ramp
+from .base import Procedure, ProcedureParams, Step, Tick, finite, smooth_ramp
 from .preload_id import preload_checks, settle_until
 from .safety import LM_FORCE, ROBOT_FREE
 
@@ -129,7 +130,7 @@ class LowSpeedGrid(Procedure):
     paper = "Measurement and Identification of Friction Model (Fig. 4 map at low speed; eq. 2b)"
     Params = LowSpeedGridParams
 
-    def plan(self, p: LowSpeedGridParams, mech: Mech) -> list[Step]:
+    def plan(self, p: LowSpeedGridParams, mech: Mechanics) -> list[Step]:
         steps: list[Step] = []
         F_prev = 0.0
         for F in p.preloads:
@@ -172,7 +173,7 @@ class LowSpeedGrid(Procedure):
             return max(-p.return_speed_max, min(p.return_speed_max, w))
         return Step(f"return {F:.0f} N", "return", p.t_return, _speed_law(p, F, w_set), {"F_preload": F})
 
-    def check(self, p: LowSpeedGridParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: LowSpeedGridParams, lim: Limits, mech: Mechanics) -> list[str]:
         out = preload_checks(p.preloads, lim, mech, p.T_pi_max)
         wm = max(p.omega_rot)
         travel = wm * (p.t_accel / 2 + p.t_settle_max + p.t_measure + p.t_brake / 2) / mech.i_APA

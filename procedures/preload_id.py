@@ -37,9 +37,10 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from epsrig.config import Q
+from estimator.params import Mechanics
 from rig.config import Limits
 
-from .base import Mech, Procedure, ProcedureParams, Step, Tick, smooth_ramp
+from .base import Procedure, ProcedureParams, Step, Tick, smooth_ramp
 from .safety import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY
 
 
@@ -87,7 +88,7 @@ def schedule(p) -> list[tuple[float, list[float]]]:
     return out
 
 
-def preload_checks(preloads: list[float], lim: Limits, mech: Mech, T_extra: float = 0.0) -> list[str]:
+def preload_checks(preloads: list[float], lim: Limits, mech: Mechanics, T_extra: float = 0.0) -> list[str]:
     """Preloads against the LM force, rack force and override torque limits (compensation
     |F| / i_APA plus `T_extra` Nm of a controller on top)."""
     out = []
@@ -134,7 +135,7 @@ class PreloadId(Procedure):
     paper = "Measurement and Identification of Friction Model; Fig. 4"
     Params = PreloadIdParams
 
-    def plan(self, p: PreloadIdParams, mech: Mech) -> list[Step]:
+    def plan(self, p: PreloadIdParams, mech: Mechanics) -> list[Step]:
         steps: list[Step] = []
         if p.t_zero > 0:
             steps.append(Step("zero check", "zero", p.t_zero, _release, {"F_preload": 0.0}))
@@ -162,7 +163,7 @@ class PreloadId(Procedure):
         return steps
 
     @staticmethod
-    def _pass(p: PreloadIdParams, mech: Mech, F: float, w: float, rep: int, hold) -> list[Step]:
+    def _pass(p: PreloadIdParams, mech: Mechanics, F: float, w: float, rep: int, hold) -> list[Step]:
         w_sw = mech.omega_sw_of(w)
         tag = f"{F:.0f} N {w:+.1f} rad/s #{rep}"
         ev = {"omega_rot_target": w, "omega_sw_target": w_sw, "F_preload": F, "rep": rep}
@@ -197,7 +198,7 @@ class PreloadId(Procedure):
             k.cmd.robot_mode, k.cmd.omega_sw = ROBOT_VELOCITY, k.mech.omega_sw_of(w)
         return Step(f"return {F:.0f} N", "return", p.t_return, law, {"F_preload": F})
 
-    def check(self, p: PreloadIdParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: PreloadIdParams, lim: Limits, mech: Mechanics) -> list[str]:
         out = preload_checks(p.preloads, lim, mech)
         wm = max(p.omega_rot)
         if mech.omega_sw_of(wm) > lim.omega_sw_max:

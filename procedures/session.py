@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 from rig.backend import Backend, HardwareBackend
 from rig.clock import MonotonicClock, VirtualClock
 from rig.config import Limits, RigConfig
@@ -19,7 +20,7 @@ from rig.rig import Rig
 from rig.sim.backend import SimBackend, SimRigConfig
 from rig.sim.faults import FaultSpec, parse_fault
 
-from .base import Mech, Procedure, ProcedureParams, Step
+from .base import Procedure, ProcedureParams, Step
 from .engine import Engine, RunResult, plan_duration
 from .runtime import RealtimePriority, rig_log_as_events
 
@@ -85,7 +86,7 @@ class Prepared:
     rig_cfg: RigConfig
     limits: Limits
     watchdog: dict[str, float]
-    mech: Mech
+    mech: Mechanics
     eps_params: Any
     params_path: Path
     fs: float
@@ -117,7 +118,7 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     ppath = Path(params_path) if params_path else config_dir() / "eps.toml"
     eps = load_eps(ppath, eset)
     m = eps.mechanics
-    mech = Mech(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
+    mech = Mechanics(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
     fs = float(rig_cfg.fs)
     steps = proc.plan(params, mech)
     problems = proc.check(params, limits, mech)

@@ -25,10 +25,10 @@ from pydantic import Field
 
 from epsrig.config import Q
 from estimator.adaptation import torque_injection_update
-from estimator.params import StaticFriction
+from estimator.params import Mechanics, StaticFriction
 from rig.config import Limits
 
-from .base import Mech, Procedure, ProcedureParams, Step, Tick, finite, rack_speed, spring_damper_force
+from .base import Procedure, ProcedureParams, Step, Tick, finite, rack_speed, spring_damper_force
 from .safety import LM_FORCE, ROBOT_FREE
 
 
@@ -69,7 +69,7 @@ class TorqueInjection(Procedure):
     paper = "Friction Adaptation, Torque Injection; Fig. 14"
     Params = TorqueInjectionParams
 
-    def plan(self, p: TorqueInjectionParams, mech: Mech) -> list[Step]:
+    def plan(self, p: TorqueInjectionParams, mech: Mechanics) -> list[Step]:
         steps: list[Step] = []
         t_ramp = p.T_max / p.T_rate
 
@@ -146,7 +146,7 @@ class TorqueInjection(Procedure):
         out["method"] = "estimator.adaptation.torque_injection_update (median, eq. 3)"
         return out
 
-    def check(self, p: TorqueInjectionParams, lim: Limits, mech: Mech) -> list[str]:
+    def check(self, p: TorqueInjectionParams, lim: Limits, mech: Mechanics) -> list[str]:
         out = []
         if p.T_max > lim.T_override_max:
             out.append(f"T_max: {p.T_max:.2f} Nm exceeds the override torque limit {lim.T_override_max:.2f} Nm")

@@ -14,8 +14,8 @@ import pytest
 from conftest import SHORT
 
 from epsrig.log import LogReader
+from estimator.params import Mechanics
 from procedures import get, load_params
-from procedures.base import Mech
 from procedures.engine import COMMAND_NAMES, SIGNAL_NAMES
 
 REPO = Path(__file__).resolve().parent.parent
@@ -40,7 +40,7 @@ def test_completed_run_log(sim_run, name):
         assert key in md, key
     assert md["procedure"] == name
     s = r.signals(list(SIGNAL_NAMES))
-    steps = get(name).plan(load_params(name, [f"{k}={json.dumps(v)}" for k, v in SHORT[name].items()]), Mech())
+    steps = get(name).plan(load_params(name, [f"{k}={json.dumps(v)}" for k, v in SHORT[name].items()]), Mechanics())
     # one sample per tick: at least the fixed-length steps (steps that end on a condition: >= 1 tick)
     n_min = sum(1 if st.until is not None else max(1, round(st.duration * 1000)) for st in steps)
     n = len(s["t"])
@@ -128,7 +128,7 @@ def test_cli_dry_run_touches_nothing(tmp_path):
     doc = json.loads(p.stdout)
     from procedures.engine import plan_duration
 
-    steps = get("preload-id").plan(load_params("preload-id"), Mech())
+    steps = get("preload-id").plan(load_params("preload-id"), Mechanics())
     assert doc["duration"] == pytest.approx(plan_duration(steps)) and doc["problems"] == []
     assert doc["duration_max"] == pytest.approx(plan_duration(steps, worst=True))
     assert doc["n_steps"] == len(steps) and [s["phase"] for s in doc["steps"][:2]] == ["zero", "ramp"]

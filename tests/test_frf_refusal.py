@@ -9,10 +9,10 @@ import pytest
 
 from epsrig.cli import main
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 from identification.frf import J_CI_REL_MAX, MIN_BINS, analyse
-from identification.segments import Mech
 
-MECH = Mech()
+MECH = Mechanics()
 
 
 @pytest.fixture(scope="module")

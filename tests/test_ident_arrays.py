@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 from identification.linear_fit import fit_linear, wls_random_effect
 from identification.measured import measured_friction
-from identification.segments import Mech, find_windows, windows_from_signals
+from identification.segments import find_windows, windows_from_signals
 from identification.static_map import build_static_map, cluster_levels
 
 TRUTH = dict(k0_pos=0.056, k0_neg=0.1258, kw_pos=4.195e-4, kw_neg=6.658e-5, kr_pos=4.993e-5,
              kr_neg=4.345e-5)
-MECH = Mech()
+MECH = Mechanics()
 
 
 def T_fs(omega, F, p=TRUTH):

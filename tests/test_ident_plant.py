@@ -15,8 +15,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from estimator.params import Mechanics
 from identification.linear_fit import PARAM_NAMES, fit_linear
-from identification.segments import Mech, windows_from_events, windows_from_signals
+from identification.segments import windows_from_events, windows_from_signals
 
 rig_sim = pytest.importorskip("rig.sim.plant")
 from rig.sim.config import load_sim_config  # noqa: E402
@@ -89,7 +90,7 @@ def test_plant_preload_accuracy_and_ci_coverage_10_seeds(cfg, profile):
     hits = dict.fromkeys(truth, 0)
     for seed in range(10):
         sig, ev = run_plant(cfg, profile, seed)
-        ws = windows_from_events(sig, ev, Mech())
+        ws = windows_from_events(sig, ev, Mechanics())
         assert len(ws.windows) >= 60, ws.rejected
         fit = fit_linear(ws.windows)
         for k, v in truth.items():
@@ -119,8 +120,8 @@ def test_plant_signal_windows_agree_with_event_windows(cfg, profile):
     schedule: the breakaway falls inside the measure step), the signals keep only the last
     0.25-0.3 s of a few post-breakaway stretches (stationary there: no friction trend)."""
     sig, ev = run_plant(cfg, profile, 11)
-    ev_ws = windows_from_events(sig, ev, Mech())
-    sg_ws = windows_from_signals(sig, Mech())
+    ev_ws = windows_from_events(sig, ev, Mechanics())
+    sg_ws = windows_from_signals(sig, Mechanics())
     ev_idx = {(w.i0, w.i1) for w in ev_ws.windows}
     assert ev_idx <= {(w.i0, w.i1) for w in sg_ws.windows}
     extra = [w for w in sg_ws.windows if (w.i0, w.i1) not in ev_idx]
@@ -135,7 +136,7 @@ def test_plant_low_speed_breakaway_windows_are_rejected(cfg):
     not averaged into the map."""
     prof = preload_profile(preloads=(3000.0,), speeds=(2.0, 10.0), reps=1)
     sig, ev = run_plant(cfg, prof, 0)
-    ws = windows_from_events(sig, ev, Mech())
+    ws = windows_from_events(sig, ev, Mechanics())
     assert all(abs(w.omega - w.omega_target) < 0.1 * abs(w.omega_target) + 0.05 for w in ws.windows)
     assert sum(ws.rejected.values()) >= 1
 
@@ -180,7 +181,7 @@ def test_plant_sine_sweep_lugre_fit(cfg):
     sig = run_closed_loop(cfg, chirp(4.0, 8.0, 750.0), 9.0)
     start = EpsParams()
     start.lugre.sigma0, start.lugre.sigma1_0, start.lugre.omega_sigma1 = 2.0, 0.03, 1.5
-    fit = fit_lugre([prepare(sig, Mech(), t_range=(0.5, 8.5))], start)
+    fit = fit_lugre([prepare(sig, Mechanics(), t_range=(0.5, 8.5))], start)
     fr = cfg.friction
     assert abs(fit.params["sigma0"] / fr.sigma0 - 1) <= 0.25, fit.params
     assert abs(fit.params["sigma1_0"] / fr.sigma1_0 - 1) <= 0.5, fit.params
@@ -195,7 +196,7 @@ def test_plant_freq_response_inertia(cfg):
 
     sig = run_closed_loop(cfg, chirp(8.0, 10.0, 4.0, ramp=True), 11.0, mode="freq-response", k=1e5,
                           d=6000.0)
-    res = analyse(sig, Mech(), t_range=(0.5, 10.5))
+    res = analyse(sig, Mechanics(), t_range=(0.5, 10.5))
     J_true = cfg.plant.J_1m()
     assert abs(res.J_1m / J_true - 1) <= 0.10, res.J_1m
     assert res.column is not None and abs(res.column["J_sw"] / cfg.plant.J_sw - 1) < 0.1

@@ -9,14 +9,15 @@ from types import SimpleNamespace
 import pytest
 
 from epsrig.errors import EpsrigError
+from estimator.params import Mechanics
 from procedures import PROCEDURES, get, load_params
-from procedures.base import Mech, Tick, chirp_phase, fade, smooth_ramp
+from procedures.base import Tick, chirp_phase, fade, smooth_ramp
 from procedures.engine import plan_duration
 from procedures.safety import LM_FORCE, ROBOT_FREE, ROBOT_VELOCITY, Demand
 from procedures.session import load_rig, split_sets
 from rig.sim.faults import parse_fault
 
-MECH = Mech()
+MECH = Mechanics()
 #: the simulated rig's limits (config/rig.sim.toml)
 LIMITS = load_rig("sim").limits
 

@@ -14,8 +14,9 @@ from scipy.ndimage import uniform_filter1d
 
 from epsrig.errors import EpsrigError
 from epsrig.log import LogReader
+from estimator.params import Mechanics
 from procedures import get, load_params
-from procedures.base import Mech, Tick
+from procedures.base import Tick
 from procedures.centre_reversal import fit_lash
 from procedures.low_speed_grid import SpeedPI, pi_gains
 from procedures.preload_id import schedule
@@ -24,7 +25,7 @@ from procedures.session import load_rig
 from rig.sim.config import load_sim_config
 
 LIMITS = load_rig("sim").limits
-MECH = Mech()
+MECH = Mechanics()
 
 
 def rd(**kw):
@@ -204,11 +205,10 @@ def test_low_speed_grid_holds_speed_without_stick_slip(sim_run):
         assert e_max < 0.2, (tgt, e_max)
         assert not flip, tgt
     assert all(v == 0 for v in res.stats["clamped"].values())
-    from identification.segments import Mech as SegMech
     from identification.segments import find_windows, read_log
 
     sig, events, _ = read_log(res.path)
-    ws = find_windows(sig, events, SegMech())
+    ws = find_windows(sig, events, Mechanics())
     assert len(ws.windows) == 8, dict(ws.rejected)
     assert {round(w.F_target) for w in ws.windows} == {0, 3000}
 

@@ -167,10 +167,9 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False) -> dict:
     JSON document (`doc`), the params-file dict (`params_doc`) and the pieces (for reports and for
     effect fits: `windows`, `fit`, `map`, `dynamic`, `params`)."""
     from identification.linear_fit import fit_linear
-    from identification.segments import Mech
     from identification.static_map import build_static_map
 
-    mech = Mech.from_params(params)
+    mech = params.mechanics
     notes: list[str] = []
     windows, info, dynamic = collect_windows(paths, mech, notes, quiet)
     if not windows:
@@ -324,10 +323,10 @@ def _lugre(args) -> int:
     from epsrig.cli import emit_json, say
     from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
     from identification.measured import ECU_DELAY, align, read_log
-    from identification.segments import REQUIRED, Mech
+    from identification.segments import REQUIRED
 
     params = base_params(args.params)
-    mech = Mech.from_params(params)
+    mech = params.mechanics
     names = [n.strip() for n in args.fit.split(",") if n.strip()]
     bad = [n for n in names if n not in LUGRE_NAMES]
     if bad or not names:
@@ -422,10 +421,9 @@ def _frf(args) -> int:
     from identification.frf import FRF_OPTIONAL, FRF_REQUIRED, analyse
     from identification.lugre_fit import dynamic_t_range
     from identification.measured import read_log
-    from identification.segments import Mech
 
     params = base_params(args.params)
-    mech = Mech.from_params(params)
+    mech = params.mechanics
     results = []
     for path in args.logs:
         lg = read_log(path, FRF_REQUIRED, FRF_OPTIONAL)
