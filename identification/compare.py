@@ -34,13 +34,13 @@ def metrics(y: np.ndarray, yhat: np.ndarray) -> dict:
     ok = np.isfinite(y) & np.isfinite(yhat)
     y, yhat = y[ok], yhat[ok]
     if not len(y):
-        return {"rmse": math.nan, "nrmse": math.nan, "fit_pct": math.nan, "max_abs": math.nan, "n": 0}
+        return {"rmse": math.nan, "rmse_rel_std": math.nan, "fit_pct": math.nan, "max_abs": math.nan, "n": 0}
     e = y - yhat
     rmse = float(np.sqrt(np.mean(e * e)))
     dev = float(np.linalg.norm(y - y.mean()))
     fit = 100.0 * (1.0 - float(np.linalg.norm(e)) / dev) if dev > 0 else math.nan
     sd = float(np.std(y))
-    return {"rmse": rmse, "nrmse": rmse / sd if sd > 0 else math.nan, "fit_pct": fit,
+    return {"rmse": rmse, "rmse_rel_std": rmse / sd if sd > 0 else math.nan, "fit_pct": fit,
             "max_abs": float(np.max(np.abs(e))), "bias": float(np.mean(e)), "n": int(len(y))}
 
 

@@ -243,7 +243,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
                 "T_sen_mean": float(np.mean(yr) / prob.logs[0].sig["r"]),
                 "rmse": float(np.sqrt(np.nansum(e0[ns:] ** 2) / max(np.isfinite(e0[ns:]).sum(), 1)))}
     doc = {
-        "baseline": {"rmse": rmse0, "nrmse": rmse0 / sd if sd > 0 else math.nan,
+        "baseline": {"rmse": rmse0, "rmse_rel_std": rmse0 / sd if sd > 0 else math.nan,
                      "rmse_in_sample": base_fit.rmse, "effects": keep,
                      "params": {kk: base_fit.values[kk] for kk in base_fit.values},
                      "zero_check": rest},

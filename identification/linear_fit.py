@@ -100,7 +100,7 @@ class LinearFit:
         y = np.concatenate([self.pos.y, self.neg.y])
         return {
             "rmse": self.rmse,
-            "nrmse": self.rmse / float(np.ptp(y)) if np.ptp(y) > 0 else float("nan"),
+            "rmse_rel_range": self.rmse / float(np.ptp(y)) if np.ptp(y) > 0 else float("nan"),
             "n_windows": self.pos.n + self.neg.n,
             **{f"{d.direction}_{k}": getattr(d, k) for d in (self.pos, self.neg)
                for k in ("n", "dof", "tau", "chi2_red", "rmse", "r2", "max_abs")},

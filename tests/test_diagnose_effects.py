@@ -133,7 +133,7 @@ def test_no_hidden_effect_gives_none(seed, sim_log, base_params):
     # the preload-id zero check was found and reads no offset
     z = doc["baseline"]["zero_check"]
     assert z is not None and z["blocks"] >= 50 and abs(z["T_sen_mean"]) < 0.01, z
-    assert set(doc["baseline"]) >= {"rmse", "nrmse"}
+    assert set(doc["baseline"]) >= {"rmse", "rmse_rel_std"}
     for r in doc["effects"]:
         assert set(r) >= {"name", "error_reduction", "significant", "params"}
     assert all(set(s) >= {"name", "explained"} for s in doc["signals"])

@@ -25,14 +25,14 @@ def test_estimate_json_matches_library(step_log, tmp_path):
     r = epsrig("estimate", step_log, "--params", "eps", "--json", "--smoother", "--out", out)
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
-    for k in ("rmse", "nrmse", "max_abs"):
+    for k in ("rmse", "rmse_rel_rms", "max_abs"):
         assert isinstance(doc[k], float) and doc[k] > 0
     s = LogReader(step_log).signals(SIG)
     lib = estimate_log_arrays(EpsParams(), s)
     e = lib["F_r_hat"] - s["F_r"]
     ok = np.isfinite(e)
     assert doc["rmse"] == pytest.approx(float(np.sqrt(np.mean(e[ok] ** 2))), rel=1e-9)
-    assert doc["nrmse"] == pytest.approx(doc["rmse"] / float(np.sqrt(np.mean(s["F_r"][ok] ** 2))), rel=1e-9)
+    assert doc["rmse_rel_rms"] == pytest.approx(doc["rmse"] / float(np.sqrt(np.mean(s["F_r"][ok] ** 2))), rel=1e-9)
     assert doc["smoother"]["rmse"] < doc["rmse"]
     # the written log: /estimator with F_r_hat identical to the library run
     w = LogReader(out).signals(["F_r_hat", "F_r_smooth"], topic="/estimator")

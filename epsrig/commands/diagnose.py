@@ -35,7 +35,7 @@ def handler(args) -> int:
     if args.json:
         emit_json(doc)
         return 0
-    say(f"baseline held-out residual RMS {doc['baseline']['rmse']:.4f} Nm (nrmse {doc['baseline']['nrmse']:.3f})")
+    say(f"baseline held-out residual RMS {doc['baseline']['rmse']:.4f} Nm (rmse/std {doc['baseline']['rmse_rel_std']:.3f})")
     say(f"{'effect':22s} {'reduction':>9s} {'p':>9s} significant")
     for r in doc["effects"]:
         say(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} {'yes' if r['significant'] else 'no'}")

@@ -9,9 +9,9 @@ DESCRIPTION = """\
 Run the rack-force estimator (LuGre friction compensation + dead zone + limiter + linear
 disturbance observer + output filter + time sync, paper Fig. 8) over the decoded signals of a log
 (T_sen, T_em, omega_rot, phi_rot, and what the params' effects use: x_r, temp, ...), exactly as it
-runs online. With F_r in the log, the estimate is
-compared with the load cell: --json prints {"rmse", "nrmse", "max_abs"} (N; nrmse = rmse / RMS of
-F_r). --smoother adds the RTS smoother on the same extended model (the non-causal reference).
+runs online. With F_r in the log, the estimate is compared with the load cell: --json prints
+{"rmse", "rmse_rel_rms", "max_abs"} (N; rmse_rel_rms = rmse / RMS of F_r, the share of the load it
+misses). --smoother adds the RTS smoother on the same extended model (the non-causal reference).
 --out writes a log with /signals (the input signals) and /estimator (F_r_hat, T_f_hat, ...).
 
 examples:
@@ -44,7 +44,7 @@ def _errors(F_hat, F_r):
     e = F_hat[ok] - F_r[ok]
     rmse = float(np.sqrt(np.mean(e * e)))
     ref = float(np.sqrt(np.mean(F_r[ok] ** 2)))
-    return {"rmse": rmse, "nrmse": rmse / ref if ref > 0 else None, "max_abs": float(np.max(np.abs(e)))}
+    return {"rmse": rmse, "rmse_rel_rms": rmse / ref if ref > 0 else None, "max_abs": float(np.max(np.abs(e)))}
 
 
 def handler(args) -> int:
@@ -95,7 +95,7 @@ def handler(args) -> int:
                 if es["rmse"] > 0 and err:
                     doc["causal_to_smoother"] = err["rmse"] / es["rmse"]
     else:
-        doc.update({"rmse": None, "nrmse": None, "max_abs": None})
+        doc.update({"rmse": None, "rmse_rel_rms": None, "max_abs": None})
         say(f"{args.log}: no F_r signal - estimate written without error figures")
 
     if args.out:
@@ -118,7 +118,7 @@ def handler(args) -> int:
         emit_json(doc)
     else:
         if have_F and "rmse" in doc and doc["rmse"] is not None:
-            line = (f"F_r_hat vs F_r: rmse {doc['rmse']:.1f} N, nrmse {doc['nrmse']:.3f}, "
+            line = (f"F_r_hat vs F_r: rmse {doc['rmse']:.1f} N, rmse/RMS(F_r) {doc['rmse_rel_rms']:.3f}, "
                     f"max |err| {doc['max_abs']:.1f} N ({'with' if fc else 'without'} FC)")
             say(line)
             if "smoother" in doc:
