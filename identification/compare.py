@@ -225,7 +225,7 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
     # enter through the measured side instead
     by_term = params.model_copy(update={"effects": [e for e, (eff, _) in zip(params.effects, entries_of(params),
                                                                            strict=True)
-                                                    if eff.update_params_fn is None]})
+                                                    if not eff.changes_params]})
     T_extra = effect_terms(by_term, sig, F_r=np.nan_to_num(sig["F_r"]), estimator=False, causal=False)
     meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas

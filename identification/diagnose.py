@@ -21,7 +21,7 @@ Observations: the rows come in two kinds (`Problem.kind`): the friction balance 
 the zero check of preload-id (r T_sen at rest with the wheel free, true value zero). Both sides are
 scored on each kind separately (folds are contiguous stretches within each log and kind); a candidate
 is tested on every kind where it predicts something (sliding: all; zero check: effects with
-`rest_columns_fn`), M counts these (candidate, kind) tests, and its reported figures are those of the
+`rest_columns_of`), M counts these (candidate, kind) tests, and its reported figures are those of the
 kind where it reduces the held-out error most (`evidence`).
 
 Signals: the held-out baseline residual is regressed on each logged or derived signal by a binned mean
@@ -212,7 +212,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
 
     def kinds_of(c: str) -> list[int]:
         # sliding: every effect; zero check: only effects that predict the reading at rest
-        return [g for g in range(len(KINDS)) if has[g] and (g == 0 or lib[c].rest_columns_fn is not None)]
+        return [g for g in range(len(KINDS)) if has[g] and (g == 0 or lib[c].shows_at_rest)]
 
     M = max(sum(len(kinds_of(c)) for c in cands), 1)
     rows = []

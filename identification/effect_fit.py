@@ -15,7 +15,7 @@ Zero check. A preload-id run starts with a `zero` step (procedures/preload_id.py
 steering wheel released, the override off and no linear-motor force, the column carries no torque, so
 the true T_sen is zero and the reading r T_sen (motor side, r = i_pi/i_APA) is the sensor's offset.
 Those samples (after REST_LEAD, with the rotor and wheel at rest) give extra "rest" rows
-y = r T_sen whose baseline prediction is zero; only effects with `rest_columns_fn` (torque_offset)
+y = r T_sen whose baseline prediction is zero; only effects with `rest_columns_of` (torque_offset)
 predict anything there. They pin the offset, which in gross sliding is a mere shift of k0+ against k0-.
 
 Fit. Parameters linear in the model (the six eq. 3 gains, most effect amplitudes) are solved by bounded
@@ -252,7 +252,7 @@ class Problem:
         eff = self.lib[name]
         full = {**eff.defaults(), **self.fixed.get(name, {}), **nl}
         lin = [p.name for p in eff.linear_params]
-        if eff.columns_fn is not None and lin:
+        if eff.has_columns and lin:
             per = [eff.columns(lg.sig, full) for lg in self.logs]
             M = np.column_stack([np.concatenate([lg.agg(c[k]) for lg, c in zip(self.logs, per, strict=True)])
                                  for k in lin])
@@ -288,7 +288,7 @@ class Problem:
         for e in effects:
             eff = self.lib[e]
             lin, M = self.eff_cols(e, nl.get(e, {}))
-            if eff.columns_fn is None:
+            if not eff.has_columns:
                 offset = offset + self.eff_offset(e, nl.get(e, {}))
             names += [f"{e}.{k}" for k in lin]
             mats.append(M)

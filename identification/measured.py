@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from epsrig.errors import EpsrigError
-from estimator.effects.core import zero_phase_deriv
+from estimator.effects.derived import zero_phase_deriv
 from estimator.params import Mechanics
 
 #: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that

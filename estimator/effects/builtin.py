@@ -1,5 +1,5 @@
-"""The built-in effect library (issue 7). Each effect is a physical term added to the 1-mass model of
-paper eq. (1d) with the LuGre/eq. (3) friction; see `core.py` for the interface and sign convention
+"""The built-in effect library. Each effect is a physical term added to the 1-mass model of
+paper eq. (1d) with the LuGre/eq. (3) friction; see `core.py` for the interface (each is an `Effect` subclass) and sign convention
 (T_extra acts like friction: J_1m domega = T_1m - F_r/i_APA - T_f - T_extra).
 
 `u` below is the friction direction (normalised LuGre bristle state, = sign(omega_rot) in gross
@@ -25,229 +25,235 @@ from .core import Effect, Param
 STRIBECK_GATE = 8
 
 
-def _stribeck_cols(sig, nl):
-    e = np.exp(-(sig["abs_omega"] / max(nl["omega_s"], 1e-6)) ** 2) * np.abs(sig["u"]) ** STRIBECK_GATE
-    return {"dTs_pos": sig["u_pos"] * e, "dTs_neg": sig["u_neg"] * e}
-
-
-STRIBECK = Effect(
-    name="stribeck",
-    summary="static friction above the Coulomb level at low speed (eq. 2b)",
-    doc=("At very low sliding speed the lubricant film in the ball screw and the rack guide has not "
-         "built up, so the contacts are in boundary lubrication and the friction is higher than at "
-         "speed; as speed grows the level falls to the Coulomb value. The paper found this "
-         "Stribeck rise small and neglected it (T_s = T_c in eq. 2b); this effect puts it back as a "
-         "rise dTs (per direction) that decays with the Stribeck speed omega_s. As in LuGre (eq. 2a) "
-         "the raised level acts only once the bristles have deflected to saturation after a "
-         "reversal (gate |u|^8), not in presliding, where the friction is the bristle spring."),
-    equation="T_extra = (u+ dTs_pos + u- dTs_neg) * exp(-(omega_rot / omega_s)^2) * |u|^8   [eq. 2b: T_s - T_c; "
-             "|u|^8: the raised level acts once the bristles saturate, not in presliding]",
-    params=[
+class Stribeck(Effect):
+    name = "stribeck"
+    summary = "static friction above the Coulomb level at low speed (eq. 2b)"
+    doc = ("At very low sliding speed the lubricant film in the ball screw and the rack guide has not "
+           "built up, so the contacts are in boundary lubrication and the friction is higher than at "
+           "speed; as speed grows the level falls to the Coulomb value. The paper found this "
+           "Stribeck rise small and neglected it (T_s = T_c in eq. 2b); this effect puts it back as a "
+           "rise dTs (per direction) that decays with the Stribeck speed omega_s. As in LuGre (eq. 2a) "
+           "the raised level acts only once the bristles have deflected to saturation after a "
+           "reversal (gate |u|^8), not in presliding, where the friction is the bristle spring.")
+    equation = ("T_extra = (u+ dTs_pos + u- dTs_neg) * exp(-(omega_rot / omega_s)^2) * |u|^8   [eq. 2b: T_s - T_c; "
+                "|u|^8: the raised level acts once the bristles saturate, not in presliding]")
+    params = [
         Param("dTs_pos", "Nm", 0.0, "0.01..0.1", doc="static-minus-Coulomb level, omega_rot >= 0"),
         Param("dTs_neg", "Nm", 0.0, "0.01..0.1", doc="static-minus-Coulomb level, omega_rot < 0"),
         Param("omega_s", "rad/s", 2.0, "0.5..10", bounds=(0.05, 60.0), linear=False,
               grid=(0.3, 0.6, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 18.0), doc="Stribeck speed"),
-    ],
-    uses=("omega_rot",),
-    hint="the residual is largest at low speed and has the sign of the speed in both directions: "
-         "static friction rises above the Coulomb level at low speed",
-    friction_level=True,
-    columns_fn=_stribeck_cols,
-)
+    ]
+    uses = ("omega_rot",)
+    hint = ("the residual is largest at low speed and has the sign of the speed in both directions: "
+            "static friction rises above the Coulomb level at low speed")
+    friction_level = True
+
+    def columns_of(self, sig, nl):
+        e = np.exp(-(sig["abs_omega"] / max(nl["omega_s"], 1e-6)) ** 2) * np.abs(sig["u"]) ** STRIBECK_GATE
+        return {"dTs_pos": sig["u_pos"] * e, "dTs_neg": sig["u_neg"] * e}
+
+
+STRIBECK = Stribeck()
 
 # ---------------------------------------------------------------------------------------------------
 # position_friction
 
 
-def _posfric_cols(sig, nl):
-    x = sig["x_n"]
-    return {"c1": sig["u"] * x, "c2": sig["u"] * x * x, "c3": sig["u"] * x * x * x}
-
-
-POSITION_FRICTION = Effect(
-    name="position_friction",
-    summary="friction level varying with rack position (rack bending, guide preload, pinion mesh)",
-    doc=("The rack is not perfectly straight and the yoke (rack guide) preload, the pinion mesh and "
-         "the ball-nut contact change along the travel, so the friction level depends on where the "
-         "rack is. The term is a cubic polynomial in the normalised rack position x_n = x_r/x_r_max "
-         "multiplying the friction direction: odd terms for a level that grows towards one end, the "
-         "even term for friction that rises (or falls) towards both ends."),
-    equation="T_extra = u * (c1 x_n + c2 x_n^2 + c3 x_n^3),  x_n = x_r / x_r_max",
-    params=[
+class PositionFriction(Effect):
+    name = "position_friction"
+    summary = "friction level varying with rack position (rack bending, guide preload, pinion mesh)"
+    doc = ("The rack is not perfectly straight and the yoke (rack guide) preload, the pinion mesh and "
+           "the ball-nut contact change along the travel, so the friction level depends on where the "
+           "rack is. The term is a cubic polynomial in the normalised rack position x_n = x_r/x_r_max "
+           "multiplying the friction direction: odd terms for a level that grows towards one end, the "
+           "even term for friction that rises (or falls) towards both ends.")
+    equation = "T_extra = u * (c1 x_n + c2 x_n^2 + c3 x_n^3),  x_n = x_r / x_r_max"
+    params = [
         Param("c1", "Nm", 0.0, "-0.05..0.05", doc="linear position gain"),
         Param("c2", "Nm", 0.0, "-0.1..0.1", doc="quadratic (symmetric) position gain"),
         Param("c3", "Nm", 0.0, "-0.05..0.05", doc="cubic position gain"),
-    ],
-    uses=("x_r", "omega_rot"),
-    hint="the residual follows the rack position and has the sign of the speed: the friction level "
-         "changes along the rack travel",
-    friction_level=True,
-    columns_fn=_posfric_cols,
-)
+    ]
+    uses = ("x_r", "omega_rot")
+    hint = ("the residual follows the rack position and has the sign of the speed: the friction level "
+            "changes along the rack travel")
+    friction_level = True
+
+    def columns_of(self, sig, nl):
+        x = sig["x_n"]
+        return {"c1": sig["u"] * x, "c2": sig["u"] * x * x, "c3": sig["u"] * x * x * x}
+
+
+POSITION_FRICTION = PositionFriction()
 
 # ---------------------------------------------------------------------------------------------------
 # rotor_angle_ripple
 
 
-def _ripple_cols(sig, nl):
-    ph = float(round(nl["order"])) * sig["phi_rot"]
-    return {"a_cos": np.cos(ph), "a_sin": np.sin(ph)}
-
-
-RIPPLE = Effect(
-    name="rotor_angle_ripple",
-    summary="cogging torque periodic in the rotor angle",
-    doc=("A permanent-magnet motor has a cogging torque from the magnets pulling at the stator teeth "
-         "(and a ripple from non-sinusoidal back-EMF) that repeats with the rotor angle and is not "
-         "part of the torque the ECU reports. It adds a periodic torque on the rotor; `order` is the "
-         "number of periods per rotor revolution (for cogging the least common multiple of slots "
-         "and poles, for ripple 6 x pole pairs) and is found by search over integers."),
-    equation="T_extra = a_cos cos(n phi_rot) + a_sin sin(n phi_rot),  n = order",
-    params=[
+class RotorAngleRipple(Effect):
+    name = "rotor_angle_ripple"
+    summary = "cogging torque periodic in the rotor angle"
+    doc = ("A permanent-magnet motor has a cogging torque from the magnets pulling at the stator teeth "
+           "(and a ripple from non-sinusoidal back-EMF) that repeats with the rotor angle and is not "
+           "part of the torque the ECU reports. It adds a periodic torque on the rotor; `order` is the "
+           "number of periods per rotor revolution (for cogging the least common multiple of slots "
+           "and poles, for ripple 6 x pole pairs) and is found by search over integers.")
+    equation = "T_extra = a_cos cos(n phi_rot) + a_sin sin(n phi_rot),  n = order"
+    params = [
         Param("a_cos", "Nm", 0.0, "0..0.05", doc="cogging amplitude, cosine part"),
         Param("a_sin", "Nm", 0.0, "0..0.05", doc="cogging amplitude, sine part"),
         Param("order", "1/rev", 6.0, "1..60", bounds=(1, 200), linear=False, integer=True,
               grid=tuple(float(k) for k in range(1, 61)), doc="periods per rotor revolution"),
-    ],
-    uses=("phi_rot",),
-    hint="the residual is periodic in the rotor angle: cogging / torque ripple of the motor",
-    columns_fn=_ripple_cols,
-)
+    ]
+    uses = ("phi_rot",)
+    hint = "the residual is periodic in the rotor angle: cogging / torque ripple of the motor"
+
+    def columns_of(self, sig, nl):
+        ph = float(round(nl["order"])) * sig["phi_rot"]
+        return {"a_cos": np.cos(ph), "a_sin": np.sin(ph)}
+
+
+RIPPLE = RotorAngleRipple()
 
 # ---------------------------------------------------------------------------------------------------
 # signal_delay
 
 
-def _delay_cols(sig, nl):
-    # a signal s that arrives d late: s_true(t) = s(t + d) ~ s(t) + d ds/dt (first order prediction,
-    # causal filtered derivative), so T_1m is short by d dT_em/dt (+ r d dT_sen/dt); as T_extra:
-    return {"d_T_em": -sig["dT_em"], "d_T_sen": -sig["r"] * sig["dT_sen"],
-            "d_omega_rot": sig["J_1m"] * sig["ddomega"]}
-
-
-DELAY = Effect(
-    name="signal_delay",
-    summary="one ECU signal late against the others (filter or bus delay)",
-    doc=("An ECU signal that passes a longer filter chain or a slower CAN message than the others "
-         "arrives late, so the torque balance of eq. (1d) combines values from different instants "
-         "(the paper's 'time synchronisation' module fixes exactly this). The estimator predicts "
-         "the late signal forward by its delay with a filtered derivative, s(t + d) = s(t) + d ds/dt, "
-         "which is causal and good while d is small against the signal's time scale. One delay is "
-         "fitted per signal (T_em, T_sen, omega_rot; a late omega_rot shows through the inertia "
-         "term J_1m domega); the largest names the late signal."),
-    equation="T_extra = -d_T_em dT_em/dt - r d_T_sen dT_sen/dt + J_1m d_omega_rot d2omega/dt2",
-    params=[
+class SignalDelay(Effect):
+    name = "signal_delay"
+    summary = "one ECU signal late against the others (filter or bus delay)"
+    doc = ("An ECU signal that passes a longer filter chain or a slower CAN message than the others "
+           "arrives late, so the torque balance of eq. (1d) combines values from different instants "
+           "(the paper's 'time synchronisation' module fixes exactly this). The estimator predicts "
+           "the late signal forward by its delay with a filtered derivative, s(t + d) = s(t) + d ds/dt, "
+           "which is causal and good while d is small against the signal's time scale. One delay is "
+           "fitted per signal (T_em, T_sen, omega_rot; a late omega_rot shows through the inertia "
+           "term J_1m domega); the largest names the late signal.")
+    equation = "T_extra = -d_T_em dT_em/dt - r d_T_sen dT_sen/dt + J_1m d_omega_rot d2omega/dt2"
+    params = [
         Param("d_T_em", "s", 0.0, "0.001..0.02", bounds=(0.0, 0.04), doc="delay of T_em against the other signals"),
         Param("d_T_sen", "s", 0.0, "0.001..0.02", bounds=(0.0, 0.04), doc="delay of T_sen against the other signals"),
         Param("d_omega_rot", "s", 0.0, "0.001..0.02", bounds=(0.0, 0.04),
               doc="delay of omega_rot against the other signals (acts through J_1m domega)"),
-    ],
-    uses=("T_em", "T_sen", "omega_rot"),
-    hint="the residual follows the rate of change of a torque signal, i.e. it leads or lags the "
-         "torque: one signal is late against the others",
-    columns_fn=_delay_cols,
-    # in the estimator a late omega_rot is predicted forward (the observer needs phi_rot and omega_rot
-    # of one instant); the torque delays act through T_extra
-    estimator_term_fn=lambda sig, p: -p["d_T_em"] * sig["dT_em"] - p["d_T_sen"] * sig["r"] * sig["dT_sen"],
-    # (only while moving: at standstill the derivative is speed noise)
-    signals_fn=lambda sig, p: ({"omega_rot": sig["omega_rot"] + p["d_omega_rot"] * sig["domega"]
-                                * (sig["abs_omega"] > 0.5)} if p["d_omega_rot"] > 0 else {}),
-)
+    ]
+    uses = ("T_em", "T_sen", "omega_rot")
+    hint = ("the residual follows the rate of change of a torque signal, i.e. it leads or lags the "
+            "torque: one signal is late against the others")
+    corrects_signals = True
+
+    def columns_of(self, sig, nl):
+        # a signal s that arrives d late: s_true(t) = s(t + d) ~ s(t) + d ds/dt (first order prediction,
+        # causal filtered derivative), so T_1m is short by d dT_em/dt (+ r d dT_sen/dt); as T_extra:
+        return {"d_T_em": -sig["dT_em"], "d_T_sen": -sig["r"] * sig["dT_sen"],
+                "d_omega_rot": sig["J_1m"] * sig["ddomega"]}
+
+    def estimator_term_of(self, sig, p):
+        """The torque delays act through T_extra; a late omega_rot is predicted forward instead
+        (`corrections_of`: the observer needs phi_rot and omega_rot of one instant)."""
+        return -p["d_T_em"] * sig["dT_em"] - p["d_T_sen"] * sig["r"] * sig["dT_sen"]
+
+    def corrections_of(self, sig, p):
+        """omega_rot predicted forward by its delay, only while moving (at standstill the derivative
+        is speed noise)."""
+        if not p["d_omega_rot"] > 0:
+            return {}
+        return {"omega_rot": sig["omega_rot"] + p["d_omega_rot"] * sig["domega"] * (sig["abs_omega"] > 0.5)}
+
+
+DELAY = SignalDelay()
 
 # ---------------------------------------------------------------------------------------------------
 # friction_drift
 
 
-def _drift_fixed(sig):
-    th = np.asarray(sig["theta"], float)
-    return {"theta_ref": float(np.mean(th)) if th.size else 0.0}
-
-
-def _drift_cols(sig, nl):
-    return {"alpha": sig["u"] * sig["T_fs_ref"] * (sig["theta"] - nl.get("theta_ref", 0.0))}
-
-
-DRIFT = Effect(
-    name="friction_drift",
-    summary="friction level changing with temperature (or run time) over a run",
-    doc=("The grease in the ball screw and the rack guide thins as the steering gear warms up (and "
-         "thickens as it cools), so the whole static friction level scales with temperature. With a "
-         "logged temperature `temp` the level is T_fs (1 + alpha (temp - theta_ref)); without it, the "
-         "time since the start of the run stands in for warm-up. theta_ref is the mean of the fit "
-         "data and kept fixed; the baseline absorbs the level at theta_ref. T_fs_ref is eq. (3) with "
-         "the parameters of the params file the fit starts from."),
-    equation="T_extra = alpha * u * T_fs,ref(omega, F_r) * (theta - theta_ref),  theta = temp (or t)",
-    params=[
+class FrictionDrift(Effect):
+    name = "friction_drift"
+    summary = "friction level changing with temperature (or run time) over a run"
+    doc = ("The grease in the ball screw and the rack guide thins as the steering gear warms up (and "
+           "thickens as it cools), so the whole static friction level scales with temperature. With a "
+           "logged temperature `temp` the level is T_fs (1 + alpha (temp - theta_ref)); without it, the "
+           "time since the start of the run stands in for warm-up. theta_ref is the mean of the fit "
+           "data and kept fixed; the baseline absorbs the level at theta_ref. T_fs_ref is eq. (3) with "
+           "the parameters of the params file the fit starts from.")
+    equation = "T_extra = alpha * u * T_fs,ref(omega, F_r) * (theta - theta_ref),  theta = temp (or t)"
+    params = [
         Param("alpha", "1/degC", 0.0, "-0.02..0", doc="relative friction change per degree (per s without temp)"),
         Param("theta_ref", "degC", 25.0, "20..40", fixed=True, doc="reference temperature (or time)"),
-    ],
-    uses=("temp", "omega_rot", "F_r"),
-    hint="the residual drifts with temperature (or time) and has the sign of the speed: the "
-         "friction level changes as the gear warms up or cools down",
-    friction_level=True,
-    columns_fn=_drift_cols,
-    init_fixed_fn=_drift_fixed,
-)
+    ]
+    uses = ("temp", "omega_rot", "F_r")
+    hint = ("the residual drifts with temperature (or time) and has the sign of the speed: the "
+            "friction level changes as the gear warms up or cools down")
+    friction_level = True
+
+    def columns_of(self, sig, nl):
+        return {"alpha": sig["u"] * sig["T_fs_ref"] * (sig["theta"] - nl.get("theta_ref", 0.0))}
+
+    def fixed_values_of(self, sig):
+        th = np.asarray(sig["theta"], float)
+        return {"theta_ref": float(np.mean(th)) if th.size else 0.0}
+
+
+DRIFT = FrictionDrift()
 
 # ---------------------------------------------------------------------------------------------------
 # load_quadratic
 
 
-def _loadq_cols(sig, nl):
-    F2 = sig["abs_F"] ** 2
-    return {"kq_pos": sig["u_pos"] * F2, "kq_neg": sig["u_neg"] * F2}
-
-
-LOAD_QUADRATIC = Effect(
-    name="load_quadratic",
-    summary="friction rising faster than linearly with the rack load",
-    doc=("Eq. (3) takes the friction as linear in the load |F_r|. At high load the ball-screw "
-         "contacts and the rack yoke deform (Hertzian contact) and the contact area and the "
-         "friction grow faster than the normal force, so the static map curves upwards. The term "
-         "adds a quadratic load gain per speed direction."),
-    equation="T_extra = (u+ kq_pos + u- kq_neg) * F_r^2",
-    params=[
+class LoadQuadratic(Effect):
+    name = "load_quadratic"
+    summary = "friction rising faster than linearly with the rack load"
+    doc = ("Eq. (3) takes the friction as linear in the load |F_r|. At high load the ball-screw "
+           "contacts and the rack yoke deform (Hertzian contact) and the contact area and the "
+           "friction grow faster than the normal force, so the static map curves upwards. The term "
+           "adds a quadratic load gain per speed direction.")
+    equation = "T_extra = (u+ kq_pos + u- kq_neg) * F_r^2"
+    params = [
         Param("kq_pos", "Nm/N^2", 0.0, "1e-9..2e-8", doc="quadratic load gain, omega_rot >= 0"),
         Param("kq_neg", "Nm/N^2", 0.0, "1e-9..2e-8", doc="quadratic load gain, omega_rot < 0"),
-    ],
-    uses=("F_r", "omega_rot"),
-    hint="the residual grows with the square of the rack load and has the sign of the speed: "
-         "friction rises faster than linearly with load",
-    friction_level=True,
-    columns_fn=_loadq_cols,
-)
+    ]
+    uses = ("F_r", "omega_rot")
+    hint = ("the residual grows with the square of the rack load and has the sign of the speed: "
+            "friction rises faster than linearly with load")
+    friction_level = True
+
+    def columns_of(self, sig, nl):
+        F2 = sig["abs_F"] ** 2
+        return {"kq_pos": sig["u_pos"] * F2, "kq_neg": sig["u_neg"] * F2}
+
+
+LOAD_QUADRATIC = LoadQuadratic()
 
 # ---------------------------------------------------------------------------------------------------
 # inertia_error
 
 
-def _inertia_cols(sig, nl):
-    return {"dJ": sig["domega"]}
+class InertiaError(Effect):
+    name = "inertia_error"
+    summary = "true 1-mass inertia J_1m differs from the nominal one (eq. 1b)"
+    doc = ("J_1m of eq. (1b) sums the rack mass, wheels, rotor and ball screw reduced to the motor "
+           "side; a wrong ratio, a heavier rotor or tie rods left out make the true inertia differ. "
+           "The error shows as a residual proportional to the rotor acceleration (only in dynamic "
+           "runs). The fitted dJ is added to J_1m, so the estimator's observer (eq. 6-9) uses the "
+           "corrected inertia; it adds no T_extra.")
+    equation = "T_extra = dJ * domega_rot/dt  (fit);  J_1m <- J_1m + dJ  (estimator)"
+    params = [Param("dJ", "kg m^2", 0.0, "+-3e-5", doc="inertia error, motor side")]
+    uses = ("omega_rot",)
+    hint = "the residual is proportional to the rotor acceleration: the inertia J_1m is off"
+    changes_params = True
+
+    def columns_of(self, sig, nl):
+        return {"dJ": sig["domega"]}
+
+    def estimator_term_of(self, sig, p):
+        return np.zeros(len(sig["t"]))
+
+    def updated_params_of(self, eps, p):
+        J = float(eps.mechanics.J_1m + p["dJ"])
+        if not J > 0:
+            return eps
+        return eps.model_copy(update={"mechanics": eps.mechanics.model_copy(update={"J_1m": J})})
 
 
-def _inertia_update(eps, p):
-    J = float(eps.mechanics.J_1m + p["dJ"])
-    if not J > 0:
-        return eps
-    return eps.model_copy(update={"mechanics": eps.mechanics.model_copy(update={"J_1m": J})})
-
-
-INERTIA = Effect(
-    name="inertia_error",
-    summary="true 1-mass inertia J_1m differs from the nominal one (eq. 1b)",
-    doc=("J_1m of eq. (1b) sums the rack mass, wheels, rotor and ball screw reduced to the motor "
-         "side; a wrong ratio, a heavier rotor or tie rods left out make the true inertia differ. "
-         "The error shows as a residual proportional to the rotor acceleration (only in dynamic "
-         "runs). The fitted dJ is added to J_1m, so the estimator's observer (eq. 6-9) uses the "
-         "corrected inertia; it adds no T_extra."),
-    equation="T_extra = dJ * domega_rot/dt  (fit);  J_1m <- J_1m + dJ  (estimator)",
-    params=[Param("dJ", "kg m^2", 0.0, "+-3e-5", doc="inertia error, motor side")],
-    uses=("omega_rot",),
-    hint="the residual is proportional to the rotor acceleration: the inertia J_1m is off",
-    columns_fn=_inertia_cols,
-    estimator_term_fn=lambda sig, p: np.zeros(len(sig["t"])),
-    update_params_fn=_inertia_update,
-)
+INERTIA = InertiaError()
 
 # ---------------------------------------------------------------------------------------------------
 # backlash
@@ -260,70 +266,73 @@ def _lash_gate(sig, nl):
     return np.exp(-(sig["F_r"] / max(nl["F_w"], 1e-3)) ** 2) * np.exp(-(x / max(nl["x_w"], 1e-5)) ** 2)
 
 
-def _lash_cols(sig, nl):
-    # Inside the gap the tie rods and road wheels (mass m_w) are decoupled from the rack: the rack
-    # carries no tie-rod force while the load cell reads F_r = -m_w a_t, and the rack side loses the
-    # wheels' share of J_1m. Eq. (1d) with the measured F_r is then wrong by
-    #   T_extra = -G (F_r + m_w domega / i_APA) / i_APA
-    # split into two linear columns (g_F ~ 1, g_m = m_w in kg).
-    G = _lash_gate(sig, nl)
-    i = sig["i_APA"]
-    return {"g_F": -G * sig["F_r"] / i, "g_m": -G * sig["domega"] / (i * i)}
-
-
-BACKLASH = Effect(
-    name="backlash",
-    summary="on-centre lash between rack and tie rods: the wheels decouple while the gap is crossed",
-    doc=("Around the centre position there is a small lash between the rack and the tie rods (the "
-         "paper's torque-injection section relies on it: the rack moves before the tyre force acts). "
-         "Whenever the tie-rod force reverses the joint crosses the gap: for that moment the rack "
-         "carries no tie-rod force and the tie rods and road wheels (mass m_w) move on their own, so "
-         "the load cell reads only their inertial force and eq. (1d) with the measured F_r and the "
-         "full J_1m is wrong. The gate G is 1 near a force reversal (|F_r| < F_w) close to the centre "
-         "(|x_r| < x_w, where the lash is widest) and 0 elsewhere; F_w and x_w are found by search."),
-    equation="T_extra = -G (g_F F_r + g_m domega / i_APA) / i_APA,  G = exp(-(F_r/F_w)^2) exp(-(x_r/x_w)^2)",
-    params=[
+class Backlash(Effect):
+    name = "backlash"
+    summary = "on-centre lash between rack and tie rods: the wheels decouple while the gap is crossed"
+    doc = ("Around the centre position there is a small lash between the rack and the tie rods (the "
+           "paper's torque-injection section relies on it: the rack moves before the tyre force acts). "
+           "Whenever the tie-rod force reverses the joint crosses the gap: for that moment the rack "
+           "carries no tie-rod force and the tie rods and road wheels (mass m_w) move on their own, so "
+           "the load cell reads only their inertial force and eq. (1d) with the measured F_r and the "
+           "full J_1m is wrong. The gate G is 1 near a force reversal (|F_r| < F_w) close to the centre "
+           "(|x_r| < x_w, where the lash is widest) and 0 elsewhere; F_w and x_w are found by search.")
+    equation = "T_extra = -G (g_F F_r + g_m domega / i_APA) / i_APA,  G = exp(-(F_r/F_w)^2) exp(-(x_r/x_w)^2)"
+    params = [
         Param("g_F", "1", 0.0, "0..1", bounds=(0.0, 2.0), doc="share of the load-cell force lost inside the gap"),
         Param("g_m", "kg", 0.0, "10..200", bounds=(0.0, 1000.0), doc="tie rods + road wheels mass decoupled in the gap"),
         Param("F_w", "N", 100.0, "30..500", bounds=(5.0, 3000.0), linear=False,
               grid=(20.0, 50.0, 100.0, 200.0, 400.0, 800.0), doc="force band of the gap crossing"),
         Param("x_w", "m", 0.02, "0.005..0.04", bounds=(0.002, 0.04), linear=False,
               grid=(0.005, 0.01, 0.02, 0.04), doc="half-width of the worn centre zone"),
-    ],
-    uses=("x_r", "F_r", "omega_rot"),
-    hint="the residual appears where the rack force reverses near the centre: there is lash between "
-         "rack and tie rods",
-    columns_fn=_lash_cols,
-)
+    ]
+    uses = ("x_r", "F_r", "omega_rot")
+    hint = ("the residual appears where the rack force reverses near the centre: there is lash between "
+            "rack and tie rods")
+
+    def columns_of(self, sig, nl):
+        # Inside the gap the tie rods and road wheels (mass m_w) are decoupled from the rack: the rack
+        # carries no tie-rod force while the load cell reads F_r = -m_w a_t, and the rack side loses the
+        # wheels' share of J_1m. Eq. (1d) with the measured F_r is then wrong by
+        #   T_extra = -G (F_r + m_w domega / i_APA) / i_APA
+        # split into two linear columns (g_F ~ 1, g_m = m_w in kg).
+        G = _lash_gate(sig, nl)
+        i = sig["i_APA"]
+        return {"g_F": -G * sig["F_r"] / i, "g_m": -G * sig["domega"] / (i * i)}
+
+
+BACKLASH = Backlash()
 
 # ---------------------------------------------------------------------------------------------------
 # torque_offset
 
 
-def _offset_cols(sig, nl):
-    return {"T_sen_offset": np.full(len(sig["t"]), sig["r"])}
-
-
-OFFSET = Effect(
-    name="torque_offset",
-    summary="constant offset of the torque sensor (or of the reported motor torque)",
-    doc=("A torsion-bar sensor that reads a non-zero torque with no torque applied (zero drift of "
-         "the bridge amplifier, a mounting preload) or a motor-torque estimate with a current "
-         "offset biases T_1m by a constant. While sliding it looks exactly like a shift of k0+ "
-         "against k0-, so it is identified by the zero check of preload-id: at rest with the "
-         "steering wheel released, the override off and no linear-motor force the column carries "
-         "no torque, so the sensor reads its offset (the baseline predicts zero there)."),
-    equation="T_extra = r T_sen_offset  (the measured T_1m is too large by this; a T_em offset c "
-             "is the same term with T_sen_offset = c / r)",
-    params=[
+class TorqueOffset(Effect):
+    name = "torque_offset"
+    summary = "constant offset of the torque sensor (or of the reported motor torque)"
+    doc = ("A torsion-bar sensor that reads a non-zero torque with no torque applied (zero drift of "
+           "the bridge amplifier, a mounting preload) or a motor-torque estimate with a current "
+           "offset biases T_1m by a constant. While sliding it looks exactly like a shift of k0+ "
+           "against k0-, so it is identified by the zero check of preload-id: at rest with the "
+           "steering wheel released, the override off and no linear-motor force the column carries "
+           "no torque, so the sensor reads its offset (the baseline predicts zero there).")
+    equation = ("T_extra = r T_sen_offset  (the measured T_1m is too large by this; a T_em offset c "
+                "is the same term with T_sen_offset = c / r)")
+    params = [
         Param("T_sen_offset", "Nm", 0.0, "+-0.5", bounds=(-1.0, 1.0), doc="torque-sensor offset (steering-column side)"),
-    ],
-    uses=("T_sen", "T_em"),
-    hint="the residual is a constant torque in both directions: a torque-sensor offset",
-    columns_fn=_offset_cols,
-    # zero check: the reading r * T_sen at rest with the wheel free is r * T_sen_offset
-    rest_columns_fn=_offset_cols,
-)
+    ]
+    uses = ("T_sen", "T_em")
+    hint = "the residual is a constant torque in both directions: a torque-sensor offset"
+    shows_at_rest = True
+
+    def columns_of(self, sig, nl):
+        return {"T_sen_offset": np.full(len(sig["t"]), sig["r"])}
+
+    def rest_columns_of(self, sig, nl):
+        """Zero check: the reading r * T_sen at rest with the wheel free is r * T_sen_offset."""
+        return self.columns_of(sig, nl)
+
+
+OFFSET = TorqueOffset()
 
 BUILTIN: list[Effect] = [STRIBECK, POSITION_FRICTION, RIPPLE, DELAY, DRIFT, LOAD_QUADRATIC, INERTIA,
                          BACKLASH, OFFSET]

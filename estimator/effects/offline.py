@@ -1,0 +1,75 @@
+"""The params' effects over a whole log: their torque `T_extra`, their parameter changes and signal
+corrections, and the offline rack-force estimate with them (the same terms the online path,
+`online.py`, evaluates one tick at a time).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .derived import derive
+from .loader import entries_of
+
+
+def apply_effect_params(params):
+    """EpsParams with the parameter changes of its effects applied (e.g. inertia_error -> J_1m)."""
+    for eff, vals in entries_of(params):
+        params = eff.update_params(params, vals)
+    return params
+
+
+def effect_terms(params, signals: dict, F_r=None, estimator: bool = True, causal: bool = True) -> np.ndarray:
+    """Sum of the effects' T_extra (Nm, motor side) per sample for the signals of one log.
+
+    `F_r`: the rack force the load-dependent terms use (the estimator passes its own estimate; the
+    model-vs-measurement comparison the measured F_r). `estimator=True` gives the terms the
+    estimator adds (inertia_error then acts through J_1m instead). `causal=False`: zero-phase
+    derivatives (offline model-vs-measurement comparison)."""
+    ents = entries_of(params)
+    n = len(signals["t"])
+    if not ents:
+        return np.zeros(n)
+    s = dict(signals)
+    if F_r is not None:
+        s["F_r"] = np.asarray(F_r, float)
+    sig = derive(s, params.mechanics, causal=causal, params=params)
+    total = np.zeros(n)
+    for eff, vals in ents:
+        total += np.nan_to_num(np.asarray(eff.estimator_term(sig, vals) if estimator else eff.term(sig, vals), float))
+    return total
+
+
+def corrected_signals(params, signals: dict) -> dict:
+    """The estimator's input signals with the effects' corrections (e.g. a late omega_rot predicted
+    forward by its delay with the causal filtered derivative)."""
+    ents = [(e, v) for e, v in entries_of(params) if e.corrects_signals]
+    if not ents:
+        return signals
+    sig = derive(signals, params.mechanics, params=params)
+    out = dict(signals)
+    for eff, vals in ents:
+        out.update(eff.correct_signals(sig, vals))
+    return out
+
+
+def estimate_with_effects(params, signals: dict, fc: bool = True, passes: int = 2, **kw) -> dict:
+    """Offline rack-force estimate with the params' effects (E's `estimate_log_arrays` + T_extra).
+
+    Load-dependent terms use the estimator's own F_r_hat (as online, where the previous sample's
+    estimate is used): pass 1 runs with the terms evaluated at F_r = 0 ... pass n at the previous
+    pass's F_r_hat. With no effects this is exactly `estimate_log_arrays(params, signals, fc)`."""
+    from estimator import estimate_log_arrays
+
+    p2 = apply_effect_params(params)
+    if not params.effects:
+        return estimate_log_arrays(params, signals, fc, **kw)
+    n = len(signals["t"])
+    signals = corrected_signals(params, signals)
+    F_hat = np.zeros(n)
+    out = None
+    for _ in range(max(1, passes)):
+        T_extra = effect_terms(params, signals, F_r=F_hat)
+        out = estimate_log_arrays(p2, signals, fc, T_extra=T_extra, **kw)
+        F_hat = np.nan_to_num(np.asarray(out["F_r_hat"], float))
+    out["T_extra"] = T_extra
+    return out

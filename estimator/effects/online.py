@@ -1,0 +1,138 @@
+"""The params' effects in the online estimator of a run: the derived signals of `derived.derive`
+computed one tick at a time (causal filter states kept here), and `EffectEstimator`, the
+estimator the engine ticks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .derived import TAU_DERIV, presliding_angle
+from .loader import entries_of
+from .offline import apply_effect_params
+from .signals import TickSignals, effect_signals, tick_signals
+
+
+class OnlineEffects:
+    """Per-sample T_extra for the online estimator (procedure engine): the same formulas as
+    `derive()` + the effects' `estimator_term`, with the causal filter states kept here.
+
+        fx = OnlineEffects(params)          # None-cost when params.effects is empty (fx.active False)
+        T_extra = fx.step(t, tick_signals(rd), F_r=F_r_hat_prev)
+        F_r_hat, T_f_hat = est.step(T_sen, T_em, omega_rot, phi_rot, T_extra=T_extra)
+    `signals`: the tick's values by name (`effect_signals` keeps the EFFECT_INPUTS ones, as offline);
+    the measured F_r among them is not used: load-dependent terms see `F_r` (the estimate).
+    Use `apply_effect_params(params)` for the Estimator itself (inertia_error changes J_1m).
+    After `step`, `fx.corrections` holds corrected inputs (e.g. {"omega_rot": ...} for a late speed)
+    to pass to `est.step` instead of the raw ones."""
+
+    def __init__(self, params, fs: float = 1000.0):
+        self.entries = entries_of(params)
+        self.active = bool(self.entries)
+        self.mech = params.mechanics
+        self.params = params
+        self.dt = 1.0 / fs
+        self.a = math.exp(-self.dt / TAU_DERIV)
+        self._init = False
+        self.u = 0.0
+        self.corrections: dict[str, float] = {}
+
+    def _deriv(self, name: str, x: float) -> float:
+        xf = self._xf.get(name)
+        if xf is None:
+            self._xf[name] = x
+            return 0.0
+        xn = self.a * xf + (1.0 - self.a) * x
+        self._xf[name] = xn
+        return (xn - xf) / self.dt
+
+    def step(self, t: float, signals: Mapping[str, float], F_r: float = 0.0) -> float:
+        if not self.active:
+            return 0.0
+        sig = effect_signals(t, signals)
+        def val(k):
+            return float(sig[k][0]) if k in sig else math.nan
+        phi_rot = val("phi_rot")
+        if not self._init:
+            self._xf: dict[str, float] = {}
+            self._domega_prev = 0.0
+            self._phi0 = phi_rot if math.isfinite(phi_rot) else 0.0
+            self._init = True
+        m = self.mech
+        w = 0.0 if not math.isfinite(val("omega_rot")) else val("omega_rot")
+        F = 0.0 if not math.isfinite(F_r) else float(F_r)
+        zs = max(float(presliding_angle(np.array([w]), np.array([F]), self.params)[0]), 1e-6)
+        if w > 0:
+            self.u = 1.0 + (self.u - 1.0) * math.exp(-w * self.dt / zs)
+        elif w < 0:
+            self.u = -1.0 + (self.u + 1.0) * math.exp(w * self.dt / zs)
+        dom = self._deriv("omega", w)
+        ddom = (dom - self._domega_prev) / self.dt
+        self._domega_prev = dom
+        Ts = 0.0 if not math.isfinite(val("T_sen")) else val("T_sen")
+        Te = 0.0 if not math.isfinite(val("T_em")) else val("T_em")
+        x_r, temp = val("x_r"), val("temp")
+        x = x_r if math.isfinite(x_r) else (phi_rot - self._phi0) / m.i_APA
+        u = self.u
+        r = m.i_pi / m.i_APA
+        a1 = lambda v: np.array([v], dtype=float)  # noqa: E731
+        sig.update({"T_sen": a1(Ts), "T_em": a1(Te), "omega_rot": a1(w), "phi_rot": a1(phi_rot),
+                    "F_r": a1(F), "x_r": a1(x), "temp": a1(temp), "dt": self.dt, "i_APA": m.i_APA,
+                    "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r, "T_1m": a1(Te + r * Ts),
+                    "u": a1(u), "u_pos": a1(max(u, 0.0)), "u_neg": a1(min(u, 0.0)), "abs_omega": a1(abs(w)),
+                    "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom),
+                    "dT_sen": a1(self._deriv("T_sen", Ts)), "dT_em": a1(self._deriv("T_em", Te)),
+                    "x_n": a1(x / m.x_r_max), "T_fs_ref": a1(zs * self.params.lugre.sigma0),
+                    "theta": a1(temp if math.isfinite(temp) else t)})
+        total = 0.0
+        self.corrections = {}
+        for eff, vals in self.entries:
+            v = float(np.asarray(eff.estimator_term(sig, vals), float).reshape(-1)[0])
+            if math.isfinite(v):
+                total += v
+            for k, arr in eff.correct_signals(sig, vals).items():
+                self.corrections[k] = float(np.asarray(arr).reshape(-1)[0])
+        return total
+
+
+class EffectEstimator:
+    """The online estimator with the params' effects: `Estimator(apply_effect_params(params))` fed
+    with `T_extra` and corrected inputs from `OnlineEffects`, the load-dependent terms evaluated at
+    the previous sample's F_r_hat. With no effects it is exactly `Estimator(params, fs, fc)`.
+
+        est = EffectEstimator(params, fs=1000.0, fc=True)
+        F_r_hat, T_f_hat = est.step_tick(rd)            # rd: a tick's signals (TickSignals)
+    """
+
+    def __init__(self, params, fs: float | None = None, fc: bool = True, **kw):
+        from estimator import Estimator
+
+        self.params = params
+        self.fx = OnlineEffects(params, fs=fs or params.estimator.fs)
+        self.est = Estimator(apply_effect_params(params) if params.effects else params, fs=fs, fc=fc, **kw)
+        self._F = 0.0
+
+    def __getattr__(self, name):  # output(), k0, reset() ... of the wrapped estimator
+        return getattr(self.est, name)
+
+    def step_tick(self, rd: TickSignals) -> tuple[float, float]:
+        """One tick of the run: every EFFECT_INPUTS signal of `rd` reaches the effects."""
+        return self.step(rd.t, tick_signals(rd))
+
+    def step(self, t: float, signals: Mapping[str, float], T_extra: float = 0.0, F_r: float = math.nan):
+        """One sample from the signals by name (T_sen, T_em, omega_rot, phi_rot and what effects use);
+        `F_r`: the measured rack force for the adaptation's centre check only (see Estimator.step)."""
+        g = signals.get
+        T_sen, T_em, omega_rot, phi_rot = g("T_sen", math.nan), g("T_em", math.nan), g("omega_rot", math.nan), \
+            g("phi_rot", math.nan)
+        if not self.fx.active:
+            return self.est.step(T_sen, T_em, omega_rot, phi_rot, T_extra=T_extra, F_r=F_r)
+        Tx = self.fx.step(t, signals, F_r=self._F)
+        w = self.fx.corrections.get("omega_rot", omega_rot)
+        F_hat, T_hat = self.est.step(T_sen, T_em, w, phi_rot, T_extra=T_extra + Tx, F_r=F_r)
+        if math.isfinite(F_hat):
+            self._F = F_hat
+        return F_hat, T_hat
