@@ -23,8 +23,11 @@ from estimator.friction import (
 )
 from estimator.observer import MODE_FRICTION, design_observer, extended_model, observability_rank
 from estimator.params import EpsParams, FrictionMap
+from rig.sim.config import SimConfig
+from rig.sim.lugre import bristle_update, friction_torque, static_map
 
 DT = 1e-3
+SIM_FRICTION = SimConfig().friction
 
 
 def params(**est) -> EpsParams:
@@ -182,6 +185,15 @@ def test_observer_friction_mode_scales_disturbance():
 
 # ---------------------------------------------------------------------------------------------------
 # synthetic 1-mass data (eq. 1d) with known friction and rack force
+def sim_friction(z: float, w: float, F: float, h: float) -> tuple[float, float]:
+    """One sub-step of the simulator's LuGre friction (rig/sim/lugre.py, eq. 2 + 3, its Table 2
+    numbers): the truth comes from the plant's code, not from the estimator's kernel under test."""
+    fr = SIM_FRICTION
+    T_fs = static_map(w, F, fr.k0_pos, fr.k0_neg, fr.kw_pos, fr.kw_neg, fr.kr_pos, fr.kr_neg)
+    z_new = bristle_update(z, w, T_fs, fr.sigma0, h)
+    return z_new, friction_torque(z, z_new, w, h, fr.sigma0, fr.sigma1_0, fr.omega_sigma1, fr.sigma2)
+
+
 def one_mass(n=6000, F_amp=600.0, f=1.5, friction=True, seed=0, noise=True, delay_T=0):
     """Exact simulation of J domega = T_1m - F_r/i - T_f with a P-D 'spring' in T_em, 20 sub-steps."""
     p = EpsParams()
@@ -195,17 +207,13 @@ def one_mass(n=6000, F_amp=600.0, f=1.5, friction=True, seed=0, noise=True, dela
     F = F_amp * np.sin(2 * np.pi * f * t) * np.minimum(t / 0.5, 1.0)
     T_sen = 0.3 * np.sin(2 * np.pi * 0.7 * t)
     z = 0.0
-    fp = friction_vector(p)
-    from estimator.friction import lugre_step, t_fs
-    dummy1, dummy2 = np.zeros(1), np.zeros((1, 1))
     for k in range(n):
         T_em = -(60000.0 * phi / i + 6000.0 * w / i) / i
         T1m = T_em + p.mechanics.i_pi / i * T_sen[k]
         Tf_acc = 0.0
         for _ in range(sub):
             if friction:
-                Tfs = t_fs(w, F[k], fp, fp[0], fp[1], dummy1, dummy1, dummy2, dummy2)
-                z, Tf = lugre_step(z, w, Tfs, fp, h)
+                z, Tf = sim_friction(z, w, F[k], h)
             else:
                 Tf = 0.0
             Tf_acc += Tf / sub
@@ -425,9 +433,6 @@ def test_error_injection_moves_k0_towards_truth_on_one_mass():
     p0 = EpsParams()
     n = 12000
     J = p0.mechanics.J_1m
-    fp = friction_vector(p0)
-    from estimator.friction import lugre_step, t_fs
-    d1, d2 = np.zeros(1), np.zeros((1, 1))
     w = phi = z = 0.0
     sig = {k: np.empty(n) for k in ("T_sen", "T_em", "omega_rot", "phi_rot")}
     integ = 0.0
@@ -437,19 +442,19 @@ def test_error_injection_moves_k0_towards_truth_on_one_mass():
         integ += e * DT
         T_em = 0.02 * e + 0.5 * integ
         for _ in range(10):
-            Tfs = t_fs(w, 0.0, fp, fp[0], fp[1], d1, d1, d2, d2)
-            z, Tf = lugre_step(z, w, Tfs, fp, DT / 10)
+            z, Tf = sim_friction(z, w, 0.0, DT / 10)
             w += DT / 10 * (T_em - Tf) / J
             phi += DT / 10 * w
         sig["T_sen"][k], sig["T_em"][k], sig["omega_rot"][k], sig["phi_rot"][k] = 0.0, T_em, w, phi
     from estimator.adaptation import error_injection_run
 
     bad = EpsParams()
-    bad.friction.k0_pos, bad.friction.k0_neg = 1.5 * 0.056, 0.5 * 0.1258
+    true = SIM_FRICTION
+    bad.friction.k0_pos, bad.friction.k0_neg = 1.5 * true.k0_pos, 0.5 * true.k0_neg
     res = error_injection_run(bad, sig)
     assert res["active_fraction"] > 0.3
-    assert res["k0_pos"] == pytest.approx(0.056, rel=0.1)
-    assert res["k0_neg"] == pytest.approx(0.1258, rel=0.1)
+    assert res["k0_pos"] == pytest.approx(true.k0_pos, rel=0.1)
+    assert res["k0_neg"] == pytest.approx(true.k0_neg, rel=0.1)
 
 
 def test_exact_expm_used_not_euler():
