@@ -105,7 +105,7 @@ def test_event_windows_and_fit_recover_truth():
         lo, hi = fit.ci95[k]
         tol = 0.05 if k[:2] in ("k0", "kr") else 0.3
         assert abs(fit.params[k] - v) <= tol * v, (k, fit.params[k], v)
-        assert lo < fit.params[k] < hi
+        assert lo <= v <= hi, (k, lo, v, hi)  # the interval covers the truth (coverage: below)
     assert fit.pos.tau > 0 and fit.pos.chi2_red == pytest.approx(1.0, rel=1e-6)
 
 
@@ -157,8 +157,16 @@ def test_missing_signal_is_error():
 
 
 def test_ci_coverage_on_synthetic_data():
-    """The 95 % interval covers the truth in about 95 % of repeated experiments (not 50 %, not 100 %)."""
-    hits, total = 0, 0
+    """The 95 % interval covers the truth in about 95 % of repeated experiments, and is not wider
+    than the scatter of the estimates.
+
+    Coverage >= 0.85 of 120 (20 experiments x 6 parameters): at a true 0.95, fewer than 102 hits
+    has a probability below 1e-5 (binomial). Coverage alone cannot see an interval that is too
+    wide (it then covers 100 %), so the squared standardised errors z^2 = ((estimate - truth) /
+    (half-width / 1.96))^2 must average about 1 (measured 0.85; 116 hits): an interval twice too
+    wide gives ~0.25, one twice too narrow ~4. The band [0.5, 1.6] is about 3 standard errors of a
+    mean of 120 chi^2(1) values (sd 0.13), widened for the correlation within one experiment."""
+    hits, total, z2 = 0, 0, []
     for seed in range(20):
         sig, events = synth_preload_log(seed=100 + seed, reps=2, t_meas=0.6)
         fit = fit_linear(find_windows(sig, events, MECH).windows)
@@ -166,7 +174,9 @@ def test_ci_coverage_on_synthetic_data():
             lo, hi = fit.ci95[k]
             hits += lo <= v <= hi
             total += 1
-    assert 0.85 <= hits / total <= 1.0, hits / total
+            z2.append(((fit.params[k] - v) / ((hi - lo) / 2 / 1.96)) ** 2)
+    assert hits / total >= 0.85, hits / total
+    assert 0.5 <= float(np.mean(z2)) <= 1.6, float(np.mean(z2))
 
 
 def test_wls_random_effect_reduces_to_ols_scale():
@@ -219,9 +229,11 @@ def test_cluster_levels():
 # ---------------------------------------------------------------------------------------------------
 def _sweep_signals(seed=0, T=12.0, fs=1000.0, sigma0=4.5, sigma1_0=0.075, omega_sigma1=0.75):
     """Rotor speed of a sine sweep, rack force, and torques that make eq. (1d) hold with the LuGre
-    friction of the estimator's kernel (truth), plus sensor noise."""
-    from estimator.friction import lugre_run
+    friction of the simulator's kernel (rig/sim/lugre.py: the truth does not come from the
+    estimator's kernel that fit_lugre fits with), plus sensor noise."""
     from estimator.params import EpsParams
+    from rig.sim.config import FrictionSection
+    from rig.sim.lugre import lugre_run
 
     rng = np.random.default_rng(seed)
     t = np.arange(0, T, 1 / fs)
@@ -231,7 +243,8 @@ def _sweep_signals(seed=0, T=12.0, fs=1000.0, sigma0=4.5, sigma1_0=0.075, omega_
     om = np.gradient(phi, t)
     F = 600 * np.sin(ph + 0.3)
     p = EpsParams()
-    T_f = lugre_run(om, F, p, 1 / fs, sigma0=sigma0, sigma1_0=sigma1_0, omega_sigma1=omega_sigma1)
+    truth = FrictionSection(sigma0=sigma0, sigma1_0=sigma1_0, omega_sigma1=omega_sigma1)
+    T_f, _ = lugre_run(om, F, 1 / fs, truth)
     T_em = -F / MECH.i_APA * 0.5
     dom = np.gradient(om, t)
     T_sen = (T_f + F / MECH.i_APA + MECH.J_1m * dom - T_em) * MECH.i_APA / MECH.i_pi
@@ -251,11 +264,12 @@ def test_lugre_fit_recovers_parameters_from_arrays():
     assert fit.params["sigma1_0"] == pytest.approx(0.075, rel=0.5)
     assert fit.rmse < fit.rmse_start
     lo, hi = fit.ci95["sigma0"]
-    assert lo < fit.params["sigma0"] < hi
+    assert lo <= p.lugre.sigma0 <= hi, (lo, p.lugre.sigma0, hi)
 
 
-def test_frf_recovers_inertia_of_linear_1mass_plant():
-    """A linear 1-mass plant with a spring-damper load, excited by a torque chirp: J_1m within 5 %."""
+@pytest.fixture(scope="module")
+def linear_1mass_frf():
+    """A linear 1-mass plant with a spring-damper load, excited by a torque chirp, and its FRF fit."""
     from scipy.signal import chirp
 
     from identification.frf import analyse
@@ -281,8 +295,21 @@ def test_frf_recovers_inertia_of_linear_1mass_plant():
     sig = {"t": t, "T_em": T_em + rng.normal(0, 0.003, t.size), "T_sen": rng.normal(0, 0.01, t.size),
            "omega_rot": om + rng.normal(0, 0.1, t.size), "F_r": F + rng.normal(0, 2.0, t.size),
            "x_r": phi / i, "phi_rot": phi}
-    res = analyse(sig, MECH)
+    return analyse(sig, MECH), J, k_lm
+
+
+def test_frf_recovers_inertia_of_linear_1mass_plant(linear_1mass_frf):
+    """J_1m and k_lm within 5 % of the plant's."""
+    res, J, k_lm = linear_1mass_frf
     assert res.J_1m == pytest.approx(J, rel=0.05)
-    assert res.ci95_J[0] < res.J_1m < res.ci95_J[1]
     assert res.k_lm == pytest.approx(k_lm, rel=0.05)
     assert res.model_error("1-mass") < 0.1
+
+
+@pytest.mark.xfail(strict=True, reason="the FRF's J_1m interval is +-0.02 % (noise only) while the fit is "
+                   "1.3 % low on this plant, also without noise: a model/discretisation bias the interval "
+                   "does not include")
+def test_frf_inertia_interval_covers_the_truth(linear_1mass_frf):
+    """The 95 % interval of J_1m covers the plant's J_1m (not only the estimate itself)."""
+    res, J, _ = linear_1mass_frf
+    assert res.ci95_J[0] <= J <= res.ci95_J[1], (res.ci95_J, J)

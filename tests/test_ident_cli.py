@@ -61,7 +61,7 @@ def test_fit_friction_json_contract_and_params_file(logs, capsys, tmp_path):
     assert isinstance(doc["rmse"], float) and doc["rmse"] > 0
     for k, v in TRUTH.items():
         lo, hi = doc["ci95"][k]
-        assert lo <= doc["params"][k] <= hi
+        assert lo <= v <= hi, (k, lo, v, hi)
         if k[:2] != "kw":
             assert doc["params"][k] == pytest.approx(v, rel=0.05)
     assert doc["dynamic_logs"] == [str(logs["sweep"])]

@@ -15,12 +15,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import rig.sim.plant as rig_sim
 from estimator.params import Mechanics
 from identification.linear_fit import PARAM_NAMES, fit_linear
 from identification.segments import windows_from_events, windows_from_signals
-
-rig_sim = pytest.importorskip("rig.sim.plant")
-from rig.sim.config import load_sim_config  # noqa: E402
+from rig.sim.config import load_sim_config
 
 FS = 1000.0
 DEFAULT_GRID = dict(preloads=(0.0, 750.0, 1500.0, 2250.0, 3000.0), speeds=(2.0, 5.0, 10.0, 20.0, 40.0),
@@ -185,7 +184,8 @@ def test_plant_sine_sweep_lugre_fit(cfg):
     fr = cfg.friction
     assert abs(fit.params["sigma0"] / fr.sigma0 - 1) <= 0.25, fit.params
     assert abs(fit.params["sigma1_0"] / fr.sigma1_0 - 1) <= 0.5, fit.params
-    assert fit.ci95["sigma0"][0] < fit.params["sigma0"] < fit.ci95["sigma0"][1]
+    lo, hi = fit.ci95["sigma0"]
+    assert lo <= fr.sigma0 <= hi, (lo, fr.sigma0, hi, fit.params["sigma0"])
     assert fit.rmse < 0.6 * fit.rmse_start
 
 

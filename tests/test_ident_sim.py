@@ -18,9 +18,6 @@ from epsrig.cli import main
 from estimator.params import load_params
 from identification.linear_fit import PARAM_NAMES
 
-pytest.importorskip("rig.rig")
-pytest.importorskip("procedures.engine")
-
 
 @pytest.fixture(scope="module")
 def sim_cfg():
