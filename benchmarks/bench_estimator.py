@@ -1,4 +1,4 @@
-"""estimator: the rack-force estimator kernel (issue 5), offline over a 1-hour 1 kHz log and online per
+"""estimator: the rack-force estimator kernel, offline over a 1-hour 1 kHz log and online per
 step() call.
 
 Entries:

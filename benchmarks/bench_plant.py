@@ -20,7 +20,7 @@ Entries:
   (``[sim.mismatch] preset = "all"``: 2-mass chain, resolver speed, ECU low-pass, ...); peer: the
   matched plant measured in the same run; ratio = mismatch / matched.
 * ``plant_step_realtime_factor``: `Plant.step()` + `measure()` called once per tick from a Python
-  loop, as dev C's world does; peer: the compiled offline run above; ratio = step / offline (the cost
+  loop, as the simulated rig's world does; peer: the compiled offline run above; ratio = step / offline (the cost
   of the per-tick Python call).
 """
 
@@ -111,11 +111,11 @@ def run(quick: bool = False) -> dict:
     rtf_step = n_step * 1e-3 / wall_step
     return {
         "plant_realtime_factor": {
-            "value": rtf, "unit": "x realtime", "peer": f"target {TARGET:g}x realtime (issue 3)",
+            "value": rtf, "unit": "x realtime", "peer": f"target {TARGET:g}x realtime",
             "ratio": rtf / TARGET, "simulated_s": T, "substep_hz": cfg.plant.substep_hz,
             "cpu_realtime_factor": T / cpu, "loadavg": load},
         "plant_physics_realtime_factor": {
-            "value": rtf_phys, "unit": "x realtime", "peer": f"target {TARGET:g}x realtime (issue 3)",
+            "value": rtf_phys, "unit": "x realtime", "peer": f"target {TARGET:g}x realtime",
             "ratio": rtf_phys / TARGET},
         "plant_mismatch_realtime_factor": {
             "value": rtf_mm, "unit": "x realtime", "peer": f"matched plant: {rtf:.4g}x", "ratio": rtf_mm / rtf},

@@ -1,4 +1,4 @@
-"""Rack-force estimation for EPS (issue 5; paper Fig. 8): pure numerics, no I/O.
+"""Rack-force estimation for EPS (paper Fig. 8): pure numerics, no I/O.
 
     from estimator import Estimator, estimate_log_arrays
     est = Estimator(params, fs=1000.0, fc=True)

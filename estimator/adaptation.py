@@ -18,7 +18,7 @@ clamped to [k0_min, k0_max]. A fixed point is reached when the model friction eq
 API:
     est = Estimator(params, adapt=True)             # online, k0 in est.k0 after each step
     res = error_injection_run(params, signals)      # offline: traces and final k0_pos / k0_neg
-    k0 = torque_injection_update(T_1m_values, direction, p)   # dev D's torque-injection procedure
+    k0 = torque_injection_update(T_1m_values, direction, p)   # from the torque-injection procedure
 
 Torque injection (TI): the procedure ramps an injected EPS torque at F_r ~ 0 until the rotor moves
 (or the column torque changes) and records the joint input T_1m (eq. 1a) at that moment, once per

@@ -2,7 +2,7 @@
 and the dynamic LuGre model (eq. 2) with speed-dependent bristle damping (eq. 2c).
 
 All kernels are numba-compiled (`cache=True`) and shared by the online estimator, the offline
-whole-log run and identification (dev F fits sigma0, sigma1_0, omega_sigma1 by simulation-error
+whole-log run and identification (`fit lugre` fits sigma0, sigma1_0, omega_sigma1 by simulation-error
 minimisation through `lugre_run` / `lugre_kernel`).
 
 Packed friction vector `fp` (float64[FP_LEN], built by `friction_vector`):
@@ -258,7 +258,7 @@ def lugre_run(omega, F_r, params, dt: float, *, z0: float = 0.0, source: str = "
 
     `params`: EpsParams, or an already packed fp vector (then the linear eq. 3 is used unless
     fp[use_map] is set and the map arrays are passed via `maps=`). `overrides`: any of FP_NAMES, e.g.
-    `lugre_run(w, F, p, 1e-3, sigma0=5.0, sigma1_0=0.05)` for simulation-error fits (dev F).
+    `lugre_run(w, F, p, 1e-3, sigma0=5.0, sigma1_0=0.05)` for simulation-error fits (identification/lugre_fit.py).
     For the tightest loop, pack once with `friction_vector` and call `lugre_kernel` directly.
     """
     maps = overrides.pop("maps", None)

@@ -12,7 +12,7 @@ Disturbance model (eq. 8): order 1 is the paper's constant disturbance, A_d = 0 
 state is unused and held at zero); order 2 adds the disturbance rate, A_d = [[0, 1], [0, 0]] (a = 1),
 which tracks ramps without steady-state lag and allows a delay-compensating lead on the output.
 
-Noise model (all from sensor physics, see docs/sections/60-estimator.md):
+Noise model (all from sensor physics, see docs/explanation/estimator.md):
   * measurement: R = diag(sigma_phi^2, sigma_omega^2) (per-sample variances of phi_rot, omega_rot);
   * input torque: u_s carries white per-sample noise of variance sigma_T^2 -> Q_u = B_d B_d^T sigma_T^2;
   * disturbance: order 1: x_d is a random walk with spectral density q_F (N^2/s); order 2: its rate is

@@ -80,7 +80,7 @@ class FrictionMap(Section):
 
 
 class EffectEntry(Section):
-    """A model effect added to the baseline (issue 7): its library name and fitted parameters."""
+    """A model effect added to the baseline: its library name and fitted parameters."""
 
     name: str
     params: dict[str, float] = {}
@@ -88,7 +88,7 @@ class EffectEntry(Section):
 
 
 # ---------------------------------------------------------------------------------------------------
-# [estimator] section (issue 5): settings of the rack-force estimator of paper Fig. 8.
+# [estimator] section: settings of the rack-force estimator of paper Fig. 8.
 class Adaptation(Section):
     """Error-injection friction adaptation (paper "Error Injection", Fig. 13), `[estimator.adaptation]`.
 
@@ -114,7 +114,7 @@ class EstimatorSettings(Section):
     strings with units are accepted ("0.2 rad/s", "2 ms").
 
     The noise terms set the steady-state Kalman gain of the LDO (the paper's LQE). Defaults come from
-    the reference rig's sensors (config/rig.sim.toml [sim.sensors]), see docs/sections/60-estimator.md:
+    the reference rig's sensors (config/rig.sim.toml [sim.sensors]), see docs/explanation/estimator.md:
       sigma_phi   = sqrt(noise^2 + LSB^2/12) of the resolver angle, LSB = 2 pi/(3 * 2^12) -> 2.5e-4 rad
       sigma_omega = ECU speed-estimate noise 0.1 rad/s (LSB 0.01 rad/s negligible)
       sigma_T     = T_em noise 3 mNm (+ i_pi/i_APA * T_sen noise 0.5 mNm) plus unmodelled torque: the
@@ -134,7 +134,7 @@ class EstimatorSettings(Section):
     torque of the model, so it is a tuning of the model, not a property a rest reveals.
     Standstill: the limiter of eq. (4) (and the bristle freeze) acts only after the SP_A/SP_B window
     has held for standstill_dwell (0.6 s) following motion, so that slow reversals and the start of a
-    run, where the load still changes in stick, are not cut (docs/sections/60-estimator.md).
+    run, where the load still changes in stick, are not cut (docs/explanation/estimator.md).
     Standstill set-points are ~4 sigma of the observer speed / acceleration noise at standstill
     (0.054 rad/s and 3.3 rad/s^2 at accel_cutoff = 10 Hz).
     """

@@ -1,4 +1,4 @@
-"""Model against measurement (issue 7, `epsrig compare`).
+"""Model against measurement (`epsrig compare`).
 
 For each log and each params file:
   * friction: the model (LuGre eq. 2 with the eq. 3 / 2Q-map static level, driven by the measured

@@ -1,4 +1,4 @@
-"""Which physical effect is missing? (issue 7, `epsrig diagnose`)
+"""Which physical effect is missing? (`epsrig diagnose`)
 
 For every candidate effect of the library (and user effect files) the model "baseline + effect" is
 refitted (`identification.effect_fit`, eq. 3 gains and effect parameters jointly; non-linear

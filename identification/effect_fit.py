@@ -1,4 +1,4 @@
-"""Joint fit of the baseline friction (paper eq. 3) and model effects (issue 7).
+"""Joint fit of the baseline friction (paper eq. 3) and model effects.
 
 Data. Every log gives the friction measured through the torque balance, paper eq. (1d) solved for T_f:
 
@@ -112,7 +112,7 @@ class LogData:
 
 
 def zero_windows(events) -> list[tuple[float, float]]:
-    """(t_start, t_end) of the `zero` steps (Interface 5: a step lasts until the next step event)."""
+    """(t_start, t_end) of the `zero` steps (a step lasts until the next step event, docs/reference/log-format.md)."""
     steps = sorted((float(e["t"]), (e.get("params") or {}).get("phase")) for e in (events or [])
                    if e.get("kind") == "step")
     out = []

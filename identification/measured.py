@@ -45,7 +45,7 @@ class IdentLog:
 
 
 def read_log(path: Path | str, names, optional=()) -> IdentLog:
-    """Read the signals `names` (each required) and those of `optional` the log has (Interface 1).
+    """Read the signals `names` (each required) and those of `optional` the log has (docs/reference/signals.md).
 
     Raises EpsrigError naming the file, the missing signal and the ones the log has."""
     from epsrig.log import LogReader

@@ -10,7 +10,7 @@ rack preload. In such a window the 1-mass balance of paper eq. (1d) gives the fr
 (`measured.measured_friction`, on the log as `measured.read_log` reads it, F_r aligned by the ECU
 filter delay as in every other fit).
 
-Windows come from the procedure events when the log has them (Interface 5: a `step` event with
+Windows come from the procedure events when the log has them (docs/reference/log-format.md: a `step` event with
 `phase = "measure"` opens a window that lasts until the next `step` event), otherwise from the
 signals alone (imported CSV/MDF/MAT logs): stretches where the smoothed speed and the smoothed rack
 force are both steady. Either way, transients are trimmed by the same rule (a window starts once
@@ -186,7 +186,7 @@ def _fault_times(events) -> np.ndarray:
 
 def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Mechanics,
                         st: Settings | None = None) -> WindowSet:
-    """Windows from procedure events (Interface 5): a `measure` step until the next `step` event."""
+    """Windows from procedure events: a `measure` step until the next `step` event."""
     st = st or Settings()
     t = sig["t"]
     steps = sorted((e for e in events if e.get("kind") == "step"), key=lambda e: e["t"])

@@ -1,4 +1,4 @@
-"""Live view of a running procedure with rerun (issue 4, item 5).
+"""Live view of a running procedure with rerun.
 
 The engine calls `add(t, values)` once per tick: values go into a preallocated numpy buffer (a few
 hundred nanoseconds). Every `batch_s` of rig time (default 0.1 s) the batch is handed, as raw bytes

@@ -1,4 +1,4 @@
-"""Unit tests of the estimator numerics (issue 5) on arrays: friction kernels (eq. 2, 3, 2Q map),
+"""Unit tests of the estimator numerics on arrays: friction kernels (eq. 2, 3, 2Q map),
 observer design (eq. 6-11), the single online/offline kernel, sync, limiter, re-configuration,
 smoother and the adaptation update logic. Accuracy on the simulated rig: test_estimator_accuracy.py."""
 

@@ -1,8 +1,8 @@
-"""Accuracy of the rack-force estimator on the simulated rig (issue 5): procedure logs from the
+"""Accuracy of the rack-force estimator on the simulated rig: procedure logs from the
 session fixtures of tests/conftest.py (no hidden effect, default noise), read with LogReader, and one
-error-injection run on the simulated plant (rig/sim/plant.py, Interface 2).
+error-injection run on the simulated plant (rig/sim/plant.py).
 
-Measured figures (printed with -s) are quoted in docs/sections/60-estimator.md."""
+Measured figures (printed with -s) are quoted in docs/explanation/estimator.md."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def settings(**kw) -> EpsParams:
 
 
 def measure_window(r: LogReader, t: np.ndarray) -> np.ndarray:
-    """Samples inside the procedure's measure steps (Interface 5)."""
+    """Samples inside the procedure's measure steps (a step lasts until the next step event)."""
     ev = [e for e in r.events if e["kind"] == "step"]
     m = np.zeros(t.size, bool)
     for i, e in enumerate(ev):
@@ -49,13 +49,13 @@ def sweep(sine_sweep_log):
 
 
 def test_sine_sweep_accuracy_with_and_without_fc(sweep):
-    """750 N, 0-4 Hz sweep at the DEFAULT settings: RMS error with FC <= 3 % of 750 N (issue 5),
+    """750 N, 0-4 Hz sweep at the DEFAULT settings: RMS error with FC <= 3 % of 750 N (the acceptance figure),
     >= 3x larger without FC, causal / RTS smoother <= 1.5.
 
-    Tolerances are the issue's acceptance figures themselves, not loosened: measured 14.2 N (1.9 %),
-    x20, 1.38 on this log (docs/sections/60-estimator.md); 14.0 N with another seed and 14.1 N on the
+    Tolerances are the estimator's acceptance figures themselves, not loosened: measured 14.2 N (1.9 %),
+    x20, 1.38 on this log (docs/explanation/estimator.md); 14.0 N with another seed and 14.1 N on the
     30-s default sweep, so the 22.5 N bound fails only on a real regression (e.g. the undebounced
-    eq. (4) limiter of the previous defaults: 31.4 N)."""
+    eq. (4) limiter without standstill_dwell: 31.4 N)."""
     s, m = sweep
     assert m.sum() > 1000
     fc = estimate_log_arrays(EpsParams(), s, fc=True, smoother=True)
@@ -121,10 +121,10 @@ def drift_per_hold(F, t, holds, t0=1.5, T=5.0):
 
 def test_step_standstill_drift_fig12(long_step):
     """Paper Fig. 12 at the DEFAULT settings: with the dead zone and the (debounced) limiter of eq. (4)
-    F_r_hat drifts <= 5 N over 5 s at standstill (issue 5, every hold, loaded or not); without them
+    F_r_hat drifts <= 5 N over 5 s at standstill (every hold, loaded or not); without them
     (dead_zone = 0, SP_A = 0) it drifts visibly (speed noise and creep integrated by the bristle state).
 
-    5 N is the issue's figure (measured 0.6-0.7 N per hold). "Visibly" = the worst hold drifts more
+    5 N is the acceptance figure (measured 0.6-0.7 N per hold). "Visibly" = the worst hold drifts more
     than 5x the 5-N bound (measured ~150 N). The mean standstill error bound (40 N) is ~4x the worst
     measured offset (-8.9..10.8 N, two seeds): the bristle state frozen at the stop keeps the offset of
     the last sliding state (Fig. 12 shows that too); it guards against a frozen wrong branch (~160 N)."""

@@ -1,4 +1,4 @@
-"""`epsrig estimate` (issue 5): JSON contract, --no-fc, --smoother, --out, one-line errors."""
+"""`epsrig estimate`: JSON contract, --no-fc, --smoother, --out, one-line errors."""
 
 from __future__ import annotations
 

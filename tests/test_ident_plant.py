@@ -1,4 +1,4 @@
-"""Friction identification against the simulated plant itself (rig/sim/plant.py, dev B) driven with
+"""Friction identification against the simulated plant itself (rig/sim/plant.py) driven with
 the preload-id profile: the physics and sensor models of the simulated rig without the CAN/driver
 stack, so that the 10-seed confidence-interval study costs about a second per seed.
 
@@ -101,7 +101,7 @@ def test_plant_preload_accuracy_and_ci_coverage_10_seeds(cfg, profile):
 
 
 def check_agreement(f_sg, f_ev, rel=0.02):
-    """Signal-only fit against event fit: every parameter within 2 % (issue 6), and the fitted
+    """Signal-only fit against event fit: every parameter within 2 %, and the fitted
     friction level over the measured grid within 2 % everywhere. kw_neg is the sensitive one (the
     smallest term: 0.27 % of the friction at 40 rad/s, 95 % CI about +-5 %): it only agrees because
     both routes trim the same settled stretches (20 seeds: <= 1.7 %)."""

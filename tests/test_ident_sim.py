@@ -1,5 +1,5 @@
 """Identification on logs of the full simulated rig (emulators, buses, drivers, engine, logging:
-tests/conftest.py fixtures of dev D), through the `epsrig fit` command line.
+tests/conftest.py fixtures), through the `epsrig fit` command line.
 
 Truth comes from the simulator's config (`[sim]` of config/rig.sim.toml, rig.sim.config). The
 10-seed confidence-interval study runs on the plant directly (tests/test_ident_plant.py) because ten
@@ -63,7 +63,7 @@ def test_fit_friction_csv_roundtrip_agrees(default_preload_log, capsys, tmp_path
     ev = fit_json(["fit", "friction", str(default_preload_log)], capsys)
     sg = fit_json(["fit", "friction", str(imp)], capsys)
     assert sg["logs"][0]["source"] == "signals"
-    for k in PARAM_NAMES:  # issue 6: within 2 %, all six (both routes trim the same settled stretches)
+    for k in PARAM_NAMES:  # within 2 %, all six (both routes trim the same settled stretches)
         assert sg["params"][k] == pytest.approx(ev["params"][k], rel=0.02), (k, sg["params"][k], ev["params"][k])
 
 

@@ -1,5 +1,5 @@
 """Each hidden effect of the simulated rig changes the measured friction or signals the way its physics
-says (issue 3 item 3). Every test compares a run with the effect on against the same run with it off."""
+says. Every test compares a run with the effect on against the same run with it off."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of the simulated plant physics (issue 3 item 1, 2): rig/sim/plant.py, lugre.py, sensors.py."""
+"""Tests of the simulated plant physics: rig/sim/plant.py, lugre.py, sensors.py."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Options shared by `epsrig compare` and `epsrig diagnose` (issue 7).
+"""Options shared by `epsrig compare` and `epsrig diagnose`.
 
 Not a command: the leading underscore keeps epsrig/cli.py's discovery (`epsrig/commands/*.py` with
 `add_parser`) from loading it. No heavy imports here, so that `epsrig --help` stays fast.

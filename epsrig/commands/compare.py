@@ -1,4 +1,4 @@
-"""`epsrig compare LOG... --params P [--params P2] [--report DIR] [--json]` (issue 7)."""
+"""`epsrig compare LOG... --params P [--params P2] [--report DIR] [--json]`."""
 
 from __future__ import annotations
 

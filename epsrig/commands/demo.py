@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import random
 
-#: effects the preload-id + sine-sweep pair reveals (see docs/sections/80-compare-diagnose-effects.md)
+#: effects the preload-id + sine-sweep pair reveals (see docs/explanation/diagnosis.md)
 DEMO_EFFECTS = ("rotor_angle_ripple", "load_quadratic", "inertia_error", "position_friction", "signal_delay",
                 "torque_offset")
 PRELOAD = {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[2.0, 5.0, 20.0]", "reps": "1",

@@ -1,4 +1,4 @@
-"""`epsrig diagnose LOG... --params P [--effect-file F] [--report DIR] [--json]` (issue 7)."""
+"""`epsrig diagnose LOG... --params P [--effect-file F] [--report DIR] [--json]`."""
 
 from __future__ import annotations
 

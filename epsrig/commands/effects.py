@@ -1,4 +1,4 @@
-"""`epsrig effects [--effect-file F.py ...] [--json]`: the library of model effects (issue 7)."""
+"""`epsrig effects [--effect-file F.py ...] [--json]`: the library of model effects."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """`epsrig estimate LOG --params P [--no-fc] [--smoother] [--json] [--out LOG.mcap]`: the rack-force
-estimator of paper Fig. 8 run offline over a log (issue 5)."""
+estimator of paper Fig. 8 run offline over a log."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`epsrig fit friction|lugre|frf`: identification from logs (issue 6; README section 70).
+"""`epsrig fit friction|lugre|frf`: identification from logs (docs/explanation/identification.md).
 
     epsrig fit friction LOG... [--params P] [--out PARAMS.toml] [--report DIR] [--json] [--per-log]
     epsrig fit lugre LOG... --params P [--out PARAMS.toml] [--report DIR] [--json]

@@ -123,7 +123,7 @@ class LinearMotorSection(Section):
 
     The load-cell force follows the demand F_lm with a first-order lag tau_lm (force-loop bandwidth
     1/(2 pi tau_lm)), limited to +-F_max. Sign: F_lm > 0 pushes the rack to +x_r, which is a
-    load-cell force F_r = -F_lm (Interface 2 sign convention).
+    load-cell force F_r = -F_lm (F_r > 0 when the linear motor pushes the rack towards -x_r).
     """
 
     tau_lm: Q("s", gt=0, le=1.0) = 2.0e-3
@@ -268,7 +268,7 @@ EFFECT_NAMES: tuple[str, ...] = tuple(EffectsSection.model_fields)
 
 
 class SimConfig(Section):
-    """The `[sim]` table of rig.sim.toml: physics of the simulated rig (Interface 2)."""
+    """The `[sim]` table of rig.sim.toml: physics of the simulated rig."""
 
     plant: PlantSection = PlantSection()
     friction: FrictionSection = FrictionSection()

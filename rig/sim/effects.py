@@ -1,4 +1,4 @@
-"""Hidden physical effects of the simulated rig (issue 3 item 3), as compiled scalar kernels.
+"""Hidden physical effects of the simulated rig, as compiled scalar kernels.
 
 Each effect is physics inside the plant (`rig/sim/plant.py` calls these in its sub-step) or inside
 the sensor path (`rig/sim/sensors.py`), never a noise term added at the output. Config:

@@ -1,5 +1,5 @@
 """The simulated EPS plant: 5-mass mechanics (paper Fig. 2), motor path, LuGre friction, linear motor,
-steering robot, end stops, thermal model, hidden effects (Interface 2 in docs/DEVELOPING.md).
+steering robot, end stops, thermal model, hidden effects (docs/explanation/simulated-plant.md).
 
 State and equations (SI; x in m, angles in rad; motor-side torques in Nm):
 
@@ -423,7 +423,7 @@ def _run(s, dbuf, p, n_sub, h, u, hist, ss, sp, noise, truth_out, meas_out):
 
 # ---------------------------------------------------------------------------------------------------
 class Plant:
-    """The simulated EPS plant (Interface 2). `step` advances the truth by dt with compiled sub-steps;
+    """The simulated EPS plant. `step` advances the truth by dt with compiled sub-steps;
     `truth` gives the true values, `measure()` the sensor values of the last tick."""
 
     def __init__(self, cfg, seed: int = 0, dt: float = 1e-3):

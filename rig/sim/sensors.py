@@ -1,5 +1,5 @@
 """Sensor path of the simulated rig: what the ECU, the load-cell amplifier, the linear-motor encoder
-and the steering-robot encoder report, from the plant's true values (issue 3 item 2).
+and the steering-robot encoder report, from the plant's true values.
 
 Per 1 kHz tick and channel (config `[sim.sensors]`):
     ECU signals (T_sen, T_em, omega_rot, phi_rot, temp):
