@@ -76,9 +76,11 @@ def test_fitted_params_beat_the_defaults_with_mismatch_on(mismatch):
     assert est["rmse"] < 0.9 * ref["rmse"]
 
 
-@pytest.mark.xfail(strict=True, reason="estimator acceptance with mismatch on not met: measured 81.5 N "
-                   "(10.9 % of 750 N) on the held-out sweep; resolver_speed alone 53.9 N (7.2 %), "
-                   "torque_constant alone 25.9 N (3.5 %)")
+@pytest.mark.xfail(strict=True, reason="not met: 81.5 N (10.9 % of 750 N) on the held-out sweep. One variant "
+                   "at a time (fitted params): resolver_speed 7.2 % (7.8 % with eps.toml: the observer's "
+                   "white-noise R), quadrant_friction 5.5 % (eq. 3 has no F_r-sign term), torque_constant "
+                   "3.5 % (1.9 % with eps.toml: the fit folds the T_em gain error into the friction), "
+                   "friction_truth 2.6 %, ecu_lowpass 2.0 %, friction_at_rotor 2.0 %, two_mass 1.9 %")
 def test_fitted_params_estimate_held_out_sweep_mismatch_on(mismatch):
     """Every mismatch variant on: <= 3 % of the amplitude (22.5 N) with the fitted params on the
     held-out sweep. Strict xfail: it reports as soon as the estimator meets the bound."""
