@@ -115,8 +115,20 @@ class EffectEstimator:
         self.est = Estimator(apply_effect_params(params) if params.effects else params, fs=fs, fc=fc, **kw)
         self._F = 0.0
 
-    def __getattr__(self, name):  # output(), k0, reset() ... of the wrapped estimator
-        return getattr(self.est, name)
+    def reset(self) -> None:
+        """Back to the initial state: the estimator's and the effects' filter states."""
+        self.est.reset()
+        self.fx = OnlineEffects(self.params, fs=1.0 / self.fx.dt)
+        self._F = 0.0
+
+    def output(self, name: str) -> float:
+        """A named kernel output of the last step (see estimator.core.OUT_NAMES)."""
+        return self.est.output(name)
+
+    @property
+    def k0(self) -> tuple[float, float]:
+        """(k0_pos, k0_neg) in use (adapted when adapt=True)."""
+        return self.est.k0
 
     def step_tick(self, rd: TickSignals) -> tuple[float, float]:
         """One tick of the run: every EFFECT_INPUTS signal of `rd` reaches the effects."""
