@@ -205,10 +205,9 @@ def test_low_speed_grid_holds_speed_without_stick_slip(sim_run):
         assert e_max < 0.2, (tgt, e_max)
         assert not flip, tgt
     assert all(v == 0 for v in res.stats["clamped"].values())
-    from identification.segments import find_windows, read_log
+    from identification.segments import log_windows
 
-    sig, events, _ = read_log(res.path)
-    ws = find_windows(sig, events, Mechanics())
+    ws, _ = log_windows(res.path, Mechanics())
     assert len(ws.windows) == 8, dict(ws.rejected)
     assert {round(w.F_target) for w in ws.windows} == {0, 3000}
 
