@@ -1,4 +1,4 @@
-"""Model against measurement (issue 7, `epsrig compare`).
+"""Model against measurement (`epsrig compare`).
 
 For each log and each params file:
   * friction: the model (LuGre eq. 2 with the eq. 3 / 2Q-map static level, driven by the measured
@@ -34,13 +34,13 @@ def metrics(y: np.ndarray, yhat: np.ndarray) -> dict:
     ok = np.isfinite(y) & np.isfinite(yhat)
     y, yhat = y[ok], yhat[ok]
     if not len(y):
-        return {"rmse": math.nan, "nrmse": math.nan, "fit_pct": math.nan, "max_abs": math.nan, "n": 0}
+        return {"rmse": math.nan, "rmse_rel_std": math.nan, "fit_pct": math.nan, "max_abs": math.nan, "n": 0}
     e = y - yhat
     rmse = float(np.sqrt(np.mean(e * e)))
     dev = float(np.linalg.norm(y - y.mean()))
     fit = 100.0 * (1.0 - float(np.linalg.norm(e)) / dev) if dev > 0 else math.nan
     sd = float(np.std(y))
-    return {"rmse": rmse, "nrmse": rmse / sd if sd > 0 else math.nan, "fit_pct": fit,
+    return {"rmse": rmse, "rmse_rel_std": rmse / sd if sd > 0 else math.nan, "fit_pct": fit,
             "max_abs": float(np.max(np.abs(e))), "bias": float(np.mean(e)), "n": int(len(y))}
 
 
@@ -226,7 +226,7 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
     # enter through the measured side instead
     by_term = params.model_copy(update={"effects": [e for e, (eff, _) in zip(params.effects, entries_of(params),
                                                                            strict=True)
-                                                    if eff.update_params_fn is None]})
+                                                    if not eff.changes_params]})
     T_extra = effect_terms(by_term, sig, F_r=np.nan_to_num(sig["F_r"]), estimator=False, causal=False)
     meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas

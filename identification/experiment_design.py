@@ -236,7 +236,7 @@ def columns(prob: Problem, rows: list[dict]) -> dict[str, np.ndarray]:
         eff = prob.lib[r["name"]]
         nl = {p.name: float(r["params"].get(p.name, p.init)) for p in eff.nonlinear_params}
         _, M = prob.eff_cols(r["name"], nl)
-        if M.shape[1] == 0 and eff.columns_fn is None:
+        if M.shape[1] == 0 and not eff.has_columns:
             M = prob.eff_offset(r["name"], {**nl, **r["params"]})[:, None]
         if M.shape[1]:
             cols[r["name"]] = M

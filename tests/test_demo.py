@@ -12,8 +12,9 @@ from epsrig.cli import main
 def test_demo_runs_and_names_the_hidden_effect(tmp_path, capsys):
     code = main(["demo", "--out", str(tmp_path), "--seed", "3", "--effect", "torque_offset", "--no-live"])
     err = capsys.readouterr().err
-    assert "the hidden effect was: torque_offset; diagnose said: torque_offset (right)" in err, err[-2000:]
+    assert "the hidden effect was: torque_offset; investigate named: " in err, err[-2000:]
+    assert "(right)" in err, err[-2000:]
     assert code == 0
-    for f in ("1-preload-id.mcap", "2-sine-sweep.mcap", "3-sine-sweep-fixed.mcap", "base.toml", "fixed.toml",
-              "report-before/report.html", "report-after/report.html"):
+    for f in ("1-preload-id.mcap", "2-sine-sweep.mcap", "9-fresh-sine-sweep.mcap", "base.toml", "fixed.toml",
+              "report.html"):
         assert (tmp_path / f).is_file(), f

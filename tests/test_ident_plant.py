@@ -1,4 +1,4 @@
-"""Friction identification against the simulated plant itself (rig/sim/plant.py, dev B) driven with
+"""Friction identification against the simulated plant itself (rig/sim/plant.py) driven with
 the preload-id profile: the physics and sensor models of the simulated rig without the CAN/driver
 stack, so that the 10-seed confidence-interval study costs about a second per seed.
 
@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import rig.sim.plant as rig_sim
+from estimator.params import Mechanics
 from identification.linear_fit import PARAM_NAMES, fit_linear
-from identification.segments import Mech, windows_from_events, windows_from_signals
-
-rig_sim = pytest.importorskip("rig.sim.plant")
-from rig.sim.config import load_sim_config  # noqa: E402
+from identification.segments import windows_from_events, windows_from_signals
+from rig.sim.config import load_sim_config
 
 FS = 1000.0
 DEFAULT_GRID = dict(preloads=(0.0, 750.0, 1500.0, 2250.0, 3000.0), speeds=(2.0, 5.0, 10.0, 20.0, 40.0),
@@ -89,7 +89,7 @@ def test_plant_preload_accuracy_and_ci_coverage_10_seeds(cfg, profile):
     hits = dict.fromkeys(truth, 0)
     for seed in range(10):
         sig, ev = run_plant(cfg, profile, seed)
-        ws = windows_from_events(sig, ev, Mech())
+        ws = windows_from_events(sig, ev, Mechanics())
         assert len(ws.windows) >= 60, ws.rejected
         fit = fit_linear(ws.windows)
         for k, v in truth.items():
@@ -101,7 +101,7 @@ def test_plant_preload_accuracy_and_ci_coverage_10_seeds(cfg, profile):
 
 
 def check_agreement(f_sg, f_ev, rel=0.02):
-    """Signal-only fit against event fit: every parameter within 2 % (issue 6), and the fitted
+    """Signal-only fit against event fit: every parameter within 2 %, and the fitted
     friction level over the measured grid within 2 % everywhere. kw_neg is the sensitive one (the
     smallest term: 0.27 % of the friction at 40 rad/s, 95 % CI about +-5 %): it only agrees because
     both routes trim the same settled stretches (20 seeds: <= 1.7 %)."""
@@ -119,8 +119,8 @@ def test_plant_signal_windows_agree_with_event_windows(cfg, profile):
     schedule: the breakaway falls inside the measure step), the signals keep only the last
     0.25-0.3 s of a few post-breakaway stretches (stationary there: no friction trend)."""
     sig, ev = run_plant(cfg, profile, 11)
-    ev_ws = windows_from_events(sig, ev, Mech())
-    sg_ws = windows_from_signals(sig, Mech())
+    ev_ws = windows_from_events(sig, ev, Mechanics())
+    sg_ws = windows_from_signals(sig, Mechanics())
     ev_idx = {(w.i0, w.i1) for w in ev_ws.windows}
     assert ev_idx <= {(w.i0, w.i1) for w in sg_ws.windows}
     extra = [w for w in sg_ws.windows if (w.i0, w.i1) not in ev_idx]
@@ -135,7 +135,7 @@ def test_plant_low_speed_breakaway_windows_are_rejected(cfg):
     not averaged into the map."""
     prof = preload_profile(preloads=(3000.0,), speeds=(2.0, 10.0), reps=1)
     sig, ev = run_plant(cfg, prof, 0)
-    ws = windows_from_events(sig, ev, Mech())
+    ws = windows_from_events(sig, ev, Mechanics())
     assert all(abs(w.omega - w.omega_target) < 0.1 * abs(w.omega_target) + 0.05 for w in ws.windows)
     assert sum(ws.rejected.values()) >= 1
 
@@ -180,11 +180,12 @@ def test_plant_sine_sweep_lugre_fit(cfg):
     sig = run_closed_loop(cfg, chirp(4.0, 8.0, 750.0), 9.0)
     start = EpsParams()
     start.lugre.sigma0, start.lugre.sigma1_0, start.lugre.omega_sigma1 = 2.0, 0.03, 1.5
-    fit = fit_lugre([prepare(sig, Mech(), t_range=(0.5, 8.5))], start)
+    fit = fit_lugre([prepare(sig, Mechanics(), t_range=(0.5, 8.5))], start)
     fr = cfg.friction
     assert abs(fit.params["sigma0"] / fr.sigma0 - 1) <= 0.25, fit.params
     assert abs(fit.params["sigma1_0"] / fr.sigma1_0 - 1) <= 0.5, fit.params
-    assert fit.ci95["sigma0"][0] < fit.params["sigma0"] < fit.ci95["sigma0"][1]
+    lo, hi = fit.ci95["sigma0"]
+    assert lo <= fr.sigma0 <= hi, (lo, fr.sigma0, hi, fit.params["sigma0"])
     assert fit.rmse < 0.6 * fit.rmse_start
 
 
@@ -195,7 +196,7 @@ def test_plant_freq_response_inertia(cfg):
 
     sig = run_closed_loop(cfg, chirp(8.0, 10.0, 4.0, ramp=True), 11.0, mode="freq-response", k=1e5,
                           d=6000.0)
-    res = analyse(sig, Mech(), t_range=(0.5, 10.5))
+    res = analyse(sig, Mechanics(), t_range=(0.5, 10.5))
     J_true = cfg.plant.J_1m()
     assert abs(res.J_1m / J_true - 1) <= 0.10, res.J_1m
     assert res.column is not None and abs(res.column["J_sw"] / cfg.plant.J_sw - 1) < 0.1
