@@ -29,11 +29,13 @@ and the observer's disturbance state is the friction torque T_f (output `T_f_obs
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit
 
 from epsrig.errors import EpsrigError
+from epsrig.numba_cache import bind_cache_to_sources
 from estimator.friction import (
     FP_K0N,
     FP_K0P,
@@ -564,3 +566,8 @@ def rts_smooth(design, res: dict, lead_samples: float = 0.0) -> dict:
         if ok.sum() > 1:
             F = np.where(ok, np.interp(idx + lead_samples, idx[ok], F[ok]), np.nan)
     return {"F_r_smooth": F, "omega_smooth": xs[:, 1], "phi_smooth": xs[:, 0]}
+
+
+# the step kernel holds the friction kernels it calls: its cache must follow estimator/friction.py too
+bind_cache_to_sources((_step, _run, _t_fs_map_cfg, cfg_views, _rts), ("core.py", "friction.py"),
+                      os.path.dirname(os.path.abspath(__file__)))

@@ -48,10 +48,12 @@ Inputs are held over a tick (the engine's 1 ms).
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit
 
+from epsrig.numba_cache import bind_cache_to_sources
 from rig.sim.effects import (
     dead_band_force,
     drift_factor,
@@ -66,7 +68,6 @@ from rig.sim.linear import frequency_response as frequency_response
 from rig.sim.linear import linearise as linearise
 from rig.sim.lugre import bristle_update, friction_torque, static_map
 from rig.sim.mismatch import alt_static_map, quadrant_load_extra
-from rig.sim.numba_cache import bind_cache_to_sources
 from rig.sim.sensors import (
     HIST,
     MEAS_NAMES,
@@ -517,4 +518,5 @@ def simulate(cfg, T_em_demand, F_lm=0.0, robot_mode=0, omega_sw_cmd=0.0, seed: i
 # ---------------------------------------------------------------------------------------------------
 # the plant kernels inline the kernels of these files: their cache must follow every one of them
 bind_cache_to_sources((_advance, _truth, _tick, _run, _sense_run),
-                      ("plant.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py"))
+                      ("plant.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py"),
+                      os.path.dirname(os.path.abspath(__file__)))
