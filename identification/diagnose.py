@@ -1,28 +1,28 @@
-"""Which physical effect is missing? (issue 7, `epsrig diagnose`)
+"""Which physical effects are missing? (`epsrig diagnose`)
 
 For every candidate effect of the library (and user effect files) the model "baseline + effect" is
 refitted (`identification.effect_fit`, eq. 3 gains and effect parameters jointly; non-linear
-parameters searched on their grids within each training set) on training data and its residual is measured on held-out data, by blocked
-cross-validation in time: every log is cut into K_FOLDS contiguous stretches; fold k holds out the
-k-th stretch of every log and trains on the rest. The baseline (eq. 3 plus the effects already in the
-params file) is refitted the same way, so both sides see the same data.
+parameters searched on their grids within each training set) on training data and its residual is
+measured on held-out data, by blocked cross-validation in time with a gap (`diagnose_stats.folds`).
+The baseline (eq. 3 plus the effects already in the params file) is refitted the same way.
 
-Significance (stated in the README): for each candidate the per-fold held-out mean squared errors
-of baseline and candidate form K_FOLDS paired log ratios d_k = ln(MSE_base,k / MSE_eff,k) (scale-free,
-so folds with little signal count as much as folds with a lot); a one-sided
-paired t-test (H0: mean d <= 0, df = K_FOLDS - 1) at level ALPHA / M (Bonferroni over the M
-candidates), AND a minimum effect size: the pooled held-out error reduction
-1 - sqrt(SSE_eff / SSE_base) must be at least MIN_REDUCTION and the held-out RMS it removes at least
-MIN_ABS (0.5 mNm, half the resolution of the reported motor torque). All must hold; otherwise the verdict is
-"none". The size threshold guards against structure every real plant has beyond the 1-mass model
-(compliance, sensor filters), which a large data set makes statistically "significant" however small.
+A candidate is named when (details and why the test is valid for these dependent folds in
+`identification.diagnose_stats` and docs/explanation/diagnosis.md):
+- the corrected resampled t-test (Nadeau & Bengio) over the folds rejects H0 "the held-out RMS it
+  removes is no more than MARGIN" (half the reported torque's resolution) at ALPHA / M (Bonferroni),
+- it is identifiable (searched parameters inside their range, linear ones' CI clear of zero),
+- it beats a physics-free basis with as many free parameters on its own input signals.
+Each row of `effects` says in `why_not` which of these failed.
+
+Forward selection: the best named candidate joins the baseline, the rest are tested again against
+it, until none passes (at most `max_effects`). `effects_named` lists them in order; `verdict` is the
+first or "none". With "none", `pointer` (identification.pointer) ranks signals for the structure left.
 
 Observations: the rows come in two kinds (`Problem.kind`): the friction balance in gross sliding and
 the zero check of preload-id (r T_sen at rest with the wheel free, true value zero). Both sides are
-scored on each kind separately (folds are contiguous stretches within each log and kind); a candidate
-is tested on every kind where it predicts something (sliding: all; zero check: effects with
-`rest_columns_fn`), M counts these (candidate, kind) tests, and its reported figures are those of the
-kind where it reduces the held-out error most (`evidence`).
+scored on each kind separately; a candidate is tested on every kind where it predicts something
+(sliding: all; zero check: effects with `rest_columns_fn`), M counts these (candidate, kind) tests,
+and its reported figures are those of the kind where it reduces the held-out error most (`evidence`).
 
 Signals: the held-out baseline residual is regressed on each logged or derived signal by a binned mean
 per speed direction (rotor angle: the best harmonic order), again cross-validated; `explained` is the
@@ -34,36 +34,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from estimator.effects import entries_of, library
 
+from . import diagnose_stats as st
 from .compare import best_angle_order, regimes, slice_table
+from .diagnose_stats import ALPHA, K_FOLDS, MARGIN
 from .effect_fit import LogData, Problem
+from .pointer import pointer
 
-K_FOLDS = 10
-ALPHA = 0.05
-MIN_REDUCTION = 0.25
-#: Nm  the held-out residual RMS the effect removes must also exceed this (about half the resolution
-#:     of the reported motor torque, 1 mNm = 2.4 N of rack force): below it the model is adequate
-MIN_ABS = 0.5e-3
 KINDS = ("sliding", "zero check")
 SIGNALS = ("omega_rot", "abs_omega", "F_r", "abs_F", "x_r", "phi_rot", "T_sen", "T_em", "dT_em", "dT_sen",
            "domega", "temp", "t", "delta_sw", "omega_sw")
 
 
-def _folds(prob: Problem, k: int) -> np.ndarray:
-    f = np.zeros(len(prob.y), int)
-    for i in range(len(prob.logs)):
-        for g in range(len(KINDS)):
-            m = (prob.log_id == i) & (prob.kind == g)
-            n = int(m.sum())
-            f[m] = np.minimum((np.arange(n) * k) // max(n, 1), k - 1)
-    return f
-
-
-def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, k: int):
-    """Held-out residual (per row) and per-kind, per-fold SSE/count (arrays (len(KINDS), k))."""
+def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, train: list[np.ndarray], k: int):
+    """Held-out residual (per row) and per-kind, per-fold SSE/count (arrays (len(KINDS), k)); fold j
+    tests on `folds == j` and trains on `train[j]` (diagnose_stats.folds: the gap removed)."""
     res = np.full(len(prob.y), np.nan)
     sse = np.zeros((len(KINDS), k))
     cnt = np.zeros((len(KINDS), k))
@@ -71,8 +58,7 @@ def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, k: int):
         test = folds == j
         if not test.any():
             continue
-        train = ~test
-        fr = prob.fit(effects, rows=train, refine=False)
+        fr = prob.fit(effects, rows=train[j], refine=False)
         r = prob.residual(fr)
         res[test] = r[test]
         for g in range(len(KINDS)):
@@ -162,10 +148,10 @@ def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[d
     sig_txt = (f"; the signal that explains most of it is {top['name']} ({100 * top['explained']:.0f} %)"
                if top and top["explained"] > 0.02 else "")
     if verdict == "none":
-        b = (f" The best candidate, `{best['name']}`, removes only {100 * best['error_reduction']:.0f} % on "
-             f"held-out data (p = {best['p_value']:.2g}), below the significance and size thresholds."
-             if best else "")
-        return f"{hot_txt}{sig_txt}. No library effect is significant: the model is adequate for these logs.{b}"
+        b = (f" The best candidate, `{best['name']}`, removes {100 * best['error_reduction']:.0f} % on "
+             f"held-out data but is not named: {'; '.join(best['why_not'])}."
+             if best and best.get("why_not") else "")
+        return f"{hot_txt}{sig_txt}. No library effect is named.{b}"
     eff = lib[verdict]
     if best and best.get("evidence") == KINDS[1] and rest:
         return (f"In the zero check (at rest, steering wheel released, no force) the torque sensor reads "
@@ -176,38 +162,13 @@ def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[d
             f"{100 * best['error_reduction']:.0f} % of it on held-out data.")
 
 
-def _score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray) -> dict:
-    """Held-out comparison of one (candidate, kind): error reduction, paired t-test over the folds,
-    RMS removed (per-fold SSE and counts of one kind)."""
-    used = cnt > 0
-    d = np.log(np.maximum(sse0[used], 1e-300) / np.maximum(sse1[used], 1e-300))
-    red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
-    if len(d) > 1 and np.std(d, ddof=1) > 0:
-        tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(len(d))))
-        p = float(stats.t.sf(tstat, len(d) - 1))
-    else:
-        tstat, p = (math.inf, 0.0) if len(d) and np.mean(d) > 0 else (0.0, 1.0)
-    n = cnt.sum()
-    rmse0 = math.sqrt(sse0.sum() / n) if n else 0.0
-    rmse1 = math.sqrt(sse1.sum() / n) if n else math.nan
-    return {"error_reduction": float(red), "p_value": p, "t": tstat, "folds_improved": int((d > 0).sum()),
-            "folds": int(len(d)), "rms_removed": float(rmse0 - rmse1) if n else 0.0,
-            "rmse_heldout": float(rmse1), "rmse_baseline": float(rmse0), "blocks": int(n)}
-
-
-def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
-             k: int = K_FOLDS, alpha: float = ALPHA, min_reduction: float = MIN_REDUCTION) -> dict:
-    keep = [e.name for e, _ in entries_of(params)]
-    files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
-    lib = library(files)
-    cands = [c for c in (candidates or list(lib)) if c not in keep]
-    prob = Problem(logs, lib)
-    folds = _folds(prob, k)
-    e0, sse0, cnt = cv_model(prob, keep, folds, k)
-    base_fit = prob.fit(keep)
-    ns = prob.n_slide
-    y = prob.y[:ns]
-    rmse0 = float(np.sqrt(np.nansum(e0[:ns] ** 2) / max(np.isfinite(e0[:ns]).sum(), 1)))
+def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: int, alpha: float,
+                     margin: float, tau: float, lib) -> tuple[list[dict], np.ndarray]:
+    """One forward-selection step: every candidate against the baseline `keep` (the corrected test
+    and the gates of `diagnose_stats`). Returns (rows, baseline held-out residual)."""
+    f, train = tr
+    e0, sse0, cnt = cv_model(prob, keep, f, train, k)
+    n_train = float(np.mean([m.sum() for m in train]))
     has = cnt.sum(axis=1) > 0
 
     def kinds_of(c: str) -> list[int]:
@@ -217,27 +178,91 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     M = max(sum(len(kinds_of(c)) for c in cands), 1)
     rows = []
     for c in cands:
-        _, sse1, _ = cv_model(prob, keep + [c], folds, k)
-        by = {KINDS[g]: _score(sse0[g], sse1[g], cnt[g]) for g in kinds_of(c)}
+        _, sse1, _ = cv_model(prob, keep + [c], f, train, k)
+        by = {KINDS[g]: st.score(sse0[g], sse1[g], cnt[g], n_train, margin) for g in kinds_of(c)}
         for sc in by.values():
-            sc["significant"] = bool(sc["p_value"] < alpha / M and sc["error_reduction"] >= min_reduction
-                                     and sc["rms_removed"] >= MIN_ABS)
-        ev = max(by, key=lambda g: (by[g]["significant"], by[g]["error_reduction"])) if by else KINDS[0]
-        best = by.get(ev) or _score(sse0[0], sse0[0], cnt[0])
+            sc["passes_test"] = bool(sc["p_value"] < alpha / M)
+        ev = max(by, key=lambda g: (by[g]["passes_test"], by[g]["error_reduction"])) if by else KINDS[0]
+        best = by.get(ev) or st.score(sse0[0], sse0[0], cnt[0], n_train, margin)
         full = prob.fit(keep + [c])
+        why_not = [] if best.get("passes_test") else [
+            f"held-out RMS removed {1e3 * best['rms_removed']:.2f} mNm is not significantly above the "
+            f"margin {1e3 * margin:.2f} mNm (p = {best['p_value']:.2g} >= {alpha / M:.2g})"]
+        why_not += st.identifiability(full, lib[c], tau)
+        flex = _flexibility(prob, keep, c, f, train, k, sse1, ev, lib) if not why_not else None
+        if flex and not flex["beats_basis"]:
+            why_not.append(f"a physics-free basis with the same {flex['free_params']} free parameters on "
+                           f"{', '.join(flex['signals'])} does as well on held-out data "
+                           f"({1e3 * flex['rmse_basis']:.3f} vs {1e3 * best['rmse_heldout']:.3f} mNm)")
         rows.append({"name": c, "error_reduction": best["error_reduction"], "p_value": best["p_value"],
                      "t": best["t"], "folds_improved": best["folds_improved"], "folds": best["folds"],
-                     "rms_removed": best["rms_removed"], "significant": bool(best.get("significant", False)),
-                     "params": full.effect_params.get(c, {}), "rmse_heldout": best["rmse_heldout"],
-                     "evidence": ev, "by_kind": by, "summary": lib[c].summary})
+                     "rms_removed": best["rms_removed"], "significant": not why_not, "why_not": why_not,
+                     "flexibility": flex, "params": full.effect_params.get(c, {}),
+                     "rmse_heldout": best["rmse_heldout"], "evidence": ev, "by_kind": by,
+                     "summary": lib[c].summary})
     rows.sort(key=lambda r: (-int(r["significant"]), -r["error_reduction"]))
-    sig = [r for r in rows if r["significant"]]
-    verdict = sig[0]["name"] if sig else "none"
-    srank = rank_signals(prob, np.nan_to_num(e0[:ns]), folds[:ns], k)
+    return rows, e0, M
+
+
+def _flexibility(prob: Problem, keep, c, f, train, k, sse1, ev, lib) -> dict:
+    """The effect against its physics-free competitors (diagnose_stats.basis_effects) on the kind
+    where it has its evidence."""
+    g = KINDS.index(ev)
+    nfree = st.free_params(lib[c])
+    basis = st.basis_effects(lib[c], prob.logs, nfree)
+    if not basis:
+        return {"beats_basis": True, "free_params": nfree, "signals": [], "rmse_basis": math.nan}
+    prob.lib.update({b.name: b for b in basis})
+    best_b = math.inf
+    for b in basis:
+        _, sseb, cntb = cv_model(prob, keep + [b.name], f, train, k)
+        best_b = min(best_b, float(sseb[g].sum()))
+    n = float(cntb[g].sum())
+    sigs = sorted({p.name.split("_", 1)[1].rsplit("_", 1)[0] for p in basis[0].params})
+    return {"beats_basis": bool(sse1[g].sum() < best_b), "free_params": nfree, "signals": sigs,
+            "rmse_basis": math.sqrt(best_b / n) if n else math.nan}
+
+
+def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
+             k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3) -> dict:
+    """Forward selection (module docstring): name the best candidate that passes, refit with it, test
+    the rest; `verdict` is the first named effect or "none", `effects_named` all in order."""
+    keep = [e.name for e, _ in entries_of(params)]
+    files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
+    lib = library(files)
+    cands = [c for c in (candidates or list(lib)) if c not in keep]
+    prob = Problem(logs, lib)
+    ns = prob.n_slide
+    base_fit = prob.fit(keep)
+    r_in = prob.residual(base_fit)
+    gap, tau = st.correlation_length(r_in[:ns], prob.t[:ns], prob.log_id[:ns])
+    tr = st.folds(prob.t, prob.log_id, prob.kind, k, gap)
+    named: list[str] = []
+    steps = []
+    rows, e0, M = _test_candidates(prob, keep, cands, tr, k, alpha, margin, tau, lib)
+    first_rows, first_e0 = rows, e0
+    while rows and rows[0]["significant"] and len(named) < max_effects:
+        named.append(rows[0]["name"])
+        steps.append({"named": rows[0]["name"], "bonferroni_m": M})
+        rest = [c for c in cands if c not in named]
+        if not rest or len(named) >= max_effects:
+            break
+        rows, _, M = _test_candidates(prob, keep + named, rest, tr, k, alpha, margin, tau, lib)
+        steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
+                             for r in rows[:3]]
+    verdict = named[0] if named else "none"
+    rows = first_rows
+    for r in rows:
+        r["named"] = r["name"] in named
+    f = tr[0]
+    e0 = first_e0
+    y = prob.y[:ns]
+    rmse0 = float(np.sqrt(np.nansum(e0[:ns] ** 2) / max(np.isfinite(e0[:ns]).sum(), 1)))
+    srank = rank_signals(prob, np.nan_to_num(e0[:ns]), f[:ns], k)
     where = _where(prob, e0[:ns])
     sd = float(np.std(y))
     rest = None
-    if has[1]:
+    if ns < len(prob.y):
         yr = prob.y[ns:]
         rest = {"blocks": int(len(yr)), "reading_mean": float(np.mean(yr)),
                 "T_sen_mean": float(np.mean(yr) / prob.logs[0].sig["r"]),
@@ -250,14 +275,20 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         "effects": rows,
         "signals": srank,
         "verdict": verdict,
+        "effects_named": named,
+        "selection": steps,
         "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest),
-        "test": {"method": "blocked CV in time, one-sided paired t-test over folds, Bonferroni",
-                 "folds": k, "alpha": alpha, "bonferroni_m": M, "min_error_reduction": min_reduction,
-                 "min_rms_removed": MIN_ABS},
+        "test": {"method": "blocked CV in time with a gap of the residual's correlation length, one-sided "
+                           "corrected resampled t-test (Nadeau & Bengio) of H0: RMS removed <= margin, "
+                           "Bonferroni; identifiability and flexibility gates",
+                 "folds": k, "alpha": alpha, "bonferroni_m": M, "margin": margin, "gap_s": gap,
+                 "tau_rows": tau},
         "where": sorted(where, key=lambda r: -r["concentration"])[:12],
         "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
                  "zero_check_blocks": int(len(prob.y) - ns)},
     }
+    if verdict == "none":
+        doc["pointer"] = pointer(prob, e0[:ns], srank)
     doc["_residual"] = {"t": prob.t[:ns], "log_id": prob.log_id[:ns], "e": e0[:ns], "y": y}
     return doc
 
@@ -283,15 +314,16 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
              f"<p>{html.escape(doc['explanation'])}</p>",
              f"<p>Baseline held-out residual RMS {doc['baseline']['rmse']:.4g} Nm. Test: "
              f"{html.escape(doc['test']['method'])}, folds {doc['test']['folds']}, alpha {doc['test']['alpha']} / "
-             f"{doc['test']['bonferroni_m']}, minimum error reduction {doc['test']['min_error_reduction']}, "
-             f"minimum RMS removed {doc['test']['min_rms_removed']} Nm.</p>",
+             f"{doc['test']['bonferroni_m']}, margin {doc['test']['margin']} Nm, gap {doc['test']['gap_s']:.3g} s. "
+             f"Named: {html.escape(', '.join(doc['effects_named']) or 'none')}.</p>",
              "<table><tr><th>effect</th><th>error reduction</th><th>p</th><th>folds improved</th>"
-             "<th>significant</th><th>params</th></tr>"]
+             "<th>named</th><th>why not</th><th>params</th></tr>"]
     for r in doc["effects"]:
         ps = ", ".join(f"{k}={v:.4g}" for k, v in r["params"].items())
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{100 * r['error_reduction']:.1f} %</td>"
                      f"<td>{r['p_value']:.2g}</td><td>{r['folds_improved']}/{r['folds']}</td>"
-                     f"<td>{'yes' if r['significant'] else 'no'}</td><td>{html.escape(ps)}</td></tr>")
+                     f"<td>{'yes' if r['named'] else 'no'}</td><td>{html.escape('; '.join(r['why_not']))}</td>"
+                     f"<td>{html.escape(ps)}</td></tr>")
     parts.append("</table>")
 
     def img(fig, name):
@@ -300,7 +332,6 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
     fig, ax = plt.subplots(1, 2, figsize=(12, 3.5))
     ax[0].barh([r["name"] for r in doc["effects"]][::-1], [r["error_reduction"] for r in doc["effects"]][::-1],
                color=["tab:green" if r["significant"] else "tab:gray" for r in doc["effects"]][::-1])
-    ax[0].axvline(doc["test"]["min_error_reduction"], color="r", ls="--")
     ax[0].set_xlabel("held-out error reduction")
     sg = doc["signals"][:10]
     ax[1].barh([s["name"] for s in sg][::-1], [s["explained"] for s in sg][::-1])

@@ -8,8 +8,10 @@ from epsrig.commands._model_args import add_model_args
 def add_parser(sub) -> None:
     p = sub.add_parser("diagnose", help="which physical effect is missing from the model",
                        description="Refit the model with each candidate effect, compare held-out residuals "
-                                   "(blocked cross-validation in time, paired t-test with Bonferroni and a "
-                                   "minimum error reduction) and name the effect to add, or 'none'.")
+                                   "(blocked cross-validation in time with a gap, corrected resampled t-test "
+                                   "against a physical margin, Bonferroni, identifiability and flexibility "
+                                   "gates) and name the effects to add by forward selection, or 'none'; "
+                                   "with 'none', rank the signals that explain what is left.")
     p.add_argument("--params", required=True, metavar="PARAMS.toml")
     p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
                    help="user-defined effects to include as candidates (repeatable)")
@@ -36,9 +38,18 @@ def handler(args) -> int:
         emit_json(doc)
         return 0
     say(f"baseline held-out residual RMS {doc['baseline']['rmse']:.4f} Nm (nrmse {doc['baseline']['nrmse']:.3f})")
-    say(f"{'effect':22s} {'reduction':>9s} {'p':>9s} significant")
+    say(f"{'effect':22s} {'reduction':>9s} {'p':>9s} named  why not")
     for r in doc["effects"]:
-        say(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} {'yes' if r['significant'] else 'no'}")
+        say(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} {'yes' if r['named'] else 'no ':5s}"
+            f"  {'; '.join(r['why_not'])}")
     say("signals: " + ", ".join(f"{s['name']} {100 * s['explained']:.0f}%" for s in doc["signals"][:6]))
-    say(f"verdict: {doc['verdict']}\n{doc['explanation']}")
+    say(f"verdict: {doc['verdict']}" + (f" (named in order: {', '.join(doc['effects_named'])})"
+                                        if len(doc["effects_named"]) > 1 else ""))
+    say(doc["explanation"])
+    pt = doc.get("pointer")
+    if pt:
+        say(pt["text"])
+        say("  signal (residual/u beyond |omega|)  explained  no-effect level  sign")
+        for s in pt["ranking"][:8]:
+            say(f"  {s['signal']:34s} {100 * s['explained']:8.1f}% {100 * s['no_effect_level']:10.1f}%  {s['sign']:>5s}")
     return 0

@@ -1,0 +1,121 @@
+"""Simulated worlds of the diagnosis study: which hidden effect, which mismatch variants, which runs.
+
+A case is a set of `rig.sim` overrides plus the runs a user would make on that rig (a short
+preload-id and a 0-4 Hz sine sweep, as in the README, and the separating experiment where one
+exists). Logs are made once per (case, seed) through the full protocol rig (`run_procedure`, what
+`epsrig run` does) and cached by file name under a folder, so a study and the tests reuse them.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rig.sim.mismatch_config import MISMATCH_NAMES
+
+PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1,
+           "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0}
+SWEEP = {"T_sweep": 8.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5}
+#: the separating experiment for the Stribeck rise: closed-loop speed control below 5 rad/s
+LOW_SPEED = {"preloads": [0.0, 2000.0], "omega_rot": [0.5, 1.0, 2.0, 4.0], "t_measure": 0.6,
+             "t_return": 1.0}
+
+E = "rig.sim.effects"
+M = "rig.sim.mismatch"
+ALL = f'{M}.preset="all"'
+
+
+@dataclass(frozen=True)
+class Case:
+    """One world: `sets` (rig --set strings), preload-id changes `pre`, extra runs, and the effects a
+    right diagnosis names (empty: none)."""
+
+    sets: tuple[str, ...]
+    expect: tuple[str, ...] = ()
+    pre: dict = field(default_factory=dict)
+    extra: tuple[tuple[str, dict], ...] = ()
+
+
+#: hidden effect -> (rig --set strings, preload-id changes, extra runs) that make it observable
+EFFECT_SETS: dict[str, tuple[tuple[str, ...], dict, tuple]] = {
+    "stribeck": ((f"{E}.stribeck.enabled=true",), {"omega_rot": [1.0, 2.0, 5.0, 20.0]},
+                 (("low-speed-grid", LOW_SPEED),)),
+    "position_friction": ((f"{E}.position_friction.enabled=true",), {"omega_rot": [5.0, 40.0], "t_measure": 1.5}, ()),
+    "rotor_angle_ripple": ((f"{E}.rotor_angle_ripple.enabled=true",), {"omega_rot": [2.0, 5.0, 20.0]}, ()),
+    "signal_delay": ((f"{E}.signal_delay.enabled=true",), {}, ()),
+    "friction_drift": ((f"{E}.friction_drift.enabled=true", "rig.sim.temperature.C_th=60",
+                        "rig.sim.temperature.temp_initial=60"), {}, ()),
+    "load_quadratic": ((f"{E}.load_quadratic.enabled=true",), {}, ()),
+    "inertia_error": ((f"{E}.inertia_error.enabled=true",), {}, ()),
+    # the 2-mass reduction has no tie-rod joint, so no lash: the rest of the mismatch world stays on
+    "backlash": ((f"{E}.backlash.enabled=true", f"{M}.two_mass.enabled=false"), {}, ()),
+    "torque_offset": ((f"{E}.torque_offset.enabled=true",), {}, ()),
+}
+PAIRS = (("inertia_error", "rotor_angle_ripple"), ("signal_delay", "friction_drift"),
+         ("position_friction", "load_quadratic"))
+
+
+def variant_case(name: str) -> Case:
+    """One mismatch variant on, no hidden effect."""
+    return Case((f"{M}.{name}.enabled=true",))
+
+
+def effect_case(names: tuple[str, ...], mismatch: bool = True) -> Case:
+    sets: list[str] = [ALL] if mismatch else []
+    pre: dict = {}
+    extra: list = []
+    for n in names:
+        s, p, x = EFFECT_SETS[n]
+        sets += [v for v in s if v not in sets]
+        for k, v in p.items():  # merge the preload grids of several effects
+            pre[k] = sorted(set(pre.get(k, [])) | set(v)) if isinstance(v, list) else max(pre.get(k, 0), v)
+        extra += [e for e in x if e not in extra]
+    return Case(tuple(sets), tuple(names), pre, tuple(extra))
+
+
+def cases() -> dict[str, Case]:
+    out = {f"variant:{v}": variant_case(v) for v in MISMATCH_NAMES}
+    out["variant:all"] = Case((ALL,))
+    out.update({f"effect:{e}": effect_case((e,)) for e in EFFECT_SETS})
+    out.update({f"pair:{a}+{b}": effect_case((a, b)) for a, b in PAIRS})
+    return out
+
+
+def _sets(d: dict) -> list[str]:
+    return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
+
+
+def case_logs(key: str, case: Case, seed: int, root: Path) -> list[Path]:
+    """The case's logs for one seed (made if not in `root`)."""
+    from procedures.session import run_procedure
+
+    runs = [("preload-id", {**PRELOAD, **case.pre}), ("sine-sweep", SWEEP), *case.extra]
+    out = []
+    tag = key.replace(":", "-").replace("+", "-")
+    for proc, kw in runs:
+        path = Path(root) / f"{tag}-s{seed}-{proc}.mcap"
+        if not path.exists():
+            tmp = path.with_suffix(".part.mcap")
+            res = run_procedure(proc, sets=_sets(kw) + [f"seed={seed}", *case.sets], path=tmp, live=False,
+                                progress=False, estimator=False)
+            if res.code != 0:
+                raise RuntimeError(f"{key} seed {seed} {proc}: {res.reason}")
+            tmp.rename(path)
+        out.append(path)
+    return out
+
+
+if __name__ == "__main__":  # make the logs in the background: python -m benchmarks.study_worlds ROOT SEEDS
+    import sys
+
+    root = Path(sys.argv[1])
+    root.mkdir(parents=True, exist_ok=True)
+    seeds = range(int(sys.argv[2]) if len(sys.argv) > 2 else 20)
+    cs = cases()
+    order = [k for k in cs if not k.startswith("variant")] + [k for k in cs if k.startswith("variant")]
+    for s in seeds:
+        for k in order:
+            if s > 0 and not k.startswith("variant"):
+                continue
+            print(k, s, [p.name for p in case_logs(k, cs[k], s, root)], flush=True)

@@ -1,0 +1,204 @@
+"""The statistics behind `diagnose`: folds, the significance test and the gates an effect must pass.
+
+Folds. Every log (and row kind) is cut into K contiguous stretches in time; fold k tests on the k-th
+stretch of every log and trains on the rest *minus a gap*: training rows of the same log within
+`gap` seconds of the test stretch are dropped. The gap is the correlation length of the baseline
+residual (`correlation_length`: the first lag where its autocorrelation falls below 1/e, at least
+one block), so a training row carries (almost) no information about the test residual next to it.
+
+Test (corrected resampled t-test, Nadeau & Bengio 2003, Machine Learning 52:239). Per fold the
+held-out RMS removed, d_k = RMSE_base,k - RMSE_eff,k (Nm). H0: mean d <= MARGIN (the effect removes
+no more than the margin). The K values d_k are not independent: the training sets share
+(K-2)/(K-1) of their rows, so the fold errors are positively correlated and the naive variance s^2/K
+is too small (that test rejects far too often). Nadeau & Bengio's correction replaces it by
+(1/K + n_test/n_train) s^2, which bounds that correlation by the overlap of the training sets:
+
+    t = (mean d - MARGIN) / sqrt((1/K + n_test/n_train) s^2),   df = K - 1, one-sided,
+
+at level ALPHA / M (Bonferroni over the M tests of one selection step). The correction assumes the
+test rows are independent of the training rows; the gap makes that hold for a residual whose
+correlation decays within the correlation length.
+
+Margin. MARGIN is a physical resolution, not fitted to any data: half the resolution of the reported
+motor torque (1 mNm), i.e. the RMS a model difference must remove to be visible in the torque
+reading at all (0.5 mNm = 1.2 N of rack force through i_APA).
+
+Gates (`gates`), each must pass besides the test:
+- identifiable: no searched parameter sits on the first or last point of its grid (or at a bound),
+  and no linear parameter's 95 % interval covers zero. The interval is the least-squares one inflated
+  by sqrt(tau), tau the integrated autocorrelation time of the residual in rows (the effective
+  sample count is n / tau).
+- flexibility: the effect's held-out SSE is below that of a physics-free basis with as many free
+  parameters (linear + searched) on the effect's own input signals (`uses`; omega_rot as |omega|):
+  p + 1 quantile bins per signal, the first dropped (the baseline has the constant), as columns u*bin
+  (friction-like) and bin (additive); the better of the two is the competitor.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+from estimator.effects import Effect, Param
+
+MARGIN = 0.5e-3        # Nm   half the resolution of the reported motor torque (see docstring)
+ALPHA = 0.05
+K_FOLDS = 10
+#: input signal of an effect -> the derived signal its physics-free competitor is binned in
+BASIS_SIGNAL = {"omega_rot": "abs_omega"}
+
+
+def correlation_length(e: np.ndarray, t: np.ndarray, log_id: np.ndarray) -> tuple[float, float]:
+    """(seconds, tau): the first lag where the residual's autocorrelation (rows of each log, pooled)
+    falls below 1/e, in seconds of the row spacing, and the integrated autocorrelation time tau (rows,
+    sum of 1 + 2 rho over the lags before the first negative rho)."""
+    lags = 200
+    num = np.zeros(lags + 1)
+    den = 0.0
+    dts = []
+    for i in np.unique(log_id):
+        x = np.nan_to_num(e[log_id == i])
+        x = x - x.mean()
+        n = len(x)
+        if n < 10:
+            continue
+        den += float(x @ x)
+        for L in range(min(lags, n - 1) + 1):
+            num[L] += float(x[:n - L] @ x[L:])
+        ti = t[log_id == i]
+        dts.append(float(np.median(np.diff(ti))) if n > 1 else 0.0)
+    if den <= 0:
+        return 0.0, 1.0
+    rho = num / den
+    below = np.nonzero(rho < 1 / math.e)[0]
+    L = int(below[0]) if len(below) else lags
+    neg = np.nonzero(rho[1:] < 0)[0]
+    cut = int(neg[0]) + 1 if len(neg) else lags
+    tau = max(1.0, 1.0 + 2.0 * float(rho[1:cut].sum()))
+    return max(L, 1) * (float(np.median(dts)) if dts else 0.0), tau
+
+
+def folds(t: np.ndarray, log_id: np.ndarray, kind: np.ndarray, k: int, gap: float):
+    """(test fold per row, list of k training masks): contiguous stretches per log and kind, training
+    rows within `gap` s of the test stretch (same log and kind) removed."""
+    f = np.zeros(len(t), int)
+    groups = []
+    for i in np.unique(log_id):
+        for g in np.unique(kind):
+            m = (log_id == i) & (kind == g)
+            n = int(m.sum())
+            f[m] = np.minimum((np.arange(n) * k) // max(n, 1), k - 1)
+            groups.append(m)
+    train = []
+    for j in range(k):
+        tr = f != j
+        for m in groups:
+            te = m & (f == j)
+            if te.any() and gap > 0:
+                lo, hi = t[te].min() - gap, t[te].max() + gap
+                tr &= ~(m & (t >= lo) & (t <= hi))
+        train.append(tr)
+    return f, train
+
+
+def corrected_t(d: np.ndarray, n_test: float, n_train: float, margin: float) -> tuple[float, float]:
+    """One-sided corrected resampled t-test of H0: mean d <= margin (see module docstring)."""
+    K = len(d)
+    if K < 2:
+        return 0.0, 1.0
+    s2 = float(np.var(d, ddof=1))
+    var = (1.0 / K + n_test / max(n_train, 1.0)) * s2
+    diff = float(np.mean(d)) - margin
+    if var <= 0:
+        return (math.inf, 0.0) if diff > 0 else (-math.inf, 1.0)
+    t = diff / math.sqrt(var)
+    return t, float(stats.t.sf(t, K - 1))
+
+
+def score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray, n_train: float, margin: float = MARGIN) -> dict:
+    """Held-out comparison of one (candidate, kind) from per-fold SSE and counts."""
+    used = cnt > 0
+    r0 = np.sqrt(sse0[used] / cnt[used])
+    r1 = np.sqrt(sse1[used] / cnt[used])
+    d = r0 - r1
+    n = cnt.sum()
+    tstat, p = corrected_t(d, float(np.mean(cnt[used])) if used.any() else 0.0, n_train, margin)
+    red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
+    rmse0 = math.sqrt(sse0.sum() / n) if n else 0.0
+    rmse1 = math.sqrt(sse1.sum() / n) if n else math.nan
+    return {"error_reduction": float(red), "p_value": p, "t": tstat, "folds_improved": int((d > 0).sum()),
+            "folds": int(len(d)), "rms_removed": float(rmse0 - rmse1) if n else 0.0,
+            "rmse_heldout": float(rmse1), "rmse_baseline": float(rmse0), "blocks": int(n)}
+
+
+def identifiability(fr, eff: Effect, tau: float) -> list[str]:
+    """Reasons the fitted effect is not identified (empty: identified); see module docstring."""
+    from .effect_fit import _default_grid
+
+    why = []
+    name = eff.name
+    for p in eff.nonlinear_params:
+        v = fr.effect_params[name].get(p.name)
+        grid = [float(x) for x in (p.grid or _default_grid(p))]
+        if v is None or len(grid) < 2:
+            continue
+        lo, hi = min(grid), max(grid)
+        tol = 1e-6 * max(abs(hi - lo), 1e-12)
+        if v <= lo + tol or v >= hi - tol or v <= p.bounds[0] or v >= p.bounds[1]:
+            why.append(f"{p.name} = {v:.4g} sits at the edge of its search range [{lo:.4g}, {hi:.4g}]")
+    for p in eff.linear_params:
+        key = f"{name}.{p.name}"
+        v, h = fr.values.get(key), fr.ci95.get(key)
+        if v is None or h is None or not math.isfinite(h):
+            continue
+        h *= math.sqrt(tau)
+        if abs(v) <= h:
+            why.append(f"the 95 % interval of {p.name} ({v:.3g} +- {h:.2g}) covers zero")
+    return why
+
+
+def free_params(eff: Effect) -> int:
+    return sum(1 for p in eff.params if not p.fixed)
+
+
+def basis_effects(eff: Effect, logs, n_free: int) -> list[Effect]:
+    """The physics-free competitors of `eff` (module docstring): n_free binned columns over its input
+    signals, friction-like (u * bin) and additive (bin). Empty when no input signal is in the logs."""
+    names = []
+    for s in eff.uses:
+        b = BASIS_SIGNAL.get(s, s)
+        if b not in names and all(b in lg.sig for lg in logs):
+            names.append(b)
+    if not names or n_free < 1:
+        return []
+    share = [n_free // len(names) + (1 if i < n_free % len(names) else 0) for i in range(len(names))]
+    spec = []
+    for s, m in zip(names, share, strict=True):
+        if m < 1:
+            continue
+        x = np.concatenate([np.asarray(lg.agg(lg.sig[s], smooth=False), float) for lg in logs])
+        x = x[np.isfinite(x)]
+        edges = np.unique(np.quantile(x, np.linspace(0, 1, m + 2)[1:-1])) if len(x) else np.zeros(0)
+        spec.append((s, edges))
+    out = []
+    for friction in (True, False):
+        cols = [(s, j) for s, edges in spec for j in range(len(edges))]
+        if not cols:
+            return []
+
+        def columns(sig, nl, spec=spec, friction=friction):
+            res = {}
+            for s, edges in spec:
+                x = np.nan_to_num(np.asarray(sig[s], float))
+                for j, lo in enumerate(edges):
+                    hi = edges[j + 1] if j + 1 < len(edges) else math.inf
+                    c = ((x >= lo) & (x < hi)).astype(float)
+                    res[f"b_{s}_{j}"] = sig["u"] * c if friction else c
+            return res
+
+        out.append(Effect(name=f"basis_{'u' if friction else 'add'}_{eff.name}", summary="physics-free basis",
+                          doc="", equation="", uses=eff.uses, columns_fn=columns,
+                          params=[Param(f"b_{s}_{j}", "Nm", 0.0) for s, j in cols]))
+    return out

@@ -1,0 +1,149 @@
+"""Where to look when no library effect is named: the structure left in the residual.
+
+The baseline's held-out residual e (Nm) of the friction balance is divided by the friction
+direction u (`estimator.effects.derive`; +-1 in gross sliding), so that a friction-like term that
+flips with the speed sign reads the same in both directions: z = e / u, per speed sign. The dynamics
+leave a speed dependence in every residual (the 1-mass model misses the compliances), so a marginal
+ranking would put omega first even with no effect. The pointer therefore first removes the binned
+conditional mean of z given |omega_rot| per speed sign (in sample: all it can explain), and ranks
+every other signal by the held-out share of what is left that *its* binned mean (per speed sign)
+explains. Each signal enters itself, as its magnitude and as its sign (F_r, |F_r|, sign(F_r), ...).
+
+No-effect level: the same statistic with the signal circularly shifted within each log by 1/3, 1/2
+and 2/3 of its length (the signal keeps its own autocorrelation, its relation to the residual is
+broken); the largest of the three is the level a signal reaches by chance. `beyond` = explained
+minus that level.
+
+Structure is reported when the residual is not white beyond the low-pass support (Ljung-Box over
+lags LB_LAGS, p < 0.01) or a signal explains at least STRUCTURE share beyond its no-effect level.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+NB = 10               # quantile bins per signal and speed sign
+STRUCTURE = 0.10      # share of the speed-corrected residual a signal must explain beyond its null level
+LB_LAGS = (5, 25)     # blocks: the 15 Hz low-pass correlates the blocks over ~4 lags (8 ms blocks)
+BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "temp", "t")
+SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
+
+
+def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, int]:
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, nb + 1)))
+    if len(edges) < 2:
+        return np.zeros(len(x), int) + (sgn > 0), 2
+    cell = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
+    return cell * 2 + (sgn > 0), 2 * max(len(edges) - 1, 1)
+
+
+def binned_cv(x: np.ndarray, sgn: np.ndarray, z: np.ndarray, folds: np.ndarray) -> np.ndarray:
+    """Held-out prediction of z by its mean per (quantile bin of x, speed sign)."""
+    cell, nc = _cells(x, sgn)
+    pred = np.zeros(len(z))
+    for j in np.unique(folds):
+        te = folds == j
+        s = np.bincount(cell[~te], z[~te], minlength=nc)
+        c = np.bincount(cell[~te], minlength=nc)
+        pred[te] = np.where(c > 0, s / np.maximum(c, 1), 0.0)[cell[te]]
+    return pred
+
+
+def _share(z: np.ndarray, pred: np.ndarray) -> float:
+    tot = float(z @ z)
+    r = z - pred
+    return 1.0 - float(r @ r) / tot if tot > 0 else 0.0
+
+
+def _shifted(x: np.ndarray, log_id: np.ndarray, frac: float) -> np.ndarray:
+    out = x.copy()
+    for i in np.unique(log_id):
+        m = log_id == i
+        out[m] = np.roll(x[m], int(frac * m.sum()))
+    return out
+
+
+def ljung_box(e: np.ndarray, log_id: np.ndarray) -> float:
+    """p-value of the Ljung-Box statistic over lags LB_LAGS, pooled over the logs."""
+    q, n_tot, dof = 0.0, 0, LB_LAGS[1] - LB_LAGS[0] + 1
+    for i in np.unique(log_id):
+        x = e[log_id == i] - e[log_id == i].mean()
+        n = len(x)
+        if n <= LB_LAGS[1] + 2 or not (x @ x) > 0:
+            continue
+        for L in range(LB_LAGS[0], LB_LAGS[1] + 1):
+            rho = float(x[:-L] @ x[L:]) / float(x @ x)
+            q += n * (n + 2) * rho * rho / (n - L)
+        n_tot += 1
+    return float(stats.chi2.sf(q, dof * max(n_tot, 1))) if n_tot else 1.0
+
+
+def candidates(prob) -> dict[str, np.ndarray]:
+    """Block-averaged signals of all logs: each of BASE present in every log, its magnitude and sign."""
+    out = {}
+    for name in BASE:
+        if not all(name in lg.sig for lg in prob.logs):
+            continue
+        x = np.concatenate([lg.agg(lg.sig[name]) for lg in prob.logs])
+        out[name] = x
+        if name in SIGNED:
+            out[f"|{name}|"] = np.abs(x)
+            out[f"sign({name})"] = np.sign(x)
+    return out
+
+
+def rank(z, sgn, speed, sigs: dict, folds, log_id) -> list[dict]:
+    """Signals ranked by the share of the speed-corrected z their binned mean explains (held out)."""
+    cell, nc = _cells(speed, sgn)
+    mean = np.bincount(cell, z, minlength=nc) / np.maximum(np.bincount(cell, minlength=nc), 1)
+    z1 = z - mean[cell]          # what speed explains, in sample: the part not to be credited
+    rows = []
+    for name, x in sigs.items():
+        if np.ptp(x) == 0:
+            continue
+        pred = binned_cv(x, sgn, z1, folds)
+        ex = _share(z1, pred)
+        null = max(_share(z1, binned_cv(_shifted(x, log_id, f), sgn, z1, folds)) for f in (1 / 3, 0.5, 2 / 3))
+        c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 else 0.0
+        rows.append({"signal": name, "explained": float(ex), "no_effect_level": float(max(null, 0.0)),
+                     "beyond": float(ex - max(null, 0.0)), "sign": "+" if c >= 0 else "-"})
+    rows.sort(key=lambda r: -r["beyond"])
+    return rows
+
+
+def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
+    """The "unexplained structure" report for a verdict none (module docstring); `e` the baseline's
+    held-out residual of the sliding rows."""
+    from .diagnose_stats import K_FOLDS
+
+    ns = prob.n_slide
+    log_id = prob.log_id[:ns]
+    u = np.concatenate([lg.agg(lg.sig["u"]) for lg in prob.logs])
+    speed = np.concatenate([lg.agg(lg.sig["abs_omega"]) for lg in prob.logs])
+    ok = np.isfinite(e) & (np.abs(u) > 0.5)
+    sgn = np.sign(u)
+    z = np.where(ok, np.nan_to_num(e) / np.where(ok, u, 1.0), 0.0)
+    sigs = candidates(prob)
+    folds = np.zeros(ns, int)
+    for i in np.unique(log_id):
+        m = log_id == i
+        folds[m] = np.minimum((np.arange(int(m.sum())) * K_FOLDS) // max(int(m.sum()), 1), K_FOLDS - 1)
+    pooled = rank(z[ok], sgn[ok], speed[ok], {k: v[ok] for k, v in sigs.items()}, folds[ok], log_id[ok])
+    per_log = []
+    for i, lg in enumerate(prob.logs):
+        m = ok & (log_id == i)
+        if m.sum() < 4 * NB * K_FOLDS:
+            continue
+        per_log.append({"log": lg.name, "ranking": rank(z[m], sgn[m], speed[m], {k: v[m] for k, v in sigs.items()},
+                                                         folds[m], log_id[m])[:8]})
+    p_white = ljung_box(np.nan_to_num(e[ok]), log_id[ok])
+    top = pooled[0] if pooled else None
+    structure = bool(p_white < 0.01 or (top is not None and top["beyond"] >= STRUCTURE))
+    text = ("unexplained structure: " + (f"the top signal is {top['signal']} ({100 * top['explained']:.0f} % of the "
+                                         f"speed-corrected residual, no-effect level {100 * top['no_effect_level']:.0f} %); "
+                                         f"try `epsrig effects new NAME --from {top['signal']}`"
+                                         if top else "the residual is not white")
+            if structure else "no structure left beyond the noise")
+    return {"structure": structure, "whiteness_p": p_white, "ranking": pooled, "per_log": per_log,
+            "text": text, "how": "binned mean of residual/u per speed sign, after the |omega_rot| binned mean"}
