@@ -79,6 +79,9 @@ def cases() -> dict[str, Case]:
     out["variant:all"] = Case((ALL,))
     out.update({f"effect:{e}": effect_case((e,)) for e in EFFECT_SETS})
     out.update({f"pair:{a}+{b}": effect_case((a, b)) for a, b in PAIRS})
+    # the matched plant (no mismatch): the upper bound of what the diagnosis can do
+    out["matched:none"] = Case(())
+    out.update({f"matched:{e}": effect_case((e,), mismatch=False) for e in EFFECT_SETS})
     return out
 
 

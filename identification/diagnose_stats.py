@@ -25,7 +25,8 @@ reading at all (0.5 mNm = 1.2 N of rack force through i_APA).
 
 Gates (`gates`), each must pass besides the test:
 - identifiable: no searched parameter sits on the first or last point of its grid (or at a bound),
-  and no linear parameter's 95 % interval covers zero. The interval is the least-squares one inflated
+  and not every linear parameter's 95 % interval covers zero (a term of a multi-term effect may be
+  absent, e.g. a delay on one signal only; the effect as a whole must differ from zero). The interval is the least-squares one inflated
   by sqrt(tau), tau the integrated autocorrelation time of the residual in rows (the effective
   sample count is n / tau).
 - flexibility: the effect's held-out SSE is below that of a physics-free basis with as many free
@@ -148,6 +149,7 @@ def identifiability(fr, eff: Effect, tau: float) -> list[str]:
         tol = 1e-6 * max(abs(hi - lo), 1e-12)
         if v <= lo + tol or v >= hi - tol or v <= p.bounds[0] or v >= p.bounds[1]:
             why.append(f"{p.name} = {v:.4g} sits at the edge of its search range [{lo:.4g}, {hi:.4g}]")
+    covered = []
     for p in eff.linear_params:
         key = f"{name}.{p.name}"
         v, h = fr.values.get(key), fr.ci95.get(key)
@@ -155,7 +157,9 @@ def identifiability(fr, eff: Effect, tau: float) -> list[str]:
             continue
         h *= math.sqrt(tau)
         if abs(v) <= h:
-            why.append(f"the 95 % interval of {p.name} ({v:.3g} +- {h:.2g}) covers zero")
+            covered.append(f"{p.name} ({v:.3g} +- {h:.2g})")
+    if covered and len(covered) == len(eff.linear_params):
+        why.append(f"the 95 % intervals of all its linear parameters cover zero: {', '.join(covered)}")
     return why
 
 
@@ -202,3 +206,4 @@ def basis_effects(eff: Effect, logs, n_free: int) -> list[Effect]:
                           doc="", equation="", uses=eff.uses, columns_fn=columns,
                           params=[Param(f"b_{s}_{j}", "Nm", 0.0) for s, j in cols]))
     return out
+

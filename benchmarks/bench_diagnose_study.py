@@ -1,0 +1,95 @@
+"""Diagnosis study: hits out of seeds per mismatch variant (verdict none), per hidden effect with the
+mismatch world on (named right), for the direction-dependent friction (none, pointer at F_r) and for
+the three pairs (both named).
+
+Logs come from `benchmarks.study_worlds` (full protocol rig, fixed seeds), cached under
+$EPSRIG_STUDY_LOGS (default: a folder in the system temp dir), so a second run only diagnoses.
+`--quick`: 2 seeds per variant. Details per case go to $EPSRIG_STUDY_OUT (JSON) when set.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.study_worlds import Case, case_logs, cases
+
+SEEDS_FULL = 20
+SEEDS_QUICK = 2
+#: acceptance: hits needed (of the seeds / cases)
+NEED_VARIANT = 19 / 20
+
+
+def diagnose_case(paths: list[Path], params) -> dict:
+    from identification.diagnose import diagnose
+    from identification.effect_fit import prepare_log
+
+    logs = [prepare_log(p, params) for p in paths]
+    t0 = time.perf_counter()
+    doc = diagnose(logs, params)
+    pt = doc.get("pointer") or {}
+    return {"verdict": doc["verdict"], "named": doc["effects_named"], "seconds": time.perf_counter() - t0,
+            "top_signal": (pt.get("ranking") or [{}])[0].get("signal"),
+            "best": [(r["name"], round(r["error_reduction"], 3), r["why_not"]) for r in doc["effects"][:3]]}
+
+
+def hit(key: str, case: Case, res: dict) -> bool:
+    if key == "variant:quadrant_friction":
+        return res["verdict"] == "none" and res["top_signal"] in ("F_r", "sign(F_r)")
+    if not case.expect:
+        return res["verdict"] == "none"
+    if len(case.expect) == 1:
+        return res["verdict"] == case.expect[0]
+    return set(case.expect) <= set(res["named"])
+
+
+def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False) -> dict:
+    from epsrig.config import config_dir
+    from estimator.params import load_params
+
+    params = load_params(config_dir() / "eps.toml")
+    out: dict = {}
+    for key, case in cases().items():
+        if only and not key.startswith(only):
+            continue
+        n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
+        rows = []
+        for s in range(n):
+            tag = key.replace(":", "-").replace("+", "-")
+            if existing and not list(Path(root).glob(f"{tag}-s{s}-sine-sweep.mcap")):
+                continue
+            res = diagnose_case(case_logs(key, case, s, root), params)
+            res["seed"] = s
+            res["hit"] = hit(key, case, res)
+            rows.append(res)
+            print(key, s, res["verdict"], res["named"], res["top_signal"], res["hit"], flush=True)
+        if rows:
+            out[key] = {"hits": sum(r["hit"] for r in rows), "of": len(rows), "runs": rows}
+    return out
+
+
+def run(quick: bool = False) -> dict:
+    root = Path(os.environ.get("EPSRIG_STUDY_LOGS", Path(tempfile.gettempdir()) / "epsrig-diagnose-study"))
+    root.mkdir(parents=True, exist_ok=True)
+    res = study(root, SEEDS_QUICK if quick else SEEDS_FULL)
+    if os.environ.get("EPSRIG_STUDY_OUT"):
+        Path(os.environ["EPSRIG_STUDY_OUT"]).write_text(json.dumps(res, indent=1, default=str))
+    out = {}
+    for key, r in res.items():
+        target = "19/20 none" if key.startswith("variant") else "right"
+        out[f"diagnose_study.{key}"] = {"value": r["hits"], "unit": f"hits of {r['of']}", "peer": target,
+                                        "ratio": r["hits"] / r["of"]}
+    eff = [r for k, r in res.items() if k.startswith("effect:")]
+    out["diagnose_study.effects_named_right"] = {"value": sum(r["hits"] for r in eff), "unit": f"of {len(eff)}",
+                                                 "peer": ">= 7 of 9", "ratio": sum(r["hits"] for r in eff) / max(len(eff), 1)}
+    return out
+
+
+if __name__ == "__main__":  # evaluate the logs made so far: python -m benchmarks.bench_diagnose_study ROOT [PREFIX]
+    import sys
+
+    r = study(Path(sys.argv[1]), SEEDS_FULL, sys.argv[2] if len(sys.argv) > 2 else "", existing=True)
+    print(json.dumps({k: (v["hits"], v["of"]) for k, v in r.items()}))
