@@ -1,0 +1,113 @@
+"""The statistics of `diagnose` without a simulator: the corrected resampled t-test, the folds with a
+gap, the identifiability gate and the physics-free competitor."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from estimator.effects import library
+from identification import diagnose_stats as st
+from identification.effect_fit import FitResult
+
+
+def test_corrected_t_is_more_conservative_than_the_naive_paired_t():
+    rng = np.random.default_rng(1)
+    d = 1e-3 + 0.5e-3 * rng.standard_normal(10)
+    t_c, p_c = st.corrected_t(d, 100.0, 900.0, 0.0)
+    naive = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(10)))
+    # variance factor (1/K + n_test/n_train) / (1/K) = (0.1 + 1/9) / 0.1
+    assert math.isclose(naive / t_c, math.sqrt((0.1 + 1 / 9) / 0.1), rel_tol=1e-9)
+    assert p_c > 0
+
+
+def test_the_margin_is_the_null_hypothesis():
+    d = np.array([0.9, 1.1, 1.0, 0.95, 1.05, 1.0, 0.98, 1.02, 1.0, 1.0]) * 1e-3
+    assert st.corrected_t(d, 1, 9, 0.5e-3)[1] < 1e-4      # removes ~1 mNm > 0.5 mNm
+    assert st.corrected_t(d, 1, 9, 1.5e-3)[1] > 0.999     # ... but not more than 1.5 mNm
+
+
+def test_correct_t_false_alarm_rate_on_dependent_folds():
+    """A useless regressor on AR(1) noise, 10 blocked folds: the corrected test at 5 % rejects H0
+    ("removes nothing") in at most ~5 % of 300 trials (binomial 99 % bound: 9.6 %)."""
+    rng = np.random.default_rng(7)
+    n, K, rej = 2000, 10, 0
+    f = np.minimum(np.arange(n) * K // n, K - 1)
+    for _ in range(300):
+        e = np.zeros(n)
+        w = rng.standard_normal(n)
+        for i in range(1, n):
+            e[i] = 0.95 * e[i - 1] + w[i]
+        x = np.cumsum(rng.standard_normal(n))
+        A = np.column_stack([np.ones(n), x])
+        d = []
+        for j in range(K):
+            te = f == j
+            r0 = e[te] - e[~te].mean()
+            th = np.linalg.lstsq(A[~te], e[~te], rcond=None)[0]
+            r1 = e[te] - A[te] @ th
+            d.append(math.sqrt(np.mean(r0 ** 2)) - math.sqrt(np.mean(r1 ** 2)))
+        rej += st.corrected_t(np.array(d), n / K, n - n / K, 0.0)[1] < 0.05
+    assert rej / 300 <= 0.096, rej
+
+
+def test_folds_leave_a_gap_around_the_test_stretch():
+    t = np.arange(1000) * 0.008
+    log_id = np.zeros(1000, int)
+    kind = np.zeros(1000, int)
+    f, train = st.folds(t, log_id, kind, 10, gap=0.1)
+    te = f == 3
+    lo, hi = t[te].min(), t[te].max()
+    near = (t > lo - 0.1) & (t < hi + 0.1)
+    assert not (train[3] & near).any()
+    assert train[3][~near].all()
+
+
+def test_correlation_length_of_an_ar1_residual():
+    rng = np.random.default_rng(0)
+    n, a = 20000, 0.9
+    e = np.zeros(n)
+    w = rng.standard_normal(n)
+    for i in range(1, n):
+        e[i] = a * e[i - 1] + w[i]
+    gap, tau = st.correlation_length(e, np.arange(n) * 0.01, np.zeros(n, int))
+    # rho(L) = a^L < 1/e at L = ceil(1 / -ln a) = 10; tau = (1 + a) / (1 - a) = 19
+    assert abs(gap - 0.10) < 0.021
+    assert 15 < tau < 23
+
+
+def test_identifiability_names_grid_edges_and_zero_intervals():
+    lib = library([])
+    eff = lib["stribeck"]
+    lin = [p.name for p in eff.linear_params]
+    nl = eff.nonlinear_params[0]
+    grid = list(nl.grid)
+    values = {f"stribeck.{k}": 0.001 for k in lin}
+    ci = {f"stribeck.{k}": 0.01 for k in lin}
+    fr = FitResult(["stribeck"], values, ci, 0.0, 100,
+                   {"stribeck": {nl.name: grid[-1], **{k: 0.001 for k in lin}}})
+    why = st.identifiability(fr, eff, tau=1.0)
+    assert any("edge of its search range" in w for w in why)
+    assert any("cover zero" in w for w in why)
+    fr.effect_params["stribeck"][nl.name] = grid[len(grid) // 2]
+    fr.ci95 = {k: 1e-4 for k in ci}
+    assert st.identifiability(fr, eff, tau=1.0) == []
+    # the interval is widened by sqrt(tau): 1e-4 * 20 > 1e-3
+    assert st.identifiability(fr, eff, tau=400.0) != []
+
+
+def test_physics_free_basis_has_as_many_parameters_as_the_effect():
+    class Lg:
+        sig = {"abs_omega": np.linspace(0, 50, 400), "u": np.ones(400), "t": np.arange(400) * 1e-3}
+
+        def agg(self, x, smooth=True):
+            return np.asarray(x)[::8]
+
+    lib = library([])
+    for name in ("stribeck", "load_quadratic", "inertia_error"):
+        eff = lib[name]
+        for b in st.basis_effects(eff, [Lg()], st.free_params(eff)):
+            cols = b.columns(Lg.sig, {})
+            assert len(cols) == st.free_params(eff)
+            assert all(np.ptp(c) > 0 for c in cols.values())   # no column is the constant
