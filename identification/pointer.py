@@ -8,14 +8,18 @@ ranking would put omega first even with no effect. The pointer therefore first r
 conditional mean of z given |omega_rot| per speed sign (in sample: all it can explain), and ranks
 every other signal by the held-out share of what is left that *its* binned mean (per speed sign)
 explains. Each signal enters itself, as its magnitude and as its sign (F_r, |F_r|, sign(F_r), ...).
+The ranking is made on each log; a signal's figure is that of the log where it explains most (an
+effect may be excited in one run only: the rack force changes sign in a sweep, not in preload-id).
 
 No-effect level: the same statistic with the signal circularly shifted within each log by 1/3, 1/2
 and 2/3 of its length (the signal keeps its own autocorrelation, its relation to the residual is
-broken); the largest of the three is the level a signal reaches by chance. `beyond` = explained
-minus that level.
+broken); the largest of the three is the level a signal reaches by chance (negative where the
+blocked folds' drift makes any cell mean a worse prediction than zero). Signals are ranked by
+`explained`; `beyond` = explained minus the no-effect level.
 
 Structure is reported when the residual is not white beyond the low-pass support (Ljung-Box over
-lags LB_LAGS, p < 0.01) or a signal explains at least STRUCTURE share beyond its no-effect level.
+lags LB_LAGS, p < 0.01) or the top signal explains at least STRUCTURE and more than its no-effect
+level.
 """
 
 from __future__ import annotations
@@ -23,14 +27,17 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-NB = 10               # quantile bins per signal and speed sign
-STRUCTURE = 0.10      # share of the speed-corrected residual a signal must explain beyond its null level
+NB = 6                # quantile bins per signal and speed sign
+STRUCTURE = 0.10      # share of the speed-corrected residual the top signal explains (held out)
 LB_LAGS = (5, 25)     # blocks: the 15 Hz low-pass correlates the blocks over ~4 lags (8 ms blocks)
 BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "temp", "t")
 SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
 
 
 def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, int]:
+    vals = np.unique(x)
+    if len(vals) <= nb:  # a discrete signal (a sign): one cell per value
+        return np.searchsorted(vals, x) * 2 + (sgn > 0), 2 * len(vals)
     edges = np.unique(np.quantile(x, np.linspace(0, 1, nb + 1)))
     if len(edges) < 2:
         return np.zeros(len(x), int) + (sgn > 0), 2
@@ -106,9 +113,9 @@ def rank(z, sgn, speed, sigs: dict, folds, log_id) -> list[dict]:
         ex = _share(z1, pred)
         null = max(_share(z1, binned_cv(_shifted(x, log_id, f), sgn, z1, folds)) for f in (1 / 3, 0.5, 2 / 3))
         c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 else 0.0
-        rows.append({"signal": name, "explained": float(ex), "no_effect_level": float(max(null, 0.0)),
-                     "beyond": float(ex - max(null, 0.0)), "sign": "+" if c >= 0 else "-"})
-    rows.sort(key=lambda r: -r["beyond"])
+        rows.append({"signal": name, "explained": float(ex), "no_effect_level": float(null),
+                     "beyond": float(ex - null), "sign": "+" if c >= 0 else "-"})
+    rows.sort(key=lambda r: -r["explained"])
     return rows
 
 
@@ -129,17 +136,26 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
     for i in np.unique(log_id):
         m = log_id == i
         folds[m] = np.minimum((np.arange(int(m.sum())) * K_FOLDS) // max(int(m.sum()), 1), K_FOLDS - 1)
-    pooled = rank(z[ok], sgn[ok], speed[ok], {k: v[ok] for k, v in sigs.items()}, folds[ok], log_id[ok])
     per_log = []
     for i, lg in enumerate(prob.logs):
         m = ok & (log_id == i)
         if m.sum() < 4 * NB * K_FOLDS:
             continue
         per_log.append({"log": lg.name, "ranking": rank(z[m], sgn[m], speed[m], {k: v[m] for k, v in sigs.items()},
-                                                         folds[m], log_id[m])[:8]})
+                                                         folds[m], log_id[m])})
+    # a signal counts on the log where it shows most (an effect may be excited in one run only)
+    best: dict[str, dict] = {}
+    for pl in per_log:
+        for r in pl["ranking"]:
+            if r["signal"] not in best or r["explained"] > best[r["signal"]]["explained"]:
+                best[r["signal"]] = {**r, "log": pl["log"]}
+    pooled = sorted(best.values(), key=lambda r: -r["explained"])
+    for pl in per_log:
+        pl["ranking"] = pl["ranking"][:8]
     p_white = ljung_box(np.nan_to_num(e[ok]), log_id[ok])
     top = pooled[0] if pooled else None
-    structure = bool(p_white < 0.01 or (top is not None and top["beyond"] >= STRUCTURE))
+    structure = bool(p_white < 0.01 or (top is not None and top["explained"] >= STRUCTURE
+                                         and top["explained"] > top["no_effect_level"]))
     text = ("unexplained structure: " + (f"the top signal is {top['signal']} ({100 * top['explained']:.0f} % of the "
                                          f"speed-corrected residual, no-effect level {100 * top['no_effect_level']:.0f} %); "
                                          f"try `epsrig effects new NAME --from {top['signal']}`"
