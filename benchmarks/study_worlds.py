@@ -9,6 +9,7 @@ exists). Logs are made once per (case, seed) through the full protocol rig (`run
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,7 +100,7 @@ def case_logs(key: str, case: Case, seed: int, root: Path) -> list[Path]:
     for proc, kw in runs:
         path = Path(root) / f"{tag}-s{seed}-{proc}.mcap"
         if not path.exists():
-            tmp = path.with_suffix(".part.mcap")
+            tmp = path.with_suffix(f".{os.getpid()}.part.mcap")  # two processes may make the same log
             res = run_procedure(proc, sets=_sets(kw) + [f"seed={seed}", *case.sets], path=tmp, live=False,
                                 progress=False, estimator=False)
             if res.code != 0:
