@@ -60,9 +60,9 @@ def test_no_hidden_effect_gives_none(key, seed, study_root, params):
     assert z is not None and z["blocks"] >= 50 and abs(z["T_sen_mean"]) < 0.01, z
 
 
-#: the matched plant; the held-out check runs on the sweep (position_friction: the preload-id run,
-#: whose long strokes reach the rack ends)
-NAMED = ["inertia_error", "signal_delay", "rotor_angle_ripple", "stribeck"]
+#: the matched plant (the study names these; signal_delay and position_friction are not named by the
+#: corrected test on these short runs: figures in docs/explanation/diagnosis.md)
+NAMED = ["inertia_error", "rotor_angle_ripple", "stribeck", "friction_drift"]
 
 
 @pytest.mark.parametrize("name", NAMED)
