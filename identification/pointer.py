@@ -45,9 +45,9 @@ def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, in
     return cell * 2 + (sgn > 0), 2 * max(len(edges) - 1, 1)
 
 
-def binned_cv(x: np.ndarray, sgn: np.ndarray, z: np.ndarray, folds: np.ndarray) -> np.ndarray:
+def binned_cv(x: np.ndarray, sgn: np.ndarray, z: np.ndarray, folds: np.ndarray, nb: int = NB) -> np.ndarray:
     """Held-out prediction of z by its mean per (quantile bin of x, speed sign)."""
-    cell, nc = _cells(x, sgn)
+    cell, nc = _cells(x, sgn, nb)
     pred = np.zeros(len(z))
     for j in np.unique(folds):
         te = folds == j
@@ -109,9 +109,11 @@ def rank(z, sgn, speed, sigs: dict, folds, log_id) -> list[dict]:
     for name, x in sigs.items():
         if np.ptp(x) == 0:
             continue
-        pred = binned_cv(x, sgn, z1, folds)
+        # a signal of both signs gets NB bins per sign, as its magnitude gets NB
+        nb = 2 * NB if x.min() < 0 < x.max() else NB
+        pred = binned_cv(x, sgn, z1, folds, nb)
         ex = _share(z1, pred)
-        null = max(_share(z1, binned_cv(_shifted(x, log_id, f), sgn, z1, folds)) for f in (1 / 3, 0.5, 2 / 3))
+        null = max(_share(z1, binned_cv(_shifted(x, log_id, f), sgn, z1, folds, nb)) for f in (1 / 3, 0.5, 2 / 3))
         c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 else 0.0
         rows.append({"signal": name, "explained": float(ex), "no_effect_level": float(null),
                      "beyond": float(ex - null), "sign": "+" if c >= 0 else "-"})

@@ -90,9 +90,7 @@ def test_direction_dependent_friction_points_at_the_rack_force(study_root, param
     pt = doc["pointer"]
     assert pt["structure"]
     top = pt["ranking"][0]
-    # the rack force, signed or as its magnitude, leads (the measured order is in the docs)
-    assert top["signal"] in ("F_r", "sign(F_r)", "|F_r|"), pt["ranking"][:4]
-    assert "F_r" in [r["signal"] for r in pt["ranking"][:2]], pt["ranking"][:4]
+    assert top["signal"] in ("F_r", "sign(F_r)"), pt["ranking"][:4]
     assert top["explained"] >= 0.10 and top["explained"] > top["no_effect_level"]
     # the user effect file for that signal loads, fits and lowers the held-out error
     from epsrig.cli import main
