@@ -455,8 +455,9 @@ def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "
 
 
 def named(doc: dict) -> list[str]:
-    """Effects the logs name: diagnose's verdict and a significant lash test."""
-    out = [] if doc.get("verdict", "none") == "none" else [doc["verdict"]]
+    """Effects the logs name: diagnose's forward selection (`effects_named`, in order) and a
+    significant lash test."""
+    out = list(doc.get("effects_named") or ([] if doc.get("verdict", "none") == "none" else [doc["verdict"]]))
     lt = doc.get("lash_test")
     if lt and lt["significant"] and "backlash" not in out:
         out.append("backlash")

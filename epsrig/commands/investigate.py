@@ -306,7 +306,6 @@ def write_report(inv: Investigation, base_path: Path, fixed_path: Path) -> Path:
     ax.barh([v - 0.2 for v in y], [r["error_reduction"] for r in inv.after["effects"]], 0.4,
             label="all logs", color="tab:green")
     ax.set_yticks(y, names)
-    ax.axvline(inv.after["test"]["min_error_reduction"], color="r", ls="--")
     ax.set_xlabel("held-out error reduction")
     ax.legend()
     img = save_figure(fig, inv.out, "investigate_effects.png", dpi=90)
