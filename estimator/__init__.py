@@ -6,6 +6,7 @@
     out = estimate_log_arrays(params, signals, fc=True)   # dict of arrays, identical to stepping
 """
 
-from estimator.core import OUT_NAMES, Estimator, estimate_log_arrays, rts_smooth
+from estimator.core import OUT_NAMES, Estimator
+from estimator.offline import estimate_log_arrays, rts_smooth
 
 __all__ = ["Estimator", "estimate_log_arrays", "rts_smooth", "OUT_NAMES"]

@@ -34,7 +34,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from estimator.core import estimate_log_arrays
+from estimator.offline import estimate_log_arrays
 
 
 def error_injection_run(params, signals: dict, *, T_extra=None, settings=None, fc: bool = True) -> dict:

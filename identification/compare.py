@@ -22,7 +22,7 @@ import numpy as np
 
 from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
 
-from .effect_fit import BLOCK, LogData, prepare_log
+from .effect_data import BLOCK, LogData, prepare_log
 from .measured import ECU_DELAY, measured_friction
 
 Z99 = 2.576
