@@ -24,7 +24,6 @@ import math
 import os
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import can
 
@@ -171,45 +170,13 @@ class EcuProbe:
         return out
 
 
-# ---- time -------------------------------------------------------------------------------------
-class _Ticks(Protocol):
-    def now(self) -> float: ...
-
-    def tick(self) -> None: ...
-
-
-class _SimTicks:
-    """Rig time on the simulated rig: one idle rig tick each (the devices step, the load-cell bytes
-    of the tick are read), faults counted from the first tick."""
-
-    def __init__(self, rig):
-        self.rig = rig
-        rig.backend.run_started(rig.clock.now())
-
-    def now(self) -> float:
-        return self.rig.clock.now()
-
-    def tick(self) -> None:
-        self.rig.idle_tick()
-
-class _LabTicks:
-    def __init__(self, rig):
-        self.clock = rig.clock
-
-    def now(self) -> float:
-        return self.clock.now()
-
-    def tick(self) -> None:
-        self.clock.tick()
-
-
 # ---- the check ----------------------------------------------------------------------------------
 class Check:
     """One check of an opened (not started) rig; ``run()`` returns the Report."""
 
     def __init__(self, rig, cfg: RigConfig, duration: float = DURATION):
         self.rig, self.cfg, self.duration = rig, cfg, float(duration)
-        self.ticks: _Ticks = _SimTicks(rig) if rig.backend.simulated else _LabTicks(rig)
+        rig.backend.run_started(rig.clock.now())  # injected faults count from the first tick
         self.dt = 1.0 / float(cfg.fs)
         self.sent: list[tuple[str, can.Message]] = []  # every frame the check sent (tests assert on it)
         self.bus_state = {n: {"error_frames": 0, "bus_off": False, "send_errors": 0, "unknown_ids": {}}
@@ -243,7 +210,7 @@ class Check:
         return send
 
     def _pump(self) -> None:
-        t = self.ticks.now()
+        t = self.rig.clock.now()
         for name, bus in self.rig.buses.items():
             while (msg := bus.recv(0)) is not None:
                 if msg.is_error_frame:
@@ -268,7 +235,7 @@ class Check:
             self.bus_problems.append(f"bus {name}: CAN error frame (class 0x{msg.arbitration_id:X})")
 
     def step(self) -> None:
-        self.ticks.tick()
+        self.rig.idle_tick()
         self._pump()
 
     def wait_until(self, pred, timeout: float, what: str) -> None:
@@ -284,18 +251,18 @@ class Check:
         cfg = self.cfg
         rep = Report(cfg.name, cfg.kind, self.duration)
         lc_doc, lc_problems, lc_state = self._loadcell_open()
-        t0 = self.ticks.now()
+        t0 = self.rig.clock.now()
         self._pump()  # what queued up while the rig was opened: heartbeats and EMCY count, ECU rates not
         for m in self.ecu.msgs.values():
             m.restart()
         if lc_state is not None:
             lc_state = self._loadcell_start(lc_doc, lc_problems)
         for d in self.drives.values():
-            d.probe(self.wait_until, self.ticks.now)
-        t_listen = self.ticks.now()  # every stream is on from here: a full window for each
-        while self.ticks.now() < t_listen + self.duration - 1e-9:
+            d.probe(self.wait_until, self.rig.clock.now)
+        t_listen = self.rig.clock.now()  # every stream is on from here: a full window for each
+        while self.rig.clock.now() < t_listen + self.duration - 1e-9:
             self.step()
-        t_end = self.ticks.now()
+        t_end = self.rig.clock.now()
         ecu_doc, ecu_problems = self.ecu.finish(t_end - t0)
         if lc_state is not None:
             self._loadcell_finish(lc_doc, lc_problems, lc_state, t_end)
@@ -342,7 +309,7 @@ class Check:
         except EpsrigError as e:
             problems.append(str(e))
             return None
-        state.update(t0=self.ticks.now(), frames0=lc.stats["frames"])
+        state.update(t0=self.rig.clock.now(), frames0=lc.stats["frames"])
         return state
 
     def _loadcell_finish(self, doc: dict, problems: list, state: dict, t_end: float) -> None:
