@@ -299,13 +299,9 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
     import html
     from pathlib import Path
 
-    import matplotlib
+    from .report import Report, pyplot
 
-    from .report import Report
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     rep = Report(out_dir, "Diagnose: which effects are missing", f"verdict: {doc['verdict']}. {doc['explanation']}")
     parts = rep.parts
     parts += [f"<p>Baseline held-out residual RMS {doc['baseline']['rmse']:.4g} Nm. Test: "

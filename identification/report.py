@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (reports never open a window)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -35,7 +36,7 @@ def save_figure(fig, outdir: Path, name: str, dpi: int = 110) -> tuple[str, str]
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     data = buf.getvalue()
     (outdir / name).write_bytes(data)
-    _plt().close(fig)
+    pyplot().close(fig)
     return name, base64.b64encode(data).decode("ascii")
 
 
@@ -114,7 +115,7 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 # ---------------------------------------------------------------------------------------------------
 def friction_report(outdir, windows, fit, smap, title: str = "Static friction identification") -> Path:
-    plt = _plt()
+    plt = pyplot()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     images = []
@@ -197,7 +198,7 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
 
 # ---------------------------------------------------------------------------------------------------
 def lugre_report(outdir, fit, title: str = "LuGre dynamic friction identification") -> Path:
-    plt = _plt()
+    plt = pyplot()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     images = []
@@ -230,7 +231,7 @@ def lugre_report(outdir, fit, title: str = "LuGre dynamic friction identificatio
 
 # ---------------------------------------------------------------------------------------------------
 def frf_report(outdir, res, J_nominal: float | None = None, title: str = "Plant frequency response") -> Path:
-    plt = _plt()
+    plt = pyplot()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     images = []

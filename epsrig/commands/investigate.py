@@ -267,7 +267,7 @@ def write_report(inv: Investigation, base_path: Path, fixed_path: Path) -> Path:
     the chain of evidence and both diagnoses."""
     import html
 
-    from identification.report import _page, _plt, _table, save_figure
+    from identification.report import Report, pyplot
 
     def eff_rows(doc):
         return [[r["name"], 100 * r["error_reduction"], r["p_value"], "yes" if r["significant"] else "no"]
@@ -275,29 +275,25 @@ def write_report(inv: Investigation, base_path: Path, fixed_path: Path) -> Path:
 
     b, p, a = inv.table
     fell = a["rack_force_rmse"] < b["rack_force_rmse"]
-    sections = [
-        ("Result", f"<p>Named: <b>{html.escape(', '.join(inv.named) or 'none')}</b>. On the fresh sweep the "
-                   f"rack-force RMS error went from {b['rack_force_rmse']:.1f} N ({html.escape(base_path.name)}) to "
-                   f"{a['rack_force_rmse']:.1f} N ({html.escape(fixed_path.name)}): "
-                   f"{'it fell' if fell else 'it did not fall'}; eq. (3) alone refitted on all logs gives "
-                   f"{p['rack_force_rmse']:.1f} N (what the named effects add on the same data). "
-                   f"Took {inv.seconds:.0f} s.</p>"),
-        ("Before / after (fresh sine sweep)", _table(
-            ["params", "effects", "log", "rack-force RMS (N)", "friction RMSE (Nm)"],
-            [[r["params"], ", ".join(r["effects"]) or "-", r["log"], r["rack_force_rmse"], r["friction_rmse"]]
-             for r in inv.table])),
-        ("Chain of evidence", _table(["step", "log(s)", "what it showed"],
-                                     [[e["step"], e["log"], e["showed"]] for e in inv.evidence])),
-        ("Experiments suggested on the standard pair", _table(
-            ["procedure", "separates", "why", "command"],
-            [[s["procedure"], ", ".join(s["separates"]), s["why"], s["command"]]
-             for s in inv.before["next_experiments"]])),
-        ("Diagnose: standard pair", _table(["effect", "held-out error reduction %", "p", "significant"],
-                                           eff_rows(inv.before))),
-        ("Diagnose: all logs", _table(["effect", "held-out error reduction %", "p", "significant"],
-                                      eff_rows(inv.after))),
-    ]
-    plt = _plt()
+    rep = Report(inv.out, "epsrig investigate")
+    rep.section("Result", f"<p>Named: <b>{html.escape(', '.join(inv.named) or 'none')}</b>. On the fresh sweep the "
+                f"rack-force RMS error went from {b['rack_force_rmse']:.1f} N ({html.escape(base_path.name)}) to "
+                f"{a['rack_force_rmse']:.1f} N ({html.escape(fixed_path.name)}): "
+                f"{'it fell' if fell else 'it did not fall'}; eq. (3) alone refitted on all logs gives "
+                f"{p['rack_force_rmse']:.1f} N (what the named effects add on the same data). "
+                f"Took {inv.seconds:.0f} s.</p>")
+    rep.table(["params", "effects", "log", "rack-force RMS (N)", "friction RMSE (Nm)"],
+              [[r["params"], ", ".join(r["effects"]) or "-", r["log"], r["rack_force_rmse"], r["friction_rmse"]]
+               for r in inv.table], "Before / after (fresh sine sweep)")
+    rep.table(["step", "log(s)", "what it showed"], [[e["step"], e["log"], e["showed"]] for e in inv.evidence],
+              "Chain of evidence")
+    rep.table(["procedure", "separates", "why", "command"],
+              [[s["procedure"], ", ".join(s["separates"]), s["why"], s["command"]]
+               for s in inv.before["next_experiments"]], "Experiments suggested on the standard pair")
+    header = ["effect", "held-out error reduction %", "p", "significant"]
+    rep.table(header, eff_rows(inv.before), "Diagnose: standard pair")
+    rep.table(header, eff_rows(inv.after), "Diagnose: all logs")
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 3.5))
     names = [r["name"] for r in inv.after["effects"]]
     red0 = {r["name"]: r["error_reduction"] for r in inv.before["effects"]}
@@ -308,6 +304,6 @@ def write_report(inv: Investigation, base_path: Path, fixed_path: Path) -> Path:
     ax.set_yticks(y, names)
     ax.set_xlabel("held-out error reduction")
     ax.legend()
-    img = save_figure(fig, inv.out, "investigate_effects.png", dpi=90)
-    return _page(inv.out, "epsrig investigate", sections,
-                 [("held-out error reduction per effect, before and after the suggested experiments", *img)])
+    rep.figure(fig, "investigate_effects.png",
+               "held-out error reduction per effect, before and after the suggested experiments", dpi=90)
+    return rep.write()
