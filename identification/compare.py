@@ -316,13 +316,9 @@ def write_report(doc: dict, out_dir: str | Path) -> Path:
     """PNG plots and one self-contained HTML page (images embedded) for a `compare` document:
     summary (before/after) table, regime tables, overlays with the worst windows marked, residual
     against each signal, ACF/CCF."""
-    import matplotlib
+    from .report import Report, pyplot
 
-    from .report import Report
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     rep = Report(out_dir, "Model against measurement", verdict_of(doc))
     rep.table(["log", "params", "T_f RMSE (Nm)", "fit %", "F_r RMSE (N)", "fit %", "max (N)"],
               [[r["log"], r["params"], f"{r['friction_rmse']:.4f}", f"{r['friction_fit_pct']:.1f}",
