@@ -25,7 +25,7 @@ NEED_VARIANT = 19 / 20
 
 def diagnose_case(paths: list[Path], params) -> dict:
     from identification.diagnose import diagnose
-    from identification.effect_fit import prepare_log
+    from identification.effect_data import prepare_log
 
     logs = [prepare_log(p, params) for p in paths]
     t0 = time.perf_counter()

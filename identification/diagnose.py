@@ -40,7 +40,8 @@ from estimator.effects import entries_of, library
 from . import diagnose_stats as st
 from .compare import best_angle_order, regimes, slice_table
 from .diagnose_stats import ALPHA, K_FOLDS, MARGIN
-from .effect_fit import LogData, Problem
+from .effect_data import LogData
+from .effect_fit import Problem
 from .pointer import pointer
 
 KINDS = ("sliding", "zero check")

@@ -36,19 +36,13 @@ from scipy.optimize import lsq_linear, minimize_scalar
 from epsrig.errors import EpsrigError
 from estimator.effects import Effect, entries_of, library
 
-from .effect_data import (  # noqa: F401 - the prepared log, re-exported for the fit's users
-    BLOCK,
+from .effect_data import (
     ECU_DELAY,
     NEEDED,
-    OPTIONAL,
     TRAVEL_MIN,
     LogData,
-    align,
     base_columns,
-    prepare,
     prepare_log,
-    travel_since_reversal,
-    zero_windows,
 )
 
 RIDGE = 1e-4           # relative ridge on the effect parameters (see Problem.solve)

@@ -37,7 +37,8 @@ from scipy import stats
 
 from estimator.effects import entries_of, library
 
-from .effect_fit import BASE_NAMES, LogData, Problem
+from .effect_data import LogData
+from .effect_fit import BASE_NAMES, Problem
 
 AMBIG_ALPHA = 0.05
 #: candidates below this held-out error reduction are not grouped by score (nothing to tell apart)

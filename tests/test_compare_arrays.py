@@ -16,7 +16,8 @@ from estimator.effects import OnlineEffects, effect_terms, library
 from estimator.params import EffectEntry, EpsParams
 from identification import compare as C
 from identification.diagnose import diagnose
-from identification.effect_fit import Problem, fit_effects, prepare
+from identification.effect_data import prepare
+from identification.effect_fit import Problem, fit_effects
 
 P = EpsParams()
 

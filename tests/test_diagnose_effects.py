@@ -24,7 +24,8 @@ from epsrig.config import config_dir
 from estimator.params import load_params
 from identification.compare import compare_one
 from identification.diagnose import diagnose
-from identification.effect_fit import fit_effects, prepare_log
+from identification.effect_data import prepare_log
+from identification.effect_fit import fit_effects
 
 CASES = cases()
 

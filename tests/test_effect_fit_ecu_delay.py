@@ -15,7 +15,7 @@ from epsrig.config import config_dir
 from epsrig.log import LogWriter
 from identification import compare as C
 from identification import effect_fit
-from identification.effect_fit import ECU_DELAY, align, prepare
+from identification.effect_data import ECU_DELAY, align, prepare
 
 D = 0.02  # s, far from the 2 ms default so that the two results differ clearly
 

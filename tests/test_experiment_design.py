@@ -15,7 +15,7 @@ from epsrig.cli import main
 from epsrig.config import config_dir
 from estimator.params import load_params
 from identification import experiment_design as X
-from identification.effect_fit import BLOCK, LogData
+from identification.effect_data import BLOCK, LogData
 
 PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 20.0], "reps": 1,
            "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0}
@@ -127,7 +127,7 @@ def test_lash_test_recovers_the_jump_and_names_nothing_without_lash():
 @pytest.fixture(scope="module")
 def pair(sim_log):
     from identification.diagnose import diagnose
-    from identification.effect_fit import prepare_log
+    from identification.effect_data import prepare_log
 
     P = load_params(config_dir() / "eps.toml")
     logs = [prepare_log(sim_log("preload-id", **PRELOAD), P), prepare_log(sim_log("sine-sweep", **SWEEP), P)]
@@ -156,7 +156,7 @@ def test_standard_pair_reports_what_it_cannot_excite(pair):
 
 
 def test_centre_reversal_names_backlash_by_the_lash_test(pair, sim_log):
-    from identification.effect_fit import prepare_log
+    from identification.effect_data import prepare_log
 
     P, logs, doc = pair
     cr = {"n_cycles": 2, "t_hold": 0.8}
@@ -176,7 +176,7 @@ def test_negative_preloads_separate_a_torque_gain_error_from_kr(sim_log):
     """A 3 % motor torque-constant error against the asymmetric kr+ / kr- of the plant: with one load
     sign the gain column is collinear with kr (undetermined); with both it is fitted within 1 %."""
     from identification.diagnose import diagnose
-    from identification.effect_fit import prepare_log
+    from identification.effect_data import prepare_log
 
     P = load_params(config_dir() / "eps.toml")
     sets = ["rig.sim.mismatch.torque_constant.enabled=true", "rig.sim.mismatch.torque_constant.error=0.03"]

@@ -144,7 +144,8 @@ def _fit_base(pre: str, out: Path):
     from epsrig.commands.fit import base_params, fit_friction_logs, write_params
     from epsrig.errors import EpsrigError
     from estimator.params import load_params
-    from identification.effect_fit import fit_effects, prepare_log
+    from identification.effect_data import prepare_log
+    from identification.effect_fit import fit_effects
 
     say("\n== epsrig fit friction (eq. 3 from the constant-speed windows)")
     p0 = base_params(None)
@@ -162,7 +163,7 @@ def _diagnose(inv: Investigation, paths: list[str], P, rig: str, quick: bool, la
     from epsrig.cli import say
     from identification import experiment_design as X
     from identification.diagnose import diagnose
-    from identification.effect_fit import prepare_log
+    from identification.effect_data import prepare_log
 
     say(f"\n== epsrig diagnose ({label}: {', '.join(Path(p).name for p in paths)})")
     logs = [prepare_log(p, P) for p in paths]
@@ -224,7 +225,8 @@ def _refit(inv: Investigation, P_base):
     from epsrig.cli import say
     from epsrig.commands.fit import write_params
     from estimator.params import load_params
-    from identification.effect_fit import fit_effects, prepare_log
+    from identification.effect_data import prepare_log
+    from identification.effect_fit import fit_effects
 
     path = inv.out / "fixed.toml"
     if not inv.named:
@@ -241,7 +243,8 @@ def _refit(inv: Investigation, P_base):
 
 def _refit_plain(inv: Investigation, P_base):
     """Eq. (3) alone refitted on all logs: what the named effects add on the same data."""
-    from identification.effect_fit import fit_effects, prepare_log
+    from identification.effect_data import prepare_log
+    from identification.effect_fit import fit_effects
 
     return fit_effects([prepare_log(p, P_base) for p in inv.logs], P_base, [])[0]
 
@@ -250,7 +253,7 @@ def _validate(fresh: str, P_base, P_fixed, P_plain) -> list[dict]:
     """Friction and rack-force errors on the fresh sweep: the standard pair's params ("before"), eq. (3)
     refitted on all logs without effects ("all logs, eq. 3") and with the named ones ("after")."""
     from identification.compare import compare_one
-    from identification.effect_fit import prepare_log
+    from identification.effect_data import prepare_log
 
     lg = prepare_log(fresh, P_base)
     rows = []
