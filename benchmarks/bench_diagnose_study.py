@@ -2,7 +2,7 @@
 mismatch world on (named right), for the direction-dependent friction (none, pointer at F_r) and for
 the three pairs (both named).
 
-Logs come from `benchmarks.study_worlds` (full protocol rig, fixed seeds), cached under
+Logs come from `benchmarks.study_worlds` (signal-level simulated rig, fixed seeds), cached under
 $EPSRIG_STUDY_LOGS (default: a folder in the system temp dir), so a second run only diagnoses.
 `--quick`: 2 seeds per variant. Details per case go to $EPSRIG_STUDY_OUT (JSON) when set.
 """
@@ -24,19 +24,28 @@ NEED_VARIANT = 19 / 20
 
 
 def diagnose_case(paths: list[Path], params) -> dict:
+    """What `epsrig diagnose` decides on these logs: the forward selection and the lash test
+    (`experiment_design.named`)."""
+    from identification import experiment_design
     from identification.diagnose import diagnose
     from identification.effect_data import prepare_log
 
     logs = [prepare_log(p, params) for p in paths]
     t0 = time.perf_counter()
     doc = diagnose(logs, params)
+    doc.update(experiment_design.advise(doc, logs, params))
+    named = experiment_design.named(doc)
     pt = doc.get("pointer") or {}
-    return {"verdict": doc["verdict"], "named": doc["effects_named"], "seconds": time.perf_counter() - t0,
+    return {"verdict": named[0] if named else "none", "named": named, "seconds": time.perf_counter() - t0,
             "top_signal": (pt.get("ranking") or [{}])[0].get("signal"),
-            "best": [(r["name"], round(r["error_reduction"], 3), r["why_not"]) for r in doc["effects"][:3]]}
+            "best": [(r["name"], round(r["error_reduction"], 3), round(r["p_value"], 5), r["why_not"])
+                     for r in doc["effects"][:3]]}
 
 
 def hit(key: str, case: Case, res: dict) -> bool:
+    """Right: verdict none (and the pointer at the load's sign for the direction-dependent friction);
+    one hidden effect: it is named first; a pair: both are named. `exact` (in the rows) also asks
+    that nothing else is named."""
     if key == "variant:quadrant_friction":
         return res["verdict"] == "none" and res["top_signal"] in ("F_r", "sign(F_r)")
     if not case.expect:
@@ -64,10 +73,13 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
             res = diagnose_case(case_logs(key, case, s, root), params)
             res["seed"] = s
             res["hit"] = hit(key, case, res)
+            res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)
             rows.append(res)
-            print(key, s, res["verdict"], res["named"], res["top_signal"], res["hit"], flush=True)
+            print(key, s, res["verdict"], res["named"], res["top_signal"], res["hit"], res["exact"], res["best"][:2],
+                  flush=True)
         if rows:
-            out[key] = {"hits": sum(r["hit"] for r in rows), "of": len(rows), "runs": rows}
+            out[key] = {"hits": sum(r["hit"] for r in rows), "exact": sum(r["exact"] for r in rows), "of": len(rows),
+                        "runs": rows}
     return out
 
 
@@ -92,4 +104,4 @@ if __name__ == "__main__":  # evaluate the logs made so far: python -m benchmark
     import sys
 
     r = study(Path(sys.argv[1]), SEEDS_FULL, sys.argv[2] if len(sys.argv) > 2 else "", existing=True)
-    print(json.dumps({k: (v["hits"], v["of"]) for k, v in r.items()}))
+    print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))

@@ -16,9 +16,12 @@ from pathlib import Path
 
 from rig.sim.mismatch_config import MISMATCH_NAMES
 
-PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1,
-           "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0}
-SWEEP = {"T_sweep": 8.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5}
+#: what a lab engineer runs first: the preload-id grid at three preloads and the paper's five speeds
+#: (one repetition, ~1.3 min of rig time) and the default 30 s sweep. Shorter runs leave the
+#: diagnosis too few independent samples to name an effect against the mismatch world's structure
+#: (measured: with a 3 x 2 grid and an 8 s sweep 3 of 9 effects were named, 6 of 9 with these).
+PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 10.0, 20.0, 40.0], "reps": 1}
+SWEEP: dict = {}
 #: the separating experiment for the Stribeck rise: closed-loop speed control below 5 rad/s
 LOW_SPEED = {"preloads": [0.0, 2000.0], "omega_rot": [0.5, 1.0, 2.0, 4.0], "t_measure": 0.6,
              "t_return": 1.0}
@@ -51,7 +54,8 @@ EFFECT_SETS: dict[str, tuple[tuple[str, ...], dict, tuple]] = {
     "load_quadratic": ((f"{E}.load_quadratic.enabled=true",), {}, ()),
     "inertia_error": ((f"{E}.inertia_error.enabled=true",), {}, ()),
     # the 2-mass reduction has no tie-rod joint, so no lash: the rest of the mismatch world stays on
-    "backlash": ((f"{E}.backlash.enabled=true", f"{M}.two_mass.enabled=false"), {}, ()),
+    "backlash": ((f"{E}.backlash.enabled=true", f"{M}.two_mass.enabled=false"), {},
+                 (("centre-reversal", {}),)),
     "torque_offset": ((f"{E}.torque_offset.enabled=true",), {}, ()),
 }
 PAIRS = (("inertia_error", "rotor_angle_ripple"), ("signal_delay", "friction_drift"),

@@ -42,6 +42,8 @@ from .compare import best_angle_order, regimes, slice_table
 from .diagnose_stats import ALPHA, K_FOLDS, MARGIN
 from .effect_data import LogData
 from .effect_fit import Problem
+from .load_direction import LOAD_DIRECTION, both_load_signs
+from .load_direction import NAME as LOAD_DIR
 from .pointer import pointer
 
 KINDS = ("sliding", "zero check")
@@ -178,9 +180,11 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: in
 
     M = max(sum(len(kinds_of(c)) for c in cands), 1)
     rows = []
+    group = prob.log_id * len(KINDS) + prob.kind
     for c in cands:
-        _, sse1, _ = cv_model(prob, keep + [c], f, train, k)
-        by = {KINDS[g]: st.score(sse0[g], sse1[g], cnt[g], n_train, margin) for g in kinds_of(c)}
+        e1, sse1, _ = cv_model(prob, keep + [c], f, train, k)
+        by = {KINDS[g]: st.score(sse0[g], sse1[g], cnt[g], n_train, margin, e0[prob.kind == g],
+                                 e1[prob.kind == g], group[prob.kind == g]) for g in kinds_of(c)}
         for sc in by.values():
             sc["passes_test"] = bool(sc["p_value"] < alpha / M)
         ev = max(by, key=lambda g: (by[g]["passes_test"], by[g]["error_reduction"])) if by else KINDS[0]
@@ -232,15 +236,24 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
     lib = library(files)
     cands = [c for c in (candidates or list(lib)) if c not in keep]
-    prob = Problem(logs, dict(lib))  # its own dict: the physics-free competitors join it
+    prob = Problem(logs, {**lib, LOAD_DIR: LOAD_DIRECTION})  # its own dict: the competitors join it
     ns = prob.n_slide
-    base_fit = prob.fit(keep)
+    # the load-direction term joins the baseline when both load signs were seen (load_direction.py)
+    base = keep + ([LOAD_DIR] if both_load_signs(prob.logs) else [])
+    base_fit = prob.fit(base)
     r_in = prob.residual(base_fit)
     gap, tau = st.correlation_length(r_in[:ns], prob.t[:ns], prob.log_id[:ns])
     tr = st.folds(prob.t, prob.log_id, prob.kind, k, gap)
+    load_dir = None
+    if base != keep:
+        ld_rows, e_params, _ = _test_candidates(prob, keep, [LOAD_DIR], tr, k, alpha, margin, tau, prob.lib)
+        load_dir = {kk: ld_rows[0][kk] for kk in ("significant", "p_value", "rms_removed", "error_reduction",
+                                                 "params", "why_not")}
+    else:
+        e_params = cv_model(prob, keep, tr[0], tr[1], k)[0]
     named: list[str] = []
     steps = []
-    rows, e0, M = _test_candidates(prob, keep, cands, tr, k, alpha, margin, tau, lib)
+    rows, e0, M = _test_candidates(prob, base, cands, tr, k, alpha, margin, tau, lib)
     first_rows, first_e0 = rows, e0
     while rows and rows[0]["significant"] and len(named) < max_effects:
         named.append(rows[0]["name"])
@@ -248,7 +261,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         rest = [c for c in cands if c not in named]
         if not rest or len(named) >= max_effects:
             break
-        rows, _, M = _test_candidates(prob, keep + named, rest, tr, k, alpha, margin, tau, lib)
+        rows, _, M = _test_candidates(prob, base + named, rest, tr, k, alpha, margin, tau, lib)
         steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
                              for r in rows[:3]]
     verdict = named[0] if named else "none"
@@ -259,7 +272,9 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     e0 = first_e0
     y = prob.y[:ns]
     rmse0 = float(np.sqrt(np.nansum(e0[:ns] ** 2) / max(np.isfinite(e0[:ns]).sum(), 1)))
-    srank = rank_signals(prob, np.nan_to_num(e0[:ns]), f[:ns], k)
+    # signals and the pointer see the residual of the params' own model structure (without the
+    # load-direction term), so a load-direction dependence is still pointed at
+    srank = rank_signals(prob, np.nan_to_num(e_params[:ns]), f[:ns], k)
     where = _where(prob, e0[:ns])
     sd = float(np.std(y))
     rest = None
@@ -270,13 +285,14 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
                 "rmse": float(np.sqrt(np.nansum(e0[ns:] ** 2) / max(np.isfinite(e0[ns:]).sum(), 1)))}
     doc = {
         "baseline": {"rmse": rmse0, "rmse_rel_std": rmse0 / sd if sd > 0 else math.nan,
-                     "rmse_in_sample": base_fit.rmse, "effects": keep,
+                     "rmse_in_sample": base_fit.rmse, "effects": base,
                      "params": {kk: base_fit.values[kk] for kk in base_fit.values},
                      "zero_check": rest},
         "effects": rows,
         "signals": srank,
         "verdict": verdict,
         "effects_named": named,
+        "load_direction": load_dir,
         "selection": steps,
         "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest),
         "test": {"method": "blocked CV in time with a gap of the residual's correlation length, one-sided "
@@ -289,7 +305,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
                  "zero_check_blocks": int(len(prob.y) - ns)},
     }
     if verdict == "none":
-        doc["pointer"] = pointer(prob, e0[:ns], srank)
+        doc["pointer"] = pointer(prob, e_params[:ns], srank)
     doc["_residual"] = {"t": prob.t[:ns], "log_id": prob.log_id[:ns], "e": e0[:ns], "y": y}
     return doc
 

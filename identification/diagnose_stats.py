@@ -47,6 +47,8 @@ from estimator.effects import Effect, Param
 MARGIN = 0.5e-3        # Nm   half the resolution of the reported motor torque (see docstring)
 ALPHA = 0.05
 K_FOLDS = 10
+BATCH_TAU = 5          # batch length of the significance test, in integrated autocorrelation times
+MIN_BATCHES = 10       # fewer batches than this: the batches are shortened to give this many
 #: input signal of an effect -> the derived signal its physics-free competitor is binned in
 BASIS_SIGNAL = {"omega_rot": "abs_omega"}
 
@@ -118,18 +120,70 @@ def corrected_t(d: np.ndarray, n_test: float, n_train: float, margin: float) -> 
     return t, float(stats.t.sf(t, K - 1))
 
 
-def score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray, n_train: float, margin: float = MARGIN) -> dict:
-    """Held-out comparison of one (candidate, kind) from per-fold SSE and counts."""
+def _tau_int(x: np.ndarray, max_lag: int = 2000) -> float:
+    """Integrated autocorrelation time 1 + 2 sum rho_k over the initial positive sequence, >= 1."""
+    x = x - x.mean()
+    n = len(x)
+    if n < 4:
+        return 1.0
+    L = min(max_lag, n // 4)
+    f = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[: L + 1]
+    if acf[0] <= 0:
+        return 1.0
+    rho = acf[1:] / acf[0]
+    neg = np.nonzero(rho <= 0)[0]
+    return max(1.0, 1.0 + 2.0 * float(rho[: neg[0] if len(neg) else L].sum()))
+
+
+def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float) -> dict:
+    """One-sided test of H0: RMS(e0) - RMS(e1) <= margin on per-row held-out residuals (module
+    docstring, "Test"): batch means of the linearised loss difference g = e0^2/(2 R0) - e1^2/(2 R1),
+    batches of BATCH_TAU integrated autocorrelation times of g within each group (log and kind)."""
+    ok = np.isfinite(e0) & np.isfinite(e1)
+    e0, e1, group = e0[ok], e1[ok], group[ok]
+    n = len(e0)
+    if n < 4:
+        return {"t": 0.0, "p_value": 1.0, "batches": 0, "batch_rows": 0, "tau_rows": 1.0}
+    R0, R1 = math.sqrt(float(e0 @ e0) / n), math.sqrt(float(e1 @ e1) / n)
+    g = e0 ** 2 / (2 * max(R0, 1e-12)) - e1 ** 2 / (2 * max(R1, 1e-12))
+    parts = [g[group == i] for i in np.unique(group)]
+    w = [len(x) for x in parts]
+    tau = float(np.average([_tau_int(x) for x in parts], weights=w))
+    b = max(1, int(math.ceil(BATCH_TAU * tau)))
+    means = np.concatenate([x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts])
+    nb = len(means)
+    if nb < MIN_BATCHES:  # too few batches for a variance: fall back to MIN_BATCHES shorter ones
+        b = max(1, n // MIN_BATCHES)
+        means = np.concatenate([x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b])
+        nb = len(means)
+    if nb < 2:
+        return {"t": 0.0, "p_value": 1.0, "batches": nb, "batch_rows": b, "tau_rows": tau}
+    se = math.sqrt(float(np.var(means, ddof=1)) / nb)
+    diff = (R0 - R1) - margin
+    t = diff / se if se > 0 else (math.inf if diff > 0 else -math.inf)
+    return {"t": float(t), "p_value": float(stats.t.sf(t, nb - 1)), "batches": int(nb), "batch_rows": int(b),
+            "tau_rows": tau}
+
+
+def score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray, n_train: float, margin: float = MARGIN,
+          e0: np.ndarray | None = None, e1: np.ndarray | None = None, group: np.ndarray | None = None) -> dict:
+    """Held-out comparison of one (candidate, kind) from per-fold SSE and counts; with the per-row
+    held-out residuals `e0`, `e1` (and their `group`, log and kind) the p-value is the batch-means
+    test's (`batch_test`), else the fold-level corrected t-test's (`corrected_t`)."""
     used = cnt > 0
     r0 = np.sqrt(sse0[used] / cnt[used])
     r1 = np.sqrt(sse1[used] / cnt[used])
     d = r0 - r1
     n = cnt.sum()
-    tstat, p = corrected_t(d, float(np.mean(cnt[used])) if used.any() else 0.0, n_train, margin)
+    t_f, p_f = corrected_t(d, float(np.mean(cnt[used])) if used.any() else 0.0, n_train, margin)
+    bt = batch_test(e0, e1, group, margin) if e0 is not None else None
     red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
     rmse0 = math.sqrt(sse0.sum() / n) if n else 0.0
     rmse1 = math.sqrt(sse1.sum() / n) if n else math.nan
-    return {"error_reduction": float(red), "p_value": p, "t": tstat, "folds_improved": int((d > 0).sum()),
+    return {"error_reduction": float(red), "p_value": bt["p_value"] if bt else p_f, "t": bt["t"] if bt else t_f,
+            "batches": bt["batches"] if bt else 0, "batch_rows": bt["batch_rows"] if bt else 0,
+            "t_folds": t_f, "p_folds": p_f, "folds_improved": int((d > 0).sum()),
             "folds": int(len(d)), "rms_removed": float(rmse0 - rmse1) if n else 0.0,
             "rmse_heldout": float(rmse1), "rmse_baseline": float(rmse0), "blocks": int(n),
             "fold_sse": [float(v) for v in sse1]}

@@ -10,10 +10,21 @@ rig settling) the samples of that step count when the low-passed speed stays bel
 
 95 % intervals: chi-square on the effective sample count n / tau_int (tau_int: the integrated
 autocorrelation time of the noise; a coloured ECU speed estimate carries fewer independent samples).
+
+The speed's weight. The rest value is the noise of omega_rot, but not its information: an ECU that
+computes the speed from the resolver angle (differentiated and filtered) gives a speed error that is
+coloured and correlated with the angle's, which a filter with diagonal R counts twice, and the angle
+the log carries is often quantised coarser than the one the ECU differentiated, so the relation
+cannot be seen at rest. `sigma_omega_from_sweep` therefore chooses the speed's weight where it
+matters: the estimator runs over the dynamic part of the logs (the sweep) with sigma_omega = the rest
+value times each of SPEED_FACTORS, and the factor with the lowest rack-force RMS error against the
+load cell is kept, a larger factor only if it lowers that error by more than SPEED_GAIN_MIN (so a
+rig whose speed noise is what R assumes keeps its rest value).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +36,8 @@ from .measured import IdentLog
 REST_LEAD = 0.1        # s      rest samples count from this long after the settle step starts
 REST_OMEGA = 0.5       # rad/s  ... while the mean |omega_rot| over 50 ms stays below this
 MIN_REST = 0.2         # s      shortest rest that gives an estimate
+SPEED_FACTORS = (1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)  # sigma_omega candidates / rest value
+SPEED_GAIN_MIN = 0.02  #        relative error reduction a larger sigma_omega must bring
 
 
 @dataclass
@@ -83,3 +96,39 @@ def fit_sensor_noise(logs: list[IdentLog]) -> NoiseFit | None:
     if not s_p > 0:
         notes.append("sensor noise: phi_rot does not change at rest (below one LSB); sigma_phi kept")
     return NoiseFit(s_w, s_p, {"sigma_omega": ci_w, "sigma_phi": ci_p}, int(len(w)), notes)
+
+
+def sigma_omega_from_sweep(paths: list[str], params, sigma_rest: float) -> tuple[float, dict[float, float]]:
+    """(sigma_omega, {factor: rack-force RMS error in N}) on the dynamic part of the logs (module
+    docstring), with `params` (their other settings) and no output lead."""
+    from epsrig.log import LogReader
+    from estimator.effects import estimate_with_effects, log_effect_signals
+
+    from .lugre_fit import dynamic_t_range
+
+    recs = []
+    for path in paths:
+        r = LogReader(path)
+        sig = log_effect_signals(r)
+        if "F_r" not in sig or "phi_rot" not in sig:
+            continue
+        t = sig["t"]
+        rng = dynamic_t_range(r.events) or (t[0], t[-1])
+        recs.append((sig, (t >= rng[0]) & (t <= rng[1]), 1.0 / float(np.median(np.diff(t)))))
+    if not recs:
+        return sigma_rest, {}
+    err: dict[float, float] = {}
+    for f in SPEED_FACTORS:
+        est = params.estimator.model_copy(update={"sigma_omega": f * sigma_rest, "output_lead": 0.0})
+        p = params.model_copy(update={"estimator": est})
+        sse = n = 0.0
+        for sig, m, fs in recs:
+            e = (np.asarray(estimate_with_effects(p, sig, fs=fs)["F_r_hat"], float) - sig["F_r"])[m]
+            e = e[np.isfinite(e)]
+            sse, n = sse + float(e @ e), n + len(e)
+        err[f] = math.sqrt(sse / n) if n else math.inf
+    best = 1.0
+    for f in SPEED_FACTORS[1:]:
+        if err[f] < (1.0 - SPEED_GAIN_MIN) * err[best]:
+            best = f
+    return best * sigma_rest, err

@@ -179,7 +179,7 @@ def test_quadrant_friction_level_depends_on_the_sign_of_the_load():
 def test_friction_truth_is_not_table_2(omega_sw):
     """Steady sliding with the alternative truth: T_f = k0 + kw |w|^n + kr |F| + rise exp(-|w/w_s|^delta)
     + sigma2 w (eq. 2d at steady state), and it differs from the Table 2 level by more than 10 %."""
-    cfg = _cfg(friction_truth={})
+    cfg = _cfg(friction_truth={"stribeck_rise": 0.03})  # the rise is off by default; exercise it
     ft = cfg.mismatch.friction_truth
     s = _slide(cfg, omega_sw, 0.0)
     w = s["omega_f"]

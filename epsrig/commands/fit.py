@@ -392,7 +392,7 @@ def rig_estimator_settings(logs, params, notes: list[str]) -> tuple[dict, dict, 
     Returns ([estimator] updates, JSON doc entries, [fit] records, text lines); what cannot be
     identified is left as it is, with a note."""
     from identification.output_lead import lead_from_logs
-    from identification.sensor_noise import fit_sensor_noise
+    from identification.sensor_noise import fit_sensor_noise, sigma_omega_from_sweep
 
     upd, doc, rec, lines = {}, {}, {}, []
     noise = fit_sensor_noise(logs)
@@ -406,6 +406,16 @@ def rig_estimator_settings(logs, params, notes: list[str]) -> tuple[dict, dict, 
                                "method": "std at rest before the measure step, chi-square CI"}
         lines += [f"  {k:12s} = {v:.3g}  95 % CI [{noise.ci95[k][0]:.3g}, {noise.ci95[k][1]:.3g}] (at rest)"
                   for k, v in upd.items()]
+        if "sigma_omega" in upd:  # the speed's weight in the gain, chosen against the load cell
+            s_w, errs = sigma_omega_from_sweep([lg.path for lg in logs], params.model_copy(
+                update={"estimator": params.estimator.model_copy(update=upd)}), upd["sigma_omega"])
+            if errs:
+                f = s_w / upd["sigma_omega"]
+                upd["sigma_omega"] = s_w
+                doc["sensor_noise"]["sigma_omega_factor"] = {"chosen": f, "rmse_N": {str(k): v for k, v in errs.items()}}
+                rec["sensor_noise"]["sigma_omega_factor"] = f
+                lines.append(f"  sigma_omega  = {s_w:.3g} ({f:g} x the rest value: rack-force RMS on the sweep "
+                             + ", ".join(f"{k:g}x {v:.1f} N" for k, v in errs.items()) + ")")
     try:  # the lag of the ECU signals behind the load cell, as the output lead
         lead = lead_from_logs([lg.path for lg in logs], params.model_copy(
             update={"estimator": params.estimator.model_copy(update=upd)}))

@@ -94,7 +94,7 @@ class FrictionTruth(Section):
     """Friction truth values other than Table 2, with a shape eq. (3) and the estimator's LuGre do not
     have: T_fs = k0 + kw |omega|^viscous_exponent + kr |F| + rise exp(-|omega/omega_s|^delta) per
     direction of omega (omega in rad/s; the viscous term is kw * 1 rad/s * |omega / 1 rad/s|^n, so kw
-    keeps its unit), LuGre with constant sigma1 (omega_sigma1 very large) and sigma2 > 0.
+    keeps its unit; the rise is off by default), LuGre with constant sigma1 (omega_sigma1 very large) and sigma2 > 0.
     Replaces `[sim.friction]` numbers when enabled (`[sim.friction] enabled = false` still removes
     friction)."""
 
@@ -106,7 +106,9 @@ class FrictionTruth(Section):
     kr_pos: Q("Nm/N", ge=0) = 3.5e-5
     kr_neg: Q("Nm/N", ge=0) = 6.0e-5
     viscous_exponent: Q("1", gt=0, le=2) = 0.6   # grease shear thinning: sub-linear viscous rise
-    stribeck_rise: Q("Nm", ge=0) = 0.03          # breakaway above the Coulomb level
+    # breakaway above the Coulomb level; 0 by default: a low-speed rise is the hidden `stribeck`
+    # effect's job (a library shape), and this variant must stay outside what the library models
+    stribeck_rise: Q("Nm", ge=0) = 0.0
     stribeck_omega: Q("rad/s", gt=0) = 5.0
     stribeck_delta: Q("1", gt=0, le=4) = 1.0     # exponential (delta = 1) instead of Gaussian decay
     sigma0: Q("Nm/rad", gt=0) = 2.0

@@ -1,0 +1,54 @@
+"""The friction's dependence on the direction of the load, as part of the diagnosis baseline.
+
+Eq. (3) has a load term kr |F| per direction of speed: the same for a rack force pushing and pulling.
+A real steering gear often differs between the two (the rack is pressed into its yoke for one sign
+of the force; the nut's load flank changes), and an error of the motor torque constant shows the
+same way: the EPS motor's share of the torque balance has the sign of F, so a gain error g adds
+g T_em ~ g' F, a term odd in F. Both are the 4-quadrant friction map (sign omega x sign F).
+
+When the logs hold sliding at both load signs, the diagnosis fits this term with the baseline
+(`LOAD_DIRECTION`: extra load coefficients for F < 0, per direction of speed), so structure of this
+kind, which no library effect models, does not hide the effects that are tested against the
+baseline. Whether the term is needed is tested like a candidate (`diagnose` reports it as
+`load_direction`); the fix is a 4-quadrant fit of `fit friction` on a preload-id run with both
+preload signs, not a library effect. Signals and the pointer are ranked on the residual of the
+baseline without it, so the structure is still pointed at (sign(F_r)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimator.effects import Effect, Param
+
+NAME = "load_direction"
+#: sliding rows (blocks of effect_data.BLOCK samples) of each load sign, |F_r| > F_MIN, that make the
+#: term identifiable: 100 blocks = 0.8 s of sliding at 1 kHz
+MIN_ROWS = 100
+F_MIN = 100.0  # N
+
+
+def _columns(sig, nl):
+    neg = (np.nan_to_num(np.asarray(sig["F_r"], float)) < 0.0).astype(float)
+    return {"dkr_pos": sig["u_pos"] * sig["abs_F"] * neg, "dkr_neg": sig["u_neg"] * sig["abs_F"] * neg}
+
+
+LOAD_DIRECTION = Effect(
+    name=NAME,
+    summary="load term of eq. (3) per sign of the rack force (4-quadrant friction, torque-gain error)",
+    doc=__doc__.split("\n\n")[1],
+    equation="T_extra = (u+ dkr_pos + u- dkr_neg) |F_r| [F_r < 0]",
+    params=[Param("dkr_pos", "Nm/N", 0.0, doc="extra load coefficient for F_r < 0, omega_rot >= 0"),
+            Param("dkr_neg", "Nm/N", 0.0, doc="extra load coefficient for F_r < 0, omega_rot < 0")],
+    uses=("F_r", "omega_rot"),
+    hint="the friction's load term differs between pushing and pulling rack forces",
+    columns_fn=_columns,
+)
+
+
+def both_load_signs(logs) -> bool:
+    """True when the sliding rows of the logs have both signs of F_r (at least MIN_ROWS each with
+    |F_r| > F_MIN): only then is the term identifiable."""
+    F = np.concatenate([np.asarray(lg.agg(lg.sig["F_r"]), float) for lg in logs if len(lg.y)])
+    F = F[np.isfinite(F)]
+    return bool(np.sum(F < -F_MIN) >= MIN_ROWS and np.sum(F > F_MIN) >= MIN_ROWS)
