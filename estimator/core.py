@@ -6,9 +6,10 @@ Per sample k (signals as read at tick k):
  1. time synchronisation: T_sen, T_em are delayed by `delay_torque`, omega_rot, phi_rot by
     `delay_speed` (ring buffer, linear interpolation for fractional samples) so that torque and speed
     refer to the same instant (the paper's sync block);
- 2. T_1m = T_em + (i_pi/i_APA) T_sen (eq. 1a);
+ 2. T_1m = T_em_gain T_em + (i_pi/i_APA) T_sen (eq. 1a; T_em_gain = 1 + the motor's torque-gain
+    error, identified by `fit friction` from preloads of both signs, 1 by default);
  3. acceleration: first-order low-pass (accel_cutoff) of the numerical derivative of omega_rot (eq. 4);
- 4. friction model (eq. 2, T_fs from eq. 3 or the 2Q map) driven by the dead-zoned speed
+ 4. friction model (eq. 2, T_fs from eq. 3 or the 2Q/4Q map) driven by the dead-zoned speed
     (|omega_rot| < dead_zone -> 0: the bristle state z does not drift on speed noise at standstill);
     the load in T_fs is the previous rack-force estimate (or the measured F_r in friction mode);
  5. standstill limiter eq. (4): if |omega_rot| < SP_A and |domega_rot| < SP_B:
@@ -62,7 +63,8 @@ C_DZA = 23         # half width of the creep play on the angle inside the dead z
 C_WSRC = 22        # speed of the friction path: 0 measured omega_rot, 1 observer omega, 2 observer angle rate
 C_DWELL = 24       # standstill dwell (samples): the eq. (4) window must hold this long before the limiter acts
 C_FREEZE = 25      # 1: bristles frozen (no creep play) while the debounced standstill holds
-C_AD = 26          # 16 entries, row-major A_d (4 x 4)
+C_KTEM = 26        # T_em_gain: motor torque applied per reported T_em (eq. 1a)
+C_AD = 27          # 16 entries, row-major A_d (4 x 4)
 C_BD = C_AD + 16   # 4
 C_K = C_BD + 4     # 8, row-major K (4 x 2)
 C_FP = C_K + 8     # FP_LEN
@@ -155,7 +157,7 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
     ph = (1.0 - ws) * st[S_RING + 3 * NRING + ia] + ws * st[S_RING + 3 * NRING + ib]
 
     # 2. eq. (1a)
-    T1m = Te + (cfg[C_IPI] / i_APA) * Ts
+    T1m = cfg[C_KTEM] * Te + (cfg[C_IPI] / i_APA) * Ts
     init = st[S_INIT] < 0.5
     if init:
         st[S_PHI] = ph
@@ -340,14 +342,14 @@ def _run(st, cfg, T_sen, T_em, omega, phi, T_extra, F_meas, out):
 
 @njit(cache=True)
 def _t_fs_map_cfg(cfg, omega, F, k0p, k0n):
-    """T_fs from the 2Q map stored in cfg (only called when a map is in use)."""
+    """T_fs from the 2Q/4Q map stored in cfg (only called when a map is in use)."""
     fp, om_grid, F_grid, T_pos, T_neg = cfg_views(cfg)
     return t_fs(omega, F, fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg)
 
 
 @njit(cache=True)
 def cfg_views(cfg):
-    """(fp, om_grid, F_grid, T_pos, T_neg): views of the friction vector and the 2Q map in cfg."""
+    """(fp, om_grid, F_grid, T_pos, T_neg): views of the friction vector and the map in cfg."""
     fp = cfg[C_FP:C_FP + FP_LEN]
     n_om = int(cfg[C_MAP])
     n_F = int(cfg[C_MAP + 1])
@@ -421,6 +423,7 @@ def build_config(params, fs: float | None = None, fc: bool = True, mode: str = "
     head[C_IPA] = me.i_APA
     head[C_IPI] = me.i_pi
     head[C_J] = me.J_1m
+    head[C_KTEM] = me.T_em_gain
     head[C_DLY_T] = s.delay_torque * fs
     head[C_DLY_S] = s.delay_speed * fs
     head[C_ADAPT] = 1.0 if (ad.enable if adapt is None else adapt) else 0.0

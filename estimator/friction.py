@@ -6,13 +6,18 @@ whole-log run and identification (`fit lugre` fits sigma0, sigma1_0, omega_sigma
 minimisation through `lugre_run` / `lugre_kernel`).
 
 Packed friction vector `fp` (float64[FP_LEN], built by `friction_vector`):
-    [k0_pos, k0_neg, kw_pos, kw_neg, kr_pos, kr_neg, sigma0, sigma1_0, omega_sigma1, sigma2, use_map]
-2Q map arrays (built by `friction_maps`): `om_grid` (n,), `F_grid` (m,), `T_pos`, `T_neg` (n, m):
-magnitudes of T_fs at |omega_rot| x |F_r| for omega_rot >= 0 / < 0; bilinear interpolation inside
-the grid. Outside it the map continues with eq. (3) of the same direction: below the grid's first
-point with the eq. (3) slopes from the edge value, beyond its last point blending from the edge value
-into eq. (3) over one grid cell (a sweep faster than the preload grid follows eq. 3, never a level
-held flat at the last grid speed; see `t_fs_map`).
+    [k0_pos, k0_neg, kw_pos, kw_neg, kr_pos, kr_neg, sigma0, sigma1_0, omega_sigma1, sigma2, use_map,
+     k0_q1, kw_q1, kr_q1, ..., k0_q4, kw_q4, kr_q4]
+Map arrays (built by `friction_maps`): `om_grid` (n,), `F_grid` (m,), `T_pos`, `T_neg` (n, m):
+magnitudes of T_fs at |omega_rot| x F for omega_rot >= 0 / < 0; bilinear interpolation inside
+the grid. 2Q map (the paper's): F = |F_r|, every grid entry >= 0. 4Q map: the grid has negative
+entries and F is the signed F_r, so the level may differ with the load direction (a grid that
+starts below zero is the whole marker: no flag, no extra array, the lookup stays one bilinear).
+Outside the grid the map continues with eq. (3) of its direction (2Q) or quadrant (4Q, the fp
+entries from FP_Q): below the grid's first point with the eq. (3) slopes from the edge value
+(4Q: beyond the most negative load it fades like beyond the largest), beyond its last point
+blending from the edge value into eq. (3) over one grid cell (a sweep faster than the preload grid
+follows eq. 3, never a level held flat at the last grid speed; see `t_fs_map`).
 
 Bristle update (eq. 2a) for a speed omega held constant over one step dt is solved exactly:
     a = |omega| sigma0 / T_fs,  z_ss = omega / a = sign(omega) T_fs / sigma0,
@@ -33,7 +38,9 @@ from numba import njit
 # indices of the packed friction vector
 FP_K0P, FP_K0N, FP_KWP, FP_KWN, FP_KRP, FP_KRN = 0, 1, 2, 3, 4, 5
 FP_S0, FP_S10, FP_WS1, FP_S2, FP_USE_MAP = 6, 7, 8, 9, 10
-FP_LEN = 11
+FP_Q = 11          # 12 entries: (k0, kw, kr) of q1, q2, q3, q4, the continuation of a 4Q map
+FP_LEN = FP_Q + 12
+QUADRANTS = ("q1", "q2", "q3", "q4")
 FP_NAMES = ("k0_pos", "k0_neg", "kw_pos", "kw_neg", "kr_pos", "kr_neg",
             "sigma0", "sigma1_0", "omega_sigma1", "sigma2")
 
@@ -86,51 +93,61 @@ def t_fs_linear(omega, F, k0p, k0n, kwp, kwn, krp, krn):
 
 
 @njit(cache=True, inline="always")
-def _edge(x, grid):
-    """(x clamped to the grid, weight of the map's offset from eq. 3 at x): 1 inside and below the
-    grid, falling linearly to 0 over the last cell width beyond it (a one-point grid: 1)."""
+def _edge(x, grid, fade_below):
+    """(x clamped to the grid, weight of the map's offset from eq. 3 at x): 1 inside the grid,
+    falling linearly to 0 over the last cell width beyond it (a one-point grid: 1); below the grid 1,
+    or (`fade_below`, the signed load axis of a 4Q map) falling over the first cell width."""
     n = grid.shape[0]
-    hi = grid[n - 1]
-    if x <= hi:
-        return max(x, grid[0]), 1.0
-    if n == 1:
-        return hi, 1.0
+    lo, hi = grid[0], grid[n - 1]
+    if lo <= x <= hi or n == 1:
+        return min(max(x, lo), hi), 1.0
+    if x < lo:
+        if not fade_below:
+            return lo, 1.0
+        width = grid[1] - lo
+        w = 1.0 - (lo - x) / width if width > 0.0 else 0.0
+        return lo, w if w > 0.0 else 0.0
     width = hi - grid[n - 2]
     w = 1.0 - (x - hi) / width if width > 0.0 else 0.0
     return hi, w if w > 0.0 else 0.0
 
 
 @njit(cache=True)
-def t_fs_map(aw, aF, om_grid, F_grid, T, k0, kw, kr):
-    """T_fs magnitude from one direction's map at |omega| = aw, |F| = aF (no floor, no adaptation):
-    bilinear inside the grid; outside it eq. (3) of that direction (k0, kw, kr) plus the map's
-    offset from eq. (3) at the nearest grid point, that offset weighted by `_edge` (kept below the
-    grid, faded out over one cell beyond it)."""
-    awc, wx = _edge(aw, om_grid)
-    aFc, wy = _edge(aF, F_grid)
-    if awc == aw and aFc == aF:
-        return bilinear(aw, aF, om_grid, F_grid, T)
-    off = bilinear(awc, aFc, om_grid, F_grid, T) - (k0 + kw * awc + kr * aFc)
-    return k0 + kw * aw + kr * aF + wx * wy * off
+def t_fs_map(aw, F, om_grid, F_grid, T, k0, kw, kr):
+    """T_fs magnitude from one direction's map at |omega| = aw and load F (|F_r| for a 2Q map, the
+    signed F_r for a 4Q one; no floor, no adaptation): bilinear inside the grid; outside it eq. (3)
+    (k0, kw, kr of the direction or quadrant) plus the map's offset from eq. (3) at the nearest grid
+    point, that offset weighted by `_edge` (kept below the grid, faded out over one cell beyond it)."""
+    signed = F_grid[0] < 0.0
+    awc, wx = _edge(aw, om_grid, False)
+    Fc, wy = _edge(F, F_grid, signed)
+    if awc == aw and Fc == F:
+        return bilinear(aw, F, om_grid, F_grid, T)
+    off = bilinear(awc, Fc, om_grid, F_grid, T) - (k0 + kw * awc + kr * abs(Fc))
+    return k0 + kw * aw + kr * abs(F) + wx * wy * off
 
 
 @njit(cache=True)
 def t_fs(omega, F, fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg):
-    """Static friction level T_fs(omega_rot, F_r) > 0 (Nm): eq. (3) or the 2Q map (`t_fs_map`,
-    continued by eq. 3 outside its grid).
+    """Static friction level T_fs(omega_rot, F_r) > 0 (Nm): eq. (3) or the 2Q/4Q map (`t_fs_map`,
+    continued by eq. 3 of the direction or quadrant outside its grid).
 
     k0p / k0n are the offsets in use (they differ from fp when the adaptation of Fig. 13 runs); with
     the map, the adapted offset shifts the whole table of that direction by (k0 - fp[k0]).
     """
     if fp[FP_USE_MAP] > 0.5:
         aw = abs(omega)
-        aF = abs(F)
-        if omega >= 0.0:
-            T = (t_fs_map(aw, aF, om_grid, F_grid, T_pos, fp[FP_K0P], fp[FP_KWP], fp[FP_KRP])
-                 + (k0p - fp[FP_K0P]))
+        if F_grid[0] < 0.0:  # 4Q: the signed load, continued by the quadrant's eq. (3)
+            if omega >= 0.0:
+                q = FP_Q if F >= 0.0 else FP_Q + 9
+            else:
+                q = FP_Q + 3 if F >= 0.0 else FP_Q + 6
+            T = t_fs_map(aw, F, om_grid, F_grid, T_pos if omega >= 0.0 else T_neg, fp[q], fp[q + 1], fp[q + 2])
+        elif omega >= 0.0:
+            T = t_fs_map(aw, abs(F), om_grid, F_grid, T_pos, fp[FP_K0P], fp[FP_KWP], fp[FP_KRP])
         else:
-            T = (t_fs_map(aw, aF, om_grid, F_grid, T_neg, fp[FP_K0N], fp[FP_KWN], fp[FP_KRN])
-                 + (k0n - fp[FP_K0N]))
+            T = t_fs_map(aw, abs(F), om_grid, F_grid, T_neg, fp[FP_K0N], fp[FP_KWN], fp[FP_KRN])
+        T += (k0p - fp[FP_K0P]) if omega >= 0.0 else (k0n - fp[FP_K0N])
         return T if T > _T_FS_MIN else _T_FS_MIN
     return t_fs_linear(omega, F, k0p, k0n, fp[FP_KWP], fp[FP_KWN], fp[FP_KRP], fp[FP_KRN])
 
@@ -197,6 +214,11 @@ def friction_vector(params, source: str = "auto", **overrides: float) -> np.ndar
     for i, name in enumerate(FP_NAMES):
         fp[i] = vals[name]
     fp[FP_USE_MAP] = 1.0 if _use_map(params, source) else 0.0
+    quads = params.friction_map.quadrants if params.friction_map is not None else None
+    for i, q in enumerate(QUADRANTS):  # without a 4Q fit: the eq. (3) of the quadrant's direction
+        d = "pos" if q in ("q1", "q4") else "neg"
+        k = (quads[q].k0, quads[q].kw, quads[q].kr) if quads else (vals[f"k0_{d}"], vals[f"kw_{d}"], vals[f"kr_{d}"])
+        fp[FP_Q + 3 * i:FP_Q + 3 * i + 3] = k
     return fp
 
 

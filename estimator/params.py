@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from epsrig.config import Q, Section, load_toml, resolve
@@ -21,6 +23,9 @@ class Mechanics(Section):
     i_pi: Q("rad/m", gt=0) = 125.0        # pinion ratio, delta_sw = i_pi x_r
     J_1m: Q("kg m^2", gt=0) = 1.32e-4     # 1-mass effective inertia, motor side (eq. 1b)
     x_r_max: Q("m", gt=0, le=0.5) = 0.075  # rack travel to each side (end stops at +-x_r_max)
+    T_em_gain: Q("1", gt=0.5, lt=1.5) = 1.0  # motor torque applied per reported T_em, 1 + g (torque-
+                                            # constant error g); eq. (1a) uses T_em_gain * T_em. `fit
+                                            # friction` identifies g when the preloads have both signs
 
     @property
     def m_rack(self) -> float:
@@ -52,16 +57,31 @@ class LuGre(Section):
     sigma2: Q("Nms/rad", ge=0) = 0.0
 
 
+class QuadrantLinear(Section):
+    """Eq. (3) fitted on one quadrant (sign omega_rot, sign F_r) of a 4Q map:
+    T_fs = k0 + kw |omega_rot| + kr |F_r| (the estimator continues the map with it outside the grid)."""
+
+    k0: Q("Nm", ge=0)
+    kw: Q("Nms/rad", ge=0)
+    kr: Q("Nm/N", ge=0)
+
+
 class FrictionMap(Section):
-    """Measured 2Q static friction map (paper Fig. 4): T_fs at |omega_rot| x |F_r| grid points.
+    """Measured static friction map (paper Fig. 4): T_fs at |omega_rot| x F_r grid points.
 
     `T_pos[i][j]` is the friction level for omega_rot >= 0 at speed `omega[i]`, load `F[j]`;
     `T_neg` likewise for omega_rot < 0 (both positive magnitudes). `spread` and `count` have the
     same shape per direction when known (standard deviation and sample count of each cell).
+
+    2Q map (paper): every `F` >= 0, looked up at |F_r|. 4Q map: `F` has negative entries (preloads of
+    both signs were measured), looked up at the signed F_r, so that the level may depend on the
+    direction of the load; `quadrants` then holds eq. (3) per quadrant, q1: omega >= 0, F >= 0;
+    q2: omega < 0, F >= 0; q3: omega < 0, F < 0; q4: omega >= 0, F < 0 (without it: `[friction]`).
     """
 
     omega: list[float] = Field(min_length=1)
     F: list[float] = Field(min_length=1)
+    quadrants: dict[Literal["q1", "q2", "q3", "q4"], QuadrantLinear] | None = None
     T_pos: list[list[float]]
     T_neg: list[list[float]]
     spread_pos: list[list[float]] | None = None
@@ -76,7 +96,14 @@ class FrictionMap(Section):
             tab = getattr(self, name)
             if tab is not None and (len(tab) != n or any(len(r) != m for r in tab)):
                 raise ValueError(f"{name} must be {n} rows (omega) x {m} columns (F)")
+        if self.quadrants is not None and set(self.quadrants) != {"q1", "q2", "q3", "q4"}:
+            raise ValueError("quadrants must give q1, q2, q3 and q4")
         return self
+
+    @property
+    def signed(self) -> bool:
+        """A 4Q map: the load axis is the signed F_r."""
+        return min(self.F) < 0.0
 
 
 class EffectEntry(Section):

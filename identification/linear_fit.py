@@ -145,7 +145,7 @@ def wls_random_effect(X: np.ndarray, y: np.ndarray, se: np.ndarray):
     return beta, cov, math.sqrt(tau2), chi2_red, dof
 
 
-def _fit_direction(ws: list[Window], direction: str) -> DirectionFit:
+def fit_direction(ws: list[Window], direction: str) -> DirectionFit:
     X = np.array([[1.0, abs(w.omega), abs(w.F)] for w in ws])
     y = np.array([w.T_fs for w in ws])
     se = np.array([w.se for w in ws])
@@ -176,7 +176,7 @@ def fit_linear(windows: list[Window], min_per_direction: int = MIN_PER_DIRECTION
             raise EpsrigError(f"too few measuring windows for eq. (3): {len(ws)} with {name} "
                               f"(need >= {min_per_direction}; found {len(pos)} positive, "
                               f"{len(neg)} negative)")
-    fit = LinearFit(_fit_direction(pos, "pos"), _fit_direction(neg, "neg"))
+    fit = LinearFit(fit_direction(pos, "pos"), fit_direction(neg, "neg"))
     for d in (fit.pos, fit.neg):
         if not d.rank_ok:
             fit.notes.append(f"direction {d.direction}: windows do not span speed and load (rank-deficient "

@@ -105,7 +105,10 @@ def align(signals: Mapping, ecu_delay: float) -> dict:
 def measured_friction(sig: Mapping, mech: Mechanics) -> np.ndarray:
     """Eq. (1d) solved for T_f with the measured F_r (Nm, motor side):
 
-        T_f,meas = T_1m - F_r / i_APA - J_1m * domega_rot/dt,   T_1m = T_em + (i_pi/i_APA) T_sen (eq. 1a)
+        T_f,meas = T_1m - F_r / i_APA - J_1m * domega_rot/dt,   T_1m = k T_em + (i_pi/i_APA) T_sen (eq. 1a)
+
+    with k = `mech.T_em_gain` (the motor torque per reported T_em; 1 unless `fit friction` found a
+    torque-gain error),
 
     `sig`: t, T_sen, T_em, omega_rot, F_r on one time base (see `align`). The derivative is the
     zero-phase one of `estimator.effects.derive(causal=False)` (Savitzky-Golay), so that the filter
@@ -114,6 +117,6 @@ def measured_friction(sig: Mapping, mech: Mechanics) -> np.ndarray:
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1e-3
     if not dt > 0:
         raise EpsrigError("signal time base 't' is not increasing")
-    T_1m = np.asarray(sig["T_em"], float) + (mech.i_pi / mech.i_APA) * np.asarray(sig["T_sen"], float)
+    T_1m = mech.T_em_gain * np.asarray(sig["T_em"], float) + (mech.i_pi / mech.i_APA) * np.asarray(sig["T_sen"], float)
     domega = zero_phase_deriv(np.nan_to_num(np.asarray(sig["omega_rot"], float)), dt)
     return T_1m - np.asarray(sig["F_r"], float) / mech.i_APA - mech.J_1m * domega

@@ -80,6 +80,7 @@ class Window:
     se: float             # Nm     standard error of T_f (batch means: honours autocorrelation)
     count: int            # samples
     source: str           # "events" or "signals"
+    T_em: float = math.nan  # Nm   mean reported motor torque (the regressor of a torque-gain error)
     omega_target: float | None = None
     F_target: float | None = None
     rep: int | None = None
@@ -168,7 +169,7 @@ def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mechanics, st: Settings, source: s
     T_mean = float(np.mean(x))
     w = Window(t0=float(t[i0]), t1=float(t[i1 - 1]), i0=int(i0), i1=int(i1), omega=om_mean, F=F_mean,
                T_f=T_mean, spread=float(np.std(x, ddof=1)), se=_batch_se(x, st.n_batches),
-               count=int(i1 - i0), source=source)
+               count=int(i1 - i0), source=source, T_em=float(np.mean(sig["T_em"][i0:i1])))
     return w, ""
 
 

@@ -26,11 +26,14 @@ def add_parser(sub) -> None:
                        "(lugre), the plant frequency response and J_1m (frf).")
     fsub = p.add_subparsers(title="what", metavar="WHAT", parser_class=type(p))
 
-    pf = fsub.add_parser("friction", help="2Q static map + eq. (3) six parameters with 95 %% CIs",
+    pf = fsub.add_parser("friction", help="2Q/4Q static map + eq. (3) six parameters with 95 %% CIs",
                          description="Fit the static friction map (paper Fig. 4) and its linear "
                          "approximation eq. (3) from constant-speed preload logs. Windows come from "
                          "procedure events, or from the signals alone for imported logs. Dynamic logs "
-                         "(sweeps) are left out of the static map with a note.")
+                         "(sweeps) are left out of the static map with a note. With preloads of both "
+                         "signs the map has a signed load axis (4 quadrants, eq. 3 per quadrant) and the "
+                         "motor torque-gain error is fitted against kr+/kr- (written as "
+                         "mechanics.T_em_gain when it is determined and significant).")
     _common(pf)
     pf.add_argument("--per-log", action="store_true",
                     help="fit each log on its own (in parallel over the cores) and print a table")
@@ -39,6 +42,12 @@ def add_parser(sub) -> None:
                     help="add a model effect (see `epsrig effects`), fitted jointly with eq. (3); repeatable")
     pf.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
                     help="user-defined effects for --with (repeatable)")
+    pf.add_argument("--map", dest="map_kind", choices=("auto", "2q"), default="auto",
+                    help="auto: a 4-quadrant map (signed load axis) when the preloads have both signs, "
+                    "else the 2Q map; 2q: always the 2Q map over |F_r| (default auto)")
+    pf.add_argument("--no-torque-gain", dest="torque_gain", action="store_false",
+                    help="report the motor torque-gain error (preloads of both signs) but do not write it "
+                    "as mechanics.T_em_gain: the friction fit then absorbs it")
     pf.set_defaults(func=_friction)
 
     pl = fsub.add_parser("lugre", help="LuGre sigma0, sigma1_0, omega_sigma1 from dynamic logs",
@@ -162,12 +171,16 @@ def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = Fals
     return windows, info, dynamic
 
 
-def fit_friction_logs(paths: list[str], params, quiet: bool = False) -> dict:
-    """The pooled friction fit: windows, eq. (3) fit, static map. Returns a context dict with the
-    JSON document (`doc`), the params-file dict (`params_doc`) and the pieces (for reports and for
-    effect fits: `windows`, `fit`, `map`, `dynamic`, `params`)."""
+def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain: bool = True,
+                      four_quadrant: bool = True) -> dict:
+    """The pooled friction fit: windows, torque-gain error, eq. (3) fit, static map (4Q with both load
+    signs). Returns a context dict with the JSON document (`doc`), the params-file dict
+    (`params_doc`) and the pieces (for reports and for effect fits: `windows`, `fit`, `map`,
+    `dynamic`, `params`). `torque_gain` false: g is reported, not written (nor corrected for);
+    `four_quadrant` false: the 2Q map whatever the load signs."""
     from identification.linear_fit import fit_linear
-    from identification.static_map import build_static_map
+    from identification.static_map import both_load_signs, build_static_map, fit_quadrants
+    from identification.torque_gain import corrected, fit_torque_gain
 
     mech = params.mechanics
     notes: list[str] = []
@@ -177,12 +190,19 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False) -> dict:
         why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
         raise EpsrigError(f"{', '.join(map(str, paths))}: no usable measuring window ({len(dynamic)} dynamic, "
                           f"{n_rej} candidate windows rejected{': ' + why if why else ''})")
+    k_b = mech.T_em_gain
+    tg = fit_torque_gain(windows, k_b)
+    tg["written"] = bool(torque_gain and tg["determined"] and tg["significant"])
+    if tg["written"]:  # the map and eq. (3) are then of the friction, not of friction + g T_em
+        windows = corrected(windows, tg["value"], k_b)
+        tg["T_em_gain"] = k_b * (1.0 + tg["value"])
     try:
         fit = fit_linear(windows)
     except EpsrigError as e:  # the windows' shortfall is the logs'
         raise EpsrigError(f"{', '.join(map(str, paths))}: {e}") from None
     notes += fit.notes
-    smap = build_static_map(windows, fit)
+    qfit = fit_quadrants(windows, fit) if four_quadrant and both_load_signs(windows) else None
+    smap = build_static_map(windows, qfit or fit, signed=qfit is not None)
     p = fit.params
     clipped = {k: v for k, v in p.items() if v < 0}
     for k in clipped:
@@ -190,13 +210,21 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False) -> dict:
     p_out = {k: max(v, 0.0) for k, v in p.items()}
     doc = {"params": p_out, "ci95": fit.ci95, "rmse": fit.rmse, "se": fit.se,
            "metrics": fit.metrics(), "n_windows": len(windows), "logs": info,
-           "dynamic_logs": [str(d) for d in dynamic], "notes": notes}
+           "dynamic_logs": [str(d) for d in dynamic], "map": "4Q" if qfit else "2Q",
+           "torque_gain_error": tg, "notes": notes}
+    if qfit:
+        notes += qfit.notes
+        doc["quadrants"] = {"params": qfit.quadrants, "ci95": qfit.ci95, "n_windows": qfit.n}
     params_doc = params_doc_of(params)
     params_doc["friction"] = dict(p_out)
     params_doc["friction_map"] = smap.to_params()
     params_doc.setdefault("fit", {})
     params_doc["fit"]["friction"] = {"logs": [str(x) for x in paths], "rmse": fit.rmse,
-                                     "n_windows": len(windows), "ci95": fit.ci95}
+                                     "n_windows": len(windows), "ci95": fit.ci95, "map": doc["map"]}
+    if tg["written"]:
+        params_doc.setdefault("mechanics", {})["T_em_gain"] = tg["T_em_gain"]
+        params_doc["fit"]["torque_gain"] = {"logs": [str(x) for x in paths], "g": tg["value"], "ci95": tg["ci95"],
+                                            "method": tg["method"]}
     return {"doc": doc, "params_doc": params_doc, "windows": windows, "fit": fit, "map": smap,
             "dynamic": dynamic, "params": params, "notes": notes}
 
@@ -215,7 +243,8 @@ def _friction(args) -> int:
                               "see `epsrig effects`)")
     if args.per_log:
         return _friction_per_log(args, params)
-    ctx = fit_friction_logs(args.logs, params, quiet=args.json)
+    ctx = fit_friction_logs(args.logs, params, quiet=args.json, torque_gain=args.torque_gain,
+                            four_quadrant=args.map_kind == "auto")
     doc, params_doc = ctx["doc"], ctx["params_doc"]
     if args.with_effects:  # eq. (3) refitted jointly with model effects (identification/effect_fit.py)
         from identification.effect_fit import fit_with_effects
@@ -258,9 +287,37 @@ def _print_friction(doc: dict, say) -> None:
                 f"bounds [{s['bounds'][0]:.4g}, {s['bounds'][1]:.4g}]")
         else:
             say(f"  {k:7s} = {v:11.4e} {unit:8s} (no CI)")
+    for line in _gain_lines(doc):
+        say(line)
     for k in ("out", "report"):
         if k in doc:
             say(f"{k}: {doc[k]}")
+
+
+def _gain_lines(doc: dict) -> list[str]:
+    """The 4Q quadrants and the torque-gain error of `fit friction`'s text output."""
+    lines = []
+    for q, c in doc.get("quadrants", {}).get("params", {}).items():
+        lines.append(f"  4Q {q}: k0 {c['k0']:.4e} Nm, kw {c['kw']:.4e} Nms/rad, kr {c['kr']:.4e} Nm/N "
+                     f"({doc['quadrants']['n_windows'][q]} windows)")
+    tg = doc.get("torque_gain_error")
+    if not tg:
+        return lines
+    if tg["value"] is None:
+        return [*lines, f"torque-gain error: {tg['why']}"]
+    lo, hi = tg["ci95"]
+    pd = tg["per_direction"]
+    lines.append(f"torque-gain error g = {100 * tg['value']:+.3f} %, 95 % CI [{100 * lo:+.3f}, {100 * hi:+.3f}] % "
+                 f"(omega+ {100 * pd['pos']['value']:+.3f} %, omega- {100 * pd['neg']['value']:+.3f} %, "
+                 f"p = {tg['consistency']['p']:.2g}); kr_pos {tg['friction']['kr_pos']:.4e}, "
+                 f"kr_neg {tg['friction']['kr_neg']:.4e} Nm/N with it")
+    if tg.get("written"):
+        lines.append(f"  written: mechanics.T_em_gain = {tg['T_em_gain']:.5f}; map and eq. (3) corrected for it")
+    else:
+        lines.append("  not written: " + (tg.get("why") or ("CI covers 0" if not tg["significant"]
+                                                            else "--no-torque-gain")))
+    lines += [f"  rests on: {r}" for r in tg["rests_on"]]
+    return lines
 
 
 def _fit_one(path: str, params_json: str) -> dict:
