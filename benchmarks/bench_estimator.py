@@ -12,6 +12,9 @@ Entries:
 * ``estimator_step_us``: median cost (us) of one online `Estimator.step()` call from Python (compiled
   kernel, Python call overhead included); peer: the same call with numba off (plain Python), ratio =
   peer / ours. Target <= 20 us (the engine tick is 1000 us).
+* ``estimator_offline_4q``: samples/s of the same offline run with a 4-quadrant friction map (signed
+  load axis, 5 x 7 grid, eq. 3 per quadrant outside it); peer: ``estimator_offline`` (eq. 3 only),
+  ratio = ours / peer (the cost of the map lookup; 1 = free).
 """
 
 from __future__ import annotations
@@ -62,6 +65,22 @@ print(json.dumps({"per_sample": per_sample, "step_us": float(np.median(ts)) / 1e
 """
 
 
+def map_params_4q():
+    """EpsParams with a 4Q map: eq. (3) of the defaults with the load term doubled for F_r < 0."""
+    from estimator.params import EpsParams
+
+    p = EpsParams()
+    fr = p.friction
+    om = [2.0, 5.0, 10.0, 20.0, 40.0]
+    F = [-3000.0, -1500.0, -750.0, 0.0, 750.0, 1500.0, 3000.0]
+    tab = {d: [[getattr(fr, f"k0_{d}") + getattr(fr, f"kw_{d}") * w + getattr(fr, f"kr_{d}") * abs(f) * (2 if f < 0 else 1)
+                for f in F] for w in om] for d in ("pos", "neg")}
+    quads = {q: {"k0": getattr(fr, f"k0_{d}"), "kw": getattr(fr, f"kw_{d}"), "kr": s * getattr(fr, f"kr_{d}")}
+             for q, d, s in (("q1", "pos", 1), ("q2", "neg", 1), ("q3", "neg", 2), ("q4", "pos", 2))}
+    return EpsParams.model_validate({"friction_map": {"omega": om, "F": F, "T_pos": tab["pos"],
+                                                      "T_neg": tab["neg"], "quadrants": quads}})
+
+
 def _peer() -> dict:
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -84,6 +103,13 @@ def run(quick: bool = False) -> dict:
         estimate_log_arrays(p, sig)
         best = min(best, time.process_time() - t0)
     ours = n / best
+    p4 = map_params_4q()
+    estimate_log_arrays(p4, make_signals(2000))
+    best4 = float("inf")
+    for _ in range(1 if quick else 2):
+        t0 = time.process_time()
+        estimate_log_arrays(p4, sig)
+        best4 = min(best4, time.process_time() - t0)
 
     est = Estimator(p)
     m = 20_000
@@ -107,6 +133,8 @@ def run(quick: bool = False) -> dict:
                               f"numba off; {SLICE} samples, extrapolated)", "ratio": ours / peer_rate,
                               "samples": n, "cpu_seconds": best, "peer_value": peer_rate,
                               "peer_hour_s_extrapolated": 3.6e6 / peer_rate},
+        "estimator_offline_4q": {"value": n / best4, "unit": "samples/s", "peer": "estimator_offline (eq. 3, no map)",
+                                 "ratio": (n / best4) / ours, "samples": n, "cpu_seconds": best4},
         "estimator_step_us": {"value": step_us, "unit": "us", "peer": "plain-Python step() (numba off)",
                               "ratio": peer["step_us"] / step_us, "peer_value": peer["step_us"],
                               "target": 20.0},

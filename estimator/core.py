@@ -340,14 +340,14 @@ def _run(st, cfg, T_sen, T_em, omega, phi, T_extra, F_meas, out):
         _step(st, cfg, T_sen[k], T_em[k], omega[k], phi[k], T_extra[k], F_meas[k], out, k)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _t_fs_map_cfg(cfg, omega, F, k0p, k0n):
     """T_fs from the 2Q/4Q map stored in cfg (only called when a map is in use)."""
     fp, om_grid, F_grid, T_pos, T_neg = cfg_views(cfg)
     return t_fs(omega, F, fp, k0p, k0n, om_grid, F_grid, T_pos, T_neg)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cfg_views(cfg):
     """(fp, om_grid, F_grid, T_pos, T_neg): views of the friction vector and the map in cfg."""
     fp = cfg[C_FP:C_FP + FP_LEN]

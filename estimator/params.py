@@ -4,7 +4,6 @@ files that `epsrig fit` writes (one schema, so a fitted file is a valid `--param
 from __future__ import annotations
 
 from pathlib import Path
-
 from typing import Literal
 
 from pydantic import Field, model_validator

@@ -12,8 +12,8 @@ import pytest
 from epsrig.cli import main
 from epsrig.config import config_dir
 from estimator.core import Estimator
-from estimator.offline import estimate_log_arrays
 from estimator.friction import static_friction
+from estimator.offline import estimate_log_arrays
 from estimator.params import EpsParams, load_params
 
 SHORT_BOTH = {"preloads": [-3000.0, 0.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1, "t_settle": 0.2,
@@ -33,7 +33,7 @@ def _fit(tmp_path, name, *logs, extra=()) -> tuple[dict, EpsParams]:
 
 
 def test_torque_gain_separated_from_kr_with_negative_preloads(sim_log, tmp_path, capsys):
-    """Issue 13's acceptance: a 3 % torque-constant error against kr_pos = 2 kr_neg. With one load sign
+    """A 3 % torque-constant error against kr_pos = 2 kr_neg, g within 1 % absolute. With one load sign
     a gain shows as kr -+ g/i_APA (1.25e-5 Nm/N at 3 %, a fifth to two fifths of kr): a 5 % kr
     tolerance (3e-6 / 1.5e-6) fails if the gain leaked into kr."""
     log = sim_log("preload-id", rig="sim-direct", **SHORT_BOTH, sets=GAIN)
@@ -75,8 +75,8 @@ def test_4q_map_lowers_sweep_error_on_quadrant_friction(sim_log, tmp_path, capsy
     """Friction whose load term doubles for F_r < 0 (`quadrant_friction` defaults): the 4Q map from
     preloads of both signs against the 2Q map from the same log (`--map 2q`), on a held-out sweep
     with another seed. The 2Q map averages the two load directions, wrong by ~kr/2 |F_r| in every
-    quadrant (~45 N at the sweep's 750 N); the 4Q one must cut the RMS error by >= 30 % (issue 11's
-    refit criterion). Measured: 15.1 vs 34.5 N (ratio 0.44)."""
+    quadrant (~45 N at the sweep's 750 N); the 4Q one must cut the RMS error by >= 30 % (the
+    reduction the diagnosis asks of a refit). Measured: 15.1 vs 34.5 N (ratio 0.44)."""
     pre = sim_log("preload-id", rig="sim-direct", **SHORT_BOTH, sets=QUAD)
     sweep = sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=1, sets=QUAD)
     f4, p4 = _fit(tmp_path, "q4", pre)
