@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .static_map import QuadrantFit
+
 
 def pyplot():
     """matplotlib's pyplot on the file-only Agg backend (reports never open a window)."""
@@ -124,26 +126,31 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
     y = np.array([w.T_fs for w in windows])
     spread = np.array([w.spread for w in windows])
 
-    # Fig. 4 / 7: level against load per direction, coloured by speed, with the fitted lines
+    # Fig. 4 / 7: level against load per direction, coloured by speed, with the fitted lines (a 4Q
+    # map: against the signed load, with the per-quadrant eq. 3)
+    signed = smap.signed
+    load = (lambda a: a) if signed else np.abs
+    model = QuadrantFit(smap.quadrants, {}, {}, []) if signed and smap.quadrants else fit
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     cmap = plt.get_cmap("viridis")
     speeds = np.unique(np.round(np.abs(smap.omega), 6))
     for ax, sgn in ((axes[0], 1), (axes[1], -1)):
         m = np.sign(om) == sgn
-        sc = ax.scatter(np.abs(F[m]), y[m], c=np.abs(om[m]), cmap=cmap, s=14, zorder=3,
+        sc = ax.scatter(load(F[m]), y[m], c=np.abs(om[m]), cmap=cmap, s=14, zorder=3,
                         vmin=0, vmax=max(np.abs(om).max(), 1e-9))
-        ax.errorbar(np.abs(F[m]), y[m], yerr=spread[m], fmt="none", ecolor="0.7", zorder=2)
-        Fg = np.linspace(0, max(np.abs(F).max(), 1.0), 50)
+        ax.errorbar(load(F[m]), y[m], yerr=spread[m], fmt="none", ecolor="0.7", zorder=2)
+        Fg = np.linspace(min(F.min(), 0.0) if signed else 0.0, max(np.abs(F).max(), 1.0), 50)
         for s in speeds:
-            ax.plot(Fg, fit.predict(sgn * max(s, 1e-12) * np.ones_like(Fg), Fg),
+            ax.plot(Fg, model.predict(sgn * max(s, 1e-12) * np.ones_like(Fg), Fg),
                     color=cmap(s / max(np.abs(om).max(), 1e-9)), lw=1)
         ax.set_title(f"omega_rot {'>= 0' if sgn > 0 else '< 0'}")
-        ax.set_xlabel("|F_r| (N)")
+        ax.set_xlabel("F_r (N)" if signed else "|F_r| (N)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("T_fs (Nm)")
     fig.colorbar(sc, ax=axes, label="|omega_rot| (rad/s)")
     images.append(("Measured window levels (points, bars: sample spread) and eq. (3) fit (lines per "
-                   "speed); paper Fig. 4 / Fig. 7", *save_figure(fig, out, "friction_map.png")))
+                   f"speed{', per quadrant' if signed else ''}); paper Fig. 4 / Fig. 7",
+                   *save_figure(fig, out, "friction_map.png")))
 
     # residuals
     r = y - fit.predict(om, F)
@@ -166,12 +173,12 @@ def friction_report(outdir, windows, fit, smap, title: str = "Static friction id
             meas = smap.measured[d][i]
             ax.errorbar(smap.F[meas], smap.T[d][i][meas], yerr=smap.spread[d][i][meas], marker="s",
                         ms=4, capsize=2, label=f"{s:.3g} rad/s")
-        ax.set_title(f"2Q map, {d}")
-        ax.set_xlabel("|F_r| (N)")
+        ax.set_title(f"{'4Q' if signed else '2Q'} map, {d}")
+        ax.set_xlabel("F_r (N)" if signed else "|F_r| (N)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("T_fs (Nm)")
     axes[1].legend(fontsize=7)
-    images.append(("2Q static map cells (mean, spread) as stored in [friction_map]",
+    images.append((f"{'4Q' if signed else '2Q'} static map cells (mean, spread) as stored in [friction_map]",
                    *save_figure(fig, out, "friction_cells.png")))
 
     # parameters with CIs (relative to the estimate)

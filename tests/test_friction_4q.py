@@ -79,7 +79,8 @@ def test_4q_map_lowers_sweep_error_on_quadrant_friction(sim_log, tmp_path, capsy
     reduction the diagnosis asks of a refit). Measured: 15.1 vs 34.5 N (ratio 0.44)."""
     pre = sim_log("preload-id", rig="sim-direct", **SHORT_BOTH, sets=QUAD)
     sweep = sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=1, sets=QUAD)
-    f4, p4 = _fit(tmp_path, "q4", pre)
+    f4, p4 = _fit(tmp_path, "q4", pre, extra=["--report", str(tmp_path / "rep")])
+    assert (tmp_path / "rep" / "report.html").exists()
     f2, _ = _fit(tmp_path, "q2", pre, extra=["--map", "2q"])
     tg = json.loads(capsys.readouterr().out.split("\n}\n")[0] + "\n}")["torque_gain_error"]
     # a load-direction friction is not a gain: the speed directions disagree, nothing is written
