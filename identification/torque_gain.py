@@ -16,8 +16,12 @@ What the separation rests on (reported as `rests_on`):
      depends on the direction of the load (a 4Q map) adds its own antisymmetric term; a torque gain
      makes the same g in both speed directions, a load-direction friction in general does not, so
      g is fitted per direction as well and the two are compared (`consistency`). A 4Q friction whose
-     antisymmetric part is equal in both directions looks exactly like a gain: no static log tells
-     them apart;
+     antisymmetric part is equal in both directions looks exactly like a gain: in the level form the
+     gain term goes with sign(omega) sign(F_r), the direction of the power flow, so a ball screw whose
+     efficiency differs between driving and back-driven operation (`quadrant_friction` with
+     q1 = q3 != q2 = q4 and kr+ ~ kr-) is a gain to every constant-speed window. What tells them
+     apart is a torque balance without sliding friction (the wheel held, the rotor at rest:
+     T_sen against the applied torque), not another preload grid;
   3. steady windows (domega = 0), as for eq. (3) itself.
 
 Statistics: the samples are the windows' means (the samples inside a window are correlated; the
@@ -87,7 +91,9 @@ def fit_torque_gain(windows: list[Window], T_em_gain: float = 1.0) -> dict:
     rests_on = [f"preloads of both signs in each speed direction (|F_r| > {F_SIGN:g} N): "
                 + ", ".join(f"omega {d}: {c['F_neg']} windows F_r < 0, {c['F_pos']} F_r > 0" for d, c in signs.items()),
                 "friction's load term symmetric in sign(F_r) within each speed direction (kr+- |F_r|); "
-                "checked by the two speed directions giving the same g (`consistency`)",
+                "checked by the two speed directions giving the same g (`consistency`); a friction that "
+                "follows the power flow (driving vs back-driven efficiency, equal in both speed "
+                "directions) would pass as a gain",
                 "steady windows: T_em = F_r/i_APA + T_f there, so g T_em is antisymmetric in sign(F_r)"]
     out = {"value": None, "ci95": None, "determined": False, "rests_on": rests_on,
            "method": "joint WLS over the window means (var = se^2 + tau^2, Paule-Mandel), Student t",
