@@ -33,6 +33,7 @@ tau, Birge-ratio floor), with Student-t intervals on the window degrees of freed
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy import stats
@@ -144,6 +145,22 @@ def fit_torque_gain(windows: list[Window], T_em_gain: float = 1.0) -> dict:
 
 def corrected(windows: list[Window], g: float, T_em_gain: float) -> list[Window]:
     """Windows as measured with the gain (1 + g) T_em_gain: T_f + g T_em_gain T_em (eq. 1d)."""
-    from dataclasses import replace
-
     return [replace(w, T_f=w.T_f + g * T_em_gain * w.T_em) for w in windows]
+
+
+def text_lines(tg: dict) -> list[str]:
+    """The text of a `fit_torque_gain` result (what `fit friction` prints)."""
+    if tg["value"] is None:
+        return [f"torque-gain error: {tg['why']}"]
+    lo, hi = tg["ci95"]
+    pd = tg["per_direction"]
+    lines = [f"torque-gain error g = {100 * tg['value']:+.3f} %, 95 % CI [{100 * lo:+.3f}, {100 * hi:+.3f}] % "
+             f"(omega+ {100 * pd['pos']['value']:+.3f} %, omega- {100 * pd['neg']['value']:+.3f} %, "
+             f"p = {tg['consistency']['p']:.2g}); kr_pos {tg['friction']['kr_pos']:.4e}, "
+             f"kr_neg {tg['friction']['kr_neg']:.4e} Nm/N with it"]
+    if tg.get("written"):
+        lines.append(f"  written: mechanics.T_em_gain = {tg['T_em_gain']:.5f}; map and eq. (3) corrected for it")
+    else:
+        lines.append("  not written: " + (tg.get("why") or ("CI covers 0" if not tg["significant"]
+                                                            else "--no-torque-gain")))
+    return lines + [f"  rests on: {r}" for r in tg["rests_on"]]

@@ -296,28 +296,12 @@ def _print_friction(doc: dict, say) -> None:
 
 def _gain_lines(doc: dict) -> list[str]:
     """The 4Q quadrants and the torque-gain error of `fit friction`'s text output."""
-    lines = []
-    for q, c in doc.get("quadrants", {}).get("params", {}).items():
-        lines.append(f"  4Q {q}: k0 {c['k0']:.4e} Nm, kw {c['kw']:.4e} Nms/rad, kr {c['kr']:.4e} Nm/N "
-                     f"({doc['quadrants']['n_windows'][q]} windows)")
-    tg = doc.get("torque_gain_error")
-    if not tg:
-        return lines
-    if tg["value"] is None:
-        return [*lines, f"torque-gain error: {tg['why']}"]
-    lo, hi = tg["ci95"]
-    pd = tg["per_direction"]
-    lines.append(f"torque-gain error g = {100 * tg['value']:+.3f} %, 95 % CI [{100 * lo:+.3f}, {100 * hi:+.3f}] % "
-                 f"(omega+ {100 * pd['pos']['value']:+.3f} %, omega- {100 * pd['neg']['value']:+.3f} %, "
-                 f"p = {tg['consistency']['p']:.2g}); kr_pos {tg['friction']['kr_pos']:.4e}, "
-                 f"kr_neg {tg['friction']['kr_neg']:.4e} Nm/N with it")
-    if tg.get("written"):
-        lines.append(f"  written: mechanics.T_em_gain = {tg['T_em_gain']:.5f}; map and eq. (3) corrected for it")
-    else:
-        lines.append("  not written: " + (tg.get("why") or ("CI covers 0" if not tg["significant"]
-                                                            else "--no-torque-gain")))
-    lines += [f"  rests on: {r}" for r in tg["rests_on"]]
-    return lines
+    from identification.torque_gain import text_lines
+
+    q = doc.get("quadrants", {})
+    lines = [f"  4Q {k}: k0 {c['k0']:.4e} Nm, kw {c['kw']:.4e} Nms/rad, kr {c['kr']:.4e} Nm/N "
+             f"({q['n_windows'][k]} windows)" for k, c in q.get("params", {}).items()]
+    return lines + (text_lines(doc["torque_gain_error"]) if "torque_gain_error" in doc else [])
 
 
 def _fit_one(path: str, params_json: str) -> dict:
