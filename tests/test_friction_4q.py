@@ -52,9 +52,18 @@ def test_torque_gain_separated_from_kr_with_negative_preloads(sim_log, tmp_path,
     assert abs(p.friction.kr_pos - KR_POS) < 0.05 * KR_POS and abs(p.friction.kr_neg - KR_NEG) < 0.05 * KR_NEG
     assert doc["map"] == "4Q" and min(p.friction_map.F) < 0 and p.friction_map.quadrants is not None
     # --no-torque-gain: reported, not written; the friction then carries the gain's share
-    _, p_ng = _fit(tmp_path, "nogain", log, extra=["--no-torque-gain"])
+    f_ng, p_ng = _fit(tmp_path, "nogain", log, extra=["--no-torque-gain"])
     capsys.readouterr()
     assert p_ng.mechanics.T_em_gain == 1.0
+    # the estimator uses the gain: on a held-out sweep of the same plant the unmodelled g T_em is
+    # 0.03 x 750 N / sqrt 2 = 16 N RMS, against ~15 N of the estimator's own error: in quadrature
+    # 22 N without the gain, so 0.85 leaves room for the noise of one 8 s sweep (measured 15.1/20.9)
+    sweep = sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=1, sets=GAIN)
+    rms = {}
+    for name, f in (("gain", out), ("no gain", f_ng)):
+        assert main(["estimate", str(sweep), "--params", str(f), "--json"]) == 0
+        rms[name] = json.loads(capsys.readouterr().out)["rmse"]
+    assert rms["gain"] <= 0.85 * rms["no gain"], rms
     assert main(["fit", "friction", str(log)]) == 0
     assert "torque-gain error g = +" in capsys.readouterr().err
 
