@@ -68,6 +68,18 @@ def test_torque_gain_separated_from_kr_with_negative_preloads(sim_log, tmp_path,
     assert "torque-gain error g = +" in capsys.readouterr().err
 
 
+def test_no_gain_on_a_plant_without_one(sim_log, tmp_path, capsys):
+    """Both load signs on the plant with every other mismatch variant on (2-mass, friction at the
+    rotor, resolver speed, ECU low-pass, non-Table-2 friction truth) but no torque-constant error:
+    g within 0.2 % of 0 (a bias that large would be 2.4 mNm at 3000 N; measured -0.006 %)."""
+    sets = ["rig.sim.mismatch.preset=all", "rig.sim.mismatch.quadrant_friction.enabled=false",
+            "rig.sim.mismatch.torque_constant.enabled=false"]
+    _, p = _fit(tmp_path, "null", sim_log("preload-id", rig="sim-direct", **SHORT_BOTH, sets=sets))
+    tg = json.loads(capsys.readouterr().out)["torque_gain_error"]
+    assert tg["value"] is not None and abs(tg["value"]) < 0.002, tg
+    assert abs(p.mechanics.T_em_gain - 1.0) < 0.002
+
+
 def test_one_load_sign_gives_2q_and_no_gain(preload_log, tmp_path, capsys):
     """All preloads >= 0 (the standard grid): a 2Q map over |F_r|, the gain reported not identifiable
     and not written (old behaviour unchanged)."""
