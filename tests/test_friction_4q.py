@@ -26,7 +26,8 @@ GAIN = ["rig.sim.mismatch.torque_constant.enabled=true", "rig.sim.mismatch.torqu
 QUAD = ["rig.sim.mismatch.quadrant_friction.enabled=true"]
 
 
-def _fit(tmp_path, name, *logs, extra=()) -> tuple[dict, EpsParams]:
+def _fit(tmp_path, name, *logs, extra=()) -> tuple:
+    """`fit friction --json --out` -> (params path, the written EpsParams); the JSON is on stdout."""
     out = tmp_path / f"{name}.toml"
     assert main(["fit", "friction", *map(str, logs), "--out", str(out), "--json", *extra]) == 0
     return out, load_params(out)
@@ -102,8 +103,9 @@ def test_4q_map_lowers_sweep_error_on_quadrant_friction(sim_log, tmp_path, capsy
     sweep = sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=1, sets=QUAD)
     f4, p4 = _fit(tmp_path, "q4", pre, extra=["--report", str(tmp_path / "rep")])
     assert (tmp_path / "rep" / "report.html").exists()
+    tg = json.loads(capsys.readouterr().out)["torque_gain_error"]
     f2, _ = _fit(tmp_path, "q2", pre, extra=["--map", "2q"])
-    tg = json.loads(capsys.readouterr().out.split("\n}\n")[0] + "\n}")["torque_gain_error"]
+    assert json.loads(capsys.readouterr().out)["map"] == "2Q"
     # a load-direction friction is not a gain: the speed directions disagree, nothing is written
     assert not tg["determined"] and not tg["written"] and "disagree" in tg["why"], tg
     q = p4.friction_map.quadrants
