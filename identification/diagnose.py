@@ -165,6 +165,15 @@ def explain(verdict: str, best: dict | None, sig_rank: list[dict], where: list[d
             f"{100 * best['error_reduction']:.0f} % of it on held-out data.")
 
 
+def _load_dir_text(ld: dict | None) -> str:
+    if not ld or not ld["significant"]:
+        return ""
+    return (f" The friction's load term differs between pushing and pulling rack forces (removes "
+            f"{1e3 * ld['rms_removed']:.2f} mNm held out, p = {ld['p_value']:.2g}; a motor torque-gain error "
+            "looks the same): the diagnosis fits it with the baseline; for the estimator, run preload-id with "
+            "both preload signs and `fit friction` (4-quadrant map, torque gain).")
+
+
 def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: int, alpha: float,
                      margin: float, tau: float, lib) -> tuple[list[dict], np.ndarray]:
     """One forward-selection step: every candidate against the baseline `keep` (the corrected test
@@ -294,7 +303,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         "effects_named": named,
         "load_direction": load_dir,
         "selection": steps,
-        "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest),
+        "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest) + _load_dir_text(load_dir),
         "test": {"method": "blocked CV in time with a gap of the residual's correlation length, one-sided "
                            "corrected resampled t-test (Nadeau & Bengio) of H0: RMS removed <= margin, "
                            "Bonferroni; identifiability and flexibility gates",

@@ -6,18 +6,28 @@ stretch of every log and trains on the rest *minus a gap*: training rows of the 
 residual (`correlation_length`: the first lag where its autocorrelation falls below 1/e, at least
 one block), so a training row carries (almost) no information about the test residual next to it.
 
-Test (corrected resampled t-test, Nadeau & Bengio 2003, Machine Learning 52:239). Per fold the
-held-out RMS removed, d_k = RMSE_base,k - RMSE_eff,k (Nm). H0: mean d <= MARGIN (the effect removes
-no more than the margin). The K values d_k are not independent: the training sets share
-(K-2)/(K-1) of their rows, so the fold errors are positively correlated and the naive variance s^2/K
-is too small (that test rejects far too often). Nadeau & Bengio's correction replaces it by
-(1/K + n_test/n_train) s^2, which bounds that correlation by the overlap of the training sets:
+Test (`batch_test`). The statistic is the held-out RMS the candidate removes, R0 - R1, over all
+held-out rows of one kind: R0 from the baseline's cross-validated residual e0, R1 from the
+candidate's e1, each row predicted by the model of the fold that held it out. H0: R0 - R1 <= MARGIN
+(the effect removes no more than the margin), one-sided, at ALPHA / M (Bonferroni over the M tests
+of one selection step). Its variance comes from the rows themselves, not from K fold means: R0 - R1
+is, to first order, the mean of the per-row loss difference g = e0^2/(2 R0) - e1^2/(2 R1) (delta
+method), and g is a dependent series, so its mean's variance is estimated by batch means (the
+standard estimator for a stationary dependent series): each log's rows are cut into consecutive
+batches of BATCH_TAU integrated autocorrelation times of g (sum of 1 + 2 rho over the initial
+positive autocorrelations), at least MIN_BATCHES of them, and
 
-    t = (mean d - MARGIN) / sqrt((1/K + n_test/n_train) s^2),   df = K - 1, one-sided,
+    t = (R0 - R1 - MARGIN) / (s_batch / sqrt(n_batch)),   df = n_batch - 1.
 
-at level ALPHA / M (Bonferroni over the M tests of one selection step). The correction assumes the
-test rows are independent of the training rows; the gap makes that hold for a residual whose
-correlation decays within the correlation length.
+Batches five correlation times long are nearly uncorrelated (adjacent batch means correlate by about
+tau / (2 b), 0.1 here), and a drift of the effect's visibility over the log (a sweep that excites an
+effect only at its high frequencies) inflates s_batch, which makes the test conservative, not liberal.
+The rows of a fold share one fitted model; with at most ~10 parameters against thousands of rows the
+estimation noise this adds to g is of order p/n of the loss and is ignored. The fold-level corrected
+resampled t-test of Nadeau & Bengio (2003), t = (mean d_k - MARGIN) / sqrt((1/K + n_test/n_train) s^2)
+over the K per-fold RMS differences d_k, is still reported (`t_folds`, `p_folds`): measured on the
+mismatch world it had too little power (ten fold means, each as heterogeneous as the sweep), e.g.
+p = 0.03-0.1 for effects that remove 2-4 mNm, against p < 0.005 with the batch test on the same rows.
 
 Margin. MARGIN is a physical resolution, not fitted to any data: half the resolution of the reported
 motor torque (1 mNm), i.e. the RMS a model difference must remove to be visible in the torque

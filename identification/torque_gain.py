@@ -22,6 +22,12 @@ What the separation rests on (reported as `rests_on`):
      q1 = q3 != q2 = q4 and kr+ ~ kr-) is a gain to every constant-speed window. What tells them
      apart is a torque balance without sliding friction (the wheel held, the rotor at rest:
      T_sen against the applied torque), not another preload grid;
+  2b. when the gain alone leaves the two directions inconsistent, a load-direction factor q on kr
+     for F_r < 0, the same in both speed directions (a rack pressed into its yoke by one sign of the
+     force: kr+- |F_r| (q if F_r < 0 else 1)), is searched (`Q_GRID`, then a parabola) jointly with g;
+     with it the level form's antisymmetric terms are -g sign(omega) T_em (odd in omega) and the
+     yoke's (q - 1) kr+- |F_r| [F_r < 0] (even), so the two separate. g is written only if the
+     directions then agree; its interval is conditional on q (q's own uncertainty is not in it);
   3. steady windows (domega = 0), as for eq. (3) itself.
 
 Statistics: the samples are the windows' means (the samples inside a window are correlated; the
@@ -50,24 +56,46 @@ P_CONSISTENT = 0.01
 #: a per-direction difference below this is immaterial whatever its p: 0.5 % of T_em at the 3000 N
 #: preload is 6 mNm, half the estimator's sigma_T model-error budget (12 mNm)
 G_EQUIVALENT = 0.005
+#: load-direction factors searched when the gain alone leaves the speed directions inconsistent
+Q_GRID = np.exp(np.linspace(np.log(0.25), np.log(4.0), 81))
 
 
-def _design(ws: list[Window], T_em_gain: float, joint: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows of the level form: eq. (3) columns of the window's direction, then -sign(omega) k T_em."""
+def _design(ws: list[Window], T_em_gain: float, joint: bool, q: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows of the level form: eq. (3) columns of the window's direction (the load column scaled by
+    the load-direction factor `q` where F_r < 0), then -sign(omega) k T_em."""
     ncol = 7 if joint else 4
     X = np.zeros((len(ws), ncol))
     for i, w in enumerate(ws):
         c = 3 if (joint and w.direction < 0) else 0
-        X[i, c:c + 3] = (1.0, abs(w.omega), abs(w.F))
+        X[i, c:c + 3] = (1.0, abs(w.omega), abs(w.F) * (q if w.F < 0 else 1.0))
         X[i, -1] = -w.direction * T_em_gain * w.T_em
     return X, np.array([w.T_fs for w in ws]), np.array([w.se for w in ws])
 
 
-def _wls(X, y, se):
-    """wls_random_effect on scaled columns; (beta, cov, dof)."""
+def _wls(X, y, se, with_fit: bool = False):
+    """wls_random_effect on scaled columns; (beta, cov, dof) (and the weighted SSE at tau = 0)."""
     scale = np.maximum(np.abs(X).max(axis=0), 1e-12)
     beta_s, cov_s, _tau, _chi2, dof = wls_random_effect(X / scale, y, se)
-    return beta_s / scale, cov_s / np.outer(scale, scale), dof
+    beta = beta_s / scale
+    if with_fit:
+        r = (y - X @ beta) / np.where(se > 0, se, np.nanmedian(se[se > 0]) if np.any(se > 0) else 1.0)
+        return beta, cov_s / np.outer(scale, scale), dof, float(r @ r)
+    return beta, cov_s / np.outer(scale, scale), dof
+
+
+def _yoke_q(windows: list[Window], T_em_gain: float) -> float:
+    """The load-direction factor q (module docstring, 2b) that fits the windows best jointly with g:
+    a grid over Q_GRID and a parabola through the best point and its neighbours."""
+    sse = np.array([_wls(*_design(windows, T_em_gain, True, q), with_fit=True)[3] for q in Q_GRID])
+    i = int(np.argmin(sse))
+    if 0 < i < len(Q_GRID) - 1:
+        x, y = np.log(Q_GRID[i - 1:i + 2]), sse[i - 1:i + 2]
+        den = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
+        a = (x[2] * (y[1] - y[0]) + x[1] * (y[0] - y[2]) + x[0] * (y[2] - y[1])) / den
+        b = (x[2] ** 2 * (y[0] - y[1]) + x[1] ** 2 * (y[2] - y[0]) + x[0] ** 2 * (y[1] - y[2])) / den
+        if a > 0:
+            return float(np.exp(-b / (2 * a)))
+    return float(Q_GRID[i])
 
 
 def _ci(v: float, var: float, dof: int) -> list[float]:
@@ -108,15 +136,42 @@ def fit_torque_gain(windows: list[Window], T_em_gain: float = 1.0) -> dict:
     if any(not math.isfinite(w.T_em) for w in windows):
         out["why"] = "not identifiable: windows without T_em"
         return out
-    X, y, se = _design(windows, T_em_gain, joint=True)
-    if np.linalg.matrix_rank(X / np.maximum(np.abs(X).max(axis=0), 1e-12), tol=1e-8) < X.shape[1]:
+    res = _fit_at(windows, T_em_gain, 1.0)
+    if res["rank_deficient"]:
         out["why"] = "not identifiable: the windows do not span speed, load and T_em (rank-deficient design)"
         return out
+    if not res["consistency"]["consistent"]:
+        q = _yoke_q(windows, T_em_gain)
+        yoke = _fit_at(windows, T_em_gain, q)
+        if not yoke["rank_deficient"] and yoke["consistency"]["consistent"]:
+            yoke["load_direction_factor"] = q
+            yoke["gain_only"] = {k: res[k] for k in ("value", "ci95", "per_direction", "consistency")}
+            res = yoke
+    out.update({k: v for k, v in res.items() if k != "rank_deficient"})
+    pd = res["per_direction"]
+    if not res["consistency"]["consistent"]:
+        out["why"] = (f"the speed directions disagree (g_pos {pd['pos']['value']:+.4f}, g_neg "
+                      f"{pd['neg']['value']:+.4f}, p = {res['consistency']['p']:.2g}), also with a load-direction "
+                      "factor on kr for F_r < 0: the load-sign dependence is a friction that depends on the load "
+                      "direction (4Q map), not (only) a torque gain")
+    elif "load_direction_factor" in res:
+        out["rests_on"] = rests_on + [
+            f"with the gain alone the speed directions disagreed (p = {res['gain_only']['consistency']['p']:.2g}); "
+            f"a load-direction factor q = {res['load_direction_factor']:.3g} on kr for F_r < 0, the same in both "
+            "speed directions (a rack pressed into its yoke by one sign of the force), makes them agree"]
+    return out
+
+
+def _fit_at(windows: list[Window], T_em_gain: float, q: float) -> dict:
+    """The joint fit and the per-direction consistency check with the load-direction factor q."""
+    X, y, se = _design(windows, T_em_gain, True, q)
+    if np.linalg.matrix_rank(X / np.maximum(np.abs(X).max(axis=0), 1e-12), tol=1e-8) < X.shape[1]:
+        return {"rank_deficient": True}
     beta, cov, dof = _wls(X, y, se)
     per_dir = {}
     for d, name in ((1, "pos"), (-1, "neg")):
         ws = [w for w in windows if w.direction == d]
-        b, c, dd = _wls(*_design(ws, T_em_gain, joint=False))
+        b, c, dd = _wls(*_design(ws, T_em_gain, False, q))
         per_dir[name] = {"value": float(b[3]), "se": float(math.sqrt(max(c[3, 3], 0.0))), "dof": int(dd),
                          "ci95": _ci(float(b[3]), c[3, 3], dd)}
     diff = per_dir["pos"]["value"] - per_dir["neg"]["value"]
@@ -127,20 +182,14 @@ def fit_torque_gain(windows: list[Window], T_em_gain: float = 1.0) -> dict:
     g = float(beta[6])
     ci = _ci(g, cov[6, 6], dof)
     names = ("k0_pos", "kw_pos", "kr_pos", "k0_neg", "kw_neg", "kr_neg")
-    out.update({
-        "value": g, "ci95": ci, "se": float(math.sqrt(max(cov[6, 6], 0.0))), "dof": int(dof),
-        "determined": consistent, "n_windows": len(windows),
-        "friction": {k: float(beta[i]) for i, k in enumerate(names)},
-        "friction_ci95": {k: _ci(float(beta[i]), cov[i, i], dof) for i, k in enumerate(names)},
-        "per_direction": per_dir,
-        "consistency": {"difference": diff, "p": p, "consistent": consistent,
-                        "rule": f"p >= {P_CONSISTENT} or |g_pos - g_neg| <= {G_EQUIVALENT}"},
-        "significant": bool(ci[0] > 0.0 or ci[1] < 0.0)})
-    if not consistent:
-        out["why"] = (f"the speed directions disagree (g_pos {per_dir['pos']['value']:+.4f}, g_neg "
-                      f"{per_dir['neg']['value']:+.4f}, p = {p:.2g}): the load-sign dependence is a friction "
-                      "that depends on the load direction (4Q map), not (only) a torque gain")
-    return out
+    return {"rank_deficient": False, "value": g, "ci95": ci, "se": float(math.sqrt(max(cov[6, 6], 0.0))),
+            "dof": int(dof), "determined": consistent, "n_windows": len(windows),
+            "friction": {k: float(beta[i]) for i, k in enumerate(names)},
+            "friction_ci95": {k: _ci(float(beta[i]), cov[i, i], dof) for i, k in enumerate(names)},
+            "per_direction": per_dir,
+            "consistency": {"difference": diff, "p": p, "consistent": consistent,
+                            "rule": f"p >= {P_CONSISTENT} or |g_pos - g_neg| <= {G_EQUIVALENT}"},
+            "significant": bool(ci[0] > 0.0 or ci[1] < 0.0)}
 
 
 def corrected(windows: list[Window], g: float, T_em_gain: float) -> list[Window]:

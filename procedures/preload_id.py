@@ -45,7 +45,9 @@ from .safety import LM_FORCE, LM_OFF, ROBOT_FREE, ROBOT_VELOCITY
 
 
 class PreloadIdParams(ProcedureParams):
-    preloads: list[float] = Field([0.0, 750.0, 1500.0, 2250.0, 3000.0], min_length=1,
+    # both load signs: the sweep and the road load the rack both ways, and only both signs tell a
+    # load-direction friction and a motor torque-gain error from kr+ / kr- (4-quadrant map)
+    preloads: list[float] = Field([-3000.0, -1500.0, 0.0, 1500.0, 3000.0], min_length=1,
                                   json_schema_extra={"unit": "N"})  # N, F_r
     omega_rot: list[float] = Field([2.0, 5.0, 10.0, 20.0, 40.0], min_length=1,
                                    json_schema_extra={"unit": "rad/s"})  # rad/s magnitudes

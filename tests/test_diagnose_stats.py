@@ -111,3 +111,68 @@ def test_physics_free_basis_has_as_many_parameters_as_the_effect():
             cols = b.columns(Lg.sig, {})
             assert len(cols) == st.free_params(eff)
             assert all(np.ptp(c) > 0 for c in cols.values())   # no column is the constant
+
+
+def _ar1(rng, n, a):
+    e = np.zeros(n)
+    w = rng.standard_normal(n)
+    for i in range(1, n):
+        e[i] = a * e[i - 1] + w[i]
+    return e
+
+
+def _cv_residuals(e, A, K=10):
+    """Held-out residuals of the constant (e0) and of the constant + regressors (e1), blocked folds."""
+    n = len(e)
+    f = np.minimum(np.arange(n) * K // n, K - 1)
+    e0, e1 = np.zeros(n), np.zeros(n)
+    for j in range(K):
+        te = f == j
+        e0[te] = e[te] - e[~te].mean()
+        th = np.linalg.lstsq(A[~te], e[~te], rcond=None)[0]
+        e1[te] = e[te] - A[te] @ th
+    return e0, e1
+
+
+def test_batch_test_false_alarm_rate_on_dependent_rows():
+    """The diagnosis' test: a useless (random-walk) regressor on AR(1) rows with tau = 39, held-out
+    residuals of blocked folds, margin 0: it rejects H0 at 5 % in at most ~5 % of 300 trials
+    (binomial 99 % bound 9.6 %). A test that took the rows as independent would reject far more."""
+    rng = np.random.default_rng(11)
+    n, rej = 3000, 0
+    group = np.zeros(n, int)
+    for _ in range(300):
+        e = _ar1(rng, n, 0.95)
+        A = np.column_stack([np.ones(n), np.cumsum(rng.standard_normal(n))])
+        e0, e1 = _cv_residuals(e, A)
+        rej += st.batch_test(e0, e1, group, 0.0)["p_value"] < 0.05
+    assert rej / 300 <= 0.096, rej
+
+
+def test_batch_test_finds_an_effect_the_fold_test_misses():
+    """An effect term visible in the second half of the rows only (an effect a sweep excites at its
+    high frequencies), AR(1) noise: the batch test rejects H0 "removes <= margin", the fold-level
+    corrected t-test on the same held-out residuals does not at the Bonferroni level of ten candidates."""
+    rng = np.random.default_rng(3)
+    n = 4000
+    x = np.where(np.arange(n) >= n // 2, np.sin(np.arange(n) * 0.05), 0.0)
+    e = 0.6 * _ar1(rng, n, 0.9) + 2.0 * x
+    A = np.column_stack([np.ones(n), x])
+    e0, e1 = _cv_residuals(e, A)
+    margin = 0.05
+    bt = st.batch_test(e0, e1, np.zeros(n, int), margin)
+    f = np.minimum(np.arange(n) * 10 // n, 9)
+    d = np.array([math.sqrt(np.mean(e0[f == j] ** 2)) - math.sqrt(np.mean(e1[f == j] ** 2)) for j in range(10)])
+    _, p_folds = st.corrected_t(d, n / 10, n - n / 10, margin)
+    assert bt["p_value"] < 0.005 / 10
+    assert p_folds > 0.005
+
+
+def test_batch_test_margin_is_the_null_hypothesis():
+    rng = np.random.default_rng(5)
+    n = 4000
+    e0 = rng.standard_normal(n)
+    e1 = 0.5 * e0          # removes RMS 0.5 (exactly, to first order)
+    g = np.zeros(n, int)
+    assert st.batch_test(e0, e1, g, 0.4)["p_value"] < 1e-4
+    assert st.batch_test(e0, e1, g, 0.6)["p_value"] > 0.999

@@ -24,6 +24,8 @@ from estimator.params import load_params
 
 F_AMP = 750.0  # N, the sine sweep's amplitude (procedure default, paper Fig. 9)
 MISMATCH = ("rig.sim.mismatch.preset=\"all\"",)
+#: the procedure default's load signs at the short grid's size: the sweep loads the rack both ways
+BOTH_SIGNS = [-3000.0, -1500.0, 0.0, 1500.0, 3000.0]
 
 
 def _cli(*args) -> dict:
@@ -37,7 +39,7 @@ def _cli(*args) -> dict:
 def _fit_then_estimate(sim_log, out, sets=()) -> tuple[dict, dict]:
     """Params from fit friction + fit lugre (defaults), the estimate on a held-out sweep; returns
     (estimate with the fitted params, estimate with config/eps.toml on the same sweep)."""
-    pre = sim_log("preload-id", sets=list(sets), **SHORT["preload-id"])
+    pre = sim_log("preload-id", sets=list(sets), **{**SHORT["preload-id"], "preloads": BOTH_SIGNS})
     sweep_fit = sim_log("sine-sweep", sets=list(sets), seed=1, **SHORT["sine-sweep"])
     held_out = sim_log("sine-sweep", sets=list(sets), seed=2, **SHORT["sine-sweep"])
     _cli("fit", "friction", pre, "--out", out / "friction.toml")

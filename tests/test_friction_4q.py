@@ -106,8 +106,12 @@ def test_4q_map_lowers_sweep_error_on_quadrant_friction(sim_log, tmp_path, capsy
     tg = json.loads(capsys.readouterr().out)["torque_gain_error"]
     f2, _ = _fit(tmp_path, "q2", pre, extra=["--map", "2q"])
     assert json.loads(capsys.readouterr().out)["map"] == "2Q"
-    # a load-direction friction is not a gain: the speed directions disagree, nothing is written
-    assert not tg["determined"] and not tg["written"] and "disagree" in tg["why"], tg
+    # a load-direction friction is not a gain: the gain alone leaves the speed directions in
+    # disagreement; with the load-direction factor on kr (truth 2, the same in both directions) they
+    # agree, g is ~0 with an interval covering it, and nothing is written
+    assert tg["gain_only"]["consistency"]["consistent"] is False, tg
+    assert abs(tg["load_direction_factor"] - 2.0) < 0.1, tg
+    assert tg["determined"] and abs(tg["value"]) < 0.002 and not tg["significant"] and not tg["written"], tg
     q = p4.friction_map.quadrants
     assert q["q4"].kr > 1.5 * q["q1"].kr and q["q3"].kr > 1.5 * q["q2"].kr   # truth: 2x
     rms = {}
