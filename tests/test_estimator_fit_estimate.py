@@ -73,18 +73,16 @@ def test_fitted_params_estimate_held_out_sweep_matched_plant(matched):
 
 def test_fitted_params_beat_the_defaults_with_mismatch_on(mismatch):
     """Mismatch on, the friction truth is not Table 2: the fitted params estimate the held-out
-    sweep better than config/eps.toml (measured 81.5 N against 100.3 N)."""
+    sweep better than config/eps.toml (measured 18.7 N against 100.0 N)."""
     est, ref = mismatch
     assert est["rmse"] < 0.9 * ref["rmse"]
 
 
-@pytest.mark.xfail(strict=True, reason="not met: 81.5 N (10.9 % of 750 N) on the held-out sweep. One variant "
-                   "at a time (fitted params): resolver_speed 7.2 % (7.8 % with eps.toml: the observer's "
-                   "white-noise R), quadrant_friction 5.5 % (eq. 3 has no F_r-sign term), torque_constant "
-                   "3.5 % (1.9 % with eps.toml: the fit folds the T_em gain error into the friction), "
-                   "friction_truth 2.6 %, ecu_lowpass 2.0 %, friction_at_rotor 2.0 %, two_mass 1.9 %")
 def test_fitted_params_estimate_held_out_sweep_mismatch_on(mismatch):
     """Every mismatch variant on: <= 3 % of the amplitude (22.5 N) with the fitted params on the
-    held-out sweep. Strict xfail: it reports as soon as the estimator meets the bound."""
+    held-out sweep (measured 18.7 N, 2.49 %). What it takes: the
+    4-quadrant fit with the torque gain and the load-direction factor (fit friction, both preload
+    signs), the speed's weight chosen against the load cell (fit lugre; the resolver-derived speed
+    alone cost 7.2 % with its rest-noise weight)."""
     est, _ = mismatch
     assert est["rmse"] <= 0.03 * F_AMP
