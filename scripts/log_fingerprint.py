@@ -7,6 +7,7 @@ compare the fingerprints. Reads with the `mcap` library, independent of the proj
     python scripts/log_fingerprint.py LOG.mcap            # prints topic, count, digest per channel
     python scripts/log_fingerprint.py --run [PROCEDURE]   # runs a seeded sim procedure first
     python scripts/log_fingerprint.py --run --fault ecu_silent@2   # ... with an injected fault
+    python scripts/log_fingerprint.py --run --rig sim-direct       # ... on the signal-level rig
 """
 
 from __future__ import annotations
@@ -40,15 +41,20 @@ def main() -> int:
                     help="run this procedure on the simulated rig (seeded, 5 s) and fingerprint its log")
     ap.add_argument("--fault", action="append", default=[], metavar="KIND@SECONDS",
                     help="with --run: inject this fault (repeatable); the run then ends on it")
+    ap.add_argument("--rig", default="sim", help="with --run: the rig config (sim, sim-direct or a TOML file)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="with --run: a further procedure / rig setting (repeatable)")
     a = ap.parse_args()
     if a.run:
         out = Path(tempfile.mkdtemp()) / "fp.mcap"
         sets = ["--set", "seed=7"]
         if a.run == "sine-sweep":
             sets += ["--set", "T_sweep=4"]
+        sets += [x for kv in a.set for x in ("--set", kv)]
         faults = [x for f in a.fault for x in ("--fault", f)]
         cp = subprocess.run([sys.executable, "-c", "import sys; from epsrig.cli import main; sys.exit(main())",
-                             "run", a.run, "--no-live", "--log", str(out), *sets, *faults],
+                             "run", a.run, "--no-live", "--rig", a.rig, "--log", str(out), *sets,
+                              *faults],
                             stdout=subprocess.DEVNULL)
         if cp.returncode != 0 and not (a.fault and cp.returncode == 3 and out.exists()):
             raise SystemExit(f"run failed with exit code {cp.returncode}")

@@ -1,0 +1,141 @@
+"""Where one engine tick goes: a seeded sine sweep with perf_counter timers around the engine's
+collaborators (rig read / send / advance and the world's parts, estimator, control law, safety
+layer, log writes), printed as microseconds per tick, inclusive.
+
+    python scripts/profile_tick.py                     # 20 s sweep on the signal-level rig
+    python scripts/profile_tick.py --rig sim --T 10    # the protocol rig
+    python scripts/profile_tick.py --cprofile          # cProfile instead (sorted by own time)
+
+Every timed call pays the timer itself (printed as `timer overhead`); a part's figure includes the
+overhead of the timers nested inside it. `tick (engine)` is the engine's own per-tick cost (read to
+just before advance); `tick (wall)` is the run's wall time per tick, world step included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+ACC: dict[str, list] = defaultdict(lambda: [0.0, 0])
+
+
+def timed(name: str, fn):
+    pc = time.perf_counter
+    acc = ACC[name]
+
+    def wrapper(*a, **kw):
+        t0 = pc()
+        try:
+            return fn(*a, **kw)
+        finally:
+            acc[0] += pc() - t0
+            acc[1] += 1
+    return wrapper
+
+
+def _wrap(obj, attr: str, name: str) -> None:
+    setattr(obj, attr, timed(name, getattr(obj, attr)))
+
+
+def instrument(eng) -> None:
+    """Timers on the engine's collaborators (instance attributes shadow the methods)."""
+    rig = eng.rig
+    for a in ("read", "send", "advance"):
+        _wrap(rig, a, f"rig.{a}")
+    world = getattr(rig, "world", None)
+    if world is not None:
+        _wrap(world, "step", "rig.advance > world.step")
+        for dev in ("ecu", "lm", "robot"):
+            d = getattr(rig, dev)
+            for a in ("transmit", "receive"):
+                _wrap(d, a, f"rig.advance > {dev}.{a}")
+        _wrap(rig, "_apply", "rig.advance > _apply")
+    backend = getattr(rig, "backend", None)
+    if backend is not None:
+        _wrap(backend, "step", "rig.advance > backend.step")
+        _wrap(rig, "_pump", "rig.advance > _pump")
+        _wrap(rig, "_poll_serial", "rig.advance > _poll_serial")
+        _wrap(rig, "_apply", "rig.advance > _apply")
+    if eng.est is not None:
+        _wrap(eng.est, "step_tick", "estimator.step_tick")
+        _wrap(eng.est.est, "step", "estimator.step_tick > Estimator.step")
+    _wrap(eng.safety, "filter", "safety.filter")
+    _wrap(eng.safety, "check_inputs", "safety.filter > check_inputs")
+    if eng.w is not None:
+        _wrap(eng.w, "write", "log.write (all topics)")
+        _wrap(eng.w, "write_can_batch", "log.write_can_batch")
+        _wrap(eng.w, "write_serial", "log.write_serial")
+        _wrap(eng, "_log_command", "_log_command (commands+status+raw)")
+        _wrap(eng, "_log_status", "_log_command > _log_status")
+        _wrap(eng, "_drain_raw", "_log_command > _drain_raw")
+    for s in eng.steps:
+        s.law = timed("step.law", s.law)
+        if s.until is not None:
+            s.until = timed("step.until", s.until)
+
+
+def _overhead_us(n: int = 200000) -> float:
+    f = timed("_calib", lambda: None)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        f()
+    dt = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    g = (lambda: None)
+    for _ in range(n):
+        g()
+    ACC.pop("_calib", None)
+    return (dt - (time.perf_counter() - t1)) / n * 1e6
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rig", default="sim-direct")
+    ap.add_argument("--T", type=float, default=20.0, help="s of sweep")
+    ap.add_argument("--cprofile", action="store_true")
+    a = ap.parse_args()
+    import procedures.session as session
+
+    tmp = Path(tempfile.mkdtemp())
+    sets = [f"T_sweep={a.T}", "t_pre=0.5", "t_post=0.5", "t_fade=0.25"]
+    session.run_procedure("sine-sweep", sets=["T_sweep=2", "t_fade=0.25"], rig=a.rig, path=tmp / "w.mcap",
+                          live=False, progress=False)  # warm-up: imports, numba caches
+    if a.cprofile:
+        import cProfile
+        import pstats
+
+        pr = cProfile.Profile()
+        pr.enable()
+        session.run_procedure("sine-sweep", sets=sets, rig=a.rig, path=tmp / "p.mcap", live=False, progress=False)
+        pr.disable()
+        pstats.Stats(pr).sort_stats("tottime").print_stats(40)
+        return 0
+    Engine = session.Engine
+
+    class TimedEngine(Engine):
+        def run(self):
+            instrument(self)
+            return super().run()
+
+    session.Engine = TimedEngine
+    try:
+        res = session.run_procedure("sine-sweep", sets=sets, rig=a.rig, path=tmp / "p.mcap", live=False,
+                                    progress=False)
+    finally:
+        session.Engine = Engine
+    n = res.stats["ticks"]
+    print(f"{a.rig}: {n} ticks, {res.stats['rig_s'] / res.stats['wall_s']:.2f} x real time (timers on)")
+    print(f"{'tick (wall)':48s} {res.stats['wall_s'] / n * 1e6:8.2f} us/tick")
+    print(f"{'tick (engine)':48s} {res.stats['tick_cost_us_mean']:8.2f} us/tick")
+    for name in sorted(ACC):
+        tot, calls = ACC[name]
+        print(f"{name:48s} {tot / n * 1e6:8.2f} us/tick  ({calls / n:.2f} calls/tick)")
+    print(f"{'timer overhead':48s} {_overhead_us():8.2f} us/call")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
