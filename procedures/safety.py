@@ -156,29 +156,38 @@ class SafetyLayer:
 
     def filter(self, rd: Reading, want: Demand) -> Demand:
         """One tick: the command that may be sent for `want` given reading `rd`."""
-        self.new_clamps = []
+        if self.new_clamps:
+            self.new_clamps = []
         if self.fault is None:
             self.fault = self.check_inputs(rd)
-        if self.fault is None:
-            bad = [n for n in self.CHANNELS if not math.isfinite(float(getattr(want, n)))]
-            if bad:
-                self.fault = Fault(float(rd.t), "control_law", f"control law demanded a non-finite "
-                                   f"{bad[0]} ({getattr(want, bad[0])})")
+        isfinite = math.isfinite
+        if self.fault is None and not (isfinite(want.T_override) and isfinite(want.F_lm)
+                                       and isfinite(want.omega_sw)):
+            bad = [n for n in self.CHANNELS if not isfinite(float(getattr(want, n)))]
+            self.fault = Fault(float(rd.t), "control_law", f"control law demanded a non-finite "
+                               f"{bad[0]} ({getattr(want, bad[0])})")
         if self.fault is not None:
             return self.safe_command()
-        p, lim = self.prev, self.lim
+        p, lim, dt = self.prev, self.lim, self.dt
         en = bool(want.override_enable)
-        T = self._limit("T_override", float(want.T_override) if en else 0.0,
-                        p.T_override if p.override_enable else 0.0, lim.T_override_max,
-                        lim.dT_override_max)
+        T = float(want.T_override) if en else 0.0
+        pT = p.T_override if p.override_enable else 0.0
+        vmax, step = lim.T_override_max, lim.dT_override_max * dt
+        # within the limit and the slew rate: what _limit returns, without the call
+        if not (-vmax <= T <= vmax and pT - step <= T <= pT + step):
+            T = self._limit("T_override", T, pT, vmax, lim.dT_override_max)
         lm = LM_FORCE if want.lm_mode == LM_FORCE else LM_OFF
-        F = self._limit("F_lm", float(want.F_lm) if lm == LM_FORCE else 0.0, p.F_lm, lim.F_lm_max,
-                        lim.dF_lm_max)
+        F = float(want.F_lm) if lm == LM_FORCE else 0.0
+        pF, vmax, step = p.F_lm, lim.F_lm_max, lim.dF_lm_max * dt
+        if not (-vmax <= F <= vmax and pF - step <= F <= pF + step):
+            F = self._limit("F_lm", F, pF, vmax, lim.dF_lm_max)
         if lm == LM_OFF and F != 0.0:
             lm = LM_FORCE  # switching off: keep force mode while the force ramps down
         robot = ROBOT_VELOCITY if want.robot_mode == ROBOT_VELOCITY else ROBOT_FREE
-        w = self._limit("omega_sw", float(want.omega_sw) if robot == ROBOT_VELOCITY else 0.0,
-                        p.omega_sw, lim.omega_sw_max, lim.domega_sw_max)
+        w = float(want.omega_sw) if robot == ROBOT_VELOCITY else 0.0
+        pw, vmax, step = p.omega_sw, lim.omega_sw_max, lim.domega_sw_max * dt
+        if not (-vmax <= w <= vmax and pw - step <= w <= pw + step):
+            w = self._limit("omega_sw", w, pw, vmax, lim.domega_sw_max)
         if robot == ROBOT_FREE and w != 0.0:
             robot = ROBOT_VELOCITY  # releasing: brake the wheel speed down first
         out = Demand(en, T, lm, F, robot, w)

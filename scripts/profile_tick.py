@@ -53,6 +53,8 @@ def instrument(eng) -> None:
             for a in ("transmit", "receive"):
                 _wrap(d, a, f"rig.advance > {dev}.{a}")
         _wrap(rig, "_apply", "rig.advance > _apply")
+        _wrap(rig.loadcell, "poll", "rig.advance > loadcell.poll")
+        _instrument_world(world)
     backend = getattr(rig, "backend", None)
     if backend is not None:
         _wrap(backend, "step", "rig.advance > backend.step")
@@ -75,6 +77,21 @@ def instrument(eng) -> None:
         s.law = timed("step.law", s.law)
         if s.until is not None:
             s.until = timed("step.until", s.until)
+
+
+def _instrument_world(world) -> None:
+    """The parts of the signal-level world's step (rig.sim.direct.DirectWorld.step)."""
+    pre = "rig.advance > world.step > "
+    _wrap(world.plant, "step", pre + "plant.step")
+    _wrap(world.plant, "measure", pre + "plant.measure")
+    _wrap(world.faults, "apply", pre + "faults.apply")
+    for name in ("ecu_client", "lm_client", "robot_client"):
+        _wrap(getattr(world, name), "take_over", pre + f"{name}.take_over")
+    _wrap(world.ecu, "demand", pre + "ecu.demand")
+    for name in ("lm", "robot"):
+        _wrap(getattr(world, name), "output", pre + f"{name}.output")
+        _wrap(getattr(world, name), "after_step", pre + f"{name}.after_step")
+    _wrap(world.lc, "transmit", pre + "loadcell.transmit")
 
 
 def _overhead_us(n: int = 200000) -> float:

@@ -233,3 +233,44 @@ def test_lm_force_tracking_fault():
     for k in range(5):
         s.filter(reading(0.3 + k * DT, F_r=+2000.0), Demand(False, 0.0, LM_FORCE, 800.0, ROBOT_FREE, 0.0))
     assert s.fault is not None and s.fault.kind == "lm_tracking"
+
+
+def _reference_limit(want: float, prev: float, vmax: float, step: float) -> float:
+    """The documented rule: saturate to +-vmax, then to prev +- one tick of slew."""
+    v = min(max(want, -vmax), vmax)
+    return min(max(v, prev - step), prev + step)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-8.0, 8.0), st.floats(-6000.0, 6000.0), st.floats(-9.0, 9.0),
+                          st.booleans(), st.sampled_from([LM_FORCE, LM_OFF]),
+                          st.sampled_from([ROBOT_VELOCITY, ROBOT_FREE]), st.integers(0, 3)),
+                min_size=1, max_size=60))
+def test_filter_is_the_saturate_then_slew_rule_exactly(seq):
+    """Bit for bit the saturate-then-slew rule on every channel (the fast path for demands within
+    the limits included: demands exactly on a limit or one slew step away, signed zeros), with the
+    clamp counts of the ticks where the rule changed the demand."""
+    lim = limits(T_override_max=2.0, dT_override_max=100.0, F_lm_max=1000.0, dF_lm_max=1e4,
+                 omega_sw_max=6.0, domega_sw_max=100.0)
+    s = layer(lim)
+    clamps = dict.fromkeys(SafetyLayer.CHANNELS, 0)
+    for k, (T, F, w, en, lm, robot, snap) in enumerate(seq):
+        p = s.prev
+        pT = p.T_override if p.override_enable else 0.0
+        if snap == 1:  # exactly on the limits
+            T, F, w = math.copysign(2.0, T), math.copysign(1000.0, F), math.copysign(6.0, w)
+        elif snap == 2:  # exactly one slew step away
+            T, F, w = pT + 100.0 * DT, p.F_lm - 1e4 * DT, p.omega_sw + 100.0 * DT
+        elif snap == 3:
+            T, F, w = -0.0, -0.0, -0.0
+        out = s.filter(reading(k * DT), Demand(en, T, lm, F, robot, w))
+        want = {"T_override": T if en else 0.0, "F_lm": F if lm == LM_FORCE else 0.0,
+                "omega_sw": w if robot == ROBOT_VELOCITY else 0.0}
+        exp = {"T_override": _reference_limit(want["T_override"], pT, 2.0, 100.0 * DT),
+               "F_lm": _reference_limit(want["F_lm"], p.F_lm, 1000.0, 1e4 * DT),
+               "omega_sw": _reference_limit(want["omega_sw"], p.omega_sw, 6.0, 100.0 * DT)}
+        for ch, v in exp.items():
+            got = getattr(out, ch)
+            assert math.copysign(1.0, got) == math.copysign(1.0, v) and got == v, (ch, got, v)
+            clamps[ch] += v != want[ch]
+        assert s.clamped == clamps

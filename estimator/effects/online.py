@@ -131,7 +131,11 @@ class EffectEstimator:
         return self.est.k0
 
     def step_tick(self, rd: TickSignals) -> tuple[float, float]:
-        """One tick of the run: every EFFECT_INPUTS signal of `rd` reaches the effects."""
+        """One tick of the run: every EFFECT_INPUTS signal of `rd` reaches the effects (with no
+        effects only the four the estimator uses, without building the signal dict: `step` with
+        its defaults)."""
+        if not self.fx.active:
+            return self.est.step(rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot)
         return self.step(rd.t, tick_signals(rd))
 
     def step(self, t: float, signals: Mapping[str, float], T_extra: float = 0.0, F_r: float = math.nan):
