@@ -40,7 +40,7 @@ def effect_run(sim_run, tmp_path_factory):
     d = tmp_path_factory.mktemp("fx")
     params = d / "fx.toml"
     params.write_text((config_dir() / "eps.toml").read_text() + EFFECTS)
-    res = sim_run("sine-sweep", sets=WARM, params=str(params), **SWEEP)
+    res = sim_run("sine-sweep", rig="sim-direct", sets=WARM, params=str(params), **SWEEP)
     assert res.code == 0, res.reason
     return res.path, params
 

@@ -28,9 +28,15 @@ def _cli(*args, timeout=240, **kw):
                           cwd=REPO, **kw)
 
 
+#: the 40 s frequency-response sweep runs on the signal-level rig (the log of the freq_response_log
+#: fixture, made once): the engine and log contract is the backend's to keep, and the other
+#: procedures check it through the full protocol stack
+RIG_OF = {"freq-response": "sim-direct"}
+
+
 @pytest.mark.parametrize("name", list(SHORT))
 def test_completed_run_log(sim_run, name):
-    res = sim_run(name, **SHORT[name])
+    res = sim_run(name, rig=RIG_OF.get(name, "sim"), **SHORT[name])
     assert res.code == 0, res.reason
     r = LogReader(res.path)
     assert not r.truncated and r.exit_reason == "completed"

@@ -37,9 +37,9 @@ def _cli(*args) -> dict:
 def _fit_then_estimate(sim_log, out, sets=()) -> tuple[dict, dict]:
     """Params from fit friction + fit lugre (defaults), the estimate on a held-out sweep; returns
     (estimate with the fitted params, estimate with config/eps.toml on the same sweep)."""
-    pre = sim_log("preload-id", sets=list(sets), **SHORT["preload-id"])
-    sweep_fit = sim_log("sine-sweep", sets=list(sets), seed=1, **SHORT["sine-sweep"])
-    held_out = sim_log("sine-sweep", sets=list(sets), seed=2, **SHORT["sine-sweep"])
+    pre = sim_log("preload-id", rig="sim-direct", sets=list(sets), **SHORT["preload-id"])
+    sweep_fit = sim_log("sine-sweep", rig="sim-direct", sets=list(sets), seed=1, **SHORT["sine-sweep"])
+    held_out = sim_log("sine-sweep", rig="sim-direct", sets=list(sets), seed=2, **SHORT["sine-sweep"])
     _cli("fit", "friction", pre, "--out", out / "friction.toml")
     _cli("fit", "lugre", sweep_fit, "--params", out / "friction.toml", "--out", out / "fitted.toml")
     assert load_params(out / "fitted.toml").fit, "the fitted params file records its provenance"

@@ -130,7 +130,7 @@ def pair(sim_log):
     from identification.effect_data import prepare_log
 
     P = load_params(config_dir() / "eps.toml")
-    logs = [prepare_log(sim_log("preload-id", **PRELOAD), P), prepare_log(sim_log("sine-sweep", **SWEEP), P)]
+    logs = [prepare_log(sim_log("preload-id", rig="sim-direct", **PRELOAD), P), prepare_log(sim_log("sine-sweep", rig="sim-direct", **SWEEP), P)]
     doc = diagnose(logs, P)
     return P, logs, doc
 
@@ -160,13 +160,13 @@ def test_centre_reversal_names_backlash_by_the_lash_test(pair, sim_log):
 
     P, logs, doc = pair
     cr = {"n_cycles": 2, "t_hold": 0.8}
-    with_lash = prepare_log(sim_log("centre-reversal", **cr, sets=["rig.sim.effects.backlash.enabled=true"]), P)
+    with_lash = prepare_log(sim_log("centre-reversal", rig="sim-direct", **cr, sets=["rig.sim.effects.backlash.enabled=true"]), P)
     adv = X.advise(doc, logs + [with_lash], P)
     lt = adv["lash_test"]
     assert lt["significant"] and abs(lt["lash"] - 3e-4) < 2e-5, lt     # the configured 0.3 mm
     assert "backlash" not in {u["effect"] for u in adv["unexcited"]}
     assert X.named({**doc, **adv}) == ["backlash"]
-    without = prepare_log(sim_log("centre-reversal", **cr), P)
+    without = prepare_log(sim_log("centre-reversal", rig="sim-direct", **cr), P)
     lt0 = X.advise(doc, logs + [without], P)["lash_test"]
     assert not lt0["significant"] and abs(lt0["lash"]) < 2e-5, lt0
     assert not math.isnan(lt0["compliance"])
@@ -184,7 +184,7 @@ def test_negative_preloads_separate_a_torque_gain_error_from_kr(sim_log):
           "order": "random"}
     out = {}
     for name, pre in (("one sign", [0.0, 1500.0, 3000.0]), ("both", [-3000.0, 0.0, 3000.0])):
-        logs = [prepare_log(sim_log("preload-id", preloads=pre, **kw, sets=sets), P)]
+        logs = [prepare_log(sim_log("preload-id", rig="sim-direct", preloads=pre, **kw, sets=sets), P)]
         doc = diagnose(logs, P, candidates=["torque_offset"])
         out[name] = X.advise(doc, logs, P)
     one, both = out["one sign"], out["both"]
@@ -200,7 +200,7 @@ def test_negative_preloads_separate_a_torque_gain_error_from_kr(sim_log):
 def test_diagnose_json_and_text_carry_the_advice(sim_log, capsys):
     import json
 
-    paths = [str(sim_log("preload-id", **PRELOAD)), str(sim_log("sine-sweep", **SWEEP))]
+    paths = [str(sim_log("preload-id", rig="sim-direct", **PRELOAD)), str(sim_log("sine-sweep", rig="sim-direct", **SWEEP))]
     params = str(config_dir() / "eps.toml")
     assert main(["diagnose", *paths, "--params", params, "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)

@@ -63,7 +63,7 @@ def test_wide_interval_refused(linear_1mass):
 def test_short_sim_sweep_refused_with_one_line(sim_log, capsys):
     """0-8 Hz in 10 s on the full simulated rig: J_1m came out 2x the plant's (2.7e-4 against 1.32e-4)
     with a +-20 % interval; now refused (the default 40 s sweep: test_ident_sim.test_fit_frf_inertia)."""
-    path = sim_log("freq-response", T_sweep=10.0, t_pre=0.5, t_post=0.5)
+    path = sim_log("freq-response", rig="sim-direct", T_sweep=10.0, t_pre=0.5, t_post=0.5)
     code = main(["fit", "frf", str(path)])
     err = capsys.readouterr().err.strip()
     assert code == 2

@@ -13,7 +13,7 @@ from epsrig.cli import main
 @pytest.mark.timeout(1200)   # seven simulated runs and three diagnoses: a guard, not a speed target
 def test_investigate_finds_a_hidden_stribeck_rise(tmp_path, capsys):
     out = tmp_path / "inv"
-    code = main(["investigate", "--rig", "sim", "--quick", "--yes", "--out", str(out), "--seed", "0",
+    code = main(["investigate", "--rig", "sim-direct", "--quick", "--yes", "--out", str(out), "--seed", "0",
                  "--max-experiments", "2", "--set", "rig.sim.effects.stribeck.enabled=true"])
     assert code == 0
     err = capsys.readouterr().err

@@ -45,7 +45,7 @@ def test_lead_of_a_delayed_copy():
 
 @pytest.fixture(scope="module")
 def sweeps(sim_log):
-    return {d: sim_log("sine-sweep", sets=[f"{DELAY}={d}"], **SWEEP) for d in (0.002, 0.006)}
+    return {d: sim_log("sine-sweep", rig="sim-direct", sets=[f"{DELAY}={d}"], **SWEEP) for d in (0.002, 0.006)}
 
 
 def _rms(params, log, lead):
@@ -84,7 +84,7 @@ def test_fit_lugre_measures_the_sensor_noise(sim_log, tmp_path, capsys):
     """The observer's R from the rig's own rest: a rig with 3x the speed noise and a resolver angle
     noise well above its LSB (truth: the simulator's sensor settings) gets its own sigma_omega and
     sigma_phi (quantisation adds LSB^2/12: 2.2e-8 rad^2 to 1e-6)."""
-    log = sim_log("sine-sweep", sets=["rig.sim.sensors.noise_omega_rot=0.3", "rig.sim.sensors.noise_phi_rot=1e-3"],
+    log = sim_log("sine-sweep", rig="sim-direct", sets=["rig.sim.sensors.noise_omega_rot=0.3", "rig.sim.sensors.noise_phi_rot=1e-3"],
                   **SWEEP)
     out = tmp_path / "p.toml"
     code = main(["fit", "lugre", str(log), "--params", str(config_dir() / "eps.toml"), "--json", "--out", str(out)])

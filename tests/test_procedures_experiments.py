@@ -196,7 +196,7 @@ def test_low_speed_grid_holds_speed_without_stick_slip(sim_run):
     0.004 rad/s), the 20 ms mean within 0.2 rad/s of the set-point (the sensor noise through the
     loop leaves a 20 ms mean scatter of 0.02-0.04 rad/s: 5 sigma) and never of the other sign.
     `fit friction` accepts every window."""
-    res = sim_run("low-speed-grid", sets=STRIBECK, **GRID)
+    res = sim_run("low-speed-grid", rig="sim-direct", sets=STRIBECK, **GRID)
     assert res.code == 0, res.reason
     errs = _speed_errors(res.path)
     assert len(errs) == 8
@@ -216,7 +216,7 @@ def test_low_speed_grid_too_soft_loop_sticks_and_slips(sim_run):
     """The same check fails when the loop damping Kp is below the Stribeck slope (15 Hz: Kp = 0.012
     Nm s/rad against 0.026): the speed limit-cycles at 1.5 rad/s. So the test above measures the
     controller, not a lenient tolerance."""
-    res = sim_run("low-speed-grid", sets=STRIBECK, preloads=[0.0], omega_rot=[1.5], t_measure=0.6,
+    res = sim_run("low-speed-grid", rig="sim-direct", sets=STRIBECK, preloads=[0.0], omega_rot=[1.5], t_measure=0.6,
                   bandwidth=15.0)
     assert res.code == 0, res.reason
     assert max(e_max for _, _, e_max, _ in _speed_errors(res.path)) > 0.5
@@ -233,7 +233,7 @@ def test_centre_reversal_shows_lash(sim_run):
     0.2 mm/s x 2 ms = 0.4 um), the x_r quantisation (1 um, dithered by its noise: < 0.5 um) and the
     belt twist under the EPS spring torque (< 0.1 um)."""
     bl = load_sim_config().effects.backlash
-    res = sim_run("centre-reversal", sets=["rig.sim.effects.backlash.enabled=true"], **CR)
+    res = sim_run("centre-reversal", rig="sim-direct", sets=["rig.sim.effects.backlash.enabled=true"], **CR)
     assert res.code == 0, res.reason
     r = res.results
     x_far = max(abs(r["x_r_min"]), abs(r["x_r_max"]))
@@ -248,7 +248,7 @@ def test_centre_reversal_without_lash_is_compliance_only(sim_run):
     of tie-rod joint and ball gear in series, 1/c_ti + 1/c_sc, within 2 % (the belt under the EPS
     spring adds 0.3 %, the delay of the fitted samples < 1 %)."""
     pl = load_sim_config().plant
-    res = sim_run("centre-reversal", **CR)
+    res = sim_run("centre-reversal", rig="sim-direct", **CR)
     assert res.code == 0, res.reason
     r = res.results
     assert abs(r["lash"]) < 3e-6
@@ -260,7 +260,7 @@ def test_preload_id_negative_preloads_random_order_on_sim(sim_run):
     no clamped preload command (LM force, override compensation; the robot's slew limit trims a few
     ticks of the re-centring loop in any preload-id run), and the load cell reads each preload with its
     sign (force loop: F_r = -F_lm, within 2 %)."""
-    res = sim_run("preload-id", preloads=[-1500.0, 0.0, 1500.0], omega_rot=[5.0], reps=1, t_settle=0.2,
+    res = sim_run("preload-id", rig="sim-direct", preloads=[-1500.0, 0.0, 1500.0], omega_rot=[5.0], reps=1, t_settle=0.2,
                   t_measure=0.4, t_return=1.0, order="random", seed=3)
     assert res.code == 0, res.reason
     assert res.stats["clamped"]["F_lm"] == 0 and res.stats["clamped"]["T_override"] == 0
