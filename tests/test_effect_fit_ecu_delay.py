@@ -22,7 +22,7 @@ D = 0.02  # s, far from the 2 ms default so that the two results differ clearly
 
 @pytest.fixture(scope="module")
 def sig():
-    return synth(T=12.0)
+    return synth(T=6.0)  # four 1.5 s constant-speed segments: enough for the two delays to differ (dD != d0)
 
 
 @pytest.fixture(scope="module")
