@@ -14,7 +14,9 @@ block is packed; a bad row then raises `EpsrigError` naming the channel and the 
 
 from __future__ import annotations
 
+import itertools
 import math
+import struct
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,6 +38,13 @@ class SignalRows:
         self.t: list[float] = []
         self.values: list = []
         self._room = 1  # rows after which the chunk-size rule is checked exactly
+        # t and the values are consecutive float64 in the record: one 2-D block, one assignment
+        t_off = ch.rec.fields["t"][1]
+        offs = [ch.rec.fields[f][1] for f in ["t", *ch.fields]]
+        if offs != [t_off + 8 * j for j in range(self._k + 1)]:
+            raise EpsrigError(f"{w.path}: {ch.topic}: the samples are not consecutive float64 in the record")
+        self._payload = np.dtype({"names": ["p"], "formats": [("<f8", (self._k + 1,))], "offsets": [t_off],
+                                  "itemsize": self._size})
         self._fill()
 
     def __len__(self) -> int:
@@ -70,26 +79,20 @@ class SignalRows:
             return
         w, ch = self._w, self._ch
         w._settle(ch)  # records written per sample before these rows come first
-        try:
-            t = np.array(self.t, dtype=np.float64)
-            vals = np.array(self.values, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            self._reject(f"a value is not a number ({e})")
-        if vals.shape != (n, self._k):
-            self._reject(f"has {self._k} signals {ch.fields}, got rows of shape {vals.shape[1:]}")
+        block = np.empty((n, self._k + 1))
+        block[:, 0] = self.t
+        block[:, 1:] = self._values(n)
         self.t, self.values = [], []
         rec = np.empty(n, dtype=ch.rec)
         rec["op"] = OP_MESSAGE
         rec["len"] = self._size - 9
         rec["ch"] = ch.id
         rec["seq"] = (ch.seq + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
-        lt = w._ns_array(t)
+        lt = w._ns_array(block[:, 0])
         rec["lt"] = lt
         rec["pt"] = lt
         rec["enc"] = np.frombuffer(CDR_LE, dtype="u1")
-        rec["t"] = t
-        for j, name in enumerate(ch.fields):
-            rec[name] = vals[:, j]
+        rec.view(self._payload)["p"] = block
         ch.seq = (ch.seq + n) & 0xFFFFFFFF
         ch.count += n
         lo, hi = int(lt.min()), int(lt.max())
@@ -100,11 +103,31 @@ class SignalRows:
         if ch.idx_sorted and (int(lt[0]) < ch.lt_last or (n > 1 and bool(np.any(lt[1:] < lt[:-1])))):
             ch.idx_sorted = False
         ch.lt_last = int(lt[-1])
-        offs = len(ch.buf) + self._size * np.arange(n, dtype=np.uint64)
-        ch.idx += np.column_stack([lt, offs]).astype("<u8").tobytes()
+        idx = np.empty((n, 2), dtype="<u8")
+        idx[:, 0] = lt
+        idx[:, 1] = len(ch.buf) + self._size * np.arange(n, dtype=np.uint64)
+        ch.idx += idx.tobytes()
         ch.buf += rec.tobytes()
         ch.n_buf += n
         self._room = 1
+
+    def _values(self, n: int) -> np.ndarray:
+        """The rows' values as an (n, k) float64 array: one struct pack of them all (what `write`
+        packs per sample); None as NaN and the errors of `write` through numpy when that fails."""
+        vals = self.values
+        if len(set(map(len, vals))) == 1 and len(vals[0]) == self._k:
+            try:
+                return np.frombuffer(struct.pack(f"<{n * self._k}d", *itertools.chain.from_iterable(vals)),
+                                     dtype="<f8").reshape(n, self._k)
+            except struct.error:
+                pass
+        try:
+            arr = np.array(vals, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            self._reject(f"a value is not a number ({e})")
+        if arr.shape != (n, self._k):
+            self._reject(f"has {self._k} signals {self._ch.fields}, got rows of shape {arr.shape[1:]}")
+        return arr
 
     def mark_changed(self) -> None:
         """The chunk buffer grew by other writes: check the chunk-size rule at the next row."""
