@@ -94,16 +94,20 @@ def _instrument_world(world) -> None:
     _wrap(world.lc, "transmit", pre + "loadcell.transmit")
 
 
+def _nothing() -> None:
+    return None
+
+
 def _overhead_us(n: int = 200000) -> float:
-    f = timed("_calib", lambda: None)
+    """us a timer adds to one call (a timed empty function against the bare one)."""
+    f = timed("_calib", _nothing)
     t0 = time.perf_counter()
     for _ in range(n):
         f()
     dt = time.perf_counter() - t0
     t1 = time.perf_counter()
-    g = (lambda: None)
     for _ in range(n):
-        g()
+        _nothing()
     ACC.pop("_calib", None)
     return (dt - (time.perf_counter() - t1)) / n * 1e6
 

@@ -22,7 +22,6 @@ from epsrig.log.chunk_writer import SETTLE_N, ChunkWriter, _WChan
 from epsrig.log.metadata import dumps, git_commit, utc_now, version
 from epsrig.log.records import CDR_LE, OP_MESSAGE
 from epsrig.log.ros2msg import payload_dtype, record_dtype, ros2_field_names
-from epsrig.log.signal_rows import SignalRows
 from epsrig.log.schema import (
     CAN_DATA_MAX,
     CAN_SCHEMA,
@@ -34,6 +33,7 @@ from epsrig.log.schema import (
     SERIAL_SCHEMA,
     topic_type,
 )
+from epsrig.log.signal_rows import SignalRows
 from epsrig.signals import unit_of
 
 _SERIAL_HEAD = struct.Struct("<BQHIQQ4sdI")  # message record header + CDR header + t + data length
