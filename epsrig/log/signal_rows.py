@@ -24,6 +24,9 @@ import numpy as np
 from epsrig.errors import EpsrigError
 from epsrig.log.records import CDR_LE, OP_MESSAGE
 
+#: rows packed at a time: ~0.1 ms of work per channel, as the per-sample path settles its records
+BLOCK = 64
+
 if TYPE_CHECKING:
     from epsrig.log.chunk_writer import ChunkWriter, _WChan
 
@@ -62,15 +65,18 @@ class SignalRows:
 
     def _fill(self) -> None:
         """The chunk-size rule of ``write``: the chunk is written once its records (with this one)
-        reach ``chunk_size``; ``_room`` is the row count at which that happens next."""
+        reach ``chunk_size``; ``_room`` is the row count at which that happens next. Rows are packed
+        BLOCK at a time, so no tick pays for more than that (a realtime tick has a deadline)."""
         ch, w = self._ch, self._w
         n = len(self.t)
         free = w._chunk_size - len(ch.buf) - ch.pend_bytes - n * self._size
         if free <= 0:
             w._write_chunk(ch)  # packs the rows first
             free = w._chunk_size - len(ch.buf) - ch.pend_bytes
-            n = 0
-        self._room = n + max(1, -(-free // self._size))
+        elif n >= BLOCK:
+            self.pack()  # the bytes move from the rows into the chunk buffer: `free` stays
+        n = len(self.t)
+        self._room = n + max(1, min(BLOCK - n, -(-free // self._size)))
 
     def pack(self) -> None:
         """Move the rows into the channel's chunk buffer and message index as records."""
