@@ -133,7 +133,6 @@ class Engine:
         self.shared: dict = {"params": params, "eps": eps_params}
         self.t_now = 0.0  # rig time of the current tick (for events from outside the loop)
         self.stats: dict = {}
-        self._sig_row = self._cmd_row = self._status_row = self._est_row = None  # set by _setup_log
 
     # ---- logging helpers -------------------------------------------------------------------------
     def event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:
@@ -157,11 +156,6 @@ class Engine:
         w.add_signals("/status", list(STATUS_NAMES), units=STATUS_UNITS)
         if self.est is not None:
             w.add_signals("/estimator", list(EST_NAMES))
-        # the per-tick path of the four channels (the same records as w.write, less work per call)
-        self._sig_row = w.signal_rows("/signals").append
-        self._cmd_row = w.signal_rows("/commands").append
-        self._status_row = w.signal_rows("/status").append
-        self._est_row = w.signal_rows("/estimator").append if self.est is not None else None
 
     def _drain_raw(self) -> None:
         """Raw CAN frames (bus, t, id, is_extended, data, is_rx) and serial chunks (device, t, data)
@@ -179,7 +173,7 @@ class Engine:
 
     def _log_status(self, t: float, rd: Reading, step_index: float) -> None:
         a = rd.age
-        self._status_row(t, (a.get("ecu", math.nan), a.get("loadcell", math.nan),
+        self.w.write("/status", t, (a.get("ecu", math.nan), a.get("loadcell", math.nan),
                                     a.get("linear_motor", math.nan), a.get("steering_robot", math.nan),
                                     float(bool(rd.override_active)), float(rd.ecu_fault_bits or 0),
                                     float(bool(rd.estop)), step_index))
@@ -245,8 +239,8 @@ class Engine:
     def _run_step(self, st: _RunState, si: int, step: Step) -> None:
         """The ticks of one step, until its duration, its end condition, a fault or an abort."""
         rig, safety, tick, demand, stopper = self.rig, self.safety, st.tick, st.demand, st.stopper
-        est, live = self.est, self.live
-        sig_row, est_row = self._sig_row, self._est_row
+        w, est, live = self.w, self.est, self.live
+        sig_w = w.write if w is not None else None
         est_step = est.step_tick if est is not None else None
         live_add = live.add if live is not None else None
         times, n_max, t_first, wall0 = st.times, st.times.n_max, st.t_first, st.wall0
@@ -269,11 +263,11 @@ class Engine:
             tick.t, tick.t_step, tick.rd = t, t - t_step0, rd
             if est_step is not None:
                 tick.F_r_hat, tick.T_f_hat = est_step(rd)
-            if sig_row is not None:  # every sample is logged, also the one showing a fault
-                sig_row(t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r, rd.delta_sw,
-                            rd.omega_sw, rd.temp))
-                if est_row is not None:
-                    est_row(t, (tick.F_r_hat, tick.T_f_hat))
+            if sig_w is not None:  # every sample is logged, also the one showing a fault
+                sig_w("/signals", t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r,
+                                      rd.delta_sw, rd.omega_sw, rd.temp))
+                if est_step is not None:
+                    sig_w("/estimator", t, (tick.F_r_hat, tick.T_f_hat))
             step.law(tick)
             done = step.until is not None and bool(step.until(tick))
             if stopper.reason is not None:
@@ -284,7 +278,7 @@ class Engine:
                 st.fault = safety.fault
                 return
             rig.send(cmd)
-            if sig_row is not None:
+            if sig_w is not None:
                 self._log_command(t, rd, cmd, demand, si)
             if live_add is not None:
                 live_add(t, (rd.F_r, tick.F_r_hat, tick.T_f_hat, rd.omega_rot, rd.omega_sw, rd.T_sen,
@@ -301,8 +295,9 @@ class Engine:
 
     def _log_command(self, t: float, rd: Reading, cmd: Demand, demand: Demand, si: int) -> None:
         """/commands (sent and demanded), /status, the raw traffic and first-clamp `limit` events."""
-        self._cmd_row(t, (float(cmd.override_enable), cmd.T_override, float(cmd.lm_mode), cmd.F_lm,
-                          float(cmd.robot_mode), cmd.omega_sw, demand.T_override, demand.F_lm, demand.omega_sw))
+        self.w.write("/commands", t, (float(cmd.override_enable), cmd.T_override, float(cmd.lm_mode), cmd.F_lm,
+                                      float(cmd.robot_mode), cmd.omega_sw, demand.T_override, demand.F_lm,
+                                      demand.omega_sw))
         self._log_status(t, rd, float(si))
         self._drain_raw()
         for ch in self.safety.new_clamps:
@@ -393,10 +388,10 @@ class Engine:
         if w is None:
             return
         t = float(rd.t)
-        self._sig_row(t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r, rd.delta_sw, rd.omega_sw,
-                          rd.temp))
+        w.write("/signals", t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r, rd.delta_sw,
+                                rd.omega_sw, rd.temp))
         self._log_status(t, rd, -1.0)
         if self.est is not None:
             F_hat, T_hat = self.est.step_tick(rd)
-            self._est_row(t, (F_hat, T_hat))
+            w.write("/estimator", t, (F_hat, T_hat))
         self._drain_raw()

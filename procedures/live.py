@@ -85,9 +85,9 @@ class LiveView:
         self.fd = self.proc.stdin.fileno()
         os.set_blocking(self.fd, False)
         self.n_batch = max(1, int(round(batch_s * fs)))
-        # a tick appends its time and values to lists; a batch becomes arrays once, in flush
-        self._t: list[float] = []
-        self._rows: list = []
+        self.t = np.empty(self.n_batch)
+        self.buf = np.empty((self.n_batch, len(NAMES)))
+        self.i = 0
         self.batches = 0
         self.dropped = 0
         self._pending = bytearray()
@@ -97,9 +97,11 @@ class LiveView:
     # ---- tick side -----------------------------------------------------------------------------
     def add(self, t: float, values) -> None:
         """One tick: `values` in the order of NAMES (NaN where a signal has no value)."""
-        self._t.append(t)
-        self._rows.append(values)
-        if len(self._t) >= self.n_batch:
+        i = self.i
+        self.t[i] = t
+        self.buf[i] = values
+        self.i = i + 1
+        if self.i >= self.n_batch:
             self.flush()
 
     def _queue(self, kind: bytes, payload: bytes, droppable: bool) -> None:
@@ -136,14 +138,12 @@ class LiveView:
         del self._pending[:n]
 
     def flush(self) -> None:
-        n = len(self._t)
+        n = self.i
         if n == 0:
             self._push()
             return
-        t = np.array(self._t, dtype=np.float64)
-        buf = np.array(self._rows, dtype=np.float64).reshape(n, len(NAMES))
-        self._t, self._rows = [], []
-        payload = struct.pack("<I", n) + t.tobytes() + buf.tobytes()
+        payload = struct.pack("<I", n) + self.t[:n].tobytes() + self.buf[:n].tobytes()
+        self.i = 0
         self.batches += 1
         self._queue(b"D", payload, droppable=True)
 

@@ -54,12 +54,6 @@ class EngineRig(Protocol):
     def drain_raw(self) -> tuple[list[CanFrame], list[SerialChunk]]: ...
 
 
-class RowSink(Protocol):
-    """One signal channel's per-tick samples (values in the order of its names)."""
-
-    def append(self, t: float, values: Sequence[float]) -> None: ...
-
-
 class LogSink(Protocol):
     """Where a run is recorded (an MCAP log)."""
 
@@ -71,9 +65,6 @@ class LogSink(Protocol):
     def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None: ...
 
     def write(self, topic: str, t: float, values: Sequence[float]) -> None: ...
-
-    def signal_rows(self, topic: str) -> RowSink:
-        """The per-tick path of a channel made with `add_signals` (the same records as `write`)."""
 
     def write_can_batch(self, frames: Iterable[CanFrame]) -> None: ...
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import signal
@@ -468,55 +467,3 @@ def test_raw_frames_compressed_signals_not(tmp_path, raw):
         assert p.stat().st_size < 3000 * (83 + 2 * 16) + 0.3 * can_bytes
     else:
         assert p.stat().st_size > 3000 * 83 + can_bytes
-
-
-@pytest.mark.parametrize("chunk_size, flush_interval", [(4 << 20, 0.5), (5000, 0.05)])
-def test_signal_rows_write_the_file_of_write(tmp_path, monkeypatch, chunk_size, flush_interval):
-    """The engine's per-tick rows (`signal_rows(topic).append`, packed a block at a time) give the
-    file of `write` per sample byte for byte: records, message indexes, chunk boundaries (several
-    chunks per channel with the small chunk size), flushes, with events, raw frames, NaN, None, a
-    time step back and per-sample writes on a rows channel in between."""
-    import epsrig.log.writer as writer_mod
-
-    monkeypatch.setattr(writer_mod, "utc_now", lambda: "2000-01-01T00:00:00Z")
-    meta = {"epsrig_version": "0", "started_utc": "2000-01-01T00:00:00Z", "git_commit": "0"}
-
-    def run(path, rows: bool) -> bytes:
-        with LogWriter(path, meta, chunk_size=chunk_size, flush_interval=flush_interval) as w:
-            w.add_signals("/signals", NAMES)
-            w.add_signals("/estimator", ["F_r_hat", "T_f_hat"])
-            if rows:
-                sig, est = w.signal_rows("/signals").append, w.signal_rows("/estimator").append
-            else:
-                sig = lambda t, v: w.write("/signals", t, v)  # noqa: E731
-                est = lambda t, v: w.write("/estimator", t, v)  # noqa: E731
-            for i in range(2500):
-                t = (i if i != 1200 else 1100) * 1e-3  # one step back in time
-                vals = list(_values(t))
-                if i == 17:
-                    vals[1], vals[3] = math.nan, None
-                sig(t, tuple(vals))
-                est(t, (2.0 * t, -0.0))
-                if i % 10 == 0:
-                    w.write_can_batch([("ecu", t, 0x101, False, bytes([i % 256]) * 8, True)])
-                if i % 400 == 0:
-                    w.write_event(t, "step", f"step {i}")
-                if i == 1500:
-                    w.write("/signals", t, _values(t + 0.5))  # a per-sample write between rows
-        return path.read_bytes()
-
-    assert run(tmp_path / "rows.mcap", True) == run(tmp_path / "write.mcap", False)
-
-
-def test_signal_rows_reject_a_bad_row_with_the_channel_named(tmp_path):
-    with LogWriter(tmp_path / "bad.mcap") as w:
-        w.add_signals("/signals", NAMES)
-        rows = w.signal_rows("/signals")
-        rows.append(0.0, (1.0, 2.0))
-        with pytest.raises(EpsrigError, match=r"/signals: has 5 signals .* not logged"):
-            w.flush()
-        rows.append(0.0, (1.0, 2.0, "x", 4.0, 5.0))
-        with pytest.raises(EpsrigError, match=r"/signals: a value is not a number"):
-            w.flush()
-        rows.append(0.001, (1.0, 2.0, 3.0, 4.0, 5.0))
-    assert len(LogReader(tmp_path / "bad.mcap").signals()["t"]) == 1

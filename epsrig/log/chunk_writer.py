@@ -55,9 +55,6 @@ from epsrig.log.schema import (
 )
 
 SETTLE_N = 64  # deferred online records moved into a channel's chunk buffer at a time
-# s kept off both edges of the t range in which a sample cannot trigger the flush rule: far above
-# the float rounding of (t - origin) * 1e9 for any log time below 1e6 s
-FAST_MARGIN_S = 1e-6
 
 
 @dataclass
@@ -83,7 +80,6 @@ class _WChan:
     pend: list = field(default_factory=list)
     pend_lt: list = field(default_factory=list)
     pend_bytes: int = 0
-    rows: Any = None  # the channel's SignalRows (epsrig.log.signal_rows), if the engine writes rows
 
 
 
@@ -126,9 +122,6 @@ class ChunkWriter:
         self._metadata_indexes: list[bytes] = []
         self._metadata_count = 0
         self._last_flush_lt: int | None = None
-        # a t range in which a sample cannot trigger the flush rule (SignalRows.append skips it
-        # there); valid while _last_flush_lt equals _fast_last
-        self._fast_lo, self._fast_hi, self._fast_last = math.inf, -math.inf, None
         self._lt_range: list[int] | None = None
         self._n_chunks = 0
         self._closed = False
@@ -216,18 +209,7 @@ class ChunkWriter:
             self.flush()
             self._last_flush_lt = lt
 
-    def _flush_rule(self, t: float) -> None:
-        """The flush-interval rule for a sample at ``t`` (``_maybe_flush`` of its log time), then
-        the t range in which the next samples cannot trigger it."""
-        self._maybe_flush(self._ns(t))
-        last = self._last_flush_lt
-        self._fast_last = last
-        self._fast_lo = self._origin + last * 1e-9 + FAST_MARGIN_S
-        self._fast_hi = self._origin + (last + self._flush_interval * 1e9) * 1e-9 - FAST_MARGIN_S
-
     def _write_chunk(self, ch: _WChan) -> None:
-        if ch.rows is not None and ch.rows.t:
-            ch.rows.pack()
         if ch.pend_lt:
             self._settle(ch)
         if ch.n_buf == 0:

@@ -33,7 +33,6 @@ from epsrig.log.schema import (
     SERIAL_SCHEMA,
     topic_type,
 )
-from epsrig.log.signal_rows import SignalRows
 from epsrig.signals import unit_of
 
 _SERIAL_HEAD = struct.Struct("<BQHIQQ4sdI")  # message record header + CDR header + t + data length
@@ -119,30 +118,11 @@ class LogWriter(ChunkWriter):
         return ch
 
 
-    def signal_rows(self, topic: str) -> SignalRows:
-        """The deferred rows of a channel made with add_signals: ``rows.append(t, values)`` per
-        sample writes the same records as ``write`` with less work per call (epsrig.log.signal_rows)."""
-        ch = self._chans.get(topic)
-        if ch is None or ch.kind != "signals":
-            raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        if ch.rows is None:
-            ch.rows = SignalRows(self, ch)
-        return ch.rows
-
-    def _before_sample(self, ch: _WChan) -> None:
-        """Rows appended before a per-sample or block write go first."""
-        rows = ch.rows
-        if rows is not None:
-            rows.pack()
-            rows.mark_changed()
-
     def write(self, topic: str, t: float, values: Sequence[float]) -> None:
         """One sample on a channel made with add_signals (values in the order of its names)."""
         ch = self._chans.get(topic)
         if ch is None or ch.kind != "signals":
             raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        if ch.rows is not None:
-            self._before_sample(ch)
         x = (t - self._origin) * 1e9  # self._ns(t), inline: this runs several times per tick
         lt = int(round(x)) if x > 0 and math.isfinite(x) else 0
         st = ch.st
@@ -180,8 +160,6 @@ class LogWriter(ChunkWriter):
         ch = self._chans.get(topic)
         if ch is None or ch.kind != "signals":
             raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        if ch.rows is not None:
-            self._before_sample(ch)
         t = np.ascontiguousarray(t, dtype=np.float64).ravel()
         n, k = len(t), len(ch.fields)
         if n == 0:
