@@ -1,0 +1,114 @@
+"""The loop's last step, measured: for each hidden effect with the mismatch world on, the rack-force
+RMS error on a fresh run with the baseline params (`fit friction` + `fit lugre`) and with the refit
+(`fit friction ... --with EFFECT`, on the same logs the diagnosis saw), three ways: `estimate`
+(offline), the online estimator of `run` (the log's /estimator channel) and `compare`.
+
+Worlds and logs: `benchmarks.study_worlds` (seed 0, cached under $EPSRIG_STUDY_LOGS). The fresh runs
+use seed 100 of the same world: a sine sweep, and a run of the procedure in which the effect shows
+(preload-id for the friction-level effects, the case's extra experiment where it has one). The
+acceptance asks >= 30 % less error with the refit, offline and online, and offline within 10 % of
+`compare`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.study_worlds import EFFECT_SETS, PRELOAD, SWEEP, _sets, case_logs, cases
+
+FRESH_SEED = 100
+
+
+def _cli(*args) -> dict:
+    from epsrig.cli import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        code = main([*map(str, args), "--json"])
+    if code != 0:
+        raise RuntimeError(f"epsrig {' '.join(map(str, args))}: exit {code}")
+    return json.loads(buf.getvalue())
+
+
+def _fresh(proc: str, kw: dict, sets, params: Path, path: Path) -> Path:
+    from procedures.session import run_procedure
+
+    if not path.exists():
+        res = run_procedure(proc, sets=_sets(kw) + [f"seed={FRESH_SEED}", *sets], path=path, live=False,
+                            progress=False, estimator=True, params_path=params, rig="sim-direct")
+        if res.code != 0:
+            raise RuntimeError(f"{proc} {path}: {res.reason}")
+    return path
+
+
+def _online(path: Path) -> float:
+    from epsrig.log import LogReader
+
+    s = LogReader(path).signals(["F_r", "F_r_hat"])
+    e = s["F_r_hat"] - s["F_r"]
+    return float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2)))
+
+
+def refit_case(name: str, root: Path, work: Path) -> dict:
+    key = f"effect:{name}"
+    case = cases()[key]
+    logs = case_logs(key, case, 0, root)
+    d = work / name
+    d.mkdir(parents=True, exist_ok=True)
+    _cli("fit", "friction", logs[0], "--out", d / "f.toml")
+    _cli("fit", "lugre", logs[1], "--params", d / "f.toml", "--out", d / "base.toml")
+    _cli("fit", "friction", *logs, "--with", name, "--params", d / "base.toml", "--out", d / "fix.toml")
+    extra = EFFECT_SETS[name][2]
+    runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", {**PRELOAD, **case.pre})])
+    out = {}
+    for proc, kw in runs:
+        row = {}
+        for label in ("base", "fix"):
+            P = d / f"{label}.toml"
+            log = _fresh(proc, kw, case.sets, P, d / f"fresh-{proc}-{label}.mcap")
+            cmp = _cli("compare", log, "--params", P)["logs"][0]["models"][0]["rack_force"]["rmse"]
+            row[label] = {"estimate": _cli("estimate", log, "--params", P)["rmse"], "online": _online(log),
+                          "compare": cmp}
+        b, f = row["base"], row["fix"]
+        row["reduction"] = {k: 1.0 - f[k] / b[k] for k in ("estimate", "online", "compare")}
+        row["estimate_vs_compare"] = f["estimate"] / f["compare"] - 1.0
+        out[proc] = row
+    return out
+
+
+def run(quick: bool = False) -> dict:
+    root = Path(os.environ.get("EPSRIG_STUDY_LOGS", Path(tempfile.gettempdir()) / "epsrig-diagnose-study"))
+    work = Path(tempfile.mkdtemp(prefix="epsrig-refit-"))
+    names = ["inertia_error", "torque_offset"] if quick else list(EFFECT_SETS)
+    res = {}
+    for n in names:
+        res[n] = r = refit_case(n, root, work)
+        print(n, json.dumps(r), flush=True)
+    out = {}
+    for n, r in res.items():
+        best = max(r.values(), key=lambda x: x["reduction"]["estimate"])
+        out[f"refit.{n}"] = {"value": round(100 * best["reduction"]["estimate"], 1), "unit": "% less RMS error",
+                             "peer": ">= 30 %", "ratio": best["fix"]["estimate"] / best["base"]["estimate"]}
+    return out
+
+
+if __name__ == "__main__":  # python -m benchmarks.bench_refit ROOT [EFFECT,...]
+    import sys
+
+    root = Path(sys.argv[1])
+    work = Path(tempfile.mkdtemp(prefix="epsrig-refit-"))
+    for n in (sys.argv[2].split(",") if len(sys.argv) > 2 else list(EFFECT_SETS)):
+        r = refit_case(n, root, work)
+        for proc, row in r.items():
+            b, f = row["base"], row["fix"]
+            print(f"{n:20s} {proc:16s} base est {b['estimate']:6.1f} onl {b['online']:6.1f} cmp {b['compare']:6.1f} | "
+                  f"fix est {f['estimate']:6.1f} onl {f['online']:6.1f} cmp {f['compare']:6.1f} | reduction "
+                  + " ".join(f"{k} {100 * v:5.1f} %" for k, v in row["reduction"].items())
+                  + f" | est/cmp {100 * row['estimate_vs_compare']:+.1f} %", flush=True)
