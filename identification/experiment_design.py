@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import shlex
+from pathlib import Path
 
 import numpy as np
 from scipy import stats
@@ -39,6 +40,8 @@ from estimator.effects import entries_of, library
 
 from .effect_data import LogData
 from .effect_fit import BASE_NAMES, Problem
+from .segments import DYNAMIC_PROCEDURES, log_windows
+from .torque_gain import fit_torque_gain
 
 AMBIG_ALPHA = 0.05
 #: candidates below this held-out error reduction are not grouped by score (nothing to tell apart)
@@ -293,25 +296,30 @@ def collinear_groups(cols: dict[str, np.ndarray], kinds: np.ndarray) -> list[dic
     return out
 
 
-def torque_gain(prob: Problem, col: np.ndarray | None) -> dict | None:
-    """Relative motor torque-gain error e (the motor applies (1 + e) T_em, the ECU reports T_em): the
-    measured friction (eq. 1d) is then short by e T_em, so e is minus the coefficient of T_em fitted
-    with the eq. (3) gains on the sliding rows. With one load sign the two are collinear (see
-    `collinear_groups`) and the figure is not determined (`determined` false)."""
+def torque_gain(logs: list[LogData], params, prob: Problem, col: np.ndarray | None) -> dict | None:
+    """Relative motor torque-gain error e (the motor applies (1 + e) T_em, the ECU reports T_em),
+    fitted as `fit friction` does (`identification.torque_gain.fit_torque_gain`: the constant-speed
+    windows' means of the static logs, a random-effect WLS valid for the correlated samples inside a
+    window) with the eq. (3) gains. `cosine_with_kr`: the angle of the g T_em column against kr+/kr-
+    on the sliding rows (`collinear_groups`); with one load sign they are collinear and e is not
+    determined (`determined` false, `why` says which condition failed)."""
     if col is None:
         return None
+    windows = []
+    for lg in logs:
+        if lg.procedure in DYNAMIC_PROCEDURES or not Path(lg.name).is_file():
+            continue
+        windows += log_windows(lg.name, params.mechanics)[0].windows
     ns = prob.n_slide
-    A = np.column_stack([prob.B[:ns], col[:ns, 0]])
-    y = prob.y[:ns]
-    ok = np.all(np.isfinite(A), axis=1) & np.isfinite(y)
-    A, y = A[ok], y[ok]
-    th, *_ = np.linalg.lstsq(A, y, rcond=None)
-    r = y - A @ th
-    cov = float(r @ r) / max(len(y) - A.shape[1], 1) * np.linalg.pinv(A.T @ A)
-    cos = max_cosine(prob.B[:ns][ok][:, [BASE_NAMES.index(k) for k in BASE_GROUPS["kr"]]], A[:, -1:])
-    return {"gain_error": float(-th[-1]), "gain_error_se": float(math.sqrt(max(cov[-1, -1], 0.0))),
-            "cosine_with_kr": cos, "determined": bool(cos <= COLLINEAR),
-            "kr_pos": float(th[BASE_NAMES.index("kr_pos")]), "kr_neg": float(th[BASE_NAMES.index("kr_neg")])}
+    ok = np.isfinite(col[:ns, 0]) & np.all(np.isfinite(prob.B[:ns]), axis=1)
+    cos = max_cosine(prob.B[:ns][ok][:, [BASE_NAMES.index(k) for k in BASE_GROUPS["kr"]]], col[:ns][ok])
+    tg = fit_torque_gain(windows, params.mechanics.T_em_gain)
+    out = {"gain_error": tg["value"], "gain_error_se": tg.get("se"), "ci95": tg["ci95"],
+           "determined": bool(tg["determined"]), "cosine_with_kr": cos, "n_windows": len(windows),
+           "method": tg["method"], "why": tg.get("why")}
+    if tg["value"] is not None:
+        out.update(kr_pos=tg["friction"]["kr_pos"], kr_neg=tg["friction"]["kr_neg"])
+    return out
 
 
 # -- lash from the gap ------------------------------------------------------------------------------
@@ -451,7 +459,7 @@ def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "
     if lash is not None and lash["significant"]:
         unexcited = [u for u in unexcited if u["effect"] != "backlash"]
     return {"ambiguous": ambiguous, "unexcited": unexcited, "lash_test": lash,
-            "torque_gain": torque_gain(prob, cols.get("torque_gain")),
+            "torque_gain": torque_gain(logs, params, prob, cols.get("torque_gain")),
             "next_experiments": next_experiments(unexcited, ambiguous, rig, quick, doc["effects"])}
 
 
@@ -479,8 +487,10 @@ def text_lines(adv: dict) -> list[str]:
                      f"{': backlash named' if lt['significant'] else ''}")
     tg = adv.get("torque_gain")
     if tg and tg["determined"]:
-        lines.append(f"motor torque-gain error {100 * tg['gain_error']:+.2f} +- {100 * tg['gain_error_se']:.2f} % "
-                     f"(kr+ {tg['kr_pos']:.3e}, kr- {tg['kr_neg']:.3e} Nm/N fitted with it)")
+        lo, hi = tg["ci95"]
+        lines.append(f"motor torque-gain error {100 * tg['gain_error']:+.2f} % (95 % CI [{100 * lo:+.2f}, "
+                     f"{100 * hi:+.2f}] %, {tg['n_windows']} window means; kr+ {tg['kr_pos']:.3e}, "
+                     f"kr- {tg['kr_neg']:.3e} Nm/N fitted with it)")
     for s in adv["next_experiments"]:
         lines.append(f"next experiment (separates {', '.join(s['separates'])}): {s['command']}\n    why: {s['why']}")
     return lines

@@ -235,10 +235,32 @@ def _refit(inv: Investigation, P_base):
     say(f"\n== epsrig fit friction --with {' --with '.join(inv.named)} (all logs)")
     logs = [prepare_log(p, P_base) for p in inv.logs]
     newp, fr = fit_effects(logs, P_base, inv.named)
+    if "backlash" in inv.named:
+        newp = _tie_rod_mass(inv, logs, newp)
     write_params(path, newp.model_dump())
-    for e in inv.named:
-        say(f"  {e}: " + ", ".join(f"{k} = {v:.4g}" for k, v in fr.effect_params[e].items()))
+    for ent in newp.effects:
+        say(f"  {ent.name}: " + ", ".join(f"{k} = {v:.4g}" for k, v in ent.params.items()))
     return path, load_params(path)
+
+
+def _tie_rod_mass(inv: Investigation, logs, newp):
+    """The backlash term acts within the ~8 ms gap crossings, which the block fit does not resolve:
+    its mass m_t is fitted on the rack-force estimate of the logs that cross the gap
+    (`identification.backlash_fit`), never on the validation sweep."""
+    from epsrig.cli import say
+    from identification.backlash_fit import fit_tie_rod_mass, with_tie_rod_mass
+
+    tm = fit_tie_rod_mass(logs, newp)
+    if tm is None:
+        return newp
+    say(f"  backlash: m_t = {tm['m_t']:.2f} kg from the rack-force estimate on "
+        f"{', '.join(Path(n).name for n in tm['logs'])} (RMS {tm['rack_force_rmse_without']:.1f} -> "
+        f"{tm['rack_force_rmse_with']:.1f} N there)")
+    inv.evidence.append({"step": "fit backlash m_t", "log": ", ".join(Path(n).name for n in tm["logs"]),
+                         "showed": f"tie-rod mass {tm['m_t']:.2f} kg: {tm['method']}"})
+    fit = dict(newp.fit or {})
+    fit["backlash_mass"] = {k: v for k, v in tm.items() if k != "method"} | {"method": tm["method"]}
+    return with_tie_rod_mass(newp, tm["m_t"]).model_copy(update={"fit": fit})
 
 
 def _refit_plain(inv: Investigation, P_base):

@@ -259,45 +259,35 @@ INERTIA = InertiaError()
 # backlash
 
 
-def _lash_gate(sig, nl):
-    """On-centre gap indicator: near a reversal of the joint force (|F_r| small) and near the rack
-    centre, where the lash is widest."""
-    x = sig["x_n"] * sig["x_r_max"]
-    return np.exp(-(sig["F_r"] / max(nl["F_w"], 1e-3)) ** 2) * np.exp(-(x / max(nl["x_w"], 1e-5)) ** 2)
-
-
 class Backlash(Effect):
     name = "backlash"
-    summary = "on-centre lash between rack and tie rods: the wheels decouple while the gap is crossed"
+    summary = "lash (and compliance) between rack and tie rods: the tie rods move against the rack"
     doc = ("Around the centre position there is a small lash between the rack and the tie rods (the "
            "paper's torque-injection section relies on it: the rack moves before the tyre force acts). "
            "Whenever the tie-rod force reverses the joint crosses the gap: for that moment the rack "
-           "carries no tie-rod force and the tie rods and road wheels (mass m_w) move on their own, so "
-           "the load cell reads only their inertial force and eq. (1d) with the measured F_r and the "
-           "full J_1m is wrong. The gate G is 1 near a force reversal (|F_r| < F_w) close to the centre "
-           "(|x_r| < x_w, where the lash is widest) and 0 elsewhere; F_w and x_w are found by search.")
-    equation = "T_extra = -G (g_F F_r + g_m domega / i_APA) / i_APA,  G = exp(-(F_r/F_w)^2) exp(-(x_r/x_w)^2)"
+           "carries no tie-rod force and the tie rods (mass m_t, between the joint and the load cell) "
+           "move on their own, pushed by the load cell's force alone, then hit the other flank. Eq. (1d) "
+           "with the full J_1m assumes they move with the rotor. The term replaces their share "
+           "of the inertia, m_t a_r with a_r = domega/i_APA, by m_t a_t with their own acceleration a_t, "
+           "measured as the second derivative of the rack position x_r (the linear-motor encoder at the "
+           "tie-rod end): a_t - a_r = -d2g/dt2 with the gap g = phi_rot/i_APA - x_r that the "
+           "centre-reversal's lash test reads. No gate, no lash width: the measured gap says when and "
+           "how far the joint moves, and outside the gap (and without lash) the term is zero up to the "
+           "joint's compliance. The derivative is fast (TAU_GAP = 0.5 ms): the gap is crossed in "
+           "~sqrt(2 lash m_t / F_r) ~ 8 ms, which a 4 ms filter would smear out.")
+    equation = "T_extra = -(m_t / i_APA) d2g/dt2,  g = phi_rot / i_APA - x_r   [= m_t (a_t - a_r) / i_APA]"
     params = [
-        Param("g_F", "1", 0.0, "0..1", bounds=(0.0, 2.0), doc="share of the load-cell force lost inside the gap"),
-        Param("g_m", "kg", 0.0, "10..200", bounds=(0.0, 1000.0), doc="tie rods + road wheels mass decoupled in the gap"),
-        Param("F_w", "N", 100.0, "30..500", bounds=(5.0, 3000.0), linear=False,
-              grid=(20.0, 50.0, 100.0, 200.0, 400.0, 800.0), doc="force band of the gap crossing"),
-        Param("x_w", "m", 0.02, "0.005..0.04", bounds=(0.002, 0.04), linear=False,
-              grid=(0.005, 0.01, 0.02, 0.04), doc="half-width of the worn centre zone"),
+        Param("m_t", "kg", 0.0, "2..20", bounds=(0.0, 200.0),
+              doc="mass between the tie-rod joint and the load cell (tie rods, clevis)"),
     ]
-    uses = ("x_r", "F_r", "omega_rot")
-    hint = ("the residual appears where the rack force reverses near the centre: there is lash between "
-            "rack and tie rods")
+    uses = ("x_r", "phi_rot")
+    hint = ("the residual appears where the rack force reverses near the centre: the tie rods move "
+            "against the rack (lash between rack and tie rods)")
 
     def columns_of(self, sig, nl):
-        # Inside the gap the tie rods and road wheels (mass m_w) are decoupled from the rack: the rack
-        # carries no tie-rod force while the load cell reads F_r = -m_w a_t, and the rack side loses the
-        # wheels' share of J_1m. Eq. (1d) with the measured F_r is then wrong by
-        #   T_extra = -G (F_r + m_w domega / i_APA) / i_APA
-        # split into two linear columns (g_F ~ 1, g_m = m_w in kg).
-        G = _lash_gate(sig, nl)
-        i = sig["i_APA"]
-        return {"g_F": -G * sig["F_r"] / i, "g_m": -G * sig["domega"] / (i * i)}
+        # the tie rods m_t move with x_r (a_t), not with the rotor (a_r): eq. (1d) with the full
+        # J_1m is then short by m_t (a_t - a_r) / i_APA, and a_t - a_r = -d2g/dt2
+        return {"m_t": -sig["ddgap"] / sig["i_APA"]}
 
 
 BACKLASH = Backlash()

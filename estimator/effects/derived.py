@@ -16,6 +16,8 @@ except ImportError:  # pragma: no cover
 
 
 TAU_DERIV = 0.004     # s     time constant of the causal filtered derivative
+#: s  the gap's second derivative (backlash): the gap is crossed in ~8 ms, faster than TAU_DERIV
+TAU_GAP = 0.0005
 Z_SS = 0.02           # rad   presliding angle of the friction direction (about T_fs / sigma0, eq. 2)
 
 
@@ -72,13 +74,33 @@ def zero_phase_deriv(x, dt):
     return savgol_filter(x, 9, 2, deriv=1, delta=dt)
 
 
+def _gap_accel(sig: dict, x, dt: float, causal: bool) -> np.ndarray:
+    """d2g/dt2 of the gap g = phi_rot / i_APA - x_r (rack side minus the tie-rod end); zero where x_r
+    is not logged (without it there is no tie-rod side to compare with)."""
+    n = len(sig["t"])
+    if x is None or n < 3:
+        return np.zeros(n)
+    g = np.asarray(sig["phi_rot"], float) / sig["i_APA"] - np.asarray(x, float)
+    ok = np.isfinite(g)
+    if not ok.any():
+        return np.zeros(n)
+    g = np.where(ok, g, np.interp(np.arange(n), np.flatnonzero(ok), g[ok]))
+    if causal:
+        out = _filt_deriv(_filt_deriv(g, dt, TAU_GAP), dt, TAU_GAP)
+    else:
+        from scipy.signal import savgol_filter
+
+        out = savgol_filter(g, 5, 2, deriv=2, delta=dt) if n >= 5 else np.zeros(n)
+    return np.where(ok, out, 0.0)
+
+
 def derive(signals: dict, mech, causal: bool = True, params=None) -> dict:
     """The signal dict the effects see: the logged signals plus derived ones.
 
     Logged (as available): t, T_sen, T_em, omega_rot, phi_rot, F_r, x_r, delta_sw, omega_sw, temp.
     Derived: T_1m (eq. 1a), dt, u (friction direction), u_pos = max(u,0), u_neg = min(u,0),
     abs_omega, abs_F = |F_r|, domega, dT_sen, dT_em (causal filtered derivatives, TAU_DERIV),
-    ddomega (backward difference of domega),
+    ddomega (backward difference of domega), ddgap (d2/dt2 of the gap phi_rot/i_APA - x_r, TAU_GAP),
     x_n = x_r / x_r_max (or phi_rot / i_APA / x_r_max without x_r), theta (temp, or t without temp),
     and the mechanics i_APA, i_pi, J_1m, x_r_max, r = i_pi / i_APA.
     `params` (EpsParams): the friction direction uses the load-dependent presliding angle
@@ -136,6 +158,7 @@ def derive(signals: dict, mech, causal: bool = True, params=None) -> dict:
         dd = np.gradient(sig["domega"], dt)
     sig["ddomega"] = dd
     x = sig.get("x_r")
+    sig["ddgap"] = _gap_accel(sig, x, dt, causal)
     if x is None or not np.all(np.isfinite(x)):
         x = (sig["phi_rot"] - sig["phi_rot"][0]) / sig["i_APA"] if n else z
     sig["x_n"] = np.nan_to_num(x) / sig["x_r_max"]

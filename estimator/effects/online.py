@@ -10,7 +10,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .derived import TAU_DERIV, presliding_angle
+from .derived import TAU_DERIV, TAU_GAP, presliding_angle
 from .loader import entries_of
 from .offline import apply_effect_params
 from .signals import TickSignals, effect_signals, tick_signals
@@ -36,16 +36,18 @@ class OnlineEffects:
         self.params = params
         self.dt = 1.0 / fs
         self.a = math.exp(-self.dt / TAU_DERIV)
+        self.a_gap = math.exp(-self.dt / TAU_GAP)
         self._init = False
         self.u = 0.0
         self.corrections: dict[str, float] = {}
 
-    def _deriv(self, name: str, x: float) -> float:
+    def _deriv(self, name: str, x: float, a: float | None = None) -> float:
+        a = self.a if a is None else a
         xf = self._xf.get(name)
         if xf is None:
             self._xf[name] = x
             return 0.0
-        xn = self.a * xf + (1.0 - self.a) * x
+        xn = a * xf + (1.0 - a) * x
         self._xf[name] = xn
         return (xn - xf) / self.dt
 
@@ -78,12 +80,15 @@ class OnlineEffects:
         x = x_r if math.isfinite(x_r) else (phi_rot - self._phi0) / m.i_APA
         u = self.u
         r = m.i_pi / m.i_APA
+        gap = phi_rot / m.i_APA - x_r
+        ddgap = (self._deriv("dgap", self._deriv("gap", gap, self.a_gap), self.a_gap)
+                 if math.isfinite(gap) else 0.0)
         a1 = lambda v: np.array([v], dtype=float)  # noqa: E731
         sig.update({"T_sen": a1(Ts), "T_em": a1(Te), "omega_rot": a1(w), "phi_rot": a1(phi_rot),
                     "F_r": a1(F), "x_r": a1(x), "temp": a1(temp), "dt": self.dt, "i_APA": m.i_APA,
                     "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r, "T_1m": a1(Te + r * Ts),
                     "u": a1(u), "u_pos": a1(max(u, 0.0)), "u_neg": a1(min(u, 0.0)), "abs_omega": a1(abs(w)),
-                    "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom),
+                    "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom), "ddgap": a1(ddgap),
                     "dT_sen": a1(self._deriv("T_sen", Ts)), "dT_em": a1(self._deriv("T_em", Te)),
                     "x_n": a1(x / m.x_r_max), "T_fs_ref": a1(zs * self.params.lugre.sigma0),
                     "theta": a1(temp if math.isfinite(temp) else t)})
