@@ -24,9 +24,11 @@ from estimator.params import EffectEntry
 from .effect_data import LogData
 from .segments import DYNAMIC_PROCEDURES
 
-#: logs whose gap crossings the estimate is fitted on: the dynamic ones and the centre-reversal (the
-#: preload-id's windows hold the force of one sign, nothing crosses the gap there)
-CROSSING_PROCEDURES = (*DYNAMIC_PROCEDURES, "centre-reversal")
+#: logs whose gap crossings the estimate is fitted on: the dynamic ones, where the rack slides through
+#: the gap. Not the preload-id (the force keeps one sign in a window) nor the centre-reversal: its
+#: crossings are slow, at rest, and its estimate error is the standstill's (measured: 53 N RMS with
+#: the sweep, against 21 N on the sweep alone), which pulls m_t to 0.4 kg
+CROSSING_PROCEDURES = DYNAMIC_PROCEDURES
 
 M_PROBE = 5.0          # kg   the probe mass of the linearisation (the order of a tie rod + clevis)
 M_MAX = 200.0          # kg   the effect's bound
