@@ -61,7 +61,10 @@ def fit_tie_rod_mass(logs: list[LogData], params) -> dict | None:
     m = float(np.clip(e0[ok] @ d[ok] / dd, 0.0, M_MAX)) if dd > 0 else 0.0
     e1 = _errors(logs, with_tie_rod_mass(params, m))
     ok &= np.isfinite(e1)
-    rms = (lambda e: float(np.sqrt(np.mean(e[ok] ** 2))))
+
+    def rms(e: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(e[ok] ** 2)))
+
     return {"m_t": m, "rack_force_rmse_without": rms(e0), "rack_force_rmse_with": rms(e1),
             "logs": [lg.name for lg in logs], "samples": int(ok.sum()),
             "method": f"least squares of the offline estimator's rack-force error in m_t (linearised "

@@ -383,6 +383,10 @@ def command(procedure: str, params: dict[str, str], rig: str = "sim") -> str:
 #: needs a longer or warmer session (a random schedule still separates drift from the preload order)
 NO_PROCEDURE_EXCITES = {"friction_drift"}
 BREAKS_CONFOUND = {"torque_gain", "friction_drift", "torque_offset", "stribeck", "backlash"}
+#: effects whose experiment breaks their confound with any other effect: a random schedule makes the
+#: time (and the temperature) independent of every regressor that follows the schedule (the load
+#: of load_quadratic as much as kr's)
+BREAKS_ANY = {"friction_drift"}
 
 
 def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "sim",
@@ -401,7 +405,7 @@ def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "s
     for g in ambiguous:
         base = [m for m in g["effects"] if m in BASE_GROUPS]
         for e in g["effects"]:
-            if e not in EXPERIMENTS or not ((base and e in BREAKS_CONFOUND) or e in lacking):
+            if e not in EXPERIMENTS or not ((base and e in BREAKS_CONFOUND) or e in lacking or e in BREAKS_ANY):
                 continue
             why.setdefault(e, []).append(g["reason"])
             sep.setdefault(e, set()).update(base + [e] if base else g["effects"])
