@@ -51,7 +51,8 @@ def test_backlash_refit_lowers_the_fresh_sweep_rack_force_error(sim_log):
     e_after = compare_one(fresh, after)["rack_force"]["rmse"]
     e_floor = compare_one(floor, P)["rack_force"]["rmse"]
     # the lash's share of the error (in quadrature over the no-lash floor): the term removes at
-    # least half of it; measured 0.88 (20.45 -> 15.66 N over a 14.69 N floor)
+    # least half of it; measured 14.2 -> 5.4 N (20.45 -> 15.66 N over a 14.69 N floor, base.toml of
+    # the investigate run; eq. 3 of eps.toml here)
     excess = lambda e: math.sqrt(max(e * e - e_floor * e_floor, 0.0))  # noqa: E731
     assert e_after < e_before, (e_before, e_after)
     assert excess(e_after) < 0.5 * excess(e_before), (e_before, e_after, e_floor)
