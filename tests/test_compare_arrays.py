@@ -161,7 +161,8 @@ def test_online_effect_terms_equal_offline():
         EffectEntry(name="signal_delay", params={"d_T_em": 0.004, "d_T_sen": 0.001, "d_omega_rot": 0.0}),
         EffectEntry(name="rotor_angle_ripple", params={"a_cos": 0.01, "a_sin": 0.02, "order": 6}),
         EffectEntry(name="position_friction", params={"c1": 0.01, "c2": 0.02, "c3": 0.0}),
-        EffectEntry(name="friction_drift", params={"alpha": -0.01, "theta_ref": 1.0})]})
+        EffectEntry(name="friction_drift", params={"alpha": -0.01, "theta_ref": 1.0}),
+        EffectEntry(name="backlash", params={"m_t": 5.76})]})
     off = effect_terms(params, sig)
     fx = OnlineEffects(params)
     names = ("T_sen", "T_em", "omega_rot", "phi_rot", "x_r")
