@@ -156,6 +156,8 @@ def test_user_defined_effect_goes_through_fit_diagnose_and_estimator_terms(tmp_p
 
 def test_online_effect_terms_equal_offline():
     sig = synth(seed=6, T=3.0)
+    # the tie-rod side crosses a 0.3 mm gap twice a second (else the backlash term is 0)
+    sig["x_r"] = sig["x_r"] + 1.5e-4 * np.tanh(np.sin(2 * np.pi * sig["t"]) / 0.05)
     params = P.model_copy(update={"effects": [
         EffectEntry(name="stribeck", params={"dTs_pos": 0.03, "dTs_neg": 0.02, "omega_s": 2.0}),
         EffectEntry(name="signal_delay", params={"d_T_em": 0.004, "d_T_sen": 0.001, "d_omega_rot": 0.0}),
@@ -169,6 +171,8 @@ def test_online_effect_terms_equal_offline():
     on = np.array([fx.step(sig["t"][k], {n: sig[n][k] for n in names}, F_r=sig["F_r"][k])
                    for k in range(len(sig["t"]))])
     assert np.max(np.abs(on - off)) < 1e-9
+    lash = params.model_copy(update={"effects": params.effects[-1:]})
+    assert np.max(np.abs(effect_terms(lash, sig))) > 1e-3
 
 
 def test_effects_command_json():
