@@ -16,11 +16,13 @@ from pathlib import Path
 
 from rig.sim.mismatch_config import MISMATCH_NAMES
 
-#: what a lab engineer runs first: the preload-id grid at three preloads and the paper's five speeds
-#: (one repetition, ~1.3 min of rig time) and the default 30 s sweep. Shorter runs leave the
-#: diagnosis too few independent samples to name an effect against the mismatch world's structure
-#: (measured: with a 3 x 2 grid and an 8 s sweep 3 of 9 effects were named, 6 of 9 with these).
-PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 10.0, 20.0, 40.0], "reps": 1}
+#: what a lab engineer runs first: the preload-id grid of the procedure default's load signs (both:
+#: the 4-quadrant fit and the torque gain need them) at the paper's five speeds (one repetition,
+#: ~2 min of rig time) and the default 30 s sweep. Shorter runs leave the diagnosis too few
+#: independent samples to name an effect against the mismatch world's structure (measured: with a
+#: 3 x 2 grid and an 8 s sweep 3 of 9 effects were named, 7 of 9 with 0/1500/3000 N x 5 speeds).
+PRELOAD = {"preloads": [-3000.0, -1500.0, 0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 10.0, 20.0, 40.0],
+           "reps": 1}
 SWEEP: dict = {}
 #: the separating experiment for the Stribeck rise: closed-loop speed control below 5 rad/s
 LOW_SPEED = {"preloads": [0.0, 2000.0], "omega_rot": [0.5, 1.0, 2.0, 4.0], "t_measure": 0.6,
@@ -121,7 +123,7 @@ if __name__ == "__main__":  # make the logs in the background: python -m benchma
     root = Path(sys.argv[1])
     root.mkdir(parents=True, exist_ok=True)
     seeds = range(int(sys.argv[2]) if len(sys.argv) > 2 else 20)
-    cs = cases()
+    cs = {k: v for k, v in cases().items() if k.startswith(sys.argv[3])} if len(sys.argv) > 3 else cases()
     order = [k for k in cs if not k.startswith("variant")] + [k for k in cs if k.startswith("variant")]
     for s in seeds:
         for k in order:
