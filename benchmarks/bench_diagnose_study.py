@@ -23,13 +23,19 @@ SEEDS_QUICK = 2
 NEED_VARIANT = 19 / 20
 
 
-def diagnose_case(paths: list[Path], params) -> dict:
-    """What `epsrig diagnose` decides on these logs: the forward selection and the lash test
-    (`experiment_design.named`)."""
+def diagnose_case(paths: list[Path], params=None) -> dict:
+    """What `epsrig diagnose` decides on these logs with `params` (default: config/eps.toml, the
+    paper's numbers, which `diagnose` refits as its baseline): the forward selection and the lash
+    test (`experiment_design.named`)."""
     from identification import experiment_design
     from identification.diagnose import diagnose
     from identification.effect_data import prepare_log
 
+    if params is None:
+        from epsrig.config import config_dir
+        from estimator.params import load_params
+
+        params = load_params(config_dir() / "eps.toml")
     logs = [prepare_log(p, params) for p in paths]
     t0 = time.perf_counter()
     doc = diagnose(logs, params)
@@ -56,10 +62,6 @@ def hit(key: str, case: Case, res: dict) -> bool:
 
 
 def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False) -> dict:
-    from epsrig.config import config_dir
-    from estimator.params import load_params
-
-    params = load_params(config_dir() / "eps.toml")
     out: dict = {}
     for key, case in cases().items():
         if only and not key.startswith(only):
@@ -70,7 +72,7 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
             tag = key.replace(":", "-").replace("+", "-")
             if existing and not list(Path(root).glob(f"{tag}-s{s}-sine-sweep.mcap")):
                 continue
-            res = diagnose_case(case_logs(key, case, s, root), params)
+            res = diagnose_case(case_logs(key, case, s, root))
             res["seed"] = s
             res["hit"] = hit(key, case, res)
             res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)

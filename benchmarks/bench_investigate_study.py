@@ -69,7 +69,7 @@ def loop_case(key: str, case: Case, seed: int, root: Path, params, quick: bool =
     from identification import experiment_design
 
     t0 = time.perf_counter()
-    paths = case_logs(key, case, seed, root)
+    paths = case_logs(key, case, seed, root, quick=True)
     before = _decide(paths, params, quick)
     runs = [(s["procedure"], s["params"]) for s in before["next_experiments"]]
     paths += [experiment_log(key, case, seed, root, p, kw) for p, kw in runs]

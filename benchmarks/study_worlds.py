@@ -16,14 +16,20 @@ from pathlib import Path
 
 from rig.sim.mismatch_config import MISMATCH_NAMES
 
-#: what a lab engineer runs first: the preload-id grid of the procedure default's load signs (both:
-#: the 4-quadrant fit and the torque gain need them) at the paper's five speeds (one repetition,
-#: ~2 min of rig time) and the default 30 s sweep. Shorter runs leave the diagnosis too few
-#: independent samples to name an effect against the mismatch world's structure (measured: with a
-#: 3 x 2 grid and an 8 s sweep 3 of 9 effects were named, 7 of 9 with 0/1500/3000 N x 5 speeds).
-PRELOAD = {"preloads": [-3000.0, -1500.0, 0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 10.0, 20.0, 40.0],
-           "reps": 1}
+#: what a lab engineer runs first: the preload-id grid at three preloads of one sign and the paper's
+#: five speeds (one repetition, ~1.3 min of rig time) and the default 30 s sweep. Shorter runs
+#: leave the diagnosis too few independent samples to name an effect against the mismatch world's
+#: structure (measured: with a 3 x 2 grid and an 8 s sweep 3 of 9 effects were named, 7 of 9 with
+#: these). One load sign, not the procedure default's two: with both, `fit friction`'s 4-quadrant
+#: fit broke down in the rotor-ripple world, where the ripple leaves 10 of 30 windows at constant
+#: speed (3 per quadrant: absurd quadrant levels); the study would then measure that, not the
+#: diagnosis.
+PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 10.0, 20.0, 40.0], "reps": 1}
 SWEEP: dict = {}
+#: the short pair of the tests and the after-the-experiments study (`quick=True`): 3 x 2 grid, 8 s sweep
+PRELOAD_QUICK = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1,
+                 "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0}
+SWEEP_QUICK = {"T_sweep": 8.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5}
 #: the separating experiment for the Stribeck rise: closed-loop speed control below 5 rad/s
 LOW_SPEED = {"preloads": [0.0, 2000.0], "omega_rot": [0.5, 1.0, 2.0, 4.0], "t_measure": 0.6,
              "t_return": 1.0}
@@ -97,13 +103,14 @@ def _sets(d: dict) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
 
 
-def case_logs(key: str, case: Case, seed: int, root: Path) -> list[Path]:
-    """The case's logs for one seed (made if not in `root`)."""
+def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False) -> list[Path]:
+    """The case's logs for one seed (made if not in `root`); `quick`: the short pair."""
     from procedures.session import run_procedure
 
-    runs = [("preload-id", {**PRELOAD, **case.pre}), ("sine-sweep", SWEEP), *case.extra]
+    pre, sweep = (PRELOAD_QUICK, SWEEP_QUICK) if quick else (PRELOAD, SWEEP)
+    runs = [("preload-id", {**pre, **case.pre}), ("sine-sweep", sweep), *case.extra]
     out = []
-    tag = key.replace(":", "-").replace("+", "-")
+    tag = key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "")
     for proc, kw in runs:
         path = Path(root) / f"{tag}-s{seed}-{proc}.mcap"
         if not path.exists():

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from epsrig.errors import EpsrigError
 from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
 
 from .effect_data import BLOCK, LogData, prepare_log
@@ -243,7 +244,10 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
     fr_sl = metrics(np.asarray(Tmeas)[sl].mean(axis=1), np.asarray(Tm)[sl].mean(axis=1)) if len(sl) else {}
     # the estimator sees the log's signals as read, as `estimate` and the online estimator do (its
     # output lead syncs F_r_hat with the load cell's F_r as logged, not the ECU-aligned one)
-    est = estimate_with_effects(params, lg.raw)
+    try:
+        est = estimate_with_effects(params, lg.raw)
+    except EpsrigError as e:  # the estimator names the signal, the user needs the file too
+        raise EpsrigError(f"{lg.name}: {e}") from None
     F_hat = np.asarray(est["F_r_hat"], float)
     rack = metrics(lg.raw["F_r"], F_hat)
     F = np.asarray(lg.raw["F_r"], float)

@@ -145,9 +145,12 @@ def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4
     q = stats.t.ppf(0.975, dof)
     half = q * np.sqrt(np.maximum(np.diag(cov), 0.0))
     fitted = {k: float(math.exp(v)) for k, v in zip(names, res.x, strict=True)}
-    ci = {k: [float(math.exp(v - h)), float(math.exp(v + h))]
+    # the interval is on log(parameter); a parameter the logs do not determine has a half width
+    # beyond any float's exponent: its interval is then (0, inf), with a note
+    ci = {k: [float(np.exp(np.clip(v - h, -700.0, 700.0))), float(np.exp(v + h)) if v + h < 700.0 else math.inf]
           for k, v, h in zip(names, res.x, half, strict=True)}
-    notes = []
+    notes = [f"{k}: 95 % interval ({ci[k][0]:.3g}, inf): not determined by these logs"
+             for k in names if not math.isfinite(ci[k][1])]
     for k, v in zip(names, res.x, strict=True):
         if np.isclose(v, np.log(BOUNDS[k][0]), atol=1e-3) or np.isclose(v, np.log(BOUNDS[k][1]), atol=1e-3):
             notes.append(f"{k} ended at its bound {math.exp(v):.4g}: not identifiable from these logs")

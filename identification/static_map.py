@@ -168,7 +168,13 @@ def fit_quadrants(windows: list[Window], fit, F_zero: float = 100.0) -> Quadrant
     for q, (d, s) in QUADRANT_SIGNS.items():
         ws = [w for w in windows if w.direction == d and (abs(w.F) <= F_zero or np.sign(w.F) == s)]
         dname = "pos" if d > 0 else "neg"
-        df = fit_direction(ws, dname) if len(ws) >= MIN_PER_DIRECTION else None
+        # three parameters need windows at two speeds and two loads at least, and one more window
+        # for a residual: fewer (a ripple or stick-slip can leave a few windows at constant speed)
+        # gives a quadrant level anything the noise wants
+        spans = (len(ws) >= max(MIN_PER_DIRECTION, 4)
+                 and len(cluster_levels([abs(w.omega) for w in ws], 0.2, 0.1)) >= 2
+                 and len(cluster_levels([abs(w.F) for w in ws], 2 * F_zero, 0.05)) >= 2)
+        df = fit_direction(ws, dname) if spans else None
         if df is None or not df.rank_ok:
             quads[q] = {k: p[f"{k}_{dname}"] for k in ("k0", "kw", "kr")}
             ci[q] = {k: fit.ci95[f"{k}_{dname}"] for k in ("k0", "kw", "kr")}

@@ -43,7 +43,7 @@ def study_root(tmp_path_factory):
 
 
 def _logs(root, key: str, case: Case, seed: int, params):
-    return [prepare_log(p, params) for p in case_logs(key, case, seed, root)]
+    return [prepare_log(p, params) for p in case_logs(key, case, seed, root, quick=True)]
 
 
 def _why(doc) -> list:
