@@ -89,7 +89,11 @@ def run(quick: bool = False) -> dict:
     names = ["inertia_error", "torque_offset"] if quick else list(EFFECT_SETS)
     res = {}
     for n in names:
-        res[n] = r = refit_case(n, root, work)
+        try:
+            res[n] = r = refit_case(n, root, work)
+        except RuntimeError as e:
+            print(n, "not measured:", e, flush=True)
+            continue
         print(n, json.dumps(r), flush=True)
     out = {}
     for n, r in res.items():
@@ -105,7 +109,11 @@ if __name__ == "__main__":  # python -m benchmarks.bench_refit ROOT [EFFECT,...]
     root = Path(sys.argv[1])
     work = Path(tempfile.mkdtemp(prefix="epsrig-refit-"))
     for n in (sys.argv[2].split(",") if len(sys.argv) > 2 else list(EFFECT_SETS)):
-        r = refit_case(n, root, work)
+        try:
+            r = refit_case(n, root, work)
+        except RuntimeError as e:  # a fit that refuses these logs: the figure is not measured
+            print(f"{n:20s} not measured: {e}", flush=True)
+            continue
         for proc, row in r.items():
             b, f = row["base"], row["fix"]
             print(f"{n:20s} {proc:16s} base est {b['estimate']:6.1f} onl {b['online']:6.1f} cmp {b['compare']:6.1f} | "

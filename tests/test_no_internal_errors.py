@@ -112,6 +112,8 @@ def _bad_log(kind: str, data: st.DataObject, good: bytes, d: Path) -> tuple[Path
     elif kind == "missing signals":
         drop = data.draw(st.sets(st.sampled_from(SIGNALS[:4]), min_size=1), label="dropped")
         _write_log(p, synth(T=3.0), [s for s in SIGNALS if s not in drop])
+        if drop == {"phi_rot"}:  # optional for the friction balance (diagnose, fit friction): they may
+            return p, True       # succeed; what needs it (the estimator) must still fail cleanly
     elif kind == "too few samples":
         n = data.draw(st.integers(0, 3), label="samples")
         sig = {k: v[:n] for k, v in synth(T=1.0).items()}
