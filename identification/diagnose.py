@@ -4,12 +4,13 @@ For every candidate effect of the library (and user effect files) the model "bas
 refitted (`identification.effect_fit`, eq. 3 gains and effect parameters jointly; non-linear
 parameters searched on their grids within each training set) on training data and its residual is
 measured on held-out data, by blocked cross-validation in time with a gap (`diagnose_stats.folds`).
-The baseline (eq. 3 plus the effects already in the params file) is refitted the same way.
+The baseline (eq. 3 plus the effects already in the params file, plus the load-direction term of
+`identification.load_direction` when both load signs were seen) is refitted the same way.
 
 A candidate is named when (details and why the test is valid for these dependent folds in
 `identification.diagnose_stats` and docs/explanation/diagnosis.md):
-- the corrected resampled t-test (Nadeau & Bengio) over the folds rejects H0 "the held-out RMS it
-  removes is no more than MARGIN" (half the reported torque's resolution) at ALPHA / M (Bonferroni),
+- the batch-means test on the held-out rows rejects H0 "the held-out RMS it removes is no more than
+  MARGIN" (half the reported torque's resolution) at ALPHA / M (Bonferroni),
 - it is identifiable (searched parameters inside their range, linear ones' CI clear of zero),
 - it beats a physics-free basis with as many free parameters on its own input signals.
 Each row of `effects` says in `why_not` which of these failed.
@@ -69,6 +70,23 @@ def cv_model(prob: Problem, effects: list[str], folds: np.ndarray, train: list[n
             sse[g, j] = float(r[tg] @ r[tg])
             cnt[g, j] = tg.sum()
     return res, sse, cnt
+
+
+class CrossVal:
+    """`cv_model` on one set of folds, each list of effects computed once per `diagnose`: the
+    baseline of a selection step is a candidate of the step before (and the load-direction test's
+    candidate is the baseline of the first step)."""
+
+    def __init__(self, prob: Problem, folds: np.ndarray, train: list[np.ndarray], k: int):
+        self.prob, self.folds, self.train, self.k = prob, folds, train, k
+        self.n_train = float(np.mean([m.sum() for m in train]))
+        self._memo: dict[tuple[str, ...], tuple] = {}
+
+    def __call__(self, effects: list[str]):
+        key = tuple(effects)
+        if key not in self._memo:
+            self._memo[key] = cv_model(self.prob, effects, self.folds, self.train, self.k)
+        return self._memo[key]
 
 
 def _binned_cv(x: np.ndarray, sgn: np.ndarray, e: np.ndarray, folds: np.ndarray, k: int, nb: int = 12) -> float:
@@ -174,13 +192,12 @@ def _load_dir_text(ld: dict | None) -> str:
             "both preload signs and `fit friction` (4-quadrant map, torque gain).")
 
 
-def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: int, alpha: float,
-                     margin: float, tau: float, lib) -> tuple[list[dict], np.ndarray]:
-    """One forward-selection step: every candidate against the baseline `keep` (the corrected test
-    and the gates of `diagnose_stats`). Returns (rows, baseline held-out residual)."""
-    f, train = tr
-    e0, sse0, cnt = cv_model(prob, keep, f, train, k)
-    n_train = float(np.mean([m.sum() for m in train]))
+def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: CrossVal, alpha: float,
+                     margin: float, tau: float, lib) -> tuple[list[dict], np.ndarray, int]:
+    """One forward-selection step: every candidate against the baseline `keep` (the batch test and
+    the gates of `diagnose_stats`). Returns (rows, baseline held-out residual, Bonferroni M)."""
+    e0, sse0, cnt = cv(keep)
+    n_train = cv.n_train
     has = cnt.sum(axis=1) > 0
 
     def kinds_of(c: str) -> list[int]:
@@ -191,7 +208,7 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: in
     rows = []
     group = prob.log_id * len(KINDS) + prob.kind
     for c in cands:
-        e1, sse1, _ = cv_model(prob, keep + [c], f, train, k)
+        e1, sse1, _ = cv(keep + [c])
         by = {KINDS[g]: st.score(sse0[g], sse1[g], cnt[g], n_train, margin, e0[prob.kind == g],
                                  e1[prob.kind == g], group[prob.kind == g]) for g in kinds_of(c)}
         for sc in by.values():
@@ -203,7 +220,7 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: in
             f"held-out RMS removed {1e3 * best['rms_removed']:.2f} mNm is not significantly above the "
             f"margin {1e3 * margin:.2f} mNm (p = {best['p_value']:.2g} >= {alpha / M:.2g})"]
         why_not += st.identifiability(full, lib[c], tau)
-        flex = _flexibility(prob, keep, c, f, train, k, sse1, ev, lib) if not why_not else None
+        flex = _flexibility(prob, keep, c, cv, sse1, ev, lib) if not why_not else None
         if flex and not flex["beats_basis"]:
             why_not.append(f"a physics-free basis with the same {flex['free_params']} free parameters on "
                            f"{', '.join(flex['signals'])} does as well on held-out data "
@@ -218,7 +235,7 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], tr, k: in
     return rows, e0, M
 
 
-def _flexibility(prob: Problem, keep, c, f, train, k, sse1, ev, lib) -> dict:
+def _flexibility(prob: Problem, keep, c, cv: CrossVal, sse1, ev, lib) -> dict:
     """The effect against its physics-free competitors (diagnose_stats.basis_effects) on the kind
     where it has its evidence."""
     g = KINDS.index(ev)
@@ -229,7 +246,7 @@ def _flexibility(prob: Problem, keep, c, f, train, k, sse1, ev, lib) -> dict:
     prob.lib.update({b.name: b for b in basis})
     best_b = math.inf
     for b in basis:
-        _, sseb, cntb = cv_model(prob, keep + [b.name], f, train, k)
+        _, sseb, cntb = cv(keep + [b.name])
         best_b = min(best_b, float(sseb[g].sum()))
     n = float(cntb[g].sum())
     sigs = sorted({p.name.split("_", 1)[1].rsplit("_", 1)[0] for p in basis[0].params})
@@ -252,17 +269,16 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     base_fit = prob.fit(base)
     r_in = prob.residual(base_fit)
     gap, tau = st.correlation_length(r_in[:ns], prob.t[:ns], prob.log_id[:ns])
-    tr = st.folds(prob.t, prob.log_id, prob.kind, k, gap)
+    cv = CrossVal(prob, *st.folds(prob.t, prob.log_id, prob.kind, k, gap), k)
     load_dir = None
     if base != keep:
-        ld_rows, e_params, _ = _test_candidates(prob, keep, [LOAD_DIR], tr, k, alpha, margin, tau, prob.lib)
+        ld_rows, _, _ = _test_candidates(prob, keep, [LOAD_DIR], cv, alpha, margin, tau, prob.lib)
         load_dir = {kk: ld_rows[0][kk] for kk in ("significant", "p_value", "rms_removed", "error_reduction",
                                                  "params", "why_not")}
-    else:
-        e_params = cv_model(prob, keep, tr[0], tr[1], k)[0]
+    e_params = cv(keep)[0]
     named: list[str] = []
     steps = []
-    rows, e0, M = _test_candidates(prob, base, cands, tr, k, alpha, margin, tau, lib)
+    rows, e0, M = _test_candidates(prob, base, cands, cv, alpha, margin, tau, lib)
     first_rows, first_e0 = rows, e0
     while rows and rows[0]["significant"] and len(named) < max_effects:
         named.append(rows[0]["name"])
@@ -270,14 +286,14 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         rest = [c for c in cands if c not in named]
         if not rest or len(named) >= max_effects:
             break
-        rows, _, M = _test_candidates(prob, base + named, rest, tr, k, alpha, margin, tau, lib)
+        rows, _, M = _test_candidates(prob, base + named, rest, cv, alpha, margin, tau, lib)
         steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
                              for r in rows[:3]]
     verdict = named[0] if named else "none"
     rows = first_rows
     for r in rows:
         r["named"] = r["name"] in named
-    f = tr[0]
+    f = cv.folds
     e0 = first_e0
     y = prob.y[:ns]
     rmse0 = float(np.sqrt(np.nansum(e0[:ns] ** 2) / max(np.isfinite(e0[:ns]).sum(), 1)))

@@ -54,6 +54,8 @@ from scipy import stats
 
 from estimator.effects import Effect, Param
 
+from .lugre_fit import _tau_int
+
 MARGIN = 0.5e-3        # Nm   half the resolution of the reported motor torque (see docstring)
 ALPHA = 0.05
 K_FOLDS = 10
@@ -130,22 +132,6 @@ def corrected_t(d: np.ndarray, n_test: float, n_train: float, margin: float) -> 
     return t, float(stats.t.sf(t, K - 1))
 
 
-def _tau_int(x: np.ndarray, max_lag: int = 2000) -> float:
-    """Integrated autocorrelation time 1 + 2 sum rho_k over the initial positive sequence, >= 1."""
-    x = x - x.mean()
-    n = len(x)
-    if n < 4:
-        return 1.0
-    L = min(max_lag, n // 4)
-    f = np.fft.rfft(x, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f))[: L + 1]
-    if acf[0] <= 0:
-        return 1.0
-    rho = acf[1:] / acf[0]
-    neg = np.nonzero(rho <= 0)[0]
-    return max(1.0, 1.0 + 2.0 * float(rho[: neg[0] if len(neg) else L].sum()))
-
-
 def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float) -> dict:
     """One-sided test of H0: RMS(e0) - RMS(e1) <= margin on per-row held-out residuals (module
     docstring, "Test"): batch means of the linearised loss difference g = e0^2/(2 R0) - e1^2/(2 R1),
@@ -160,13 +146,16 @@ def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float)
     parts = [g[group == i] for i in np.unique(group)]
     w = [len(x) for x in parts]
     tau = float(np.average([_tau_int(x) for x in parts], weights=w))
+
+    def batch_means(b: int) -> np.ndarray:  # consecutive batches of b rows within each group
+        return np.concatenate([x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b])
+
     b = max(1, int(math.ceil(BATCH_TAU * tau)))
-    means = np.concatenate([x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts])
-    nb = len(means)
-    if nb < MIN_BATCHES:  # too few batches for a variance: fall back to MIN_BATCHES shorter ones
+    means = batch_means(b)
+    if len(means) < MIN_BATCHES:  # too few batches for a variance: fall back to MIN_BATCHES shorter ones
         b = max(1, n // MIN_BATCHES)
-        means = np.concatenate([x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b])
-        nb = len(means)
+        means = batch_means(b)
+    nb = len(means)
     if nb < 2:
         return {"t": 0.0, "p_value": 1.0, "batches": nb, "batch_rows": b, "tau_rows": tau}
     se = math.sqrt(float(np.var(means, ddof=1)) / nb)
