@@ -86,10 +86,7 @@ def lead_from_logs(paths: list[str], params) -> LeadFit:
     """`fit_output_lead` over the measure step of each log (the whole log without events), with
     F_r_hat and F_r_rate from the estimator with `params` and lead 0 (the order-2 observer: the
     lead acts on its rate state)."""
-    from epsrig.log import LogReader
-    from estimator.effects import estimate_with_effects, log_effect_signals
-
-    from .lugre_fit import dynamic_t_range
+    from estimator.effects import estimate_with_effects
 
     if params.estimator.disturbance_order != 2:
         return LeadFit(0.0, [0.0, 0.0], 0.0, 0, 0, ["output lead: acts on the order-2 observer only "
@@ -97,14 +94,24 @@ def lead_from_logs(paths: list[str], params) -> LeadFit:
     p0 = params.model_copy(update={"estimator": params.estimator.model_copy(update={"output_lead": 0.0})})
     records = []
     for path in paths:
-        r = LogReader(path)
-        sig = log_effect_signals(r)
+        sig, m, dt = dynamic_part(path)
         if "F_r" not in sig or "phi_rot" not in sig:
             raise EpsrigError(f"{path}: output lead needs F_r and phi_rot")
-        t = sig["t"]
-        dt = float(np.median(np.diff(t)))
         out = estimate_with_effects(p0, sig, fs=1.0 / dt)
-        rng = dynamic_t_range(r.events) or (t[0], t[-1])
-        m = (t >= rng[0]) & (t <= rng[1])
         records.append((sig["F_r"][m], np.asarray(out["F_r_hat"], float)[m], np.asarray(out["F_r_rate"], float)[m], dt))
     return fit_output_lead(records)
+
+
+def dynamic_part(path) -> tuple[dict, np.ndarray, float]:
+    """(the estimator's signals of the log, mask of its measure step (the whole log without
+    events), sample interval): what the rig-specific estimator settings are identified on."""
+    from epsrig.log import LogReader
+    from estimator.effects import log_effect_signals
+
+    from .lugre_fit import dynamic_t_range
+
+    r = LogReader(path)
+    sig = log_effect_signals(r)
+    t = sig["t"]
+    rng = dynamic_t_range(r.events) or (t[0], t[-1])
+    return sig, (t >= rng[0]) & (t <= rng[1]), float(np.median(np.diff(t)))

@@ -101,20 +101,15 @@ def fit_sensor_noise(logs: list[IdentLog]) -> NoiseFit | None:
 def sigma_omega_from_sweep(paths: list[str], params, sigma_rest: float) -> tuple[float, dict[float, float]]:
     """(sigma_omega, {factor: rack-force RMS error in N}) on the dynamic part of the logs (module
     docstring), with `params` (their other settings) and no output lead."""
-    from epsrig.log import LogReader
-    from estimator.effects import estimate_with_effects, log_effect_signals
+    from estimator.effects import estimate_with_effects
 
-    from .lugre_fit import dynamic_t_range
+    from .output_lead import dynamic_part
 
     recs = []
     for path in paths:
-        r = LogReader(path)
-        sig = log_effect_signals(r)
-        if "F_r" not in sig or "phi_rot" not in sig:
-            continue
-        t = sig["t"]
-        rng = dynamic_t_range(r.events) or (t[0], t[-1])
-        recs.append((sig, (t >= rng[0]) & (t <= rng[1]), 1.0 / float(np.median(np.diff(t)))))
+        sig, m, dt = dynamic_part(path)
+        if "F_r" in sig and "phi_rot" in sig:
+            recs.append((sig, m, 1.0 / dt))
     if not recs:
         return sigma_rest, {}
     err: dict[float, float] = {}
