@@ -72,21 +72,26 @@ def _design(ws: list[Window], T_em_gain: float, joint: bool, q: float = 1.0) -> 
     return X, np.array([w.T_fs for w in ws]), np.array([w.se for w in ws])
 
 
-def _wls(X, y, se, with_fit: bool = False):
-    """wls_random_effect on scaled columns; (beta, cov, dof) (and the weighted SSE at tau = 0)."""
+def _wls(X, y, se):
+    """wls_random_effect on scaled columns; (beta, cov, dof)."""
     scale = np.maximum(np.abs(X).max(axis=0), 1e-12)
     beta_s, cov_s, _tau, _chi2, dof = wls_random_effect(X / scale, y, se)
-    beta = beta_s / scale
-    if with_fit:
-        r = (y - X @ beta) / np.where(se > 0, se, np.nanmedian(se[se > 0]) if np.any(se > 0) else 1.0)
-        return beta, cov_s / np.outer(scale, scale), dof, float(r @ r)
-    return beta, cov_s / np.outer(scale, scale), dof
+    return beta_s / scale, cov_s / np.outer(scale, scale), dof
+
+
+def _weighted_sse(windows: list[Window], T_em_gain: float, q: float) -> float:
+    """Sum of (residual / se)^2 of the joint fit with the load-direction factor q (tau = 0 weights:
+    the random-effect tau adapts to the misfit and would flatten the comparison between q)."""
+    X, y, se = _design(windows, T_em_gain, True, q)
+    beta, _, _ = _wls(X, y, se)
+    r = (y - X @ beta) / np.where(se > 0, se, np.nanmedian(se[se > 0]) if np.any(se > 0) else 1.0)
+    return float(r @ r)
 
 
 def _yoke_q(windows: list[Window], T_em_gain: float) -> float:
     """The load-direction factor q (module docstring, 2b) that fits the windows best jointly with g:
     a grid over Q_GRID and a parabola through the best point and its neighbours."""
-    sse = np.array([_wls(*_design(windows, T_em_gain, True, q), with_fit=True)[3] for q in Q_GRID])
+    sse = np.array([_weighted_sse(windows, T_em_gain, q) for q in Q_GRID])
     i = int(np.argmin(sse))
     if 0 < i < len(Q_GRID) - 1:
         x, y = np.log(Q_GRID[i - 1:i + 2]), sse[i - 1:i + 2]
