@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.study_worlds import EFFECT_SETS, PRELOAD, SWEEP, _sets, case_logs, cases
+from benchmarks.study_worlds import EFFECT_SETS, PRELOAD, SWEEP, case_logs, cases, run_sets
 
 FRESH_SEED = 100
 
@@ -41,7 +41,7 @@ def _fresh(proc: str, kw: dict, sets, params: Path, path: Path) -> Path:
     from procedures.session import run_procedure
 
     if not path.exists():
-        res = run_procedure(proc, sets=_sets(kw) + [f"seed={FRESH_SEED}", *sets], path=path, live=False,
+        res = run_procedure(proc, sets=run_sets(kw) + [f"seed={FRESH_SEED}", *sets], path=path, live=False,
                             progress=False, estimator=True, params_path=params, rig="sim-direct")
         if res.code != 0:
             raise RuntimeError(f"{proc} {path}: {res.reason}")

@@ -99,7 +99,8 @@ def cases() -> dict[str, Case]:
     return out
 
 
-def _sets(d: dict) -> list[str]:
+def run_sets(d: dict) -> list[str]:
+    """A procedure parameter dict as `--set KEY=VALUE` strings (JSON values)."""
     return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
 
 
@@ -115,7 +116,7 @@ def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False) 
         path = Path(root) / f"{tag}-s{seed}-{proc}.mcap"
         if not path.exists():
             tmp = path.with_suffix(f".{os.getpid()}.part.mcap")  # two processes may make the same log
-            res = run_procedure(proc, sets=_sets(kw) + [f"seed={seed}", *case.sets], path=tmp, live=False,
+            res = run_procedure(proc, sets=run_sets(kw) + [f"seed={seed}", *case.sets], path=tmp, live=False,
                                 progress=False, estimator=False, rig="sim-direct")
             if res.code != 0:
                 raise RuntimeError(f"{key} seed {seed} {proc}: {res.reason}")
