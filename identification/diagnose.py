@@ -290,9 +290,16 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
                              for r in rows[:3]]
     verdict = named[0] if named else "none"
+    # the rows are the first step's; one that passed there but was not named failed a later step
+    # (the named effects explain what it did) or was not tested because max_effects were named
+    last = {r["name"]: r["why_not"] for r in rows} if rows is not first_rows else {}
     rows = first_rows
     for r in rows:
         r["named"] = r["name"] in named
+        if r["significant"] and not r["named"]:
+            r["why_not"] = ([f"not significant once {', '.join(named)} joined the baseline: "
+                             + "; ".join(last[r["name"]])] if r["name"] in last else
+                            [f"not tested after {', '.join(named)}: at most {max_effects} effects are named"])
     f = cv.folds
     e0 = first_e0
     y = prob.y[:ns]
