@@ -117,3 +117,37 @@ def test_two_effects_are_named_in_order(study_root, params):
     assert set(doc["effects_named"]) == {"inertia_error", "rotor_angle_ripple"}, _why(doc)
     assert doc["verdict"] == doc["effects_named"][0]
     assert doc["selection"][0]["named"] == doc["verdict"]
+
+
+#: the library's ripple at its true order, under another name: it explains what rotor_angle_ripple does
+RIPPLE_TWIN = '''import numpy as np
+from estimator.effects import Effect, Param
+
+
+def columns(sig, nl):
+    return {"b_cos": np.cos(6.0 * sig["phi_rot"]), "b_sin": np.sin(6.0 * sig["phi_rot"])}
+
+
+EFFECT = Effect(name="ripple_twin", summary="order-6 ripple", doc="-", equation="T_extra = b_cos cos 6phi + b_sin sin 6phi",
+                params=[Param("b_cos", "Nm", 0.0), Param("b_sin", "Nm", 0.0)], uses=("phi_rot",), columns_fn=columns)
+'''
+
+
+def test_a_candidate_that_passed_but_was_not_named_says_why(study_root, params, tmp_path):
+    """Forward selection: a twin of the named effect passes the first step on its own and fails once the
+    named effect is in the baseline; with max_effects=1 a second significant candidate is not tested."""
+    key = "matched:rotor_angle_ripple"
+    logs = _logs(study_root, key, CASES[key], 0, params)
+    f = tmp_path / "ripple_twin.py"
+    f.write_text(RIPPLE_TWIN)
+    cands = ["rotor_angle_ripple", "ripple_twin", "backlash"]
+    doc = diagnose(logs, params, effect_files=[str(f)], candidates=cands)
+    rows = {r["name"]: r for r in doc["effects"]}
+    named = doc["effects_named"]
+    assert len(named) == 1 and named[0] in ("rotor_angle_ripple", "ripple_twin"), _why(doc)
+    other = rows[({"rotor_angle_ripple", "ripple_twin"} - set(named)).pop()]
+    assert other["significant"] and not other["named"]
+    assert other["why_not"][0].startswith(f"not significant once {named[0]} joined the baseline: "), other["why_not"]
+    one = diagnose(logs, params, effect_files=[str(f)], candidates=cands, max_effects=1)
+    other = {r["name"]: r for r in one["effects"]}[({"rotor_angle_ripple", "ripple_twin"} - set(one["effects_named"])).pop()]
+    assert other["why_not"] == [f"not tested after {one['effects_named'][0]}: at most 1 effects are named"]
