@@ -48,6 +48,7 @@ from .load_direction import NAME as LOAD_DIR
 from .pointer import pointer
 
 KINDS = ("sliding", "zero check")
+PAIR_TOP = 3  # candidates tried in pairs by the pair stage (3 pairs)
 SIGNALS = ("omega_rot", "abs_omega", "F_r", "abs_F", "x_r", "phi_rot", "T_sen", "T_em", "dT_em", "dT_sen",
            "domega", "temp", "t", "delta_sw", "omega_sw")
 
@@ -193,9 +194,10 @@ def _load_dir_text(ld: dict | None) -> str:
 
 
 def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: CrossVal, alpha: float,
-                     margin: float, tau: float, lib) -> tuple[list[dict], np.ndarray, int]:
+                     margin: float, tau: float, lib, m_tests: int | None = None) -> tuple[list[dict], np.ndarray, int]:
     """One forward-selection step: every candidate against the baseline `keep` (the batch test and
-    the gates of `diagnose_stats`). Returns (rows, baseline held-out residual, Bonferroni M)."""
+    the gates of `diagnose_stats`) at alpha / M, M the (candidate, kind) tests of the step or
+    `m_tests`. Returns (rows, baseline held-out residual, M)."""
     e0, sse0, cnt = cv(keep)
     n_train = cv.n_train
     has = cnt.sum(axis=1) > 0
@@ -204,7 +206,7 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: Cross
         # sliding: every effect; zero check: only effects that predict the reading at rest
         return [g for g in range(len(KINDS)) if has[g] and (g == 0 or lib[c].shows_at_rest)]
 
-    M = max(sum(len(kinds_of(c)) for c in cands), 1)
+    M = m_tests or max(sum(len(kinds_of(c)) for c in cands), 1)
     rows = []
     group = prob.log_id * len(KINDS) + prob.kind
     for c in cands:
@@ -254,6 +256,43 @@ def _flexibility(prob: Problem, keep, c, cv: CrossVal, sse1, ev, lib) -> dict:
             "rmse_basis": math.sqrt(best_b / n) if n else math.nan}
 
 
+def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, alpha: float,
+                alpha_next: float, margin: float, tau: float, lib) -> dict:
+    """Two effects that hide each other: when no candidate passes alone, the best PAIR_TOP identifiable
+    candidates (each failed only the test) are tried in pairs. A pair is named when the two together
+    pass the batch test against the baseline and each passes every test and gate against the baseline
+    plus the other (so both are needed), all at alpha / P with P the number of pairs of all
+    candidates: the pairs not computed can only lower the chance of naming one, so under "no effect"
+    the stage names something with probability <= alpha. The second of a pair is held to the standard
+    of a second forward step (alpha_next / (M - 1), with the gates), the first likewise."""
+    n = len(rows)
+    P = max(n * (n - 1) // 2, 1)
+    # a searched parameter at the edge of its range stays there with a partner; a linear CI may not
+    top = [r["name"] for r in rows if r["error_reduction"] > 0
+           and not any("edge of its search range" in w for w in r["why_not"])][:PAIR_TOP]
+    e0, sse0, cnt = cv(base)
+    group = prob.log_id * len(KINDS) + prob.kind
+    sl = prob.kind == 0
+    tried = []
+    for i, a in enumerate(top):
+        for b in top[i + 1:]:
+            e1, sse1, _ = cv(base + [a, b])
+            sc = st.score(sse0[0], sse1[0], cnt[0], cv.n_train, margin, e0[sl], e1[sl], group[sl])
+            entry = {"pair": [a, b], "p_value": sc["p_value"], "rms_removed": sc["rms_removed"],
+                     "error_reduction": sc["error_reduction"], "named": False, "given_other": {}}
+            if sc["p_value"] < alpha / P:
+                for x, y in ((a, b), (b, a)):
+                    r, _, _ = _test_candidates(prob, base + [y], [x], cv, alpha_next, margin, tau, lib,
+                                               m_tests=n - 1)
+                    entry["given_other"][x] = {"p_value": r[0]["p_value"], "rms_removed": r[0]["rms_removed"],
+                                               "why_not": r[0]["why_not"]}
+                entry["named"] = all(not g["why_not"] for g in entry["given_other"].values())
+            tried.append(entry)
+    best = [t for t in tried if t["named"]]
+    return {"alpha": alpha, "pairs_of_all": P, "level": alpha / P, "tried": tried,
+            "named": max(best, key=lambda t: t["error_reduction"])["pair"] if best else []}
+
+
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
              k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3) -> dict:
     """Forward selection (module docstring): name the best candidate that passes, refit with it, test
@@ -289,6 +328,12 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         rows, _, M = _test_candidates(prob, base + named, rest, cv, alpha, margin, tau, lib)
         steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
                              for r in rows[:3]]
+    pairs = None
+    if not named and len(first_rows) >= 2:
+        pairs = _pair_stage(prob, base, first_rows, cv, alpha * st.PAIR_SHARE, alpha, margin, tau, lib)
+        named = list(pairs["named"])
+        if named:
+            steps.append({"named": named[0], "pair": named, "bonferroni_m": pairs["pairs_of_all"]})
     verdict = named[0] if named else "none"
     # the rows are the first step's; one that passed there but was not named failed a later step
     # (the named effects explain what it did) or was not tested because max_effects were named
@@ -296,10 +341,16 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     rows = first_rows
     for r in rows:
         r["named"] = r["name"] in named
-        if r["significant"] and not r["named"]:
+        if pairs and r["named"]:  # named by the pair stage: it failed the single test, passed with its partner
+            other = [n for n in named if n != r["name"]][0]
+            g = next(t for t in pairs["tried"] if t["pair"] == named)["given_other"][r["name"]]
+            r.update(significant=True, why_not=[], named_with=other,
+                     p_given_other=g["p_value"], rms_removed_given_other=g["rms_removed"])
+        elif r["significant"] and not r["named"]:
             r["why_not"] = ([f"not significant once {', '.join(named)} joined the baseline: "
                              + "; ".join(last[r["name"]])] if r["name"] in last else
                             [f"not tested after {', '.join(named)}: at most {max_effects} effects are named"])
+    rows.sort(key=lambda r: (-int(r["named"]), -int(r["significant"]), -r["error_reduction"]))
     f = cv.folds
     e0 = first_e0
     y = prob.y[:ns]
@@ -328,10 +379,12 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         "selection": steps,
         "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest) + _load_dir_text(load_dir),
         "test": {"method": "blocked CV in time with a gap of the residual's correlation length, one-sided "
-                           "corrected resampled t-test (Nadeau & Bengio) of H0: RMS removed <= margin, "
-                           "Bonferroni; identifiability and flexibility gates",
-                 "folds": k, "alpha": alpha, "bonferroni_m": M, "margin": margin, "gap_s": gap,
-                 "tau_rows": tau},
+                           "batch-means test on the held-out rows of H0: RMS removed <= margin, "
+                           "Bonferroni, forward selection with a pair stage; identifiability and "
+                           "flexibility gates",
+                 "folds": k, "alpha": alpha, "alpha_pairs": alpha * st.PAIR_SHARE, "bonferroni_m": M, "margin": margin,
+                 "gap_s": gap, "tau_rows": tau},
+        "pair_stage": pairs,
         "where": sorted(where, key=lambda r: -r["concentration"])[:12],
         "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
                  "zero_check_blocks": int(len(prob.y) - ns)},

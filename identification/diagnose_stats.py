@@ -58,6 +58,10 @@ from .lugre_fit import _tau_int
 
 MARGIN = 0.5e-3        # Nm   half the resolution of the reported motor torque (see docstring)
 ALPHA = 0.05
+#: the pair stage of the selection (two effects that hide each other) tests at PAIR_SHARE ALPHA in
+#: addition to the single-effect steps' ALPHA (left as they are, so they lose no power): under "no
+#: effect" the selection names something with probability <= (1 + PAIR_SHARE) ALPHA = 0.06
+PAIR_SHARE = 0.2
 K_FOLDS = 10
 BATCH_TAU = 5          # batch length of the significance test, in integrated autocorrelation times
 MIN_BATCHES = 10       # fewer batches than this: the batches are shortened to give this many

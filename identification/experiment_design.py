@@ -206,7 +206,7 @@ def score_groups(rows: list[dict]) -> list[dict]:
     b = np.asarray(best["by_kind"]["sliding"]["fold_sse"], float)
     group, ps = [best["name"]], []
     for r in rel:
-        if r is best:
+        if r is best or (r.get("named") and best.get("named")):  # both in the model: not alternatives
             continue
         p = _paired_p(np.asarray(r["by_kind"]["sliding"]["fold_sse"], float), b)
         if p >= AMBIG_ALPHA:

@@ -151,3 +151,21 @@ def test_a_candidate_that_passed_but_was_not_named_says_why(study_root, params, 
     one = diagnose(logs, params, effect_files=[str(f)], candidates=cands, max_effects=1)
     other = {r["name"]: r for r in one["effects"]}[({"rotor_angle_ripple", "ripple_twin"} - set(one["effects_named"])).pop()]
     assert other["why_not"] == [f"not tested after {one['effects_named'][0]}: at most 1 effects are named"]
+
+
+def test_two_effects_that_hide_each_other_are_named_by_the_pair_stage(study_root, params):
+    """Signal delay and temperature drift on the short runs: neither removes enough alone to pass its
+    test, the two together do, and each passes given the other: the pair stage names both."""
+    case = effect_case(("signal_delay", "friction_drift"), mismatch=False)
+    logs = _logs(study_root, "matched:delay+drift", case, 0, params)
+    cands = ["signal_delay", "friction_drift", "load_quadratic"]
+    doc = diagnose(logs, params, candidates=cands)
+    ps = doc["pair_stage"]
+    assert ps is not None and ps["pairs_of_all"] == 3, _why(doc)
+    # no single passes on its own: that is what the pair stage is for
+    assert all(r["p_value"] >= doc["test"]["alpha"] / doc["test"]["bonferroni_m"] for r in doc["effects"])
+    assert set(doc["effects_named"]) == {"signal_delay", "friction_drift"}, ps["tried"]
+    pair = next(t for t in ps["tried"] if set(t["pair"]) == set(doc["effects_named"]))
+    assert pair["p_value"] < ps["level"] and all(not g["why_not"] for g in pair["given_other"].values())
+    rows = {r["name"]: r for r in doc["effects"]}
+    assert rows["signal_delay"]["named_with"] == "friction_drift" and rows["load_quadratic"]["why_not"]

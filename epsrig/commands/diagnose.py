@@ -8,9 +8,10 @@ from epsrig.commands._model_args import add_model_args
 def add_parser(sub) -> None:
     p = sub.add_parser("diagnose", help="which physical effect is missing from the model",
                        description="Refit the model with each candidate effect, compare held-out residuals "
-                                   "(blocked cross-validation in time with a gap, corrected resampled t-test "
-                                   "against a physical margin, Bonferroni, identifiability and flexibility "
-                                   "gates) and name the effects to add by forward selection, or 'none'; "
+                                   "(blocked cross-validation in time with a gap, a batch-means test against "
+                                   "a physical margin, Bonferroni, identifiability and flexibility gates) and "
+                                   "name the effects to add by forward selection (with a pair stage for two "
+                                   "effects that hide each other), or 'none'; "
                                    "with 'none', rank the signals that explain what is left.")
     p.add_argument("--params", required=True, metavar="PARAMS.toml")
     p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
@@ -44,6 +45,14 @@ def handler(args) -> int:
     for r in doc["effects"]:
         say(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} {'yes' if r['named'] else 'no ':5s}"
             f"  {'; '.join(r['why_not'])}")
+    ps = doc.get("pair_stage")
+    if ps and ps["named"]:
+        a, b = ps["named"]
+        t = next(t for t in ps["tried"] if t["pair"] == ps["named"])
+        g = t["given_other"]
+        say(f"pair stage: {a} + {b} named together: jointly p = {t['p_value']:.2g} < {ps['level']:.2g} "
+            f"({ps['pairs_of_all']} pairs); {a} given {b} p = {g[a]['p_value']:.2g}, "
+            f"{b} given {a} p = {g[b]['p_value']:.2g}")
     say("signals: " + ", ".join(f"{s['name']} {100 * s['explained']:.0f}%" for s in doc["signals"][:6]))
     say(f"verdict: {doc['verdict']}" + (f" (named in order: {', '.join(doc['effects_named'])})"
                                         if len(doc["effects_named"]) > 1 else ""))
