@@ -44,6 +44,8 @@ from .effect_data import (
     base_columns,
     prepare_log,
 )
+from .load_direction import LOAD_DIRECTION, both_load_signs, quadrant_map
+from .load_direction import NAME as LOAD_DIR
 
 RIDGE = 1e-4           # relative ridge on the effect parameters (see Problem.solve)
 BASE_NAMES = ("k0_pos", "kw_pos", "kr_pos", "k0_neg", "kw_neg", "kr_neg")
@@ -295,34 +297,60 @@ def resolve_effects(names: list[str], effect_files=()) -> dict[str, Effect]:
     return lib
 
 
-def params_with_fit(params, fr: FitResult, lib: dict[str, Effect], sources: list[str] | None = None):
-    """EpsParams with the jointly fitted eq. (3) gains and `[[effects]]` entries."""
-    from estimator.params import EffectEntry
+def params_with_fit(params, fr: FitResult, lib: dict[str, Effect], sources: list[str] | None = None,
+                    span: tuple[float, float] | None = None):
+    """EpsParams with the jointly fitted eq. (3) gains and `[[effects]]` entries.
+
+    With the load-direction term in the fit, eq. (3) is written per quadrant as a 4Q `[friction_map]`
+    (`load_direction.quadrant_map` over `span` = (max |omega_rot|, max |F_r|) of the data) that the
+    estimator looks up (friction_source "auto"); without it `[friction]` alone ("linear"). A measured
+    map of `params` is not kept: it was fitted without the effects and does not match the new gains."""
+    from estimator.params import EffectEntry, FrictionMap
 
     fric = params.friction.model_copy(update={k: max(0.0, fr.values[k]) for k in BASE_NAMES})
     ents = []
     for e in fr.effects:
-        src = lib[e].source
-        ents.append(EffectEntry(name=e, params={k: float(v) for k, v in fr.effect_params[e].items()},
-                                file=None if src == "built-in" else src))
-    est = params.estimator.model_copy(update={"friction_source": "linear"})
+        if e != LOAD_DIR:
+            src = lib[e].source
+            ents.append(EffectEntry(name=e, params={k: float(v) for k, v in fr.effect_params[e].items()},
+                                    file=None if src == "built-in" else src))
+    quad = LOAD_DIR in fr.effects and span is not None
+    est = params.estimator.model_copy(update={"friction_source": "auto" if quad else "linear"})
     fit = dict(params.fit or {})
     fit.update({"effect_fit": {"effects": fr.effects, "rmse": fr.rmse, "n_blocks": fr.n,
                                "ci95": fr.ci95, "logs": list(sources or [])}})
-    return params.model_copy(update={"friction": fric, "effects": ents, "estimator": est, "fit": fit})
+    return params.model_copy(update={"friction": fric, "effects": ents, "estimator": est, "fit": fit,
+                                     "friction_map": FrictionMap(**quadrant_map(fr.values, *span)) if quad
+                                     else params.friction_map})
 
 
-def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=()):
+def with_load_direction(lib: dict[str, Effect]) -> dict[str, Effect]:
+    """The library plus the baseline's load-direction term (identification/load_direction.py)."""
+    return {**lib, LOAD_DIR: LOAD_DIRECTION}
+
+
+def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=(),
+                load_direction: bool | None = None):
     """Fit eq. (3) + `effects` jointly on the prepared logs; returns (new EpsParams, FitResult).
 
-    Effects already recorded in `params.effects` are kept and refitted too."""
+    Effects already recorded in `params.effects` are kept and refitted too. `load_direction`: fit
+    the load-direction term with eq. (3) (the diagnosis' baseline term, written as a 4Q map). None:
+    when `params` has a 4Q map (its static fit saw preloads of both signs) and the logs slide at both
+    load signs, so that the refit keeps the structure of the params it starts from. Not from the
+    sweep alone: measured on the mismatch world, a term fitted on dynamic rows only took up what a
+    motor torque-gain error leaves there and raised the rack-force error (50 -> 65 N)."""
     keep = [e.name for e, _ in entries_of(params)]
     files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
     allnames = keep + [e for e in effects if e not in keep]
-    lib = resolve_effects(allnames, files)
+    lib = with_load_direction(resolve_effects(allnames, files))
     prob = Problem(logs, lib)
-    fr = prob.fit(allnames)
-    return params_with_fit(params, fr, lib, [lg.name for lg in logs]), fr
+    if load_direction is None:
+        load_direction = bool(params.friction_map is not None and params.friction_map.signed
+                              and both_load_signs(prob.logs))
+    fr = prob.fit(allnames + ([LOAD_DIR] if load_direction else []))
+    span = (max(float(np.nanmax(np.abs(lg.sig["omega_rot"]))) for lg in prob.logs),
+            max(float(np.nanmax(np.abs(lg.sig["F_r"]))) for lg in prob.logs))
+    return params_with_fit(params, fr, lib, [lg.name for lg in logs], span), fr
 
 
 def searched_ranges(fr: FitResult, lib: dict[str, Effect]) -> dict[str, dict]:
@@ -353,11 +381,15 @@ def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str],
     start = validate(params_doc, EpsParams, "fit friction")
     logs = [prepare_log(p, start, ecu_delay=ecu_delay) for p in log_paths]
     newp, fr = fit_effects(logs, start, effects, effect_files)
-    lib = resolve_effects(fr.effects, list(effect_files) + [ent.file for ent in start.effects if ent.file])
+    lib = with_load_direction(resolve_effects([e for e in fr.effects if e != LOAD_DIR],
+                                              list(effect_files) + [ent.file for ent in start.effects if ent.file]))
     doc = {"params": {k: (max(0.0, v) if k in BASE_NAMES else v) for k, v in fr.values.items()},
            "ci95": {k: [fr.values[k] - h, fr.values[k] + h] for k, h in fr.ci95.items()},
            "searched": searched_ranges(fr, lib), "rmse": fr.rmse,
            "effects": [{"name": e, "params": fr.effect_params[e]} for e in fr.effects],
            "note": f"effects {', '.join(fr.effects)}: eq. (3) refitted jointly with them on {fr.n} "
-                   f"gross-sliding blocks of all {len(logs)} log(s) (static and dynamic)"}
+                   f"gross-sliding blocks of all {len(logs)} log(s) (static and dynamic)"
+                   + (f"; {LOAD_DIR}: the logs slide at both load signs, so eq. (3) is fitted per quadrant "
+                      "(written as a 4Q [friction_map]), as in the diagnosis' baseline"
+                      if LOAD_DIR in fr.effects else "")}
     return newp, fr, doc

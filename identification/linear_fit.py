@@ -145,6 +145,22 @@ def wls_random_effect(X: np.ndarray, y: np.ndarray, se: np.ndarray):
     return beta, cov, math.sqrt(tau2), chi2_red, dof
 
 
+def cluster_levels(values, abs_tol: float, rel_tol: float) -> np.ndarray:
+    """Centres of 1-D clusters: sorted values split where a gap exceeds abs_tol + rel_tol * value."""
+    v = np.sort(np.asarray(values, float))
+    if v.size == 0:
+        return v
+    groups, cur = [], [v[0]]
+    for a in v[1:]:
+        if a - cur[-1] > abs_tol + rel_tol * abs(cur[-1]):
+            groups.append(cur)
+            cur = [a]
+        else:
+            cur.append(a)
+    groups.append(cur)
+    return np.array([float(np.mean(g)) for g in groups])
+
+
 def fit_direction(ws: list[Window], direction: str) -> DirectionFit:
     X = np.array([[1.0, abs(w.omega), abs(w.F)] for w in ws])
     y = np.array([w.T_fs for w in ws])
@@ -167,6 +183,10 @@ def fit_direction(ws: list[Window], direction: str) -> DirectionFit:
                         max_abs=float(np.max(np.abs(r))), residuals=r, X=X, y=y, rank_ok=rank == 3)
 
 
+#: windows whose |omega_rot| differ by less than this are at one speed level (cluster_levels)
+SPEED_LEVEL_ABS, SPEED_LEVEL_REL = 0.2, 0.1   # rad/s, fraction
+
+
 def fit_linear(windows: list[Window], min_per_direction: int = MIN_PER_DIRECTION) -> LinearFit:
     """Fit eq. (3) to measuring windows. EpsrigError when a direction has too few windows."""
     pos = [w for w in windows if w.direction > 0]
@@ -176,6 +196,13 @@ def fit_linear(windows: list[Window], min_per_direction: int = MIN_PER_DIRECTION
             raise EpsrigError(f"too few measuring windows for eq. (3): {len(ws)} with {name} "
                               f"(need >= {min_per_direction}; found {len(pos)} positive, "
                               f"{len(neg)} negative)")
+    for name, ws in (("omega_rot >= 0", pos), ("omega_rot < 0", neg)):
+        # one speed level: the constant k0 and kw |omega| are the same column, and a minimum-norm or
+        # noise-driven split of the two (k0 = 3 Nm, kw < 0) is worse than no fit
+        lv = cluster_levels([abs(w.omega) for w in ws], SPEED_LEVEL_ABS, SPEED_LEVEL_REL)
+        if len(lv) < 2:
+            raise EpsrigError(f"eq. (3) needs windows at two speeds at least per direction: the {len(ws)} "
+                              f"with {name} are all near {lv[0]:.3g} rad/s (k0 and kw cannot be separated)")
     fit = LinearFit(fit_direction(pos, "pos"), fit_direction(neg, "neg"))
     for d in (fit.pos, fit.neg):
         if not d.rank_ok:

@@ -52,3 +52,26 @@ def both_load_signs(logs) -> bool:
     F = np.concatenate([np.asarray(lg.agg(lg.sig["F_r"]), float) for lg in logs if len(lg.y)])
     F = F[np.isfinite(F)]
     return bool(np.sum(F < -F_MIN) >= MIN_ROWS and np.sum(F > F_MIN) >= MIN_ROWS)
+
+
+def quadrant_map(values: dict[str, float], omega_max: float, F_max: float) -> dict:
+    """The `[friction_map]` table (a 4Q map, `estimator.params.FrictionMap`) of eq. (3) with this term:
+    per quadrant k0 + kw |omega| + (kr + dkr [F < 0]) |F|, from the fitted `values` (base names and
+    "load_direction.dkr_pos/neg"), sampled on a grid over the fitted data (|omega| <= omega_max,
+    |F| <= F_max). The estimator continues a 4Q map with the same quadrant gains outside its grid,
+    so the grid adds nothing to eq. (3) per quadrant: it is how the estimator is told to look the
+    friction up by the sign of the load."""
+    quads = {}
+    for q, d, neg in (("q1", "pos", False), ("q2", "neg", False), ("q3", "neg", True), ("q4", "pos", True)):
+        dkr = values.get(f"{NAME}.dkr_{d}", 0.0) if neg else 0.0
+        quads[q] = {"k0": max(0.0, values[f"k0_{d}"]), "kw": max(0.0, values[f"kw_{d}"]),
+                    "kr": max(0.0, values[f"kr_{d}"] + dkr)}
+    omega = [0.0, float(omega_max)]
+    F = [-float(F_max), 0.0, float(F_max)]
+
+    def level(q: str, w: float, f: float) -> float:
+        return quads[q]["k0"] + quads[q]["kw"] * w + quads[q]["kr"] * abs(f)
+
+    return {"omega": omega, "F": F, "quadrants": quads,
+            "T_pos": [[level("q4" if f < 0 else "q1", w, f) for f in F] for w in omega],
+            "T_neg": [[level("q3" if f < 0 else "q2", w, f) for f in F] for w in omega]}

@@ -25,7 +25,7 @@ import numpy as np
 
 from epsrig.errors import EpsrigError
 
-from .linear_fit import MIN_PER_DIRECTION, fit_direction
+from .linear_fit import MIN_PER_DIRECTION, SPEED_LEVEL_ABS, SPEED_LEVEL_REL, cluster_levels, fit_direction
 from .segments import Window
 
 
@@ -56,22 +56,6 @@ class StaticMap:
                 "spread_pos": tab(self.spread["pos"]), "spread_neg": tab(self.spread["neg"]),
                 "count_pos": [[int(v) for v in row] for row in self.count["pos"]],
                 "count_neg": [[int(v) for v in row] for row in self.count["neg"]]}
-
-
-def cluster_levels(values, abs_tol: float, rel_tol: float) -> np.ndarray:
-    """Centres of 1-D clusters: sorted values split where a gap exceeds abs_tol + rel_tol * value."""
-    v = np.sort(np.asarray(values, float))
-    if v.size == 0:
-        return v
-    groups, cur = [], [v[0]]
-    for a in v[1:]:
-        if a - cur[-1] > abs_tol + rel_tol * abs(cur[-1]):
-            groups.append(cur)
-            cur = [a]
-        else:
-            cur.append(a)
-    groups.append(cur)
-    return np.array([float(np.mean(g)) for g in groups])
 
 
 def _nearest(grid: np.ndarray, x: float) -> int:
@@ -172,7 +156,7 @@ def fit_quadrants(windows: list[Window], fit, F_zero: float = 100.0) -> Quadrant
         # for a residual: fewer (a ripple or stick-slip can leave a few windows at constant speed)
         # gives a quadrant level anything the noise wants
         spans = (len(ws) >= max(MIN_PER_DIRECTION, 4)
-                 and len(cluster_levels([abs(w.omega) for w in ws], 0.2, 0.1)) >= 2
+                 and len(cluster_levels([abs(w.omega) for w in ws], SPEED_LEVEL_ABS, SPEED_LEVEL_REL)) >= 2
                  and len(cluster_levels([abs(w.F) for w in ws], 2 * F_zero, 0.05)) >= 2)
         df = fit_direction(ws, dname) if spans else None
         if df is None or not df.rank_ok:

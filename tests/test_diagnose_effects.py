@@ -169,3 +169,26 @@ def test_two_effects_that_hide_each_other_are_named_by_the_pair_stage(study_root
     assert pair["p_value"] < ps["level"] and all(not g["why_not"] for g in pair["given_other"].values())
     rows = {r["name"]: r for r in doc["effects"]}
     assert rows["signal_delay"]["named_with"] == "friction_drift" and rows["load_quadratic"]["why_not"]
+
+
+def test_refit_keeps_the_load_direction_the_diagnosis_scored(study_root, params):
+    """The load-direction term in the refit: eq. (3) per quadrant, as the diagnosis' baseline fits it,
+    written as a 4Q map; on the direction-dependent world (load term doubled for F_r < 0) the q4/q1
+    load gains come out near the truth's 2 and the held-out friction error is lower than with eq. (3)
+    alone. By default only when the starting params have a 4Q map (config/eps.toml has none)."""
+    key = "variant:quadrant_friction"
+    logs = _logs(study_root, key, CASES[key], 0, params)
+    with_ld, fr = fit_effects(logs, params, [], load_direction=True)
+    without, fr0 = fit_effects(logs, params, [])
+    assert "load_direction" not in fr0.effects and without.estimator.friction_source == "linear"
+    assert "load_direction" in fr.effects and with_ld.estimator.friction_source == "auto"
+    assert with_ld.effects == [] and with_ld.friction_map.signed
+    q = with_ld.friction_map.quadrants
+    # 15 %: the quick runs' sweep is 8 s; the fitted kr's own CI is a few %
+    assert abs(q["q4"].kr / q["q1"].kr - 2.0) < 0.3, q
+    val = _logs(study_root, key, CASES[key], 1, params)[1]
+    a, b = compare_one(val, with_ld)["friction_sliding"]["rmse"], compare_one(val, without)["friction_sliding"]["rmse"]
+    assert a < 0.8 * b, (a, b)
+    # params with a 4Q map keep it in the next refit
+    _, fr2 = fit_effects(logs, with_ld, [])
+    assert "load_direction" in fr2.effects

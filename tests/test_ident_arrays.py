@@ -149,6 +149,14 @@ def test_too_few_windows_is_one_line_error():
         fit_linear(ws.windows)
 
 
+def test_windows_at_one_speed_are_refused():
+    """k0 and kw |omega| are one column when every window runs at one speed: no fit, one line."""
+    sig, events = synth_preload_log(seed=5, speeds=(20.0,), loads=(0.0, 1000.0, 2000.0, 3000.0), reps=2)
+    ws = find_windows(sig, events, MECH)
+    with pytest.raises(EpsrigError, match=r"two speeds at least.*all near 20 rad/s"):
+        fit_linear(ws.windows)
+
+
 def test_missing_signal_is_error():
     sig, events = synth_preload_log(seed=5, speeds=(5.0,), loads=(0.0,), reps=1)
     del sig["T_sen"]

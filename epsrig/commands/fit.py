@@ -199,7 +199,8 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain
     try:
         fit = fit_linear(windows)
     except EpsrigError as e:  # the windows' shortfall is the logs'
-        raise EpsrigError(f"{', '.join(map(str, paths))}: {e}") from None
+        why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
+        raise EpsrigError(f"{', '.join(map(str, paths))}: {e}" + (f" (windows rejected: {why})" if why else "")) from None
     notes += fit.notes
     qfit = fit_quadrants(windows, fit) if four_quadrant and both_load_signs(windows) else None
     smap = build_static_map(windows, qfit or fit, signed=qfit is not None)
