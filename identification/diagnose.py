@@ -293,6 +293,49 @@ def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, 
             "named": max(best, key=lambda t: t["error_reduction"])["pair"] if best else []}
 
 
+def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alpha: float, margin: float,
+            tau: float, lib, max_effects: int) -> dict:
+    """Forward selection from `base`, then the pair stage when nothing passed alone. Returns the named
+    effects in order, the steps, the last step's M, the pair stage (or None), the first step's rows
+    (each with `named` and a `why_not` that says why a candidate that passed was not named) and the
+    first step's baseline residual `e0`."""
+    named: list[str] = []
+    steps: list[dict] = []
+    rows, e0, M = _test_candidates(prob, base, cands, cv, alpha, margin, tau, lib)
+    first_rows = rows
+    while rows and rows[0]["significant"] and len(named) < max_effects:
+        named.append(rows[0]["name"])
+        steps.append({"named": rows[0]["name"], "bonferroni_m": M})
+        rest = [c for c in cands if c not in named]
+        if not rest or len(named) >= max_effects:
+            break
+        rows, _, M = _test_candidates(prob, base + named, rest, cv, alpha, margin, tau, lib)
+        steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
+                             for r in rows[:3]]
+    pairs = None
+    if not named and len(first_rows) >= 2:
+        pairs = _pair_stage(prob, base, first_rows, cv, alpha * st.PAIR_SHARE, alpha, margin, tau, lib)
+        named = list(pairs["named"])
+        if named:
+            steps.append({"named": named[0], "pair": named, "bonferroni_m": pairs["pairs_of_all"]})
+    # the rows are the first step's; one that passed there but was not named failed a later step
+    # (the named effects explain what it did) or was not tested because max_effects were named
+    last = {r["name"]: r["why_not"] for r in rows} if rows is not first_rows else {}
+    for r in first_rows:
+        r["named"] = r["name"] in named
+        if pairs and r["named"]:  # named by the pair stage: it failed the single test, passed with its partner
+            other = [n for n in named if n != r["name"]][0]
+            g = next(t for t in pairs["tried"] if t["pair"] == named)["given_other"][r["name"]]
+            r.update(significant=True, why_not=[], named_with=other,
+                     p_given_other=g["p_value"], rms_removed_given_other=g["rms_removed"])
+        elif r["significant"] and not r["named"]:
+            r["why_not"] = ([f"not significant once {', '.join(named)} joined the baseline: "
+                             + "; ".join(last[r["name"]])] if r["name"] in last else
+                            [f"not tested after {', '.join(named)}: at most {max_effects} effects are named"])
+    first_rows.sort(key=lambda r: (-int(r["named"]), -int(r["significant"]), -r["error_reduction"]))
+    return {"named": named, "steps": steps, "M": M, "pairs": pairs, "rows": first_rows, "e0": e0}
+
+
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
              k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3) -> dict:
     """Forward selection (module docstring): name the best candidate that passes, refit with it, test
@@ -315,44 +358,10 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         load_dir = {kk: ld_rows[0][kk] for kk in ("significant", "p_value", "rms_removed", "error_reduction",
                                                  "params", "why_not")}
     e_params = cv(keep)[0]
-    named: list[str] = []
-    steps = []
-    rows, e0, M = _test_candidates(prob, base, cands, cv, alpha, margin, tau, lib)
-    first_rows, first_e0 = rows, e0
-    while rows and rows[0]["significant"] and len(named) < max_effects:
-        named.append(rows[0]["name"])
-        steps.append({"named": rows[0]["name"], "bonferroni_m": M})
-        rest = [c for c in cands if c not in named]
-        if not rest or len(named) >= max_effects:
-            break
-        rows, _, M = _test_candidates(prob, base + named, rest, cv, alpha, margin, tau, lib)
-        steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
-                             for r in rows[:3]]
-    pairs = None
-    if not named and len(first_rows) >= 2:
-        pairs = _pair_stage(prob, base, first_rows, cv, alpha * st.PAIR_SHARE, alpha, margin, tau, lib)
-        named = list(pairs["named"])
-        if named:
-            steps.append({"named": named[0], "pair": named, "bonferroni_m": pairs["pairs_of_all"]})
+    sel = _select(prob, base, cands, cv, alpha, margin, tau, lib, max_effects)
+    named, steps, M, pairs, rows, e0 = sel["named"], sel["steps"], sel["M"], sel["pairs"], sel["rows"], sel["e0"]
     verdict = named[0] if named else "none"
-    # the rows are the first step's; one that passed there but was not named failed a later step
-    # (the named effects explain what it did) or was not tested because max_effects were named
-    last = {r["name"]: r["why_not"] for r in rows} if rows is not first_rows else {}
-    rows = first_rows
-    for r in rows:
-        r["named"] = r["name"] in named
-        if pairs and r["named"]:  # named by the pair stage: it failed the single test, passed with its partner
-            other = [n for n in named if n != r["name"]][0]
-            g = next(t for t in pairs["tried"] if t["pair"] == named)["given_other"][r["name"]]
-            r.update(significant=True, why_not=[], named_with=other,
-                     p_given_other=g["p_value"], rms_removed_given_other=g["rms_removed"])
-        elif r["significant"] and not r["named"]:
-            r["why_not"] = ([f"not significant once {', '.join(named)} joined the baseline: "
-                             + "; ".join(last[r["name"]])] if r["name"] in last else
-                            [f"not tested after {', '.join(named)}: at most {max_effects} effects are named"])
-    rows.sort(key=lambda r: (-int(r["named"]), -int(r["significant"]), -r["error_reduction"]))
     f = cv.folds
-    e0 = first_e0
     y = prob.y[:ns]
     rmse0 = float(np.sqrt(np.nansum(e0[:ns] ** 2) / max(np.isfinite(e0[:ns]).sum(), 1)))
     # signals and the pointer see the residual of the params' own model structure (without the
