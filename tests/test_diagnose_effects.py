@@ -184,7 +184,8 @@ def test_refit_keeps_the_load_direction_the_diagnosis_scored(study_root, params)
     assert "load_direction" in fr.effects and with_ld.estimator.friction_source == "auto"
     assert with_ld.effects == [] and with_ld.friction_map.signed
     q = with_ld.friction_map.quadrants
-    # 15 %: the quick runs' sweep is 8 s; the fitted kr's own CI is a few %
+    # 15 %: the quick runs' sweep is 8 s; the fitted kr's own CI is a few %. q3/q2 is not checked: the
+    # one-sign preload-id leaves q3 (omega < 0, F < 0) to the short sweep's few rows (q3 kr came out 0)
     assert abs(q["q4"].kr / q["q1"].kr - 2.0) < 0.3, q
     val = _logs(study_root, key, CASES[key], 1, params)[1]
     a, b = compare_one(val, with_ld)["friction_sliding"]["rmse"], compare_one(val, without)["friction_sliding"]["rmse"]
