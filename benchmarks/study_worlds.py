@@ -104,12 +104,14 @@ def run_sets(d: dict) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
 
 
-def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False) -> list[Path]:
-    """The case's logs for one seed (made if not in `root`); `quick`: the short pair."""
+def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False, only: str | None = None) -> list[Path]:
+    """The case's logs for one seed (made if not in `root`); `quick`: the short pair; `only`: just the
+    run of this procedure (a held-out log)."""
     from procedures.session import run_procedure
 
     pre, sweep = (PRELOAD_QUICK, SWEEP_QUICK) if quick else (PRELOAD, SWEEP)
     runs = [("preload-id", {**pre, **case.pre}), ("sine-sweep", sweep), *case.extra]
+    runs = [r for r in runs if only is None or r[0] == only]
     out = []
     tag = key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "")
     for proc, kw in runs:

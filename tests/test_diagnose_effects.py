@@ -46,6 +46,11 @@ def _logs(root, key: str, case: Case, seed: int, params):
     return [prepare_log(p, params) for p in case_logs(key, case, seed, root, quick=True)]
 
 
+def _held_out(root, key: str, case: Case, proc: str, params):
+    """The run of `proc` of a second seed (1) of the same world: data the fit has not seen."""
+    return prepare_log(case_logs(key, case, 1, root, quick=True, only=proc)[0], params)
+
+
 def _why(doc) -> list:
     return [(r["name"], round(r["error_reduction"], 3), r["why_not"]) for r in doc["effects"]]
 
@@ -77,7 +82,7 @@ def test_hidden_effect_is_named_and_helps_held_out(name, study_root, params):
     before, _ = fit_effects(logs, params, [])
     after, _ = fit_effects(logs, params, [name])
     # held out: a new run (seed 1) of the same rig, the sweep (or the low-speed grid for Stribeck)
-    val = _logs(study_root, key, CASES[key], 1, params)[2 if name == "stribeck" else 1]
+    val = _held_out(study_root, key, CASES[key], "low-speed-grid" if name == "stribeck" else "sine-sweep", params)
     b, a = compare_one(val, before), compare_one(val, after)
     assert a["friction_sliding"]["rmse"] < 0.9 * b["friction_sliding"]["rmse"], (b["friction_sliding"],
                                                                                   a["friction_sliding"])
@@ -106,7 +111,7 @@ def test_direction_dependent_friction_points_at_the_rack_force(study_root, param
     before, _ = fit_effects(logs, params, [])
     after, fr = fit_effects(logs, params, ["dirload"], effect_files=[str(f)])
     assert [e.name for e in after.effects] == ["dirload"]
-    val = _logs(study_root, key, CASES[key], 1, params)[1]
+    val = _held_out(study_root, key, CASES[key], "sine-sweep", params)
     b, a = compare_one(val, before), compare_one(val, after)
     assert a["friction_sliding"]["rmse"] < 0.9 * b["friction_sliding"]["rmse"]
 
@@ -187,7 +192,7 @@ def test_refit_keeps_the_load_direction_the_diagnosis_scored(study_root, params)
     # 15 %: the quick runs' sweep is 8 s; the fitted kr's own CI is a few %. q3/q2 is not checked: the
     # one-sign preload-id leaves q3 (omega < 0, F < 0) to the short sweep's few rows (q3 kr came out 0)
     assert abs(q["q4"].kr / q["q1"].kr - 2.0) < 0.3, q
-    val = _logs(study_root, key, CASES[key], 1, params)[1]
+    val = _held_out(study_root, key, CASES[key], "sine-sweep", params)
     a, b = compare_one(val, with_ld)["friction_sliding"]["rmse"], compare_one(val, without)["friction_sliding"]["rmse"]
     assert a < 0.8 * b, (a, b)
     # params with a 4Q map keep it in the next refit
