@@ -293,6 +293,15 @@ def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, 
             "named": max(best, key=lambda t: t["error_reduction"])["pair"] if best else []}
 
 
+def _cautions(params) -> list[str]:
+    """What the user should know about the params the diagnosis rests on."""
+    if "lugre" in (params.fit or {}):
+        return []
+    return [f"sigma0 = {params.lugre.sigma0:.3g} Nm/rad is not fitted on a log (no [fit.lugre]): the rows "
+            "counted as gross sliding (five presliding angles T_fs/sigma0 after a reversal) rest on it, and "
+            "softer bristles leave presliding rows in the fit; run `epsrig fit lugre` on a sweep first"]
+
+
 def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alpha: float, margin: float,
             tau: float, lib, max_effects: int) -> dict:
     """Forward selection from `base`, then the pair stage when nothing passed alone. Returns the named
@@ -394,6 +403,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
                  "folds": k, "alpha": alpha, "alpha_pairs": alpha * st.PAIR_SHARE, "bonferroni_m": M, "margin": margin,
                  "gap_s": gap, "tau_rows": tau},
         "pair_stage": pairs,
+        "cautions": _cautions(params),
         "where": sorted(where, key=lambda r: -r["concentration"])[:12],
         "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
                  "zero_check_blocks": int(len(prob.y) - ns)},

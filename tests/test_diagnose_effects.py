@@ -198,3 +198,13 @@ def test_refit_keeps_the_load_direction_the_diagnosis_scored(study_root, params)
     # params with a 4Q map keep it in the next refit
     _, fr2 = fit_effects(logs, with_ld, [])
     assert "load_direction" in fr2.effects
+
+
+def test_unfitted_bristle_stiffness_is_a_caution(study_root, params):
+    """The gross-sliding rows depend on sigma0: params without a LuGre fit say so, fitted ones do not."""
+    key = "matched:none"
+    logs = _logs(study_root, key, CASES[key], 0, params)
+    doc = diagnose(logs, params, candidates=["torque_offset"])
+    assert len(doc["cautions"]) == 1 and "fit lugre" in doc["cautions"][0]
+    fitted = params.model_copy(update={"fit": {"lugre": {"sigma0": params.lugre.sigma0}}})
+    assert diagnose(logs, fitted, candidates=["torque_offset"])["cautions"] == []

@@ -57,6 +57,8 @@ def handler(args) -> int:
     say(f"verdict: {doc['verdict']}" + (f" (named in order: {', '.join(doc['effects_named'])})"
                                         if len(doc["effects_named"]) > 1 else ""))
     say(doc["explanation"])
+    for c in doc["cautions"]:
+        say(f"caution: {c}")
     pt = doc.get("pointer")
     if pt:
         say(pt["text"])
