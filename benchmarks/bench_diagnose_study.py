@@ -48,6 +48,26 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
                      for r in doc["effects"][:3]]}
 
 
+def fitted_params(paths: list[Path]):
+    """The params a user gets from the case's own runs: `fit friction` on the preload-id, then `fit
+    lugre` on the sweep (the fitted-params protocol); written next to the logs."""
+    import contextlib
+    import io
+
+    from epsrig.cli import main
+    from estimator.params import load_params
+
+    f = paths[0].with_name(paths[0].name.replace("-preload-id.mcap", "-friction.toml"))
+    out = paths[0].with_name(paths[0].name.replace("-preload-id.mcap", "-params.toml"))
+    if not out.exists():
+        for argv in (["fit", "friction", str(paths[0]), "--out", str(f), "--json"],
+                     ["fit", "lugre", str(paths[1]), "--params", str(f), "--out", str(out), "--json"]):
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                if main(argv) != 0:
+                    raise RuntimeError(f"epsrig {' '.join(argv)} failed")
+    return load_params(out)
+
+
 def hit(key: str, case: Case, res: dict) -> bool:
     """Right: verdict none (and the pointer at the load's sign for the direction-dependent friction);
     one hidden effect: it is named first; a pair: both are named. `exact` (in the rows) also asks
@@ -61,7 +81,9 @@ def hit(key: str, case: Case, res: dict) -> bool:
     return set(case.expect) <= set(res["named"])
 
 
-def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False) -> dict:
+def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False) -> dict:
+    """`fitted`: the fitted-params protocol (preloads of both signs, params from `fit friction` + `fit
+    lugre` on the case's runs) instead of one-sign preloads and config/eps.toml."""
     out: dict = {}
     for key, case in cases().items():
         if only and not key.startswith(only):
@@ -69,10 +91,11 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
         n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
         rows = []
         for s in range(n):
-            tag = key.replace(":", "-").replace("+", "-")
+            tag = key.replace(":", "-").replace("+", "-") + ("-both" if fitted else "")
             if existing and not list(Path(root).glob(f"{tag}-s{s}-sine-sweep.mcap")):
                 continue
-            res = diagnose_case(case_logs(key, case, s, root))
+            paths = case_logs(key, case, s, root, both_signs=fitted)
+            res = diagnose_case(paths, fitted_params(paths) if fitted else None)
             res["seed"] = s
             res["hit"] = hit(key, case, res)
             res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)
@@ -102,8 +125,12 @@ def run(quick: bool = False) -> dict:
     return out
 
 
-if __name__ == "__main__":  # evaluate the logs made so far: python -m benchmarks.bench_diagnose_study ROOT [PREFIX]
+if __name__ == "__main__":
+    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted] [--make]: the logs made so far
+    # (--make: make the missing ones too)
     import sys
 
-    r = study(Path(sys.argv[1]), SEEDS_FULL, sys.argv[2] if len(sys.argv) > 2 else "", existing=True)
+    a = [x for x in sys.argv[1:] if not x.startswith("--")]
+    r = study(Path(a[0]), SEEDS_FULL, a[1] if len(a) > 1 else "", existing="--make" not in sys.argv,
+              fitted="--fitted" in sys.argv)
     print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))

@@ -20,12 +20,14 @@ from rig.sim.mismatch_config import MISMATCH_NAMES
 #: five speeds (one repetition, ~1.3 min of rig time) and the default 30 s sweep. Shorter runs
 #: leave the diagnosis too few independent samples to name an effect against the mismatch world's
 #: structure (measured: with a 3 x 2 grid and an 8 s sweep 3 of 9 effects were named, 7 of 9 with
-#: these). One load sign, not the procedure default's two: with both, `fit friction`'s 4-quadrant
-#: fit broke down in the rotor-ripple world, where the ripple leaves 10 of 30 windows at constant
-#: speed (3 per quadrant: absurd quadrant levels); the study would then measure that, not the
-#: diagnosis.
+#: these). One load sign, not the procedure default's two, for the study with config/eps.toml as
+#: the params: the gross-sliding rows rest on its sigma0, and with both signs the mismatch world's
+#: softer bristles under the doubled q3 load friction leave presliding rows in the fit (3 of 9
+#: named). The fitted-params protocol (`bench_diagnose_study --fitted`) uses both signs.
 PRELOAD = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 10.0, 20.0, 40.0], "reps": 1}
 SWEEP: dict = {}
+#: the procedure's default preloads (both signs), for the fitted-params protocol of the study
+PRELOADS_BOTH = [-3000.0, -1500.0, 0.0, 1500.0, 3000.0]
 #: the short pair of the tests and the after-the-experiments study (`quick=True`): 3 x 2 grid, 8 s sweep
 PRELOAD_QUICK = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1,
                  "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0}
@@ -55,7 +57,8 @@ EFFECT_SETS: dict[str, tuple[tuple[str, ...], dict, tuple]] = {
     "stribeck": ((f"{E}.stribeck.enabled=true",), {"omega_rot": [1.0, 2.0, 5.0, 20.0]},
                  (("low-speed-grid", LOW_SPEED),)),
     "position_friction": ((f"{E}.position_friction.enabled=true",), {"omega_rot": [5.0, 40.0], "t_measure": 1.5}, ()),
-    "rotor_angle_ripple": ((f"{E}.rotor_angle_ripple.enabled=true",), {"omega_rot": [2.0, 5.0, 20.0]}, ()),
+    # the ripple leaves the low speeds' windows unsteady (fit friction rejects them): two fast speeds stay
+    "rotor_angle_ripple": ((f"{E}.rotor_angle_ripple.enabled=true",), {"omega_rot": [2.0, 5.0, 20.0, 40.0]}, ()),
     "signal_delay": ((f"{E}.signal_delay.enabled=true",), {}, ()),
     "friction_drift": ((f"{E}.friction_drift.enabled=true", "rig.sim.temperature.C_th=60",
                         "rig.sim.temperature.temp_initial=60"), {}, ()),
@@ -104,16 +107,18 @@ def run_sets(d: dict) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
 
 
-def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False, only: str | None = None) -> list[Path]:
+def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False, only: str | None = None,
+              both_signs: bool = False) -> list[Path]:
     """The case's logs for one seed (made if not in `root`); `quick`: the short pair; `only`: just the
-    run of this procedure (a held-out log)."""
+    run of this procedure (a held-out log); `both_signs`: the preload-id at PRELOADS_BOTH."""
     from procedures.session import run_procedure
 
     pre, sweep = (PRELOAD_QUICK, SWEEP_QUICK) if quick else (PRELOAD, SWEEP)
-    runs = [("preload-id", {**pre, **case.pre}), ("sine-sweep", sweep), *case.extra]
+    pre = {**pre, **case.pre, **({"preloads": PRELOADS_BOTH} if both_signs else {})}
+    runs = [("preload-id", pre), ("sine-sweep", sweep), *case.extra]
     runs = [r for r in runs if only is None or r[0] == only]
     out = []
-    tag = key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "")
+    tag = key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "") + ("-both" if both_signs else "")
     for proc, kw in runs:
         path = Path(root) / f"{tag}-s{seed}-{proc}.mcap"
         if not path.exists():
