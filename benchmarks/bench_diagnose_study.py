@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.study_worlds import Case, case_logs, cases
+from benchmarks.study_worlds import Case, case_logs, case_tag, cases, run_cli
 
 SEEDS_FULL = 20
 SEEDS_QUICK = 2
@@ -51,20 +51,13 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
 def fitted_params(paths: list[Path]):
     """The params a user gets from the case's own runs: `fit friction` on the preload-id, then `fit
     lugre` on the sweep (the fitted-params protocol); written next to the logs."""
-    import contextlib
-    import io
-
-    from epsrig.cli import main
     from estimator.params import load_params
 
     f = paths[0].with_name(paths[0].name.replace("-preload-id.mcap", "-friction.toml"))
     out = paths[0].with_name(paths[0].name.replace("-preload-id.mcap", "-params.toml"))
     if not out.exists():
-        for argv in (["fit", "friction", str(paths[0]), "--out", str(f), "--json"],
-                     ["fit", "lugre", str(paths[1]), "--params", str(f), "--out", str(out), "--json"]):
-            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-                if main(argv) != 0:
-                    raise RuntimeError(f"epsrig {' '.join(argv)} failed")
+        run_cli("fit", "friction", paths[0], "--out", f)
+        run_cli("fit", "lugre", paths[1], "--params", f, "--out", out)
     return load_params(out)
 
 
@@ -91,8 +84,7 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
         n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
         rows = []
         for s in range(n):
-            tag = key.replace(":", "-").replace("+", "-") + ("-both" if fitted else "")
-            if existing and not list(Path(root).glob(f"{tag}-s{s}-sine-sweep.mcap")):
+            if existing and not (Path(root) / f"{case_tag(key, both_signs=fitted)}-s{s}-sine-sweep.mcap").exists():
                 continue
             paths = case_logs(key, case, s, root, both_signs=fitted)
             res = diagnose_case(paths, fitted_params(paths) if fitted else None)

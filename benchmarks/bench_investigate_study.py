@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.study_worlds import Case, case_logs, cases
+from benchmarks.study_worlds import Case, case_logs, case_tag, cases, make_log
 
 SEEDS_FULL = 20
 SEEDS_QUICK = 2
@@ -49,19 +49,9 @@ def _decide(paths: list[Path], params, quick: bool = QUICK) -> dict:
 
 def experiment_log(key: str, case: Case, seed: int, root: Path, proc: str, sets: dict[str, str]) -> Path:
     """One suggested experiment on the case's rig (made if not in `root`)."""
-    from procedures.session import run_procedure
-
-    tag = key.replace(":", "-").replace("+", "-")
     h = hashlib.sha1(json.dumps(sorted(sets.items())).encode()).hexdigest()[:8]
-    path = Path(root) / f"{tag}-s{seed}-x-{proc}-{h}.mcap"
-    if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.part.mcap")
-        res = run_procedure(proc, sets=[f"{k}={v}" for k, v in sets.items()] + [f"seed={seed}", *case.sets],
-                            path=tmp, live=False, progress=False, estimator=False, rig="sim-direct")
-        if res.code != 0:
-            raise RuntimeError(f"{key} seed {seed} {proc}: {res.reason}")
-        tmp.rename(path)
-    return path
+    return make_log(Path(root) / f"{case_tag(key)}-s{seed}-x-{proc}-{h}.mcap", proc,
+                    [f"{k}={v}" for k, v in sets.items()] + [f"seed={seed}", *case.sets], f"{key} seed {seed}")
 
 
 def loop_case(key: str, case: Case, seed: int, root: Path, params, quick: bool = QUICK) -> dict:

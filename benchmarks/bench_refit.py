@@ -12,8 +12,6 @@ acceptance asks >= 30 % less error with the refit, offline and online, and offli
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import tempfile
@@ -21,20 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.study_worlds import EFFECT_SETS, PRELOAD, SWEEP, case_logs, cases, run_sets
+from benchmarks.study_worlds import EFFECT_SETS, PRELOAD, SWEEP, case_logs, cases, run_cli, run_sets
 
 FRESH_SEED = 100
-
-
-def _cli(*args) -> dict:
-    from epsrig.cli import main
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
-        code = main([*map(str, args), "--json"])
-    if code != 0:
-        raise RuntimeError(f"epsrig {' '.join(map(str, args))}: exit {code}")
-    return json.loads(buf.getvalue())
 
 
 def _fresh(proc: str, kw: dict, sets, params: Path, path: Path) -> Path:
@@ -62,9 +49,9 @@ def refit_case(name: str, root: Path, work: Path) -> dict:
     logs = case_logs(key, case, 0, root)
     d = work / name
     d.mkdir(parents=True, exist_ok=True)
-    _cli("fit", "friction", logs[0], "--out", d / "f.toml")
-    _cli("fit", "lugre", logs[1], "--params", d / "f.toml", "--out", d / "base.toml")
-    _cli("fit", "friction", *logs, "--with", name, "--params", d / "base.toml", "--out", d / "fix.toml")
+    run_cli("fit", "friction", logs[0], "--out", d / "f.toml")
+    run_cli("fit", "lugre", logs[1], "--params", d / "f.toml", "--out", d / "base.toml")
+    run_cli("fit", "friction", *logs, "--with", name, "--params", d / "base.toml", "--out", d / "fix.toml")
     extra = EFFECT_SETS[name][2]
     runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", {**PRELOAD, **case.pre})])
     out = {}
@@ -73,8 +60,8 @@ def refit_case(name: str, root: Path, work: Path) -> dict:
         for label in ("base", "fix"):
             P = d / f"{label}.toml"
             log = _fresh(proc, kw, case.sets, P, d / f"fresh-{proc}-{label}.mcap")
-            cmp = _cli("compare", log, "--params", P)["logs"][0]["models"][0]["rack_force"]["rmse"]
-            row[label] = {"estimate": _cli("estimate", log, "--params", P)["rmse"], "online": _online(log),
+            cmp = run_cli("compare", log, "--params", P)["logs"][0]["models"][0]["rack_force"]["rmse"]
+            row[label] = {"estimate": run_cli("estimate", log, "--params", P)["rmse"], "online": _online(log),
                           "compare": cmp}
         b, f = row["base"], row["fix"]
         row["reduction"] = {k: 1.0 - f[k] / b[k] for k in ("estimate", "online", "compare")}

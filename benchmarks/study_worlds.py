@@ -107,29 +107,52 @@ def run_sets(d: dict) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
 
 
+def case_tag(key: str, quick: bool = False, both_signs: bool = False) -> str:
+    """The file-name stem of a case's logs (`case_logs`)."""
+    return key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "") + ("-both" if both_signs else "")
+
+
+def make_log(path: Path, proc: str, sets: list[str], what: str) -> Path:
+    """Run `proc` on the signal-level simulated rig into `path` unless it exists (a cache by name);
+    `what` names the run in an error."""
+    from procedures.session import run_procedure
+
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.part.mcap")  # two processes may make the same log
+        res = run_procedure(proc, sets=sets, path=tmp, live=False, progress=False, estimator=False,
+                            rig="sim-direct")
+        if res.code != 0:
+            raise RuntimeError(f"{what} {proc}: {res.reason}")
+        tmp.rename(path)
+    return path
+
+
 def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False, only: str | None = None,
               both_signs: bool = False) -> list[Path]:
     """The case's logs for one seed (made if not in `root`); `quick`: the short pair; `only`: just the
     run of this procedure (a held-out log); `both_signs`: the preload-id at PRELOADS_BOTH."""
-    from procedures.session import run_procedure
-
     pre, sweep = (PRELOAD_QUICK, SWEEP_QUICK) if quick else (PRELOAD, SWEEP)
     pre = {**pre, **case.pre, **({"preloads": PRELOADS_BOTH} if both_signs else {})}
     runs = [("preload-id", pre), ("sine-sweep", sweep), *case.extra]
-    runs = [r for r in runs if only is None or r[0] == only]
-    out = []
-    tag = key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "") + ("-both" if both_signs else "")
-    for proc, kw in runs:
-        path = Path(root) / f"{tag}-s{seed}-{proc}.mcap"
-        if not path.exists():
-            tmp = path.with_suffix(f".{os.getpid()}.part.mcap")  # two processes may make the same log
-            res = run_procedure(proc, sets=run_sets(kw) + [f"seed={seed}", *case.sets], path=tmp, live=False,
-                                progress=False, estimator=False, rig="sim-direct")
-            if res.code != 0:
-                raise RuntimeError(f"{key} seed {seed} {proc}: {res.reason}")
-            tmp.rename(path)
-        out.append(path)
-    return out
+    tag = case_tag(key, quick, both_signs)
+    return [make_log(Path(root) / f"{tag}-s{seed}-{proc}.mcap", proc, run_sets(kw) + [f"seed={seed}", *case.sets],
+                     f"{key} seed {seed}")
+            for proc, kw in runs if only is None or proc == only]
+
+
+def run_cli(*args) -> dict:
+    """`epsrig ARGS --json` in-process, its JSON document (RuntimeError on a non-zero exit)."""
+    import contextlib
+    import io
+
+    from epsrig.cli import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        code = main([*map(str, args), "--json"])
+    if code != 0:
+        raise RuntimeError(f"epsrig {' '.join(map(str, args))}: exit {code}")
+    return json.loads(buf.getvalue())
 
 
 if __name__ == "__main__":  # make the logs in the background: python -m benchmarks.study_worlds ROOT SEEDS

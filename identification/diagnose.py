@@ -258,18 +258,18 @@ def _flexibility(prob: Problem, keep, c, cv: CrossVal, sse1, ev, lib) -> dict:
 
 def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, alpha: float,
                 alpha_next: float, margin: float, tau: float, lib) -> dict:
-    """Two effects that hide each other: when no candidate passes alone, the best PAIR_TOP identifiable
-    candidates (each failed only the test) are tried in pairs. A pair is named when the two together
-    pass the batch test against the baseline and each passes every test and gate against the baseline
-    plus the other (so both are needed), all at alpha / P with P the number of pairs of all
-    candidates: the pairs not computed can only lower the chance of naming one, so under "no effect"
-    the stage names something with probability <= alpha. The second of a pair is held to the standard
-    of a second forward step (alpha_next / (M - 1), with the gates), the first likewise."""
+    """Two effects that hide each other: when no candidate passes alone, the PAIR_TOP candidates that
+    remove most on held-out data (with no searched parameter at the edge of its range) are tried in
+    pairs. A pair is named when the two together pass the batch test against the baseline at
+    alpha / P, P the number of pairs of all candidates (the pairs not computed can only lower the
+    chance of naming one, so under "no effect" the stage names something with probability <= alpha),
+    and each passes every test and gate against the baseline plus the other (so both are needed), at
+    the level of a second forward step, alpha_next / (M - 1)."""
     n = len(rows)
     P = max(n * (n - 1) // 2, 1)
     # a searched parameter at the edge of its range stays there with a partner; a linear CI may not
     top = [r["name"] for r in rows if r["error_reduction"] > 0
-           and not any("edge of its search range" in w for w in r["why_not"])][:PAIR_TOP]
+           and not st.at_search_edge(lib[r["name"]], r["params"])][:PAIR_TOP]
     e0, sse0, cnt = cv(base)
     group = prob.log_id * len(KINDS) + prob.kind
     sl = prob.kind == 0

@@ -192,14 +192,14 @@ def score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray, n_train: float, m
             "fold_sse": [float(v) for v in sse1]}
 
 
-def identifiability(fr, eff: Effect, tau: float) -> list[str]:
-    """Reasons the fitted effect is not identified (empty: identified); see module docstring."""
+def at_search_edge(eff: Effect, values: dict[str, float]) -> list[str]:
+    """The effect's searched parameters (fitted `values` by name) that sit on the first or last
+    point of their grid or at a bound, as reasons."""
     from .effect_fit import _default_grid
 
     why = []
-    name = eff.name
     for p in eff.nonlinear_params:
-        v = fr.effect_params[name].get(p.name)
+        v = values.get(p.name)
         grid = [float(x) for x in (p.grid or _default_grid(p))]
         if v is None or len(grid) < 2:
             continue
@@ -207,6 +207,13 @@ def identifiability(fr, eff: Effect, tau: float) -> list[str]:
         tol = 1e-6 * max(abs(hi - lo), 1e-12)
         if v <= lo + tol or v >= hi - tol or v <= p.bounds[0] or v >= p.bounds[1]:
             why.append(f"{p.name} = {v:.4g} sits at the edge of its search range [{lo:.4g}, {hi:.4g}]")
+    return why
+
+
+def identifiability(fr, eff: Effect, tau: float) -> list[str]:
+    """Reasons the fitted effect is not identified (empty: identified); see module docstring."""
+    name = eff.name
+    why = at_search_edge(eff, fr.effect_params[name])
     covered = []
     for p in eff.linear_params:
         key = f"{name}.{p.name}"

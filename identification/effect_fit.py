@@ -302,9 +302,10 @@ def params_with_fit(params, fr: FitResult, lib: dict[str, Effect], sources: list
     """EpsParams with the jointly fitted eq. (3) gains and `[[effects]]` entries.
 
     With the load-direction term in the fit, eq. (3) is written per quadrant as a 4Q `[friction_map]`
-    (`load_direction.quadrant_map` over `span` = (max |omega_rot|, max |F_r|) of the data) that the
-    estimator looks up (friction_source "auto"); without it `[friction]` alone ("linear"). A measured
-    map of `params` is not kept: it was fitted without the effects and does not match the new gains."""
+    (`load_direction.quadrant_map` over `span` = (max |omega_rot|, max |F_r|) of the data, required
+    then) that the estimator looks up (friction_source "auto"); without it `[friction]` alone
+    ("linear"). A measured map of `params` is replaced (4Q) or left in the file unused ("linear"): it
+    was fitted without the effects and does not match the new gains."""
     from estimator.params import EffectEntry, FrictionMap
 
     fric = params.friction.model_copy(update={k: max(0.0, fr.values[k]) for k in BASE_NAMES})
@@ -314,7 +315,7 @@ def params_with_fit(params, fr: FitResult, lib: dict[str, Effect], sources: list
             src = lib[e].source
             ents.append(EffectEntry(name=e, params={k: float(v) for k, v in fr.effect_params[e].items()},
                                     file=None if src == "built-in" else src))
-    quad = LOAD_DIR in fr.effects and span is not None
+    quad = LOAD_DIR in fr.effects
     est = params.estimator.model_copy(update={"friction_source": "auto" if quad else "linear"})
     fit = dict(params.fit or {})
     fit.update({"effect_fit": {"effects": fr.effects, "rmse": fr.rmse, "n_blocks": fr.n,
@@ -348,8 +349,8 @@ def fit_effects(logs: list[LogData], params, effects: list[str], effect_files=()
         load_direction = bool(params.friction_map is not None and params.friction_map.signed
                               and both_load_signs(prob.logs))
     fr = prob.fit(allnames + ([LOAD_DIR] if load_direction else []))
-    span = (max(float(np.nanmax(np.abs(lg.sig["omega_rot"]))) for lg in prob.logs),
-            max(float(np.nanmax(np.abs(lg.sig["F_r"]))) for lg in prob.logs))
+    span = ((max(float(np.nanmax(np.abs(lg.sig["omega_rot"]))) for lg in prob.logs),
+             max(float(np.nanmax(np.abs(lg.sig["F_r"]))) for lg in prob.logs)) if load_direction else None)
     return params_with_fit(params, fr, lib, [lg.name for lg in logs], span), fr
 
 
