@@ -19,7 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.study_worlds import EFFECT_SETS, PRELOAD, SWEEP, case_logs, cases, run_cli, run_sets
+from benchmarks.study_worlds import (
+    EFFECT_SETS,
+    PRELOAD,
+    PRELOADS_BOTH,
+    SWEEP,
+    case_logs,
+    cases,
+    run_cli,
+    run_sets,
+)
 
 FRESH_SEED = 100
 
@@ -43,17 +52,19 @@ def _online(path: Path) -> float:
     return float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2)))
 
 
-def refit_case(name: str, root: Path, work: Path) -> dict:
+def refit_case(name: str, root: Path, work: Path, both_signs: bool = True) -> dict:
+    """`both_signs`: the procedure's default preloads of both load signs (the user's flow)."""
     key = f"effect:{name}"
     case = cases()[key]
-    logs = case_logs(key, case, 0, root)
+    logs = case_logs(key, case, 0, root, both_signs=both_signs)
     d = work / name
     d.mkdir(parents=True, exist_ok=True)
     run_cli("fit", "friction", logs[0], "--out", d / "f.toml")
     run_cli("fit", "lugre", logs[1], "--params", d / "f.toml", "--out", d / "base.toml")
     run_cli("fit", "friction", *logs, "--with", name, "--params", d / "base.toml", "--out", d / "fix.toml")
     extra = EFFECT_SETS[name][2]
-    runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", {**PRELOAD, **case.pre})])
+    runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", {**PRELOAD, **case.pre,
+                                                                 **({"preloads": PRELOADS_BOTH} if both_signs else {})})])
     out = {}
     for proc, kw in runs:
         row = {}
@@ -90,14 +101,16 @@ def run(quick: bool = False) -> dict:
     return out
 
 
-if __name__ == "__main__":  # python -m benchmarks.bench_refit ROOT [EFFECT,...]
+if __name__ == "__main__":  # python -m benchmarks.bench_refit ROOT [EFFECT,...] [--one-sign]
     import sys
 
-    root = Path(sys.argv[1])
+    a = [x for x in sys.argv[1:] if not x.startswith("--")]
+    root = Path(a[0])
     work = Path(tempfile.mkdtemp(prefix="epsrig-refit-"))
-    for n in (sys.argv[2].split(",") if len(sys.argv) > 2 else list(EFFECT_SETS)):
+    print("work:", work, flush=True)
+    for n in (a[1].split(",") if len(a) > 1 else list(EFFECT_SETS)):
         try:
-            r = refit_case(n, root, work)
+            r = refit_case(n, root, work, both_signs="--one-sign" not in sys.argv)
         except RuntimeError as e:  # a fit that refuses these logs: the figure is not measured
             print(f"{n:20s} not measured: {e}", flush=True)
             continue

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from epsrig.errors import EpsrigError
-from estimator.effects import apply_effect_params, effect_terms, entries_of, estimate_with_effects
+from estimator.effects import apply_effect_params, estimate_with_effects, model_terms
 
 from .effect_data import BLOCK, LogData, prepare_log
 from .measured import ECU_DELAY, measured_friction
@@ -223,12 +223,7 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
     p2 = apply_effect_params(params)
     src = params.estimator.friction_source
     T_lugre = lugre_run(np.nan_to_num(sig["omega_rot"]), np.nan_to_num(sig["F_r"]), p2, sig["dt"], source=src)
-    # the model's terms (as fitted); effects that act through parameters (inertia_error -> J_1m)
-    # enter through the measured side instead
-    by_term = params.model_copy(update={"effects": [e for e, (eff, _) in zip(params.effects, entries_of(params),
-                                                                           strict=True)
-                                                    if not eff.changes_params]})
-    T_extra = effect_terms(by_term, sig, F_r=np.nan_to_num(sig["F_r"]), estimator=False, causal=False)
+    T_extra = model_terms(params, sig)
     meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas
 

@@ -29,9 +29,10 @@ from scipy.optimize import least_squares
 from scipy.signal import butter, sosfiltfilt
 
 from epsrig.errors import EpsrigError
+from estimator.effects.derived import zero_phase_deriv
 from estimator.params import Mechanics
 
-from .measured import measured_friction
+from .measured import ECU_DELAY, IdentLog, align, measured_friction
 
 LUGRE_NAMES = ("sigma0", "sigma1_0", "omega_sigma1")
 BOUNDS = {"sigma0": (0.05, 500.0), "sigma1_0": (1e-5, 5.0), "omega_sigma1": (0.01, 100.0)}
@@ -72,19 +73,47 @@ def _tau_int(r: np.ndarray, max_lag: int = 2000) -> float:
     return max(1.0, 1.0 + 2.0 * s)
 
 
-def prepare(sig: dict[str, np.ndarray], mech: Mechanics, f_cut: float = 40.0, t_range=None, name: str = "record"):
+def prepare(sig: dict[str, np.ndarray], mech: Mechanics, f_cut: float = 40.0, t_range=None, name: str = "record",
+            T_extra: np.ndarray | None = None, speed_from_angle: bool = False):
     """Measured friction (eq. 1d), low-passed speed and rack force for the fit; returns a dict.
-    `sig`: the signals on one time base (`measured.align`); `name` (the log) names it in errors."""
+    `sig`: the signals on one time base (`measured.align`); `name` (the log) names it in errors;
+    `T_extra` (Nm, motor side): the modelled effects' torque, which is not LuGre friction;
+    `speed_from_angle`: the speed is the zero-phase rate of phi_rot instead of omega_rot."""
     t = np.asarray(sig["t"], float)
     fs = 1.0 / float(np.median(np.diff(t)))
     sos = butter(4, min(f_cut, 0.4 * fs), fs=fs, output="sos")
-    om_f = sosfiltfilt(sos, sig["omega_rot"])
+    omega = zero_phase_deriv(np.asarray(sig["phi_rot"], float), 1.0 / fs) if speed_from_angle else sig["omega_rot"]
+    om_f = sosfiltfilt(sos, omega)
     T_meas = measured_friction({**sig, "omega_rot": om_f}, mech)
+    if T_extra is not None:
+        T_meas = T_meas - np.nan_to_num(np.asarray(T_extra, float))
     mask = np.ones(len(t), bool)
     if t_range is not None:
         mask = (t >= t_range[0]) & (t <= t_range[1])
     return {"name": name, "t": t, "dt": 1.0 / fs, "sos": sos, "omega": om_f, "F_r": np.asarray(sig["F_r"], float),
             "T_meas": sosfiltfilt(sos, T_meas), "mask": mask}
+
+
+def prepare_log(lg: IdentLog, params) -> dict:
+    """One log (`measured.read_log`) as `fit_lugre` reads it: F_r aligned by the ECU delay, the
+    dynamic part of a sweep (`dynamic_t_range`), and the params' effects as the estimator applies
+    them: its signal corrections, its J_1m (inertia_error) and the effects' T_extra taken out of the
+    measured friction. The LuGre parameters are the estimator's, so they are fitted to what it sees:
+    the speed that drives the model (and whose rate is the J_1m term) is the rate of phi_rot when
+    the estimator's friction speed comes from its observer (which follows the angle), omega_rot
+    only with friction_speed = "measured" or without phi_rot. Measured on the simulated mismatch
+    world with omega_rot 4 ms late: fitted on omega_rot, sigma1_0 came out 0.029 Nm s/rad instead
+    of 0.021, which doubled the rack-force error on the sweep (18 -> 35 N)."""
+    from estimator.effects import apply_effect_params, corrected_signals, effect_terms
+
+    sig = align(lg.signals, ECU_DELAY)
+    T_x = None
+    if params.effects:
+        sig = corrected_signals(params, sig)
+        T_x = effect_terms(params, sig, F_r=np.nan_to_num(np.asarray(sig["F_r"], float)), causal=False)
+    angle = "phi_rot" in sig and params.estimator.friction_speed != "measured"
+    return prepare(sig, apply_effect_params(params).mechanics, t_range=dynamic_t_range(lg.events),
+                   name=str(lg.path), T_extra=T_x, speed_from_angle=angle)
 
 
 def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4,

@@ -20,6 +20,8 @@ from epsrig.errors import EpsrigError
 
 
 def add_parser(sub) -> None:
+    from epsrig.commands._fit_lugre import run as _lugre
+
     p = sub.add_parser("fit", help="fit the friction model, LuGre parameters or plant response from logs",
                        description="Offline identification from logs: the 2Q static friction map and "
                        "its eq. (3) linear approximation (friction), the LuGre dynamic parameters "
@@ -42,6 +44,9 @@ def add_parser(sub) -> None:
                     help="add a model effect (see `epsrig effects`), fitted jointly with eq. (3); repeatable")
     pf.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
                     help="user-defined effects for --with (repeatable)")
+    pf.add_argument("--keep-lugre", action="store_true",
+                    help="with --with: keep the LuGre parameters and estimator settings of --params (default: "
+                    "refit them with the effects on the logs among LOG that they were fitted on)")
     pf.add_argument("--map", dest="map_kind", choices=("auto", "2q"), default="auto",
                     help="auto: a 4-quadrant map (signed load axis) when the preloads have both signs, "
                     "else the 2Q map; 2q: always the 2Q map over |F_r| (default auto)")
@@ -251,10 +256,20 @@ def _friction(args) -> int:
         from identification.effect_fit import fit_with_effects
 
         newp, _, eff_doc = fit_with_effects(params_doc, args.logs, args.with_effects, args.effect_file)
-        note = eff_doc.pop("note")
-        doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc,
-               "notes": [*doc["notes"], note]}
+        notes = [*doc["notes"], eff_doc.pop("note")]
         params_doc = newp.model_dump()
+        if not args.keep_lugre:  # the LuGre parameters were fitted without the effects
+            from epsrig.commands._fit_lugre import refit_with_effects
+
+            lug, lnote = refit_with_effects(params, newp, args.logs)
+            notes += [lnote] if lnote else []
+            eff_doc["lugre_note"] = lnote or None
+            if lug is not None:
+                params_doc = lug.update_doc(params_doc)
+                eff_doc["lugre_refit"] = {"params": lug.fit.params, "ci95": lug.fit.ci95, "logs": lug.logs,
+                                          **lug.est_doc}
+                notes += lug.notes
+        doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc, "notes": notes}
     if args.out:
         write_params(args.out, params_doc)
         doc["out"] = str(args.out)
@@ -290,6 +305,11 @@ def _print_friction(doc: dict, say) -> None:
             say(f"  {k:7s} = {v:11.4e} {unit:8s} (no CI)")
     for line in _gain_lines(doc):
         say(line)
+    if doc.get("lugre_note"):
+        say(f"note: {doc['lugre_note']}")
+    for k, v in (doc.get("lugre_refit") or {}).get("params", {}).items():
+        lo, hi = doc["lugre_refit"]["ci95"][k]
+        say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
     for k in ("out", "report"):
         if k in doc:
             say(f"{k}: {doc[k]}")
@@ -372,109 +392,6 @@ def _friction_per_log(args, params) -> int:
 
 # ---------------------------------------------------------------------------------------------------
 # fit lugre
-def _lugre(args) -> int:
-    from epsrig.cli import emit_json, say
-    from identification.lugre_fit import LUGRE_NAMES, dynamic_t_range, fit_lugre, prepare
-    from identification.measured import ECU_DELAY, align, read_log
-    from identification.segments import REQUIRED
-
-    params = base_params(args.params)
-    mech = params.mechanics
-    names = [n.strip() for n in args.fit.split(",") if n.strip()]
-    bad = [n for n in names if n not in LUGRE_NAMES]
-    if bad or not names:
-        raise EpsrigError(f"--fit: {', '.join(bad) or '(empty)'} not among {', '.join(LUGRE_NAMES)}")
-    data, notes, logs = [], [], []
-    for path in args.logs:
-        lg = read_log(path, REQUIRED, ("phi_rot",))
-        logs.append(lg)
-        if lg.procedure == "preload-id":
-            notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
-        data.append(prepare(align(lg.signals, ECU_DELAY), mech, t_range=dynamic_t_range(lg.events), name=str(path)))
-    fit = fit_lugre(data, params, names)
-    est_upd, est_doc, est_fit, est_lines = rig_estimator_settings(
-        logs, params.model_copy(update={"lugre": params.lugre.model_copy(update=fit.params)}), notes)
-    notes += fit.notes
-    doc = {"params": fit.params, "ci95": fit.ci95, "rmse": fit.rmse, "rmse_start": fit.rmse_start,
-           "fixed": fit.fixed, "n_samples": fit.n, "tau_int": fit.tau_int, "nfev": fit.nfev,
-           **est_doc, "notes": notes}
-    if args.out:
-        pd = params_doc_of(params)
-        pd.setdefault("lugre", {}).update(fit.params)
-        pd.setdefault("estimator", {}).update(est_upd)
-        pd.setdefault("fit", {})["lugre"] = {"logs": [str(x) for x in args.logs], "rmse": fit.rmse,
-                                             "ci95": fit.ci95}
-        pd["fit"].update(est_fit)
-        write_params(args.out, pd)
-        doc["out"] = str(args.out)
-    if args.report:
-        from identification.report import lugre_report
-
-        doc["report"] = str(lugre_report(args.report, fit))
-    if args.json:
-        emit_json(doc)
-    else:
-        say(f"LuGre fit on {fit.n} samples: rmse {fit.rmse:.4g} Nm (start {fit.rmse_start:.4g} Nm)")
-        for k, v in fit.params.items():
-            lo, hi = fit.ci95[k]
-            say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
-        for line in est_lines:
-            say(line)
-        for n in notes:
-            say(f"note: {n}")
-        for k in ("out", "report"):
-            if k in doc:
-                say(f"{k}: {doc[k]}")
-    return 0
-
-
-def rig_estimator_settings(logs, params, notes: list[str]) -> tuple[dict, dict, dict, list[str]]:
-    """The estimator settings that belong to the rig the dynamic `logs` come from: the measurement
-    noise (sigma_omega, sigma_phi) from their rest, then the output lead from the sweep with it.
-    Returns ([estimator] updates, JSON doc entries, [fit] records, text lines); what cannot be
-    identified is left as it is, with a note."""
-    from identification.output_lead import lead_from_logs
-    from identification.sensor_noise import fit_sensor_noise, sigma_omega_from_sweep
-
-    upd, doc, rec, lines = {}, {}, {}, []
-    noise = fit_sensor_noise(logs)
-    if noise is None:
-        notes.append("no rest before a measure step: estimator.sigma_omega, sigma_phi not identified")
-    else:
-        notes += noise.notes
-        upd = {k: v for k, v in (("sigma_omega", noise.sigma_omega), ("sigma_phi", noise.sigma_phi)) if v > 0}
-        doc["sensor_noise"] = {"values": upd, "ci95": noise.ci95, "n": noise.n}
-        rec["sensor_noise"] = {"logs": [lg.path for lg in logs], "ci95": noise.ci95,
-                               "method": "std at rest before the measure step, chi-square CI"}
-        lines += [f"  {k:12s} = {v:.3g}  95 % CI [{noise.ci95[k][0]:.3g}, {noise.ci95[k][1]:.3g}] (at rest)"
-                  for k, v in upd.items()]
-        if "sigma_omega" in upd:  # the speed's weight in the gain, chosen against the load cell
-            s_w, errs = sigma_omega_from_sweep([lg.path for lg in logs], params.model_copy(
-                update={"estimator": params.estimator.model_copy(update=upd)}), upd["sigma_omega"])
-            if errs:
-                f = s_w / upd["sigma_omega"]
-                upd["sigma_omega"] = s_w
-                doc["sensor_noise"]["sigma_omega_factor"] = {"chosen": f, "rmse_N": {str(k): v for k, v in errs.items()}}
-                rec["sensor_noise"]["sigma_omega_factor"] = f
-                lines.append(f"  sigma_omega  = {s_w:.3g} ({f:g} x the rest value: rack-force RMS on the sweep "
-                             + ", ".join(f"{k:g}x {v:.1f} N" for k, v in errs.items()) + ")")
-    try:  # the lag of the ECU signals behind the load cell, as the output lead
-        lead = lead_from_logs([lg.path for lg in logs], params.model_copy(
-            update={"estimator": params.estimator.model_copy(update=upd)}))
-    except EpsrigError as e:  # e.g. no phi_rot: the estimator cannot run; the rest stands
-        notes.append(f"{e}: estimator.output_lead not identified")
-        return upd, doc, rec, lines
-    notes += lead.notes
-    upd["output_lead"] = lead.lead
-    doc["output_lead"] = {"value": lead.lead, "ci95": lead.ci95, "raw": lead.raw, "n_blocks": lead.n_blocks}
-    rec["output_lead"] = {"logs": [lg.path for lg in logs], "ci95": lead.ci95,
-                          "method": "least-squares lead of F_r_hat on F_r, block bootstrap"}
-    lo, hi = lead.ci95
-    lines.append(f"  {'output_lead':12s} = {lead.lead * 1e3:.3g} ms  95 % CI [{lo * 1e3:.3g}, {hi * 1e3:.3g}] ms "
-                 "(F_r_hat behind F_r on these logs)")
-    return upd, doc, rec, lines
-
-
 # ---------------------------------------------------------------------------------------------------
 # fit frf
 def _frf(args) -> int:

@@ -15,11 +15,11 @@ from .builtin import BUILTIN
 from .core import Effect, Param
 from .derived import derive
 from .loader import entries_of, get_effect, library, load_effect_file
-from .offline import apply_effect_params, corrected_signals, effect_terms, estimate_with_effects
+from .offline import apply_effect_params, corrected_signals, effect_terms, estimate_with_effects, model_terms
 from .online import EffectEstimator, OnlineEffects
 from .signals import EFFECT_INPUTS, TickSignals, effect_signals, log_effect_signals, tick_signals
 
 __all__ = ["Effect", "Param", "derive", "library", "get_effect", "load_effect_file", "entries_of",
            "effect_terms", "apply_effect_params", "OnlineEffects", "EffectEstimator", "estimate_with_effects",
-           "corrected_signals", "EFFECT_INPUTS", "TickSignals", "effect_signals", "log_effect_signals",
+           "corrected_signals", "model_terms", "EFFECT_INPUTS", "TickSignals", "effect_signals", "log_effect_signals",
            "tick_signals", "BUILTIN"]

@@ -39,6 +39,19 @@ def effect_terms(params, signals: dict, F_r=None, estimator: bool = True, causal
     return total
 
 
+def model_terms(params, signals: dict) -> np.ndarray:
+    """The effects' T_extra (Nm, motor side) as the model-vs-measurement comparisons see it: the
+    fitted term form at the signals' own F_r, zero-phase derivatives. Effects that change parameters
+    (inertia_error -> J_1m) are left out: they enter through `apply_effect_params(params).mechanics`
+    in the measured friction (eq. 1d) instead."""
+    kept = [e for e, (eff, _) in zip(params.effects, entries_of(params), strict=True) if not eff.changes_params]
+    if not kept:
+        return np.zeros(len(signals["t"]))
+    by_term = params.model_copy(update={"effects": kept})
+    return effect_terms(by_term, signals, F_r=np.nan_to_num(np.asarray(signals["F_r"], float)), estimator=False,
+                        causal=False)
+
+
 def corrected_signals(params, signals: dict) -> dict:
     """The estimator's input signals with the effects' corrections (e.g. a late omega_rot predicted
     forward by its delay with the causal filtered derivative)."""
