@@ -19,6 +19,11 @@ TAU_DERIV = 0.004     # s     time constant of the causal filtered derivative
 #: s  the gap's second derivative (backlash): the gap is crossed in ~8 ms, faster than TAU_DERIV
 TAU_GAP = 0.0005
 Z_SS = 0.02           # rad   presliding angle of the friction direction (about T_fs / sigma0, eq. 2)
+#: s  first-order low-pass of the speed that speed-dependent friction levels see (`abs_omega_slow`,
+#: corner 10 Hz): the 1-mass model of eq. (1) holds below ~10 Hz (paper Fig. 5); above it the rotor
+#: speed the ECU reports is not the sliding speed at the ball nut (belt and screw compliance, the
+#: ECU and resolver filters between), so a level that follows it sample by sample adds noise there
+TAU_SLOW = 1.0 / (2.0 * math.pi * 10.0)
 
 
 @njit(cache=True)
@@ -34,6 +39,21 @@ def _filt_deriv(x, dt, tau):
         xf_new = a * xf + (1.0 - a) * x[k]
         out[k] = (xf_new - xf) / dt
         xf = xf_new
+    return out
+
+
+@njit(cache=True)
+def _lowpass1(x, dt, tau):
+    """Causal first-order low-pass (1 / (tau s + 1)), exact discretisation, started at x[0]."""
+    n = x.shape[0]
+    out = np.empty(n)
+    if n == 0:
+        return out
+    a = math.exp(-dt / tau)
+    y = x[0]
+    for k in range(n):
+        y = a * y + (1.0 - a) * x[k]
+        out[k] = y
     return out
 
 
@@ -99,7 +119,8 @@ def derive(signals: dict, mech, causal: bool = True, params=None) -> dict:
 
     Logged (as available): t, T_sen, T_em, omega_rot, phi_rot, F_r, x_r, delta_sw, omega_sw, temp.
     Derived: T_1m (eq. 1a), dt, u (friction direction), u_pos = max(u,0), u_neg = min(u,0),
-    abs_omega, abs_F = |F_r|, domega, dT_sen, dT_em (causal filtered derivatives, TAU_DERIV),
+    abs_omega, abs_omega_slow (|omega_rot| low-passed at TAU_SLOW: causal, or forward-backward when
+    not causal), abs_F = |F_r|, domega, dT_sen, dT_em (causal filtered derivatives, TAU_DERIV),
     ddomega (backward difference of domega), ddgap (d2/dt2 of the gap phi_rot/i_APA - x_r, TAU_GAP),
     x_n = x_r / x_r_max (or phi_rot / i_APA / x_r_max without x_r), theta (temp, or t without temp),
     and the mechanics i_APA, i_pi, J_1m, x_r_max, r = i_pi / i_APA.
@@ -146,6 +167,8 @@ def derive(signals: dict, mech, causal: bool = True, params=None) -> dict:
     sig["u_pos"] = np.maximum(u, 0.0)
     sig["u_neg"] = np.minimum(u, 0.0)
     sig["abs_omega"] = np.abs(w)
+    w_slow = _lowpass1(w, dt, TAU_SLOW)
+    sig["abs_omega_slow"] = np.abs(w_slow if causal else _lowpass1(w_slow[::-1].copy(), dt, TAU_SLOW)[::-1])
     sig["abs_F"] = np.abs(np.nan_to_num(sig["F_r"]))
     D = (lambda x: _filt_deriv(x, dt, TAU_DERIV)) if causal else (lambda x: zero_phase_deriv(x, dt))
     sig["domega"] = D(w)

@@ -10,7 +10,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .derived import TAU_DERIV, TAU_GAP, presliding_angle
+from .derived import TAU_DERIV, TAU_GAP, TAU_SLOW, presliding_angle
 from .loader import entries_of
 from .offline import apply_effect_params
 from .signals import TickSignals, effect_signals, tick_signals
@@ -37,6 +37,7 @@ class OnlineEffects:
         self.dt = 1.0 / fs
         self.a = math.exp(-self.dt / TAU_DERIV)
         self.a_gap = math.exp(-self.dt / TAU_GAP)
+        self.a_slow = math.exp(-self.dt / TAU_SLOW)
         self._init = False
         self.u = 0.0
         self.corrections: dict[str, float] = {}
@@ -71,6 +72,8 @@ class OnlineEffects:
             self.u = 1.0 + (self.u - 1.0) * math.exp(-w * self.dt / zs)
         elif w < 0:
             self.u = -1.0 + (self.u + 1.0) * math.exp(w * self.dt / zs)
+        w_slow = self._xf.get("omega_slow", w)
+        w_slow = self._xf["omega_slow"] = self.a_slow * w_slow + (1.0 - self.a_slow) * w
         dom = self._deriv("omega", w)
         ddom = (dom - self._domega_prev) / self.dt
         self._domega_prev = dom
@@ -88,6 +91,7 @@ class OnlineEffects:
                     "F_r": a1(F), "x_r": a1(x), "temp": a1(temp), "dt": self.dt, "i_APA": m.i_APA,
                     "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r, "T_1m": a1(Te + r * Ts),
                     "u": a1(u), "u_pos": a1(max(u, 0.0)), "u_neg": a1(min(u, 0.0)), "abs_omega": a1(abs(w)),
+                    "abs_omega_slow": a1(abs(w_slow)),
                     "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom), "ddgap": a1(ddgap),
                     "dT_sen": a1(self._deriv("T_sen", Ts)), "dT_em": a1(self._deriv("T_em", Te)),
                     "x_n": a1(x / m.x_r_max), "T_fs_ref": a1(zs * self.params.lugre.sigma0),
