@@ -64,3 +64,30 @@ def test_online_offline_and_compare_agree(effect_run, capsys):
     compared = cmp["logs"][0]["models"][0]["rack_force"]["rmse"]
     assert offline == pytest.approx(online, rel=0.02)
     assert compared == pytest.approx(online, rel=0.02)
+
+
+def test_stribeck_level_follows_the_slow_speed_online_and_offline():
+    """At 1.5 rad/s with a 30 Hz speed oscillation of 1.2 rad/s (what the mismatch world's low-speed
+    grid shows above the 1-mass band), the Stribeck term follows the 10 Hz low-passed speed: its 30 Hz
+    swing is at most half of what the instantaneous speed gives (a first-order 10 Hz low-pass passes
+    32 % of the speed's swing at 30 Hz; the exponential adds no more than its slope), and the online
+    path (one tick at a time) gives the offline term to rounding."""
+    from estimator.effects import OnlineEffects, derive, effect_terms, get_effect
+    from estimator.params import EffectEntry, EpsParams
+
+    t = np.arange(4000) * 1e-3
+    w = 1.5 + 1.2 * np.sin(2 * np.pi * 30.0 * t)
+    sig = {"t": t, "omega_rot": w, "phi_rot": np.cumsum(w) * 1e-3, "T_sen": np.zeros_like(t),
+           "T_em": np.zeros_like(t), "F_r": np.zeros_like(t)}
+    vals = {"dTs_pos": 0.05, "dTs_neg": 0.05, "omega_s": 2.0}
+    p = EpsParams().model_copy(update={"effects": [EffectEntry(name="stribeck", params=vals)]})
+    slow = effect_terms(p, sig)
+    d = derive(sig, p.mechanics, params=p)
+    fast = (d["u_pos"] * 0.05 + d["u_neg"] * 0.05) * np.exp(-(d["abs_omega"] / 2.0) ** 2) * np.abs(d["u"]) ** 8
+    tail = t > 1.0
+    print(f"\n30 Hz swing of the term: slow speed {np.ptp(slow[tail]):.4f} Nm, instantaneous {np.ptp(fast[tail]):.4f} Nm")
+    assert np.ptp(slow[tail]) <= 0.5 * np.ptp(fast[tail])
+    fx = OnlineEffects(p)
+    on = np.array([fx.step(t[k], {n: sig[n][k] for n in sig if n != "t"}) for k in range(len(t))])
+    assert np.allclose(on, slow, atol=1e-9)
+    assert get_effect("stribeck").uses == ("omega_rot",)
