@@ -1,9 +1,11 @@
 """The loop's last step, measured: for each hidden effect with the mismatch world on, the rack-force
 RMS error on a fresh run with the baseline params (`fit friction` + `fit lugre`) and with the refit
-(`fit friction ... --with EFFECT`, on the same logs the diagnosis saw), three ways: `estimate`
-(offline), the online estimator of `run` (the log's /estimator channel) and `compare`.
+(`fit friction ... --with EFFECT`, on the same logs the diagnosis saw; it refits the LuGre
+parameters with the effect on the sweep they were fitted on), three ways: `estimate` (offline), the
+online estimator of `run` (the log's /estimator channel) and `compare`.
 
-Worlds and logs: `benchmarks.study_worlds` (seed 0, cached under $EPSRIG_STUDY_LOGS). The fresh runs
+Worlds and logs: `benchmarks.study_worlds` (seed 0, cached under $EPSRIG_STUDY_LOGS), with the
+procedure's default preloads of both load signs (`--one-sign`: the study's one-sign grid). The fresh runs
 use seed 100 of the same world: a sine sweep, and a run of the procedure in which the effect shows
 (preload-id for the friction-level effects, the case's extra experiment where it has one). The
 acceptance asks >= 30 % less error with the refit, offline and online, and offline within 10 % of
