@@ -4,7 +4,8 @@
 The friction torque is measured through the 1-mass balance (eq. 1d, `measured.measured_friction`, F_r
 aligned by the ECU filter delay as in every fit) and
 compared with the LuGre model of the estimator (`estimator.friction.lugre_run`, compiled), driven
-by the measured rotor speed and rack force; the bristle state z is simulated, never observed, so the
+by the rotor speed the estimator's friction path follows (the rate of phi_rot, or omega_rot; see
+`prepare_log`) and the measured rack force; the bristle state z is simulated, never observed, so the
 residual is a simulation error. The static level T_fs (eq. 3 or the 2Q map) comes from the params
 file and stays fixed. Measurement and model output pass through the same zero-phase low-pass (the
 inertia term J_1m * domega/dt amplifies speed noise), and the speed that drives the model is

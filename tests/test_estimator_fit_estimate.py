@@ -65,7 +65,7 @@ def mismatch(sim_log, tmp_path_factory):
 
 def test_fitted_params_estimate_held_out_sweep_matched_plant(matched):
     """Matched plant: <= 2 % of the amplitude (15 N) with the fitted params on the held-out sweep
-    (measured 13.9 N, 1.86 %; with the simulator's own numbers from config/eps.toml 14.8 N), and
+    (measured 13.1 N, 1.75 %; with the simulator's own numbers from config/eps.toml 14.8 N), and
     not more than 10 % worse than with those true numbers (the fit recovers them)."""
     est, ref = matched
     assert est["rmse"] <= 0.02 * F_AMP
@@ -74,16 +74,17 @@ def test_fitted_params_estimate_held_out_sweep_matched_plant(matched):
 
 def test_fitted_params_beat_the_defaults_with_mismatch_on(mismatch):
     """Mismatch on, the friction truth is not Table 2: the fitted params estimate the held-out
-    sweep better than config/eps.toml (measured 18.7 N against 100.0 N)."""
+    sweep better than config/eps.toml (measured 16.9 N against 100.0 N)."""
     est, ref = mismatch
     assert est["rmse"] < 0.9 * ref["rmse"]
 
 
 def test_fitted_params_estimate_held_out_sweep_mismatch_on(mismatch):
     """Every mismatch variant on: <= 3 % of the amplitude (22.5 N) with the fitted params on the
-    held-out sweep (measured 18.7 N, 2.49 %). What it takes: the
+    held-out sweep (measured 16.9 N, 2.26 %). What it takes: the
     4-quadrant fit with the torque gain and the load-direction factor (fit friction, both preload
     signs), the speed's weight chosen against the load cell (fit lugre; the resolver-derived speed
-    alone cost 7.2 % with its rest-noise weight)."""
+    alone cost 7.2 % with its rest-noise weight), the LuGre fit driven by the angle's rate (18.7 N
+    when it was driven by the resolver-derived omega_rot)."""
     est, _ = mismatch
     assert est["rmse"] <= 0.03 * F_AMP
