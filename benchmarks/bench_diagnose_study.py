@@ -74,9 +74,12 @@ def hit(key: str, case: Case, res: dict) -> bool:
     return set(case.expect) <= set(res["named"])
 
 
-def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False) -> dict:
-    """`fitted`: the fitted-params protocol (preloads of both signs, params from `fit friction` + `fit
-    lugre` on the case's runs) instead of one-sign preloads and config/eps.toml."""
+def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False,
+          both_signs: bool | None = None) -> dict:
+    """`fitted`: the fitted-params protocol (params from `fit friction` + `fit lugre` on the case's
+    runs, preloads of both signs unless `both_signs` is False) instead of one-sign preloads and
+    config/eps.toml."""
+    both = fitted if both_signs is None else both_signs
     out: dict = {}
     for key, case in cases().items():
         if only and not key.startswith(only):
@@ -84,9 +87,9 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
         n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
         rows = []
         for s in range(n):
-            if existing and not (Path(root) / f"{case_tag(key, both_signs=fitted)}-s{s}-sine-sweep.mcap").exists():
+            if existing and not (Path(root) / f"{case_tag(key, both_signs=both)}-s{s}-sine-sweep.mcap").exists():
                 continue
-            paths = case_logs(key, case, s, root, both_signs=fitted)
+            paths = case_logs(key, case, s, root, both_signs=both)
             res = diagnose_case(paths, fitted_params(paths) if fitted else None)
             res["seed"] = s
             res["hit"] = hit(key, case, res)
@@ -118,11 +121,11 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == "__main__":
-    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted] [--make]: the logs made so far
-    # (--make: make the missing ones too)
+    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] [--make]: the logs
+    # made so far (--make: make the missing ones too)
     import sys
 
     a = [x for x in sys.argv[1:] if not x.startswith("--")]
     r = study(Path(a[0]), SEEDS_FULL, a[1] if len(a) > 1 else "", existing="--make" not in sys.argv,
-              fitted="--fitted" in sys.argv)
+              fitted="--fitted" in sys.argv, both_signs=False if "--one-sign" in sys.argv else None)
     print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))
