@@ -23,11 +23,10 @@ import numpy as np
 
 from benchmarks.study_worlds import (
     EFFECT_SETS,
-    PRELOAD,
-    PRELOADS_BOTH,
     SWEEP,
     case_logs,
     cases,
+    preload_grid,
     run_cli,
     run_sets,
 )
@@ -65,8 +64,7 @@ def refit_case(name: str, root: Path, work: Path, both_signs: bool = True) -> di
     run_cli("fit", "lugre", logs[1], "--params", d / "f.toml", "--out", d / "base.toml")
     run_cli("fit", "friction", *logs, "--with", name, "--params", d / "base.toml", "--out", d / "fix.toml")
     extra = EFFECT_SETS[name][2]
-    runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", {**PRELOAD, **case.pre,
-                                                                 **({"preloads": PRELOADS_BOTH} if both_signs else {})})])
+    runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", preload_grid(case, both_signs=both_signs))])
     out = {}
     for proc, kw in runs:
         row = {}

@@ -127,13 +127,18 @@ def make_log(path: Path, proc: str, sets: list[str], what: str) -> Path:
     return path
 
 
+def preload_grid(case: Case, quick: bool = False, both_signs: bool = False) -> dict:
+    """The case's preload-id parameters: the standard (or `quick`) grid with the case's changes, at
+    PRELOADS_BOTH when `both_signs`."""
+    return {**(PRELOAD_QUICK if quick else PRELOAD), **case.pre, **({"preloads": PRELOADS_BOTH} if both_signs else {})}
+
+
 def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False, only: str | None = None,
               both_signs: bool = False) -> list[Path]:
     """The case's logs for one seed (made if not in `root`); `quick`: the short pair; `only`: just the
     run of this procedure (a held-out log); `both_signs`: the preload-id at PRELOADS_BOTH."""
-    pre, sweep = (PRELOAD_QUICK, SWEEP_QUICK) if quick else (PRELOAD, SWEEP)
-    pre = {**pre, **case.pre, **({"preloads": PRELOADS_BOTH} if both_signs else {})}
-    runs = [("preload-id", pre), ("sine-sweep", sweep), *case.extra]
+    runs = [("preload-id", preload_grid(case, quick, both_signs)), ("sine-sweep", SWEEP_QUICK if quick else SWEEP),
+            *case.extra]
     tag = case_tag(key, quick, both_signs)
     return [make_log(Path(root) / f"{tag}-s{seed}-{proc}.mcap", proc, run_sets(kw) + [f"seed={seed}", *case.sets],
                      f"{key} seed {seed}")

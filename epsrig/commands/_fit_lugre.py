@@ -126,7 +126,9 @@ def refit_with_effects(start, newp, paths: list[str]) -> tuple[LugreResult | Non
         return None, (f"the LuGre parameters were fitted without the effects on {', '.join(missing)}, which is not "
                       f"among these logs: run `epsrig fit lugre {' '.join(missing)} --params OUT` to refit them with "
                       "the effects")
-    names = list(rec.get("ci95") or ()) or ["sigma0", "sigma1_0", "omega_sigma1"]
+    from identification.lugre_fit import LUGRE_NAMES
+
+    names = list(rec.get("ci95") or ()) or list(LUGRE_NAMES)
     res = fit_lugre_logs(use, newp, names)
     was = ", ".join(f"{k} {float(getattr(start.lugre, k)):.4g} -> {v:.4g}" for k, v in res.fit.params.items())
     return res, (f"LuGre refitted with the effects on {', '.join(use)} (the logs it was fitted on), with the "

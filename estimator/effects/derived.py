@@ -27,22 +27,6 @@ TAU_SLOW = 1.0 / (2.0 * math.pi * 10.0)
 
 
 @njit(cache=True)
-def _filt_deriv(x, dt, tau):
-    """Causal derivative of a first-order low-pass (s / (tau s + 1)), exact discretisation."""
-    n = x.shape[0]
-    out = np.zeros(n)
-    if n == 0:
-        return out
-    a = math.exp(-dt / tau)
-    xf = x[0]
-    for k in range(1, n):
-        xf_new = a * xf + (1.0 - a) * x[k]
-        out[k] = (xf_new - xf) / dt
-        xf = xf_new
-    return out
-
-
-@njit(cache=True)
 def _lowpass1(x, dt, tau):
     """Causal first-order low-pass (1 / (tau s + 1)), exact discretisation, started at x[0]."""
     n = x.shape[0]
@@ -51,9 +35,20 @@ def _lowpass1(x, dt, tau):
         return out
     a = math.exp(-dt / tau)
     y = x[0]
-    for k in range(n):
+    out[0] = y
+    for k in range(1, n):
         y = a * y + (1.0 - a) * x[k]
         out[k] = y
+    return out
+
+
+@njit(cache=True)
+def _filt_deriv(x, dt, tau):
+    """Causal derivative of a first-order low-pass (s / (tau s + 1)): the rate of `_lowpass1`."""
+    y = _lowpass1(x, dt, tau)
+    out = np.zeros(x.shape[0])
+    for k in range(1, x.shape[0]):
+        out[k] = (y[k] - y[k - 1]) / dt
     return out
 
 

@@ -42,15 +42,18 @@ class OnlineEffects:
         self.u = 0.0
         self.corrections: dict[str, float] = {}
 
-    def _deriv(self, name: str, x: float, a: float | None = None) -> float:
-        a = self.a if a is None else a
-        xf = self._xf.get(name)
-        if xf is None:
-            self._xf[name] = x
-            return 0.0
-        xn = a * xf + (1.0 - a) * x
+    def _lowpass(self, name: str, x: float, a: float) -> tuple[float | None, float]:
+        """One tick of the first-order low-pass `name` (derived._lowpass1): (previous, new) value;
+        the first tick starts it at x (previous None)."""
+        prev = self._xf.get(name)
+        xn = x if prev is None else a * prev + (1.0 - a) * x
         self._xf[name] = xn
-        return (xn - xf) / self.dt
+        return prev, xn
+
+    def _deriv(self, name: str, x: float, a: float | None = None) -> float:
+        """One tick of derived._filt_deriv: the rate of the low-pass `name`."""
+        prev, xn = self._lowpass(name, x, self.a if a is None else a)
+        return 0.0 if prev is None else (xn - prev) / self.dt
 
     def step(self, t: float, signals: Mapping[str, float], F_r: float = 0.0) -> float:
         if not self.active:
@@ -72,8 +75,7 @@ class OnlineEffects:
             self.u = 1.0 + (self.u - 1.0) * math.exp(-w * self.dt / zs)
         elif w < 0:
             self.u = -1.0 + (self.u + 1.0) * math.exp(w * self.dt / zs)
-        w_slow = self._xf.get("omega_slow", w)
-        w_slow = self._xf["omega_slow"] = self.a_slow * w_slow + (1.0 - self.a_slow) * w
+        w_slow = self._lowpass("omega_slow", w, self.a_slow)[1]
         dom = self._deriv("omega", w)
         ddom = (dom - self._domega_prev) / self.dt
         self._domega_prev = dom
