@@ -75,19 +75,19 @@ def hit(key: str, case: Case, res: dict) -> bool:
 
 
 def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False,
-          both_signs: bool | None = None) -> dict:
+          both_signs: bool | None = None, size: float = 1.0) -> dict:
     """`fitted`: the fitted-params protocol (params from `fit friction` + `fit lugre` on the case's
     runs, preloads of both signs unless `both_signs` is False) instead of one-sign preloads and
-    config/eps.toml."""
+    config/eps.toml; `size`: the hidden effects' sizes times the rig config's."""
     both = fitted if both_signs is None else both_signs
     out: dict = {}
-    for key, case in cases().items():
+    for key, case in cases(size).items():
         if only and not key.startswith(only):
             continue
         n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
         rows = []
         for s in range(n):
-            if existing and not (Path(root) / f"{case_tag(key, both_signs=both)}-s{s}-sine-sweep.mcap").exists():
+            if existing and not (Path(root) / f"{case_tag(key, both_signs=both, size=case.size)}-s{s}-sine-sweep.mcap").exists():
                 continue
             paths = case_logs(key, case, s, root, both_signs=both)
             res = diagnose_case(paths, fitted_params(paths) if fitted else None)
@@ -121,11 +121,13 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == "__main__":
-    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] [--make]: the logs
-    # made so far (--make: make the missing ones too)
+    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] [--size K] [--make]:
+    # the logs made so far (--make: make the missing ones too)
     import sys
 
-    a = [x for x in sys.argv[1:] if not x.startswith("--")]
-    r = study(Path(a[0]), SEEDS_FULL, a[1] if len(a) > 1 else "", existing="--make" not in sys.argv,
-              fitted="--fitted" in sys.argv, both_signs=False if "--one-sign" in sys.argv else None)
+    argv = sys.argv[1:]
+    size = float(argv.pop(argv.index("--size") + 1)) if "--size" in argv else 1.0
+    a = [x for x in argv if not x.startswith("--")]
+    r = study(Path(a[0]), SEEDS_FULL, a[1] if len(a) > 1 else "", existing="--make" not in argv,
+              fitted="--fitted" in argv, both_signs=False if "--one-sign" in argv else None, size=size)
     print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))

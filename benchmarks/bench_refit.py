@@ -10,6 +10,12 @@ use seed 100 of the same world: a sine sweep, and a run of the procedure in whic
 (preload-id for the friction-level effects, the case's extra experiment where it has one). The
 acceptance asks >= 30 % less error with the refit, offline and online, and offline within 10 % of
 `compare`.
+
+The no-effect floor of each row is measured the same way in the same world with the effect off
+(`Case.without_effects`: the same grid, runs and seeds, params fitted on its own logs): what the
+estimator's error is when nothing is missing. A refit can remove at most `before - floor`, so each
+row also gives the share of that excess it removed. `--size K` multiplies the hidden effect's size
+(`study_worlds.SIZE_KEY`) by K.
 """
 
 from __future__ import annotations
@@ -53,29 +59,42 @@ def _online(path: Path) -> float:
     return float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2)))
 
 
-def refit_case(name: str, root: Path, work: Path, both_signs: bool = True) -> dict:
-    """`both_signs`: the procedure's default preloads of both load signs (the user's flow)."""
-    key = f"effect:{name}"
-    case = cases()[key]
-    logs = case_logs(key, case, 0, root, both_signs=both_signs)
-    d = work / name
-    d.mkdir(parents=True, exist_ok=True)
+def _baseline(logs: list[Path], d: Path) -> Path:
+    """The user's baseline params: `fit friction` on the preload-id, `fit lugre` on the sweep."""
     run_cli("fit", "friction", logs[0], "--out", d / "f.toml")
     run_cli("fit", "lugre", logs[1], "--params", d / "f.toml", "--out", d / "base.toml")
-    run_cli("fit", "friction", *logs, "--with", name, "--params", d / "base.toml", "--out", d / "fix.toml")
+    return d / "base.toml"
+
+
+def _errors(proc: str, kw: dict, sets, P: Path, path: Path) -> dict:
+    log = _fresh(proc, kw, sets, P, path)
+    cmp = run_cli("compare", log, "--params", P)["logs"][0]["models"][0]["rack_force"]["rmse"]
+    return {"estimate": run_cli("estimate", log, "--params", P)["rmse"], "online": _online(log), "compare": cmp}
+
+
+def refit_case(name: str, root: Path, work: Path, both_signs: bool = True, size: float = 1.0) -> dict:
+    """`both_signs`: the procedure's default preloads of both load signs (the user's flow); `size`: the
+    hidden effect's size times the rig config's."""
+    key = f"effect:{name}"
+    case = cases(size)[key]
+    logs = case_logs(key, case, 0, root, both_signs=both_signs)
+    d = work / name
+    (d / "floor").mkdir(parents=True, exist_ok=True)
+    base = _baseline(logs, d)
+    run_cli("fit", "friction", *logs, "--with", name, "--params", base, "--out", d / "fix.toml")
+    floor_case = case.without_effects()
+    floor_base = _baseline(case_logs(f"floor:{name}", floor_case, 0, root, both_signs=both_signs), d / "floor")
     extra = EFFECT_SETS[name][2]
     runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", preload_grid(case, both_signs=both_signs))])
     out = {}
     for proc, kw in runs:
-        row = {}
-        for label in ("base", "fix"):
-            P = d / f"{label}.toml"
-            log = _fresh(proc, kw, case.sets, P, d / f"fresh-{proc}-{label}.mcap")
-            cmp = run_cli("compare", log, "--params", P)["logs"][0]["models"][0]["rack_force"]["rmse"]
-            row[label] = {"estimate": run_cli("estimate", log, "--params", P)["rmse"], "online": _online(log),
-                          "compare": cmp}
-        b, f = row["base"], row["fix"]
+        row = {label: _errors(proc, kw, case.sets, d / f"{label}.toml", d / f"fresh-{proc}-{label}.mcap")
+               for label in ("base", "fix")}
+        row["floor"] = _errors(proc, kw, floor_case.sets, floor_base, d / "floor" / f"fresh-{proc}.mcap")
+        b, f, z = row["base"], row["fix"], row["floor"]
         row["reduction"] = {k: 1.0 - f[k] / b[k] for k in ("estimate", "online", "compare")}
+        row["excess_removed"] = {k: (b[k] - f[k]) / (b[k] - z[k]) if b[k] > z[k] else float("nan")
+                                 for k in ("estimate", "online")}
         row["estimate_vs_compare"] = f["estimate"] / f["compare"] - 1.0
         out[proc] = row
     return out
@@ -98,25 +117,33 @@ def run(quick: bool = False) -> dict:
         best = max(r.values(), key=lambda x: x["reduction"]["estimate"])
         out[f"refit.{n}"] = {"value": round(100 * best["reduction"]["estimate"], 1), "unit": "% less RMS error",
                              "peer": ">= 30 %", "ratio": best["fix"]["estimate"] / best["base"]["estimate"]}
+        share = best["excess_removed"]["estimate"]  # nan: the effect cost nothing above the floor
+        out[f"refit.{n}.excess_removed"] = {"value": None if np.isnan(share) else round(100 * share),
+                                            "unit": "% of (before - no-effect floor)", "peer": "100 %",
+                                            "ratio": share}
     return out
 
 
-if __name__ == "__main__":  # python -m benchmarks.bench_refit ROOT [EFFECT,...] [--one-sign]
+if __name__ == "__main__":  # python -m benchmarks.bench_refit ROOT [EFFECT,...] [--one-sign] [--size K]
     import sys
 
-    a = [x for x in sys.argv[1:] if not x.startswith("--")]
+    argv = sys.argv[1:]
+    size = float(argv.pop(argv.index("--size") + 1)) if "--size" in argv else 1.0
+    a = [x for x in argv if not x.startswith("--")]
     root = Path(a[0])
     work = Path(tempfile.mkdtemp(prefix="epsrig-refit-"))
     print("work:", work, flush=True)
     for n in (a[1].split(",") if len(a) > 1 else list(EFFECT_SETS)):
         try:
-            r = refit_case(n, root, work, both_signs="--one-sign" not in sys.argv)
+            r = refit_case(n, root, work, both_signs="--one-sign" not in argv, size=size)
         except RuntimeError as e:  # a fit that refuses these logs: the figure is not measured
             print(f"{n:20s} not measured: {e}", flush=True)
             continue
         for proc, row in r.items():
-            b, f = row["base"], row["fix"]
+            b, f, z = row["base"], row["fix"], row["floor"]
             print(f"{n:20s} {proc:16s} base est {b['estimate']:6.1f} onl {b['online']:6.1f} cmp {b['compare']:6.1f} | "
-                  f"fix est {f['estimate']:6.1f} onl {f['online']:6.1f} cmp {f['compare']:6.1f} | reduction "
+                  f"fix est {f['estimate']:6.1f} onl {f['online']:6.1f} cmp {f['compare']:6.1f} | "
+                  f"floor est {z['estimate']:6.1f} onl {z['online']:6.1f} | reduction "
                   + " ".join(f"{k} {100 * v:5.1f} %" for k, v in row["reduction"].items())
+                  + " | of the excess " + " ".join(f"{k} {100 * v:5.0f} %" for k, v in row["excess_removed"].items())
                   + f" | est/cmp {100 * row['estimate_vs_compare']:+.1f} %", flush=True)

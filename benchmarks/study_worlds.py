@@ -50,6 +50,13 @@ class Case:
     expect: tuple[str, ...] = ()
     pre: dict = field(default_factory=dict)
     extra: tuple[tuple[str, dict], ...] = ()
+    #: the hidden effects' sizes as a multiple of the rig config's (`SIZE_KEY`); part of the logs' names
+    size: float = 1.0
+
+    def without_effects(self) -> Case:
+        """The same world, grid and runs with the hidden effects off: the no-effect floor of a case."""
+        keep = tuple(s for s in self.sets if not s.startswith(f"{E}."))
+        return Case(keep, (), self.pre, self.extra)
 
 
 #: hidden effect -> (rig --set strings, preload-id changes, extra runs) that make it observable
@@ -69,6 +76,10 @@ EFFECT_SETS: dict[str, tuple[tuple[str, ...], dict, tuple]] = {
                  (("centre-reversal", {}),)),
     "torque_offset": ((f"{E}.torque_offset.enabled=true",), {}, ()),
 }
+#: the parameter that sets each hidden effect's size (`effect_case(..., size=K)` multiplies it)
+SIZE_KEY = {"stribeck": "rise", "position_friction": "dT_end", "rotor_angle_ripple": "amplitude",
+            "signal_delay": "delay", "friction_drift": "alpha", "load_quadratic": "dT_ref",
+            "inertia_error": "ratio", "backlash": "lash", "torque_offset": "offset"}
 PAIRS = (("inertia_error", "rotor_angle_ripple"), ("signal_delay", "friction_drift"),
          ("position_friction", "load_quadratic"))
 
@@ -78,24 +89,33 @@ def variant_case(name: str) -> Case:
     return Case((f"{M}.{name}.enabled=true",))
 
 
-def effect_case(names: tuple[str, ...], mismatch: bool = True) -> Case:
+def _size_set(name: str, size: float) -> str:
+    from rig.sim.config import load_sim_config
+
+    key = SIZE_KEY[name]
+    return f"{E}.{name}.{key}={round(size * getattr(getattr(load_sim_config().effects, name), key), 12)!r}"
+
+
+def effect_case(names: tuple[str, ...], mismatch: bool = True, size: float = 1.0) -> Case:
+    """The world with the hidden effects `names` on; `size`: their sizes times the rig config's."""
     sets: list[str] = [ALL] if mismatch else []
     pre: dict = {}
     extra: list = []
     for n in names:
         s, p, x = EFFECT_SETS[n]
-        sets += [v for v in s if v not in sets]
+        sets += [v for v in s if v not in sets] + ([_size_set(n, size)] if size != 1.0 else [])
         for k, v in p.items():  # merge the preload grids of several effects
             pre[k] = sorted(set(pre.get(k, [])) | set(v)) if isinstance(v, list) else max(pre.get(k, 0), v)
         extra += [e for e in x if e not in extra]
-    return Case(tuple(sets), tuple(names), pre, tuple(extra))
+    return Case(tuple(sets), tuple(names), pre, tuple(extra), size)
 
 
-def cases() -> dict[str, Case]:
+def cases(size: float = 1.0) -> dict[str, Case]:
+    """Every world of the study; `size`: the hidden effects' sizes times the rig config's."""
     out = {f"variant:{v}": variant_case(v) for v in MISMATCH_NAMES}
     out["variant:all"] = Case((ALL,))
-    out.update({f"effect:{e}": effect_case((e,)) for e in EFFECT_SETS})
-    out.update({f"pair:{a}+{b}": effect_case((a, b)) for a, b in PAIRS})
+    out.update({f"effect:{e}": effect_case((e,), size=size) for e in EFFECT_SETS})
+    out.update({f"pair:{a}+{b}": effect_case((a, b), size=size) for a, b in PAIRS})
     # the matched plant (no mismatch): the upper bound of what the diagnosis can do
     out["matched:none"] = Case(())
     out.update({f"matched:{e}": effect_case((e,), mismatch=False) for e in EFFECT_SETS})
@@ -107,9 +127,10 @@ def run_sets(d: dict) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in sorted(d.items())]
 
 
-def case_tag(key: str, quick: bool = False, both_signs: bool = False) -> str:
+def case_tag(key: str, quick: bool = False, both_signs: bool = False, size: float = 1.0) -> str:
     """The file-name stem of a case's logs (`case_logs`)."""
-    return key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "") + ("-both" if both_signs else "")
+    return (key.replace(":", "-").replace("+", "-") + ("-quick" if quick else "") + ("-both" if both_signs else "")
+            + (f"-x{size:g}" if size != 1.0 else ""))
 
 
 def make_log(path: Path, proc: str, sets: list[str], what: str) -> Path:
@@ -139,7 +160,7 @@ def case_logs(key: str, case: Case, seed: int, root: Path, quick: bool = False, 
     run of this procedure (a held-out log); `both_signs`: the preload-id at PRELOADS_BOTH."""
     runs = [("preload-id", preload_grid(case, quick, both_signs)), ("sine-sweep", SWEEP_QUICK if quick else SWEEP),
             *case.extra]
-    tag = case_tag(key, quick, both_signs)
+    tag = case_tag(key, quick, both_signs, case.size)
     return [make_log(Path(root) / f"{tag}-s{seed}-{proc}.mcap", proc, run_sets(kw) + [f"seed={seed}", *case.sets],
                      f"{key} seed {seed}")
             for proc, kw in runs if only is None or proc == only]

@@ -17,12 +17,20 @@ broken); the largest of the three is the level a signal reaches by chance (negat
 blocked folds' drift makes any cell mean a worse prediction than zero). Signals are ranked by
 `explained`; `beyond` = explained minus the no-effect level.
 
+Two signals that move together on a log (the load and the motor torque that holds it in preload-id)
+get the same quantile bins there, so that log cannot tell which one the residual follows. Signals
+whose blocks have |Spearman rho| >= COLLINEAR on the log that ranks the first of them are reported
+as one group, ordered by what each explains on the log where they are furthest apart (a sweep,
+where inertia and the driver's torque part them); when no log parts them the group says so.
+
 Structure is reported when the residual is not white beyond the low-pass support (Ljung-Box over
 lags LB_LAGS, p < 0.01) or the top signal explains at least STRUCTURE and more than its no-effect
 level.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 from scipy import stats
@@ -32,6 +40,10 @@ STRUCTURE = 0.10      # share of the speed-corrected residual the top signal exp
 LB_LAGS = (5, 25)     # blocks: the 15 Hz low-pass correlates the blocks over ~4 lags (8 ms blocks)
 BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "temp", "t")
 SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
+#: |Spearman rho| at which two signals' quantile bins on a log are nearly the same, so are their binned
+#: means: one log cannot tell them apart
+COLLINEAR = 0.95
+GROUP_WINDOW = 8      # entries of the pooled ranking searched for a group's members
 
 
 def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, int]:
@@ -121,6 +133,55 @@ def rank(z, sgn, speed, sigs: dict, folds, log_id) -> list[dict]:
     return rows
 
 
+def _rho(a: np.ndarray, b: np.ndarray) -> float:
+    if np.ptp(a) == 0 or np.ptp(b) == 0:
+        return 0.0  # a constant signal's bins say nothing: it moves with nothing
+    return abs(float(stats.spearmanr(a, b)[0]))
+
+
+def collinear_groups(pooled: list[dict], sigs: dict[str, dict[str, np.ndarray]],
+                     explained: dict[str, dict[str, float]]) -> list[dict]:
+    """`pooled` (best first) with collinear signals grouped (module docstring). `sigs[log][signal]`
+    the blocks of each log, `explained[log][signal]` each log's held-out share."""
+    out: list[dict] = []
+    rest = list(pooled)
+    while rest:
+        head = rest.pop(0)
+        x = sigs[head["log"]]
+        group = [head] + [r for r in rest[:GROUP_WINDOW]
+                          if _rho(x[head["signal"]], x[r["signal"]]) >= COLLINEAR]
+        rest = [r for r in rest if r not in group]
+        if len(group) > 1:
+            names = [r["signal"] for r in group]
+            apart = {lg: max(_rho(v[a], v[b]) for i, a in enumerate(names) for b in names[i + 1:])
+                     for lg, v in sigs.items()}
+            sep = min(apart, key=apart.get)
+            parted = apart[sep] < COLLINEAR
+            if parted:
+                group.sort(key=lambda r: -explained[sep].get(r["signal"], -np.inf))
+            for r in group:
+                r["collinear_with"] = [n for n in names if n != r["signal"]]
+                r["collinear_on"] = head["log"]
+                r["parted_on"] = sep if parted else None
+                r["explained_parted"] = explained[sep].get(r["signal"]) if parted else None
+        out += group
+    return out
+
+
+def _top_text(top: dict) -> str:
+    s = (f"the top signal is {top['signal']} ({100 * top['explained']:.0f} % of the speed-corrected residual, "
+         f"no-effect level {100 * top['no_effect_level']:.0f} %)")
+    with_ = top.get("collinear_with", [])
+    others, verb = ", ".join(with_), "moves" if len(with_) == 1 else "move"
+    if with_ and top["parted_on"]:
+        s += (f"; {others} {verb} with it in {Path(top['collinear_on']).name}, {Path(top['parted_on']).name} "
+              f"parts them ({100 * top['explained_parted']:.0f} % for {top['signal']})")
+    elif with_:
+        s += (f"; {others} {verb} with it on every log: a run that moves one while holding the other "
+              f"(torque injection at a held load) tells them apart")
+    return s + f"; try `epsrig effects new NAME --from {top['signal']}`"
+
+
 def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
     """The "unexplained structure" report for a verdict none (module docstring); `e` the baseline's
     held-out residual of the sliding rows."""
@@ -139,12 +200,14 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
         m = log_id == i
         folds[m] = np.minimum((np.arange(int(m.sum())) * K_FOLDS) // max(int(m.sum()), 1), K_FOLDS - 1)
     per_log = []
+    log_sigs: dict[str, dict[str, np.ndarray]] = {}
     for i, lg in enumerate(prob.logs):
         m = ok & (log_id == i)
         if m.sum() < 4 * NB * K_FOLDS:
             continue
-        per_log.append({"log": lg.name, "ranking": rank(z[m], sgn[m], speed[m], {k: v[m] for k, v in sigs.items()},
-                                                         folds[m], log_id[m])})
+        name = lg.name if lg.name not in log_sigs else f"{lg.name}#{i}"  # two logs of one name
+        log_sigs[name] = {k: v[m] for k, v in sigs.items()}
+        per_log.append({"log": name, "ranking": rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], log_id[m])})
     # a signal counts on the log where it shows most (an effect may be excited in one run only)
     best: dict[str, dict] = {}
     for pl in per_log:
@@ -152,16 +215,15 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
             if r["signal"] not in best or r["explained"] > best[r["signal"]]["explained"]:
                 best[r["signal"]] = {**r, "log": pl["log"]}
     pooled = sorted(best.values(), key=lambda r: -r["explained"])
+    pooled = collinear_groups(pooled, log_sigs, {pl["log"]: {r["signal"]: r["explained"] for r in pl["ranking"]}
+                                                 for pl in per_log})
     for pl in per_log:
         pl["ranking"] = pl["ranking"][:8]
     p_white = ljung_box(np.nan_to_num(e[ok]), log_id[ok])
     top = pooled[0] if pooled else None
     structure = bool(p_white < 0.01 or (top is not None and top["explained"] >= STRUCTURE
                                          and top["explained"] > top["no_effect_level"]))
-    text = ("unexplained structure: " + (f"the top signal is {top['signal']} ({100 * top['explained']:.0f} % of the "
-                                         f"speed-corrected residual, no-effect level {100 * top['no_effect_level']:.0f} %); "
-                                         f"try `epsrig effects new NAME --from {top['signal']}`"
-                                         if top else "the residual is not white")
+    text = ("unexplained structure: " + (_top_text(top) if top else "the residual is not white")
             if structure else "no structure left beyond the noise")
     return {"structure": structure, "whiteness_p": p_white, "ranking": pooled, "per_log": per_log,
             "text": text, "how": "binned mean of residual/u per speed sign, after the |omega_rot| binned mean"}

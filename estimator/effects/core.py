@@ -32,6 +32,7 @@ documents. `sig` is the dict of derived signals built by `derived.derive()`.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import traceback
 from collections.abc import Iterator
@@ -82,8 +83,13 @@ FUNCTION_HOOKS = {"columns_fn": "columns_of", "term_fn": "term_of", "estimator_t
 _DESCRIPTION = ("name", "summary", "doc", "equation", "params", "uses", "hint", "friction_level", "source")
 
 
+def _column(v, n: int) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))  # broadcast_to costs ~10 us a call
+
+
 def _column_dict(cols: dict, n: int) -> dict[str, np.ndarray]:
-    return {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in cols.items()}
+    return {k: _column(v, n) for k, v in cols.items()}
 
 
 class Effect:
@@ -169,12 +175,13 @@ class Effect:
         return {}
 
     # -- what the fit, the comparison and the estimator call -----------------------------------------
+    def _user_code(self, fn: str) -> contextlib.AbstractContextManager:
+        """Exceptions from the functions of a user-defined effect become one line naming its file.
+        (Built-in effects get a no-op guard: the online estimator calls it for every term each tick.)"""
+        return contextlib.nullcontext() if self.source == "built-in" else self._guard(fn)
+
     @contextlib.contextmanager
-    def _user_code(self, fn: str) -> Iterator[None]:
-        """Exceptions from the functions of a user-defined effect become one line naming its file."""
-        if self.source == "built-in":
-            yield
-            return
+    def _guard(self, fn: str) -> Iterator[None]:
         try:
             yield
         except EpsrigError:
@@ -197,6 +204,15 @@ class Effect:
     def defaults(self) -> dict[str, float]:
         return {p.name: float(p.init) for p in self.params}
 
+    @functools.cached_property
+    def _param_names(self) -> frozenset[str]:
+        return frozenset(q.name for q in self.params)
+
+    def _with_defaults(self, p: dict[str, float]) -> dict[str, float]:
+        if p.keys() >= self._param_names:
+            return p  # already complete (`entries_of` merges the defaults in): no copy per tick
+        return {**self.defaults(), **p}
+
     def init_fixed(self, sig: dict) -> dict[str, float]:
         with self._user_code("init_fixed_fn"):
             return {k: float(v) for k, v in self.fixed_values_of(sig).items()}
@@ -212,22 +228,22 @@ class Effect:
     def term(self, sig: dict, p: dict[str, float]) -> np.ndarray:
         """T_extra (Nm, motor side) of this effect with parameters `p`, for the model and the fit."""
         with self._user_code("term_fn"):
-            return np.asarray(self.term_of(sig, {**self.defaults(), **p}), dtype=float)
+            return np.asarray(self.term_of(sig, self._with_defaults(p)), dtype=float)
 
     def estimator_term(self, sig: dict, p: dict[str, float]) -> np.ndarray:
         """T_extra the rack-force estimator adds (zero for effects that act only through
         `updated_params_of`)."""
         with self._user_code("estimator_term_fn"):
-            return np.asarray(self.estimator_term_of(sig, {**self.defaults(), **p}), dtype=float)
+            return np.asarray(self.estimator_term_of(sig, self._with_defaults(p)), dtype=float)
 
     def correct_signals(self, sig: dict, p: dict[str, float]) -> dict[str, np.ndarray]:
         with self._user_code("signals_fn"):
-            return self.corrections_of(sig, {**self.defaults(), **p})
+            return self.corrections_of(sig, self._with_defaults(p))
 
     def update_params(self, eps, p: dict[str, float]):
         """EpsParams with this effect's parameter changes applied (a copy)."""
         with self._user_code("update_params_fn"):
-            return self.updated_params_of(eps, {**self.defaults(), **p})
+            return self.updated_params_of(eps, self._with_defaults(p))
 
     def describe(self) -> dict:
         return {

@@ -104,8 +104,9 @@ class OnlineEffects:
             v = float(np.asarray(eff.estimator_term(sig, vals), float).reshape(-1)[0])
             if math.isfinite(v):
                 total += v
-            for k, arr in eff.correct_signals(sig, vals).items():
-                self.corrections[k] = float(np.asarray(arr).reshape(-1)[0])
+            if eff.corrects_signals:
+                for k, arr in eff.correct_signals(sig, vals).items():
+                    self.corrections[k] = float(np.asarray(arr).reshape(-1)[0])
         return total
 
 

@@ -1,0 +1,65 @@
+"""The pointer's ranking when two signals move together on one log (the rack force and the motor
+torque that holds it in a preload-id run): the log where they part decides which the residual
+follows, and a pair no log parts is reported as such."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from identification.pointer import COLLINEAR, collinear_groups, rank
+
+
+def _two_logs(rng, n=4000):
+    """Log A: T_em a monotone function of F_r (held load). Log B: T_em partly independent of F_r."""
+    F_a = np.repeat(np.linspace(-3000.0, 3000.0, 8), n // 8)
+    T_a = F_a / 2400.0 * 0.9 + 0.02 * np.tanh(F_a / 1000.0)          # monotone in F_a
+    t = np.linspace(0.0, 80.0, n)
+    F_b = 2500.0 * np.sin(2 * np.pi * 0.3 * t)
+    T_b = F_b / 2400.0 * 0.5 + 0.8 * np.sin(2 * np.pi * 1.7 * t + 1.0)  # driver's torque parts them
+    return {"a": {"F_r": F_a, "T_em": T_a}, "b": {"F_r": F_b, "T_em": T_b}}
+
+
+def _explained(sigs, rng):
+    """Each log's held-out shares when the residual follows max(-F_r, 0), as `rank` computes them."""
+    out = {}
+    for lg, s in sigs.items():
+        n = len(s["F_r"])
+        z = 1e-4 * np.maximum(-s["F_r"], 0.0) + 0.02 * rng.standard_normal(n)
+        sgn = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+        folds = np.minimum(np.arange(n) * 5 // n, 4)
+        rows = rank(z, sgn, np.ones(n), s, folds, np.zeros(n, int))
+        out[lg] = {r["signal"]: r["explained"] for r in rows}
+    return out
+
+
+def test_the_log_where_collinear_signals_part_orders_them():
+    rng = np.random.default_rng(1)
+    sigs = _two_logs(rng)
+    ex = _explained(sigs, rng)
+    assert ex["b"]["F_r"] > ex["b"]["T_em"] + 0.1, ex   # the parted log carries the evidence
+    # on log a both explain the same (one set of bins); put T_em first, as a tie may fall
+    pooled = [{"signal": "T_em", "explained": ex["a"]["F_r"] + 1e-3, "log": "a"},
+              {"signal": "F_r", "explained": ex["a"]["F_r"], "log": "a"}]
+    out = collinear_groups(pooled, sigs, ex)
+    assert [r["signal"] for r in out] == ["F_r", "T_em"]
+    assert out[0]["collinear_with"] == ["T_em"] and out[0]["parted_on"] == "b"
+
+
+def test_signals_that_no_log_parts_keep_their_order_and_say_so():
+    rng = np.random.default_rng(2)
+    sigs = _two_logs(rng)
+    sigs["b"]["T_em"] = sigs["b"]["F_r"] / 2400.0      # collinear on both logs now
+    ex = _explained(sigs, rng)
+    pooled = [{"signal": "T_em", "explained": 0.5, "log": "a"}, {"signal": "F_r", "explained": 0.49, "log": "a"}]
+    out = collinear_groups(pooled, sigs, ex)
+    assert [r["signal"] for r in out] == ["T_em", "F_r"] and out[0]["parted_on"] is None
+
+
+def test_signals_that_do_not_move_together_are_not_grouped():
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(2000)
+    y = rng.standard_normal(2000)
+    assert abs(np.corrcoef(x, y)[0, 1]) < 1 - COLLINEAR
+    pooled = [{"signal": "x", "explained": 0.3, "log": "a"}, {"signal": "y", "explained": 0.2, "log": "a"}]
+    out = collinear_groups(pooled, {"a": {"x": x, "y": y}}, {"a": {"x": 0.3, "y": 0.2}})
+    assert [r["signal"] for r in out] == ["x", "y"] and "collinear_with" not in out[0]
