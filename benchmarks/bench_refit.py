@@ -20,6 +20,7 @@ row also gives the share of that excess it removed. `--size K` multiplies the hi
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -79,18 +80,24 @@ def refit_case(name: str, root: Path, work: Path, both_signs: bool = True, size:
     case = cases(size)[key]
     logs = case_logs(key, case, 0, root, both_signs=both_signs)
     d = work / name
-    (d / "floor").mkdir(parents=True, exist_ok=True)
+    d.mkdir(parents=True, exist_ok=True)
     base = _baseline(logs, d)
     run_cli("fit", "friction", *logs, "--with", name, "--params", base, "--out", d / "fix.toml")
     floor_case = case.without_effects()
-    floor_base = _baseline(case_logs(f"floor:{name}", floor_case, 0, root, both_signs=both_signs), d / "floor")
+    # effects whose worlds differ only in the effect share one floor (logs, fit, fresh runs)
+    tag = hashlib.sha1(repr((floor_case.sets, sorted(floor_case.pre.items()), floor_case.extra)).encode()).hexdigest()[:8]
+    fd = work / f"floor-{tag}"
+    fd.mkdir(exist_ok=True)
+    floor_base = fd / "base.toml"
+    if not floor_base.exists():
+        _baseline(case_logs(f"floor:{tag}", floor_case, 0, root, both_signs=both_signs), fd)
     extra = EFFECT_SETS[name][2]
     runs = [("sine-sweep", SWEEP)] + ([extra[0]] if extra else [("preload-id", preload_grid(case, both_signs=both_signs))])
     out = {}
     for proc, kw in runs:
         row = {label: _errors(proc, kw, case.sets, d / f"{label}.toml", d / f"fresh-{proc}-{label}.mcap")
                for label in ("base", "fix")}
-        row["floor"] = _errors(proc, kw, floor_case.sets, floor_base, d / "floor" / f"fresh-{proc}.mcap")
+        row["floor"] = _errors(proc, kw, floor_case.sets, floor_base, fd / f"fresh-{proc}.mcap")
         b, f, z = row["base"], row["fix"], row["floor"]
         row["reduction"] = {k: 1.0 - f[k] / b[k] for k in ("estimate", "online", "compare")}
         row["excess_removed"] = {k: (b[k] - f[k]) / (b[k] - z[k]) if b[k] > z[k] else float("nan")
