@@ -90,7 +90,11 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
             if existing and not (Path(root) / f"{case_tag(key, both_signs=both, size=case.size)}-s{s}-sine-sweep.mcap").exists():
                 continue
             paths = case_logs(key, case, s, root, both_signs=both)
-            res = diagnose_case(paths, fitted_params(paths) if fitted else None)
+            try:
+                res = diagnose_case(paths, fitted_params(paths) if fitted else None)
+            except RuntimeError as e:  # a fit that refuses these logs: the case is not measured
+                print(key, s, "not measured:", e, flush=True)
+                continue
             res["seed"] = s
             res["hit"] = hit(key, case, res)
             res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)
