@@ -67,3 +67,25 @@ def test_backlash_term_does_no_harm_without_lash(sim_log):
     e0 = compare_one(fresh, P)["rack_force"]["rmse"]
     e1 = compare_one(fresh, with_tie_rod_mass(P, M_T))["rack_force"]["rmse"]
     assert 0.95 * e0 < e1 <= e0, (e0, e1)
+
+
+def test_fit_friction_with_backlash_fits_the_tie_rod_mass(sim_log, tmp_path, capsys):
+    """The command a user runs after the lash test: `fit friction LOGS --with backlash` fits m_t on
+    the sweep's rack-force estimate (the block fit alone leaves it at its start value)."""
+    import json
+    import tomllib
+
+    from epsrig.cli import main
+
+    paths = [sim_log("preload-id", rig="sim-direct", **PRE, seed=10, sets=LASH),
+             sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=11, sets=LASH),
+             sim_log("centre-reversal", rig="sim-direct", n_cycles=2, t_hold=0.8, seed=12, sets=LASH)]
+    out = tmp_path / "fixed.toml"
+    assert main(["fit", "friction", *map(str, paths), "--with", "backlash", "--keep-lugre", "--out", str(out),
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    tm = doc["backlash_mass"]
+    assert tm["logs"] == [str(paths[1])] and 0.5 * M_T < tm["m_t"] < 1.5 * M_T, tm
+    assert tm["rack_force_rmse_with"] < tm["rack_force_rmse_without"], tm
+    written = next(e for e in tomllib.loads(out.read_text())["effects"] if e["name"] == "backlash")
+    assert written["params"]["m_t"] == tm["m_t"]

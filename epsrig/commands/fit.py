@@ -252,24 +252,13 @@ def _friction(args) -> int:
     ctx = fit_friction_logs(args.logs, params, quiet=args.json, torque_gain=args.torque_gain,
                             four_quadrant=args.map_kind == "auto")
     doc, params_doc = ctx["doc"], ctx["params_doc"]
-    if args.with_effects:  # eq. (3) refitted jointly with model effects (identification/effect_fit.py)
-        from identification.effect_fit import fit_with_effects
+    if args.with_effects:  # eq. (3) refitted jointly with model effects, then LuGre again (_fit_effects.py)
+        from epsrig.commands._fit_effects import refit_with
 
-        newp, _, eff_doc = fit_with_effects(params_doc, args.logs, args.with_effects, args.effect_file)
-        notes = [*doc["notes"], eff_doc.pop("note")]
-        params_doc = newp.model_dump()
-        if not args.keep_lugre:  # the LuGre parameters were fitted without the effects
-            from epsrig.commands._fit_lugre import refit_with_effects
-
-            lug, lnote = refit_with_effects(params, newp, args.logs)
-            notes += [lnote] if lnote else []
-            eff_doc["lugre_note"] = lnote or None
-            if lug is not None:
-                params_doc = lug.update_doc(params_doc)
-                eff_doc["lugre_refit"] = {"params": lug.fit.params, "ci95": lug.fit.ci95, "logs": lug.logs,
-                                          **lug.est_doc}
-                notes += lug.notes
-        doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc, "notes": notes}
+        eff_doc, params_doc, more = refit_with(params, params_doc, args.logs, args.with_effects, args.effect_file,
+                                               keep_lugre=args.keep_lugre)
+        doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc,
+               "notes": [*doc["notes"], *more]}
     if args.out:
         write_params(args.out, params_doc)
         doc["out"] = str(args.out)
@@ -310,6 +299,10 @@ def _print_friction(doc: dict, say) -> None:
     for k, v in (doc.get("lugre_refit") or {}).get("params", {}).items():
         lo, hi = doc["lugre_refit"]["ci95"][k]
         say(f"  {k:12s} = {v:.4g}  95 % CI [{lo:.4g}, {hi:.4g}]")
+    tm = doc.get("backlash_mass")
+    if tm:
+        say(f"backlash: m_t = {tm['m_t']:.3g} kg from the rack-force estimate of {', '.join(map(str, tm['logs']))} "
+            f"(RMS {tm['rack_force_rmse_without']:.1f} -> {tm['rack_force_rmse_with']:.1f} N there)")
     for k in ("out", "report"):
         if k in doc:
             say(f"{k}: {doc[k]}")

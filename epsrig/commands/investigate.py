@@ -1,8 +1,10 @@
 """`epsrig investigate --rig sim|lab`: the identification loop as one command.
 
-standard pair (preload-id + sine-sweep) -> fit eq. (3) -> diagnose (what it names, what it cannot
+standard pair (preload-id + sine-sweep) -> fit eq. (3) on the preload-id and LuGre on the sweep (the
+README's `fit friction` + `fit lugre`) -> diagnose (what it names, what it cannot
 tell, `next_experiments`) -> run the suggested experiments (asking before each on a real rig) ->
-diagnose all logs together -> refit with the named effects -> validate on a fresh sine sweep -> one
+diagnose all logs together -> refit with the named effects (LuGre again with them, as `fit friction
+--with` does) -> validate on a fresh sine sweep -> one
 HTML report with the before/after table and the chain of evidence (which log showed what).
 """
 
@@ -80,7 +82,7 @@ def investigate(rig: str = "sim", *, sets=(), out=None, seed: int = 0, quick: bo
     say(f"epsrig investigate on rig '{rig}'; output in {inv.out}")
     pre = runner.run("preload-id", QUICK_PAIR["preload-id"] if quick else {}, "standard pair")
     sweep = runner.run("sine-sweep", QUICK_PAIR["sine-sweep"] if quick else {}, "standard pair")
-    base_path, P_base = _fit_base(pre, inv.out)
+    base_path, P_base = _fit_base(pre, sweep, inv.out)
     inv.before = _diagnose(inv, [pre, sweep], P_base, rig, quick, "standard pair")
     for i, s in enumerate(inv.before["next_experiments"][:max_experiments]):
         if not (yes or sim) and not (ask or _ask)(f"run {s['command']}  (separates {', '.join(s['separates'])})?"):
@@ -138,14 +140,17 @@ class _Runner:
         return str(res.path)
 
 
-def _fit_base(pre: str, out: Path):
-    """Eq. (3) from the preload-id windows (the sliding-sample fit when the windows do not pass)."""
+def _fit_base(pre: str, sweep: str, out: Path):
+    """Eq. (3) from the preload-id windows (the sliding-sample fit when the windows do not pass), then
+    the LuGre parameters and the rig's estimator settings on the sweep: the user's baseline."""
     from epsrig.cli import say
+    from epsrig.commands._fit_lugre import fit_lugre_logs
     from epsrig.commands.fit import base_params, fit_friction_logs, write_params
     from epsrig.errors import EpsrigError
     from estimator.params import load_params
     from identification.effect_data import prepare_log
     from identification.effect_fit import fit_effects
+    from identification.lugre_fit import LUGRE_NAMES
 
     say("\n== epsrig fit friction (eq. 3 from the constant-speed windows)")
     p0 = base_params(None)
@@ -155,6 +160,15 @@ def _fit_base(pre: str, out: Path):
     except EpsrigError as e:
         say(f"  static-window fit failed ({e}); using the sliding-sample fit of eq. (3) instead")
         write_params(path, fit_effects([prepare_log(pre, p0)], p0, [])[0].model_dump())
+    say(f"\n== epsrig fit lugre {Path(sweep).name} (eq. 2 and the rig's estimator settings)")
+    P = load_params(path)
+    try:
+        lug = fit_lugre_logs([sweep], P, list(LUGRE_NAMES))
+    except EpsrigError as e:
+        say(f"  LuGre fit failed ({e}); the baseline keeps the LuGre parameters of {path.name}")
+        return path, P
+    write_params(path, lug.update_doc(P.model_dump()))
+    say("  " + ", ".join(f"{k} = {v:.4g}" for k, v in lug.fit.params.items()))
     return path, load_params(path)
 
 
@@ -221,46 +235,36 @@ def _named(doc: dict) -> list[str]:
 
 
 def _refit(inv: Investigation, P_base):
-    """fit friction --with the named effects on all logs (the baseline params when none is named)."""
+    """`fit friction LOGS --with NAMED --params base.toml` on all logs (`_fit_effects.refit_with`; the
+    baseline params when none is named)."""
     from epsrig.cli import say
-    from epsrig.commands.fit import write_params
+    from epsrig.commands._fit_effects import refit_with
+    from epsrig.commands.fit import fit_friction_logs, write_params
+    from epsrig.errors import EpsrigError
     from estimator.params import load_params
-    from identification.effect_data import prepare_log
-    from identification.effect_fit import fit_effects
 
     path = inv.out / "fixed.toml"
     if not inv.named:
         write_params(path, P_base.model_dump())
         return path, load_params(path)
     say(f"\n== epsrig fit friction --with {' --with '.join(inv.named)} (all logs)")
-    logs = [prepare_log(p, P_base) for p in inv.logs]
-    newp, fr = fit_effects(logs, P_base, inv.named)
-    if "backlash" in inv.named:
-        newp = _tie_rod_mass(inv, logs, newp)
-    write_params(path, newp.model_dump())
+    try:
+        start = fit_friction_logs(inv.logs, P_base, quiet=True)["params_doc"]
+    except EpsrigError as e:  # the windows of these logs do not give eq. (3): the joint fit starts at the base
+        say(f"  windows fit on all logs failed ({e}); the joint fit starts from {path.with_name('base.toml').name}")
+        start = P_base.model_dump()
+    doc, out, notes = refit_with(P_base, start, inv.logs, inv.named)
+    write_params(path, out)
+    newp = load_params(path)
     for ent in newp.effects:
         say(f"  {ent.name}: " + ", ".join(f"{k} = {v:.4g}" for k, v in ent.params.items()))
-    return path, load_params(path)
-
-
-def _tie_rod_mass(inv: Investigation, logs, newp):
-    """The backlash term acts within the ~8 ms gap crossings, which the block fit does not resolve:
-    its mass m_t is fitted on the rack-force estimate of the logs that cross the gap
-    (`identification.backlash_fit`), never on the validation sweep."""
-    from epsrig.cli import say
-    from identification.backlash_fit import fit_tie_rod_mass, with_tie_rod_mass
-
-    tm = fit_tie_rod_mass(logs, newp)
-    if tm is None:
-        return newp
-    say(f"  backlash: m_t = {tm['m_t']:.2f} kg from the rack-force estimate on "
-        f"{', '.join(Path(n).name for n in tm['logs'])} (RMS {tm['rack_force_rmse_without']:.1f} -> "
-        f"{tm['rack_force_rmse_with']:.1f} N there)")
-    inv.evidence.append({"step": "fit backlash m_t", "log": ", ".join(Path(n).name for n in tm["logs"]),
-                         "showed": f"tie-rod mass {tm['m_t']:.2f} kg: {tm['method']}"})
-    fit = dict(newp.fit or {})
-    fit["backlash_mass"] = {k: v for k, v in tm.items() if k != "method"} | {"method": tm["method"]}
-    return with_tie_rod_mass(newp, tm["m_t"]).model_copy(update={"fit": fit})
+    for n in notes:
+        say(f"  note: {n}")
+    tm = doc.get("backlash_mass")
+    if tm:
+        inv.evidence.append({"step": "fit backlash m_t", "log": ", ".join(Path(n).name for n in tm["logs"]),
+                             "showed": f"tie-rod mass {tm['m_t']:.2f} kg: {tm['method']}"})
+    return path, newp
 
 
 def _refit_plain(inv: Investigation, P_base):
