@@ -293,13 +293,23 @@ def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, 
             "named": max(best, key=lambda t: t["error_reduction"])["pair"] if best else []}
 
 
-def _cautions(params) -> list[str]:
-    """What the user should know about the params the diagnosis rests on."""
-    if "lugre" in (params.fit or {}):
-        return []
-    return [f"sigma0 = {params.lugre.sigma0:.3g} Nm/rad is not fitted on a log (no [fit.lugre]): the rows "
-            "counted as gross sliding (five presliding angles T_fs/sigma0 after a reversal) rest on it, and "
-            "softer bristles leave presliding rows in the fit; run `epsrig fit lugre` on a sweep first"]
+def _cautions(params, rows: list[dict], named: list[str]) -> list[str]:
+    """What the user should know about the params the diagnosis rests on and what a named effect
+    will do for the estimate."""
+    out = []
+    if "lugre" not in (params.fit or {}):
+        out.append(f"sigma0 = {params.lugre.sigma0:.3g} Nm/rad is not fitted on a log (no [fit.lugre]): the rows "
+                   "counted as gross sliding (five presliding angles T_fs/sigma0 after a reversal) rest on it, and "
+                   "softer bristles leave presliding rows in the fit; run `epsrig fit lugre` on a sweep first")
+    delay = next((r["params"] for r in rows if r["name"] == "signal_delay"), {})
+    late = max(delay, key=delay.get) if delay else ""
+    if "signal_delay" in named and late == "d_omega_rot" and params.estimator.friction_speed != "measured":
+        out.append(f"signal_delay: omega_rot is late ({1e3 * delay[late]:.1f} ms), but the estimator's friction "
+                   f"speed follows its observer (estimator.friction_speed = "
+                   f"\"{params.estimator.friction_speed}\"), which leans on phi_rot: the refit can lower the "
+                   "rack-force error only as far as the late speed reaches it (measured on the simulated "
+                   "mismatch world, 4 and 12 ms: 6 % and 4 %); with friction_speed = \"measured\" it matters")
+    return out
 
 
 def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alpha: float, margin: float,
@@ -403,7 +413,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
                  "folds": k, "alpha": alpha, "alpha_pairs": alpha * st.PAIR_SHARE, "bonferroni_m": M, "margin": margin,
                  "gap_s": gap, "tau_rows": tau},
         "pair_stage": pairs,
-        "cautions": _cautions(params),
+        "cautions": _cautions(params, rows, named),
         "where": sorted(where, key=lambda r: -r["concentration"])[:12],
         "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
                  "zero_check_blocks": int(len(prob.y) - ns)},

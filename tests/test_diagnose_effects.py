@@ -174,6 +174,9 @@ def test_two_effects_that_hide_each_other_are_named_by_the_pair_stage(study_root
     assert pair["p_value"] < ps["level"] and all(not g["why_not"] for g in pair["given_other"].values())
     rows = {r["name"]: r for r in doc["effects"]}
     assert rows["signal_delay"]["named_with"] == "friction_drift" and rows["load_quadratic"]["why_not"]
+    # the late signal is omega_rot, which the estimator's observer speed hardly leans on: the user is
+    # told that the refit cannot buy much rack-force accuracy there
+    assert any(c.startswith("signal_delay: omega_rot is late") for c in doc["cautions"]), doc["cautions"]
 
 
 def test_refit_keeps_the_load_direction_the_diagnosis_scored(study_root, params):
