@@ -44,6 +44,7 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
     pt = doc.get("pointer") or {}
     return {"verdict": named[0] if named else "none", "named": named, "seconds": time.perf_counter() - t0,
             "top_signal": (pt.get("ranking") or [{}])[0].get("signal"),
+            "next": [(x["procedure"], x["params"]) for x in doc["next_experiments"]],
             "best": [(r["name"], round(r["error_reduction"], 3), round(r["p_value"], 5), r["why_not"])
                      for r in doc["effects"][:3]]}
 
@@ -75,10 +76,12 @@ def hit(key: str, case: Case, res: dict) -> bool:
 
 
 def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False,
-          both_signs: bool | None = None, size: float = 1.0) -> dict:
+          both_signs: bool | None = None, size: float = 1.0, loop: bool = False) -> dict:
     """`fitted`: the fitted-params protocol (params from `fit friction` + `fit lugre` on the case's
     runs, preloads of both signs unless `both_signs` is False) instead of one-sign preloads and
-    config/eps.toml; `size`: the hidden effects' sizes times the rig config's."""
+    config/eps.toml; `size`: the hidden effects' sizes times the rig config's; `loop`: run the
+    experiments the first decision suggests (`next_experiments`, full settings) and decide again on
+    all logs, as `epsrig investigate` does."""
     both = fitted if both_signs is None else both_signs
     out: dict = {}
     for key, case in cases(size).items():
@@ -91,7 +94,15 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
                 continue
             paths = case_logs(key, case, s, root, both_signs=both)
             try:
-                res = diagnose_case(paths, fitted_params(paths) if fitted else None)
+                P = fitted_params(paths) if fitted else None
+                res = diagnose_case(paths, P)
+                if loop:  # the suggested experiments, then the decision on all logs (the params stay)
+                    from benchmarks.bench_investigate_study import experiment_log
+
+                    tag = case_tag(key, both_signs=both, size=case.size)
+                    xs = [experiment_log(tag, case, s, root, proc, kw) for proc, kw in res["next"]]
+                    res = {**diagnose_case(paths + xs, P), "named_pair": res["named"],
+                           "experiments": [proc for proc, _ in res["next"]]}
             except RuntimeError as e:  # a fit that refuses these logs: the case is not measured
                 print(key, s, "not measured:", e, flush=True)
                 continue
@@ -99,7 +110,7 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
             res["hit"] = hit(key, case, res)
             res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)
             rows.append(res)
-            print(key, s, res["verdict"], res["named"], res["top_signal"], res["hit"], res["exact"], res["best"][:2],
+            print(key, s, res.get("experiments"), res["verdict"], res["named"], res["top_signal"], res["hit"], res["exact"], res["best"][:2],
                   flush=True)
         if rows:
             out[key] = {"hits": sum(r["hit"] for r in rows), "exact": sum(r["exact"] for r in rows), "of": len(rows),
@@ -125,13 +136,14 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == "__main__":
-    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] [--size K] [--make]:
-    # the logs made so far (--make: make the missing ones too)
+    # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] [--size K] [--loop]
+    # [--make]: the logs made so far (--make: make the missing ones too)
     import sys
 
     argv = sys.argv[1:]
     size = float(argv.pop(argv.index("--size") + 1)) if "--size" in argv else 1.0
     a = [x for x in argv if not x.startswith("--")]
     r = study(Path(a[0]), SEEDS_FULL, a[1] if len(a) > 1 else "", existing="--make" not in argv,
-              fitted="--fitted" in argv, both_signs=False if "--one-sign" in argv else None, size=size)
+              fitted="--fitted" in argv, both_signs=False if "--one-sign" in argv else None, size=size,
+              loop="--loop" in argv)
     print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))
