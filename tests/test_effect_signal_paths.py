@@ -91,3 +91,29 @@ def test_stribeck_level_follows_the_slow_speed_online_and_offline():
     on = np.array([fx.step(t[k], {n: sig[n][k] for n in sig if n != "t"}) for k in range(len(t))])
     assert np.allclose(on, slow, atol=1e-9)
     assert get_effect("stribeck").uses == ("omega_rot",)
+
+
+#: a strong load term (0.15 Nm of friction at 3000 N, three times the study's hidden effect): the
+#: estimate feeds back into the term, the case where offline passes and the online loop can part
+LOAD_TERM = '''
+[[effects]]
+name = "load_quadratic"
+params = { kq_pos = 1.67e-8, kq_neg = 1.67e-8 }
+'''
+PRELOAD = {"preloads": [-3000.0, 0.0, 3000.0], "omega_rot": [5.0, 20.0], "reps": 1, "t_settle": 0.2,
+           "t_measure": 0.4, "t_return": 1.0}
+
+
+def test_online_and_offline_agree_with_a_strong_load_term(sim_run, tmp_path, capsys):
+    params = tmp_path / "lq.toml"
+    params.write_text((config_dir() / "eps.toml").read_text() + LOAD_TERM)
+    res = sim_run("preload-id", rig="sim-direct", params=str(params),
+                  sets=["rig.sim.effects.load_quadratic.enabled=true", "rig.sim.effects.load_quadratic.dT_ref=0.15"],
+                  **PRELOAD)
+    assert res.code == 0, res.reason
+    s = LogReader(res.path).signals(["F_r", "F_r_hat"])
+    e = s["F_r_hat"] - s["F_r"]
+    ok = np.isfinite(e)
+    online = float(np.sqrt(np.mean(e[ok] ** 2)))
+    offline = _json(capsys, ["estimate", str(res.path), "--params", str(params), "--json"])["rmse"]
+    assert offline == pytest.approx(online, rel=0.02)

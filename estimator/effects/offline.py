@@ -65,12 +65,21 @@ def corrected_signals(params, signals: dict) -> dict:
     return out
 
 
-def estimate_with_effects(params, signals: dict, fc: bool = True, passes: int = 2, **kw) -> dict:
+#: the passes of the offline fixed point stop once F_r_hat moves less than this between two (RMS, N):
+#: far below a load cell's noise (2 N in the simulated rig)
+PASS_TOL = 0.1
+MAX_PASSES = 10
+
+
+def estimate_with_effects(params, signals: dict, fc: bool = True, passes: int | None = None, **kw) -> dict:
     """Offline rack-force estimate with the params' effects (E's `estimate_log_arrays` + T_extra).
 
     Load-dependent terms use the estimator's own F_r_hat (as online, where the previous sample's
-    estimate is used): pass 1 runs with the terms evaluated at F_r = 0 ... pass n at the previous
-    pass's F_r_hat. With no effects this is exactly `estimate_log_arrays(params, signals, fc)`."""
+    estimate is used): pass 1 runs with the terms evaluated at F_r = 0, each next pass at the
+    previous pass's F_r_hat, until it moves less than PASS_TOL (at most MAX_PASSES; `passes`: exactly
+    that many). Two passes were not enough for a strong load term: 0.15 Nm at 3000 N left the
+    estimate 52 N RMS from the online one on a preload-id run, three passes 13 N, four 4 N.
+    With no effects this is exactly `estimate_log_arrays(params, signals, fc)`."""
     from estimator import estimate_log_arrays
 
     p2 = apply_effect_params(params)
@@ -80,9 +89,13 @@ def estimate_with_effects(params, signals: dict, fc: bool = True, passes: int = 
     signals = corrected_signals(params, signals)
     F_hat = np.zeros(n)
     out = None
-    for _ in range(max(1, passes)):
+    for k in range(passes or MAX_PASSES):
         T_extra = effect_terms(params, signals, F_r=F_hat)
         out = estimate_log_arrays(p2, signals, fc, T_extra=T_extra, **kw)
-        F_hat = np.nan_to_num(np.asarray(out["F_r_hat"], float))
+        F_new = np.nan_to_num(np.asarray(out["F_r_hat"], float))
+        moved = float(np.sqrt(np.mean((F_new - F_hat) ** 2))) if n else 0.0
+        F_hat = F_new
+        if passes is None and k >= 1 and moved < PASS_TOL:
+            break
     out["T_extra"] = T_extra
     return out
