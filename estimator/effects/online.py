@@ -13,7 +13,7 @@ import numpy as np
 from .derived import TAU_DERIV, TAU_GAP, TAU_SLOW, presliding_angle
 from .loader import entries_of
 from .offline import apply_effect_params
-from .signals import TickSignals, effect_signals, tick_signals
+from .signals import TickSignals, tick_signals
 
 
 class OnlineEffects:
@@ -41,6 +41,7 @@ class OnlineEffects:
         self._init = False
         self.u = 0.0
         self.corrections: dict[str, float] = {}
+        self._bufs: dict[str, np.ndarray] = {}
 
     def _lowpass(self, name: str, x: float, a: float) -> tuple[float | None, float]:
         """One tick of the first-order low-pass `name` (derived._lowpass1): (previous, new) value;
@@ -58,9 +59,9 @@ class OnlineEffects:
     def step(self, t: float, signals: Mapping[str, float], F_r: float = 0.0) -> float:
         if not self.active:
             return 0.0
-        sig = effect_signals(t, signals)
         def val(k):
-            return float(sig[k][0]) if k in sig else math.nan
+            x = signals.get(k)
+            return math.nan if x is None else float(x)
         phi_rot = val("phi_rot")
         if not self._init:
             self._xf: dict[str, float] = {}
@@ -88,16 +89,21 @@ class OnlineEffects:
         gap = phi_rot / m.i_APA - x_r
         ddgap = (self._deriv("dgap", self._deriv("gap", gap, self.a_gap), self.a_gap)
                  if math.isfinite(gap) else 0.0)
-        a1 = lambda v: np.array([v], dtype=float)  # noqa: E731
-        sig.update({"T_sen": a1(Ts), "T_em": a1(Te), "omega_rot": a1(w), "phi_rot": a1(phi_rot),
-                    "F_r": a1(F), "x_r": a1(x), "temp": a1(temp), "dt": self.dt, "i_APA": m.i_APA,
-                    "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r, "T_1m": a1(Te + r * Ts),
-                    "u": a1(u), "u_pos": a1(max(u, 0.0)), "u_neg": a1(min(u, 0.0)), "abs_omega": a1(abs(w)),
-                    "abs_omega_slow": a1(abs(w_slow)),
-                    "abs_F": a1(abs(F)), "domega": a1(dom), "ddomega": a1(ddom), "ddgap": a1(ddgap),
-                    "dT_sen": a1(self._deriv("T_sen", Ts)), "dT_em": a1(self._deriv("T_em", Te)),
-                    "x_n": a1(x / m.x_r_max), "T_fs_ref": a1(zs * self.params.lugre.sigma0),
-                    "theta": a1(temp if math.isfinite(temp) else t)})
+        v = {"t": t, "T_sen": Ts, "T_em": Te, "omega_rot": w, "phi_rot": phi_rot, "F_r": F, "x_r": x, "temp": temp,
+             "T_1m": Te + r * Ts, "u": u, "u_pos": max(u, 0.0), "u_neg": min(u, 0.0), "abs_omega": abs(w),
+             "abs_omega_slow": abs(w_slow), "abs_F": abs(F), "domega": dom, "ddomega": ddom, "ddgap": ddgap,
+             "dT_sen": self._deriv("T_sen", Ts), "dT_em": self._deriv("T_em", Te), "x_n": x / m.x_r_max,
+             "T_fs_ref": zs * self.params.lugre.sigma0, "theta": temp if math.isfinite(temp) else t}
+        v.update({k: float(signals[k]) for k in ("delta_sw", "omega_sw") if signals.get(k) is not None})
+        # the effects' formulas are array code: each signal as a 1-element array, one buffer per name
+        # reused every tick (an allocation per signal and tick cost ~1 us each)
+        sig: dict = {"dt": self.dt, "i_APA": m.i_APA, "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r}
+        for k, x1 in v.items():
+            b = self._bufs.get(k)
+            if b is None:
+                b = self._bufs[k] = np.empty(1)
+            b[0] = x1
+            sig[k] = b
         total = 0.0
         self.corrections = {}
         for eff, vals in self.entries:
