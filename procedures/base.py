@@ -23,11 +23,18 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from epsrig.config import Section
+from epsrig.errors import EpsrigError
 from estimator.params import Mechanics
 from rig.command import Reading
 from rig.config import Limits
 
 from .safety import Demand
+
+
+class ProcedureFault(EpsrigError):
+    """Raised by a control law whose own loop fails (a speed loop that oscillates): the engine ends
+    the run in the safe state with a `procedure` fault carrying the message, which should say which
+    parameter to change."""
 
 
 class ProcedureParams(Section):

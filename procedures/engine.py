@@ -34,7 +34,7 @@ from estimator.params import Mechanics
 from rig.command import Reading
 from rig.config import Limits
 
-from .base import Procedure, ProcedureParams, Step, Tick
+from .base import Procedure, ProcedureFault, ProcedureParams, Step, Tick
 from .ports import EngineRig, LiveSink, LogSink, OnlineEstimator
 from .runtime import Progress, StopSignals, TickTimes
 from .safety import Demand, Fault, SafetyLayer
@@ -208,6 +208,9 @@ class Engine:
                         break
             except KeyboardInterrupt:
                 st.stop_reason = "SIGINT"
+            except ProcedureFault as e:  # the procedure's own loop failed: its message names the fix
+                st.err = e
+                st.fault = Fault(st.t if math.isfinite(st.t) else 0.0, "procedure", str(e))
             except EpsrigError as e:
                 st.err = e
                 st.fault = Fault(st.t if math.isfinite(st.t) else 0.0, "rig_error", str(e))

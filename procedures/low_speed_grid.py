@@ -29,6 +29,12 @@ zero costs 11 deg of phase at f_c). The integrator is clamped so that
 |u| <= T_pi_max (anti-windup: it does not integrate further into the clamp), and it carries over
 from step to step, so a measure window starts with the friction already compensated.
 
+A speed loop that oscillates instead of holding its set point (more loop delay than the bandwidth
+allows, e.g. a late speed signal: measured with a 4 ms late omega_rot at 3000 N, 25 rad/s RMS of
+omega_rot over the run at 40 Hz against 1 rad/s at 20 Hz) ends the run with a `procedure` fault that names `bandwidth`: in the
+settle and measure steps the speed error's RMS over TAU_SUPERVISE may not exceed OSCILLATION_RMS.
+Stick-slip in the Stribeck region stays below it (its speed swings are of the set point's size).
+
 The step structure follows `preload-id` (same event parameters), so `fit friction` takes the
 `measure` windows: per preload a `ramp`, then per speed and repetition a `+` and a `-` pass
 (accelerate, settle until the speed is within `settle_tol`, measure, brake), then a `return` to the
@@ -45,12 +51,18 @@ from epsrig.config import Q
 from estimator.params import Mechanics
 from rig.config import Limits
 
-from .base import Procedure, ProcedureParams, Step, Tick, finite, smooth_ramp
+from .base import Procedure, ProcedureFault, ProcedureParams, Step, Tick, finite, smooth_ramp
 from .preload_id import preload_checks, settle_until
 from .safety import LM_FORCE, ROBOT_FREE
 
 #: below this speed `fit friction` treats a window as standstill (identification Settings.omega_min)
 OMEGA_MIN = 0.3  # rad/s
+#: the speed loop's supervision (module docstring): RMS of the speed error over TAU_SUPERVISE above
+#: which the loop oscillates. Measured on the simulated mismatch world: at most 6.8 rad/s in 24 runs
+#: of the default grid (the 5 rad/s passes, where the loop is marginal), 31 rad/s with a 4 ms late
+#: omega_rot; the threshold sits near their geometric mean
+OSCILLATION_RMS = 15.0  # rad/s
+TAU_SUPERVISE = 0.2  # s
 
 
 class LowSpeedGridParams(ProcedureParams):
@@ -124,6 +136,25 @@ def _speed_law(p: LowSpeedGridParams, F: float, w_set_of):
     return law
 
 
+def _supervised(p: LowSpeedGridParams, F: float, w: float, law):
+    """`law` with the speed loop's supervision: a ProcedureFault when the RMS speed error over
+    TAU_SUPERVISE exceeds OSCILLATION_RMS (the loop oscillates)."""
+    def run(k: Tick) -> None:
+        law(k)
+        e = float(k.rd.omega_rot) - w
+        if not math.isfinite(e):
+            return
+        a = math.exp(-k.dt / TAU_SUPERVISE)
+        ms = k.state["e2"] = a * k.state.get("e2", e * e) + (1.0 - a) * e * e
+        if k.t_step > TAU_SUPERVISE and ms > OSCILLATION_RMS ** 2:
+            raise ProcedureFault(
+                f"low-speed-grid: the speed loop oscillates at {w:+.2f} rad/s under {F:.0f} N (speed error "
+                f"{math.sqrt(ms):.1f} rad/s RMS over {TAU_SUPERVISE:g} s): its bandwidth {p.bandwidth:g} Hz is "
+                "too high for this rig's loop delay (a late omega_rot?); run again with a lower one, e.g. "
+                f"--set bandwidth={p.bandwidth / 2:g}")
+    return run
+
+
 class LowSpeedGrid(Procedure):
     name = "low-speed-grid"
     title = "low-speed friction grid: EPS motor in closed-loop speed control, wheel free, under preload"
@@ -155,7 +186,7 @@ class LowSpeedGrid(Procedure):
         tag = f"{F:.0f} N {w:+.2f} rad/s #{rep}"
         ev = {"omega_rot_target": w, "F_preload": F, "rep": rep, "control": "eps_speed_pi"}
         settled = settle_until(w, max(p.settle_tol * abs(w), 0.1), p.t_settle, p.t_settled)
-        const = _speed_law(p, F, lambda _k: w)
+        const = _supervised(p, F, w, _speed_law(p, F, lambda _k: w))
         return [
             Step(f"accel {tag}", "ramp", p.t_accel,
                  _speed_law(p, F, lambda k: smooth_ramp(k.t_step, p.t_accel, 0.0, w)), dict(ev)),
