@@ -90,3 +90,30 @@ def test_refit_without_the_lugre_logs_says_how_to_refit_it(sim_log, tmp_path, ca
     assert code == 0, err
     assert f"epsrig fit lugre {sweep}" in err
     assert load_params(tmp_path / "fix.toml").lugre == load_params(tmp_path / "base.toml").lugre
+
+
+def test_lugre_fit_uses_the_static_friction_the_estimator_uses(sim_log, tmp_path):
+    """After `fit friction --with EFFECT` on one-sign logs the measured map stays in the params file,
+    unused (`friction_source = "linear"`). The LuGre fit must then see eq. (3), as the estimator
+    does: with the map in the file but switched off it gives the same parameters as with no map at
+    all. (It used the map; after a Stribeck refit that put the rise in twice, and `investigate`'s
+    fresh-sweep friction RMSE rose from 7.0 to 9.5 mNm.)"""
+    import tomllib
+
+    pre, sweep = _runs(sim_log, ())
+    _cli("fit", "friction", pre, "--out", tmp_path / "f.toml")
+    doc = tomllib.loads((tmp_path / "f.toml").read_text())
+    assert "friction_map" in doc
+    # a map 0.03 Nm above eq. (3) everywhere: used, it would move the LuGre fit
+    doc["friction_map"]["T_pos"] = [[v + 0.03 for v in row] for row in doc["friction_map"]["T_pos"]]
+    doc["friction_map"]["T_neg"] = [[v + 0.03 for v in row] for row in doc["friction_map"]["T_neg"]]
+    from epsrig.commands.fit import write_params
+
+    linear = {**doc, "estimator": {**doc.get("estimator", {}), "friction_source": "linear"}}
+    write_params(tmp_path / "off.toml", linear)
+    write_params(tmp_path / "none.toml", {k: v for k, v in linear.items() if k != "friction_map"})
+    write_params(tmp_path / "on.toml", {**doc, "estimator": {**doc.get("estimator", {}), "friction_source": "map"}})
+    fit = {k: _cli("fit", "lugre", sweep, "--params", tmp_path / f"{k}.toml")["params"] for k in ("off", "none", "on")}
+    for name, v in fit["none"].items():
+        assert fit["off"][name] == pytest.approx(v, rel=1e-9), (name, fit)
+    assert any(fit["on"][n] != pytest.approx(v, rel=0.01) for n, v in fit["none"].items()), fit
