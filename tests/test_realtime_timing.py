@@ -71,11 +71,11 @@ def test_a_realtime_log_records_its_timing(timings):
 
 def test_a_saturated_machine_shows_in_the_figures(timings):
     """Every core busy: the sweep completes (with and without a realtime priority), and without
-    one the loop is descheduled for whole scheduler slices, so its p99 lateness grows beyond the
-    idle run's and beyond a tick period."""
-    idle, loaded = timings["idle"][1], timings["loaded"][1]
-    assert loaded["lateness_ms"]["p99"] > idle["lateness_ms"]["p99"]
-    assert loaded["lateness_ms"]["max"] > 1.0  # ms: at least one tick period late
+    one the loop is descheduled for whole scheduler slices (a few ms each), so its p99 lateness
+    exceeds a tick period. (Not compared with the "idle" run: under the suite's two workers that
+    run shares the machine with the other worker's test, measured once at 22 ms p99.)"""
+    loaded = timings["loaded"][1]
+    assert loaded["lateness_ms"]["p99"] > 1.0  # ms: one tick period
     assert timings["loaded, realtime priority"][1]["ticks"] >= N_PLAN
 
 
