@@ -17,8 +17,8 @@ Ambiguous (two reasons):
   motor torque-gain error (T_extra = g T_em, not a library effect: `torque_gain`) against kr+/kr-.
 
 Unexcited: an effect whose regressor the logs barely move, with the figure (see `EXCITATION`).
-Next experiments: for every unexcited effect and every ambiguous group, the procedure (and its
-parameters) that adds the missing excitation, as an `epsrig run` line to paste.
+Next experiments (`experiments.py`): for every unexcited effect and every ambiguous group, the
+procedure (and its parameters) that adds the missing excitation, as an `epsrig run` line to paste.
 
 Lash test: a centre-reversal (or any log with the rack at rest under low force of both signs) shows
 lash directly as the jump of the gap g = phi_rot / i_APA - x_r between the two contact lines,
@@ -30,7 +30,6 @@ t-test on the fold log ratios, and a minimum error reduction.
 from __future__ import annotations
 
 import math
-import shlex
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,7 @@ from estimator.effects import entries_of, library
 
 from .effect_data import LogData
 from .effect_fit import BASE_NAMES, Problem
+from .experiments import BASE_GROUPS, EXPERIMENTS, command, merge_params, next_experiments  # noqa: F401 - re-exported
 from .segments import DYNAMIC_PROCEDURES, log_windows
 from .torque_gain import fit_torque_gain
 
@@ -70,35 +70,6 @@ LASH_K = 10
 LASH_MIN_REDUCTION = 0.25
 LASH_MIN = 20e-6              # m     smallest lash worth naming (the rack position resolution is ~1 um)
 
-#: procedure, parameters (the `--set` values, as the CLI takes them), quick variant (simulated rig;
-#: None: none that still excites the effect)
-EXPERIMENTS: dict[str, tuple[str, dict[str, str], dict[str, str] | None]] = {
-    "stribeck": ("low-speed-grid", {},
-                 {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[0.4, 0.8, 1.5, 3.0]",
-                  "t_measure": "0.5", "t_return": "1.0"}),
-    "backlash": ("centre-reversal", {}, {"n_cycles": "2", "t_hold": "0.8"}),
-    "torque_gain": ("preload-id", {"preloads": "[-3000.0, -1500.0, 0.0, 1500.0, 3000.0]", "order": "random"},
-                    {"preloads": "[-3000.0, 0.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
-                     "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
-    "friction_drift": ("preload-id", {"order": "random"},
-                       {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
-                        "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"}),
-    "torque_offset": ("preload-id", {"t_zero": "1.0"},
-                      {"preloads": "[0.0, 3000.0]", "omega_rot": "[5.0]", "t_zero": "1.0", "reps": "1",
-                       "t_measure": "0.4", "t_return": "1.0"}),
-    # long strokes cannot be made short: no quick variant (a quick investigation lists it, runs none)
-    "position_friction": ("preload-id", {"omega_rot": "[5.0, 40.0]", "t_measure": "1.5"}, None),
-    "load_quadratic": ("preload-id", {}, {"preloads": "[0.0, 750.0, 1500.0, 2250.0, 3000.0]",
-                                          "omega_rot": "[5.0, 20.0]", "reps": "1", "t_measure": "0.4",
-                                          "t_return": "1.0"}),
-    "rotor_angle_ripple": ("preload-id", {"omega_rot": "[2.0, 5.0, 20.0]"},
-                           {"preloads": "[0.0, 1500.0]", "omega_rot": "[2.0, 5.0, 20.0]", "reps": "1",
-                            "t_measure": "0.4", "t_return": "1.0"}),
-    "inertia_error": ("sine-sweep", {}, {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"}),
-    "signal_delay": ("sine-sweep", {}, {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"}),
-}
-#: what each group of eq. (3) gains is called in `ambiguous`
-BASE_GROUPS = {"k0": ("k0_pos", "k0_neg"), "kw": ("kw_pos", "kw_neg"), "kr": ("kr_pos", "kr_neg")}
 
 
 def _cat(logs: list[LogData], name: str, rest: bool = True) -> np.ndarray | None:
@@ -367,82 +338,6 @@ def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
             "significant": bool(p < AMBIG_ALPHA and red >= LASH_MIN_REDUCTION and lash >= LASH_MIN),
             "test": "gap phi_rot/i_APA - x_r = g0 + C F_r (+ lash/2 sign F_r) at rest, |F_r| in "
                     f"[{LASH_F_MIN:.0f}, {LASH_F_MAX:.0f}] N, blocked {k}-fold CV, one-sided paired t-test"}
-
-
-# -- the advice -------------------------------------------------------------------------------------
-def command(procedure: str, params: dict[str, str], rig: str = "sim") -> str:
-    """The `epsrig run` line of a suggestion (values quoted for a POSIX shell)."""
-    sets = " ".join(f"--set {shlex.quote(f'{k}={v}')}" for k, v in params.items())
-    return f"epsrig run {procedure} --rig {shlex.quote(rig)}" + (f" {sets}" if sets else "")
-
-
-#: effects whose experiment breaks their confound with the eq. (3) gains by design (a second load
-#: sign, a random schedule, the zero check, low speeds, force reversals at rest); for the others
-#: (e.g. load_quadratic against kr: F^2 against |F| stay collinear on any load grid) only more data helps
-#: unexcited effects no procedure excites: no procedure heats the gear, so a small temperature span
-#: needs a longer or warmer session (a random schedule still separates drift from the preload order)
-NO_PROCEDURE_EXCITES = {"friction_drift"}
-BREAKS_CONFOUND = {"torque_gain", "friction_drift", "torque_offset", "stribeck", "backlash"}
-#: effects whose experiment breaks their confound with any other effect: a random schedule makes the
-#: time (and the temperature) independent of every regressor that follows the schedule (the load
-#: of load_quadratic as much as kr's)
-BREAKS_ANY = {"friction_drift"}
-
-
-def next_experiments(unexcited: list[dict], ambiguous: list[dict], rig: str = "sim",
-                     quick: bool = False, rows: list[dict] | None = None) -> list[dict]:
-    """One suggestion per procedure (the parameters of its effects merged), with every effect it
-    separates; first the ones that separate the candidates removing most of the held-out error
-    (`rows`: diagnose's effects)."""
-    why: dict[str, list[str]] = {}
-    sep: dict[str, set[str]] = {}
-    lacking = {u["effect"] for u in unexcited}
-    for u in unexcited:
-        if u["effect"] in NO_PROCEDURE_EXCITES:
-            continue
-        why.setdefault(u["effect"], []).append(u["figure"])
-        sep.setdefault(u["effect"], set()).add(u["effect"])
-    for g in ambiguous:
-        base = [m for m in g["effects"] if m in BASE_GROUPS]
-        for e in g["effects"]:
-            if e not in EXPERIMENTS or not ((base and e in BREAKS_CONFOUND) or e in lacking or e in BREAKS_ANY):
-                continue
-            why.setdefault(e, []).append(g["reason"])
-            sep.setdefault(e, set()).update(base + [e] if base else g["effects"])
-    out: dict[str, dict] = {}
-    for e in sorted(why):
-        proc, full, short = EXPERIMENTS[e]
-        if quick and short is None:
-            continue
-        s = out.setdefault(proc, {"procedure": proc, "params": {}, "separates": [], "why": []})
-        s["params"] = merge_params(s["params"], short if quick else full)
-        s["separates"] = sorted(set(s["separates"]) | sep[e])
-        s["why"] += [w for w in why[e] if w not in s["why"]]
-    red = {r["name"]: max(r["error_reduction"], 0.0) for r in rows or []}
-    res = sorted(out.values(), key=lambda s: -max(red.get(e, 0.0) for e in s["separates"]))
-    for s in res:
-        s["why"] = "; ".join(s["why"])
-        s["command"] = command(s["procedure"], s["params"], rig)
-    return res
-
-
-def merge_params(a: dict[str, str], b: dict[str, str]) -> dict[str, str]:
-    """One run of a procedure that does what two suggestions ask: lists (preloads, speeds) united,
-    numbers (durations, repetitions) the larger, `order = random` over `given`."""
-    import json
-
-    out = dict(a)
-    for k, v in b.items():
-        if k not in out or out[k] == v:
-            out[k] = v
-        elif v.startswith("["):
-            out[k] = json.dumps(sorted(set(json.loads(out[k])) | set(json.loads(v))))
-        else:
-            try:
-                out[k] = v if float(v) > float(out[k]) else out[k]
-            except ValueError:
-                out[k] = "random" if "random" in (v, out[k]) else v
-    return out
 
 
 def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "sim",

@@ -44,6 +44,24 @@ def test_merge_params_unites_lists_and_takes_the_longer_duration():
     assert m == {"preloads": "[-3000.0, 0.0, 3000.0]", "t_measure": "1.5", "order": "random"}
 
 
+def test_a_named_late_speed_lowers_the_low_speed_grids_bandwidth():
+    """A named `signal_delay` with omega_rot 4 ms late: the suggested low-speed grid keeps the
+    default loop's phase lag, 40 Hz * 4.5 / 8.5 ms = 21 Hz (the procedure test runs it on the rig).
+    Not named, or another signal late: the default stays."""
+    unexcited = [{"effect": "stribeck", "figure": "no steady sliding below 1.5 rad/s"}]
+
+    def delay(named, **d):
+        return [{"name": "signal_delay", "named": named, "error_reduction": 0.5,
+                 "params": {"d_T_em": 0.0, "d_T_sen": 0.0, "d_omega_rot": 0.0, **d}}]
+
+    s = X.next_experiments(unexcited, [], rows=delay(True, d_omega_rot=0.004))[0]
+    assert s["procedure"] == "low-speed-grid" and s["params"]["bandwidth"] == "21", s
+    assert "--set bandwidth=21" in s["command"] and "omega_rot is late" in s["why"]
+    for rows in (delay(False, d_omega_rot=0.004), delay(True, d_omega_rot=0.004, d_T_em=0.006),
+                 delay(True, d_omega_rot=0.0005)):
+        assert "bandwidth" not in X.next_experiments(unexcited, [], rows=rows)[0]["params"], rows
+
+
 def test_max_cosine_is_the_angle_between_column_spaces():
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal(500), rng.standard_normal(500)

@@ -226,7 +226,7 @@ def test_low_speed_grid_stops_when_its_speed_loop_oscillates(sim_run):
     """A 4 ms late omega_rot on the mismatch world adds enough loop delay that the default 40 Hz loop
     oscillates under 3000 N (31 rad/s RMS speed error; the rack ran into its soft limit before the
     supervision): the run ends in the safe state with a `procedure` fault that names `bandwidth`,
-    and at the bandwidth it suggests the same run completes."""
+    and at the bandwidth the advice suggests for the late speed the same run completes."""
     from epsrig.log import LogReader
 
     late = ['rig.sim.mismatch.preset="all"', "rig.sim.effects.signal_delay.enabled=true"]
@@ -235,7 +235,11 @@ def test_low_speed_grid_stops_when_its_speed_loop_oscillates(sim_run):
     assert res.code != 0 and "bandwidth" in res.reason, res.reason
     faults = [e for e in LogReader(res.path).events if e["kind"] == "fault"]
     assert [f["params"]["fault_kind"] for f in faults] == ["procedure"], faults
-    assert sim_run("low-speed-grid", rig="sim-direct", sets=late, bandwidth=20.0, **kw).code == 0
+    # the bandwidth `diagnose` suggests once it names the late speed (4 ms: 21 Hz) holds the loop
+    from identification.experiments import lsg_bandwidth
+
+    bw = lsg_bandwidth([{"name": "signal_delay", "named": True, "params": {"d_omega_rot": 0.004}}])
+    assert sim_run("low-speed-grid", rig="sim-direct", sets=late, bandwidth=bw, **kw).code == 0
 
 
 CR = {"n_cycles": 1, "t_hold": 0.5, "t_reverse": 1.5, "t_pre": 0.5}
