@@ -274,12 +274,15 @@ def _t_fs_array(omega, F, fp, om_grid, F_grid, T_pos, T_neg, out):
         out[k] = t_fs(omega[k], F[k], fp, fp[FP_K0P], fp[FP_K0N], om_grid, F_grid, T_pos, T_neg)
 
 
-def lugre_run(omega, F_r, params, dt: float, *, z0: float = 0.0, source: str = "auto",
+def lugre_run(omega, F_r, params, dt: float, *, z0: float = 0.0, source: str | None = None,
               return_z: bool = False, **overrides: float):
     """LuGre friction torque T_f (Nm) for a speed record omega (rad/s) and rack force F_r (N).
 
     `params`: EpsParams, or an already packed fp vector (then the linear eq. 3 is used unless
-    fp[use_map] is set and the map arrays are passed via `maps=`). `overrides`: any of FP_NAMES, e.g.
+    fp[use_map] is set and the map arrays are passed via `maps=`). `source`: the static friction
+    ("linear", "map", "auto"); default the params' `estimator.friction_source`, what the estimator
+    uses (a map left in the file unused after `fit friction --with` stays unused here too).
+    `overrides`: any of FP_NAMES, e.g.
     `lugre_run(w, F, p, 1e-3, sigma0=5.0, sigma1_0=0.05)` for simulation-error fits (identification/lugre_fit.py).
     For the tightest loop, pack once with `friction_vector` and call `lugre_kernel` directly.
     """
@@ -292,8 +295,9 @@ def lugre_run(omega, F_r, params, dt: float, *, z0: float = 0.0, source: str = "
             fp[FP_USE_MAP] = 0.0
             maps = (_EMPTY1, _EMPTY1, _EMPTY2, _EMPTY2)
     else:
-        fp = friction_vector(params, source, **overrides)
-        maps = friction_maps(params, source)
+        src = params.estimator.friction_source if source is None else source
+        fp = friction_vector(params, src, **overrides)
+        maps = friction_maps(params, src)
     omega = np.ascontiguousarray(omega, dtype=float)
     F = np.ascontiguousarray(np.broadcast_to(np.asarray(F_r, float), omega.shape))
     T_f = np.empty_like(omega)

@@ -221,8 +221,7 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
 
     sig = lg.sig
     p2 = apply_effect_params(params)
-    src = params.estimator.friction_source
-    T_lugre = lugre_run(np.nan_to_num(sig["omega_rot"]), np.nan_to_num(sig["F_r"]), p2, sig["dt"], source=src)
+    T_lugre = lugre_run(np.nan_to_num(sig["omega_rot"]), np.nan_to_num(sig["F_r"]), p2, sig["dt"])
     T_extra = model_terms(params, sig)
     meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas

@@ -372,7 +372,8 @@ def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str],
                      ecu_delay: float | None = ECU_DELAY) -> tuple:
     """`epsrig fit friction ... --with EFFECT`: eq. (3) refitted jointly with the effects over the
     gross-sliding samples of all logs (static and dynamic), starting from the params-file dict
-    `params_doc` (not modified). Returns (EpsParams with the effects, FitResult, doc) where doc
+    `params_doc` (not modified). Returns (EpsParams with the effects, FitResult, doc, the prepared
+    logs) where doc
     holds "params" (base names and "<effect>.<param>"), "ci95" ([lo, hi], linear params only),
     "searched" (grid and bounds of the searched parameters, see `searched_ranges`), "rmse",
     "effects" and a "note"."""
@@ -393,4 +394,4 @@ def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str],
                    + (f"; {LOAD_DIR}: the logs slide at both load signs, so eq. (3) is fitted per quadrant "
                       "(written as a 4Q [friction_map]), as in the diagnosis' baseline"
                       if LOAD_DIR in fr.effects else "")}
-    return newp, fr, doc
+    return newp, fr, doc, logs

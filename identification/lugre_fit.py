@@ -135,9 +135,6 @@ def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4
         lo, hi = BOUNDS[k]
         start[k] = min(max(start[k], lo * 1.01), hi / 1.01)
     fixed = {k: v for k, v in start.items() if k not in names}
-    # the static part the estimator uses: after `fit friction --with` a measured map stays in the
-    # file unused ("linear"), and fitting LuGre over it put the effect in twice
-    src = params.estimator.friction_source
     idx = []
     for d in data:
         m = d["mask"].copy()
@@ -155,7 +152,7 @@ def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4
         ov.update({k: float(math.exp(v)) for k, v in zip(names, theta, strict=True)})
         out = []
         for d in data:
-            T = lugre_run(d["omega"], d["F_r"], params, d["dt"], source=src, **ov)
+            T = lugre_run(d["omega"], d["F_r"], params, d["dt"], **ov)  # the estimator's friction_source
             out.append(sosfiltfilt(d["sos"], T))
         return out
 

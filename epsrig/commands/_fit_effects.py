@@ -23,10 +23,10 @@ def refit_with(start, params_doc: dict, paths: list[str], effects: list[str], ef
     from epsrig.commands._fit_lugre import refit_with_effects
     from identification.effect_fit import fit_with_effects
 
-    newp, _, doc = fit_with_effects(params_doc, paths, effects, effect_files)
+    newp, _, doc, logs = fit_with_effects(params_doc, paths, effects, effect_files)
     notes = [doc.pop("note")]
     if "backlash" in effects:
-        newp = _tie_rod_mass(newp, paths, doc, notes)
+        newp = _tie_rod_mass(newp, logs, doc, notes)
     out = newp.model_dump()
     if keep_lugre:
         return doc, out, notes
@@ -40,13 +40,13 @@ def refit_with(start, params_doc: dict, paths: list[str], effects: list[str], ef
     return doc, out, notes
 
 
-def _tie_rod_mass(newp, paths: list[str], doc: dict, notes: list[str]):
-    """The backlash term's tie-rod mass m_t from the rack-force estimate of the dynamic logs (JSON
-    `backlash_mass`, [fit.backlash_mass]); unchanged when no log crosses the gap dynamically."""
+def _tie_rod_mass(newp, logs, doc: dict, notes: list[str]):
+    """The backlash term's tie-rod mass m_t from the rack-force estimate of the dynamic `logs` (the
+    joint fit's, prepared once; JSON `backlash_mass`, [fit.backlash_mass]); unchanged when no log
+    crosses the gap dynamically."""
     from identification.backlash_fit import fit_tie_rod_mass, with_tie_rod_mass
-    from identification.effect_data import prepare_log
 
-    tm = fit_tie_rod_mass([prepare_log(p, newp) for p in paths], newp)
+    tm = fit_tie_rod_mass(logs, newp)
     if tm is None:
         notes.append("backlash: no dynamic log with x_r among these, so its tie-rod mass m_t stays at its "
                      "start value (a sine sweep crosses the gap)")

@@ -13,7 +13,7 @@ import numpy as np
 from .derived import TAU_DERIV, TAU_GAP, TAU_SLOW, presliding_angle
 from .loader import entries_of
 from .offline import apply_effect_params
-from .signals import TickSignals, tick_signals
+from .signals import EFFECT_INPUTS, TickSignals, tick_signals
 
 
 class OnlineEffects:
@@ -23,7 +23,7 @@ class OnlineEffects:
         fx = OnlineEffects(params)          # None-cost when params.effects is empty (fx.active False)
         T_extra = fx.step(t, tick_signals(rd), F_r=F_r_hat_prev)
         F_r_hat, T_f_hat = est.step(T_sen, T_em, omega_rot, phi_rot, T_extra=T_extra)
-    `signals`: the tick's values by name (`effect_signals` keeps the EFFECT_INPUTS ones, as offline);
+    `signals`: the tick's values by name (the EFFECT_INPUTS ones are read; others are ignored, as offline);
     the measured F_r among them is not used: load-dependent terms see `F_r` (the estimate).
     Use `apply_effect_params(params)` for the Estimator itself (inertia_error changes J_1m).
     After `step`, `fx.corrections` holds corrected inputs (e.g. {"omega_rot": ...} for a late speed)
@@ -89,16 +89,18 @@ class OnlineEffects:
         gap = phi_rot / m.i_APA - x_r
         ddgap = (self._deriv("dgap", self._deriv("gap", gap, self.a_gap), self.a_gap)
                  if math.isfinite(gap) else 0.0)
-        v = {"t": t, "T_sen": Ts, "T_em": Te, "omega_rot": w, "phi_rot": phi_rot, "F_r": F, "x_r": x, "temp": temp,
-             "T_1m": Te + r * Ts, "u": u, "u_pos": max(u, 0.0), "u_neg": min(u, 0.0), "abs_omega": abs(w),
-             "abs_omega_slow": abs(w_slow), "abs_F": abs(F), "domega": dom, "ddomega": ddom, "ddgap": ddgap,
-             "dT_sen": self._deriv("T_sen", Ts), "dT_em": self._deriv("T_em", Te), "x_n": x / m.x_r_max,
-             "T_fs_ref": zs * self.params.lugre.sigma0, "theta": temp if math.isfinite(temp) else t}
-        v.update({k: float(signals[k]) for k in ("delta_sw", "omega_sw") if signals.get(k) is not None})
+        now = {"t": t, "T_sen": Ts, "T_em": Te, "omega_rot": w, "phi_rot": phi_rot, "F_r": F, "x_r": x,
+               "temp": temp, "T_1m": Te + r * Ts, "u": u, "u_pos": max(u, 0.0), "u_neg": min(u, 0.0),
+               "abs_omega": abs(w), "abs_omega_slow": abs(w_slow), "abs_F": abs(F), "domega": dom, "ddomega": ddom,
+               "ddgap": ddgap, "dT_sen": self._deriv("T_sen", Ts), "dT_em": self._deriv("T_em", Te),
+               "x_n": x / m.x_r_max, "T_fs_ref": zs * self.params.lugre.sigma0,
+               "theta": temp if math.isfinite(temp) else t}
+        # the other inputs an effect may use, as the tick has them (delta_sw, omega_sw)
+        now.update({k: float(signals[k]) for k in EFFECT_INPUTS if k not in now and signals.get(k) is not None})
         # the effects' formulas are array code: each signal as a 1-element array, one buffer per name
         # reused every tick (an allocation per signal and tick cost ~1 us each)
         sig: dict = {"dt": self.dt, "i_APA": m.i_APA, "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r}
-        for k, x1 in v.items():
+        for k, x1 in now.items():
             b = self._bufs.get(k)
             if b is None:
                 b = self._bufs[k] = np.empty(1)
