@@ -77,7 +77,8 @@ def test_units_suffixes_map_and_subset_export(tmp_path, capsys):
 BAD_CSV = [
     ("missing_t.csv", "T_sen,F_r\n1,2\n", r"line 1: no 't' column"),
     ("text_cell.csv", "t,T_sen,F_r\n0,1,2\n0.001,abc,2\n", r"line 3, column 'T_sen': 'abc' is not a number"),
-    ("empty_cell.csv", "t,T_sen\n0,1\n0.001,\n", r"line 3, column 'T_sen': '' is not a number"),
+    ("empty_cell.csv", "t,T_sen\n0,1\n0.001,\n",
+     r"line 3 \(data row 2\), column 'T_sen': empty cell \(--allow-nan accepts gaps as missing values\)"),
     ("nan.csv", "t,T_sen,F_r\n0,1,2\n\n0.001,1,nan\n", r"line 4, column 'F_r': nan is not a finite number"),
     ("inf.csv", "t,T_sen\n0,1\n0.001,-inf\n", r"line 3, column 'T_sen': -inf is not a finite number"),
     ("back_in_time.csv", "t,T_sen\n0,1\n0.002,1\n0.001,1\n", r"line 4: t = 0.001 is not after the previous t = 0.002"),

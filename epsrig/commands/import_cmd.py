@@ -1,4 +1,5 @@
-"""`epsrig import FILE.csv|.mf4|.mat [--out LOG.mcap] [--map NAME=SOURCE ...]`: lab data into a log."""
+"""`epsrig import FILE.csv[.gz|.bz2|.xz]|.mf4|.mat [--out LOG.mcap] [--map NAME=SOURCE ...]`: lab data
+into a log."""
 
 from __future__ import annotations
 
@@ -8,17 +9,19 @@ def add_parser(sub) -> None:
         "import", help="import CSV, MDF4 (.mf4) or MATLAB (.mat) data into a log",
         description="Imports a CSV file (header row of contract signal names, 't' required, optional "
         "unit suffix like 'F_r [N]' or a units row under the header; ';' with decimal comma; ISO "
-        "date-times as the time column), an MDF4 file (.mf4, via asammdf; channel groups at other rates "
+        "date-times as the time column; also compressed as .csv.gz, .csv.bz2 or .csv.xz, read as they are), an MDF4 file (.mf4, via asammdf; channel groups at other rates "
         "resampled onto the first contract signal's time base) or a MATLAB .mat file (via "
         "scipy.io; dSPACE X/Y exports too) into an epsrig MCAP log that every other command reads like a "
         "rig log. Columns that are not contract signals are kept as extra signals (with a warning). "
         "Nothing is written unless the whole file is valid. Prints the path of the log.")
-    p.add_argument("file", metavar="FILE", help="input .csv, .mf4 or .mat file")
-    p.add_argument("--out", metavar="LOG.mcap", help="output log (default: FILE with suffix .mcap)")
+    p.add_argument("file", metavar="FILE", help="input .csv (or .csv.gz, .csv.bz2, .csv.xz), .mf4 or .mat file")
+    p.add_argument("--out", metavar="LOG.mcap",
+                   help="output log (default: FILE with suffix .mcap; run.csv.gz gives run.mcap)")
     p.add_argument("--map", action="append", default=[], metavar="NAME=SOURCE",
                    help="use the file's channel SOURCE as signal NAME, e.g. --map T_sen=TorsionBarTrq "
                    "(repeatable)")
-    p.add_argument("--allow-nan", action="store_true", help="keep NaN cells (default: an error)")
+    p.add_argument("--allow-nan", action="store_true", help="keep NaN cells and read empty CSV cells as gaps (missing values); the time "
+                   "column must still be complete (default: an error naming the line and column)")
     p.add_argument("--decimal", choices=[".", ","], default=None,
                    help="CSV decimal separator (default: detected; ',' needs a ';' or tab separator)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output log")

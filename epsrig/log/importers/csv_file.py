@@ -7,6 +7,10 @@
   (``s;Nm;N`` or ``[s];[Nm];[N]``: a row with no number in it); both may be given if they agree.
 * Decimal comma (``0,5``) with a ``;`` or tab delimiter, detected from the first data rows or set
   with ``decimal=","`` (``epsrig import --decimal ,``).
+* Compressed files (``.csv.gz``, ``.csv.bz2``, ``.csv.xz``) are read as they are, with the same
+  detection.
+* Empty cells are gaps: missing values (NaN) with ``allow_nan``, else an error naming the line and
+  column.
 * Time as ISO 8601 date-times (``2026-12-17T10:15:00.125``, space instead of ``T``, a comma before
   the fraction, ``Z`` or an offset): ``t`` becomes seconds since the first stamp, which is kept as
   the time base's origin.  Without a ``t`` column, a first column of date-times is the time.
@@ -16,9 +20,12 @@ Values written as Python ``repr`` (or 17 significant digits) import bit for bit.
 
 from __future__ import annotations
 
+import bz2
 import csv
 import datetime as _dt
+import gzip
 import io
+import lzma
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,6 +41,9 @@ from epsrig.signals import SIGNALS
 _COMMA_NUMBER = re.compile(r"^\s*[+-]?(\d+,\d*|,\d+)([eE][+-]?\d+)?\s*$")
 _SNIFF_ROWS = 50  # data rows looked at to detect a decimal comma
 _US = _dt.timedelta(microseconds=1)
+# labs store long exports compressed; the file is read whole either way, so nothing else changes
+_OPENERS = {".gz": gzip.open, ".bz2": bz2.open, ".xz": lzma.open}
+COMPRESSED_SUFFIXES = tuple(_OPENERS)
 
 
 @dataclass
@@ -55,11 +65,18 @@ class _Table:
 
 
 def _read_lines(src: str, path: Path) -> list[str]:
+    opener = _OPENERS.get(Path(path).suffix.lower())
     try:
-        raw = Path(path).read_bytes()
+        if opener is None:
+            raw = Path(path).read_bytes()
+        else:
+            with opener(path, "rb") as f:
+                raw = f.read()
     except FileNotFoundError:
         raise EpsrigError(f"{src}: file not found") from None
-    except OSError as e:
+    except (EOFError, gzip.BadGzipFile, lzma.LZMAError) as e:
+        raise EpsrigError(f"{src}: not a complete {Path(path).suffix} file: {e}") from None
+    except OSError as e:  # bz2 reports a bad stream as OSError too
         raise EpsrigError(f"{src}: cannot read: {e.strerror or e}") from None
     try:
         return raw.decode("utf-8-sig").splitlines()
@@ -199,7 +216,7 @@ def read_csv(path: Path, maps: dict[str, str] | None = None, allow_nan: bool = F
         warnings.append(f"{src}: read with decimal comma (detected; --decimal . to read otherwise)")
     ti = seen["t"]
     data_lines = tab.lines[tab.data_start:]
-    arr, origin = _parse_numbers(tab, data_lines, names, ti)
+    arr, origin = _parse_numbers(tab, data_lines, names, ti, allow_nan)
     if arr.shape[0] == 0:
         raise EpsrigError(f"{src}: no data rows after the header")
     _check_finite(tab, data_lines, arr, names, ti, allow_nan)
@@ -253,11 +270,23 @@ def _line_of_row(data_lines: Sequence[str], first_line_index: int, row: int) -> 
     return first_line_index + len(data_lines)
 
 
-def _parse_numbers(tab: _Table, data_lines: list[str], names: list[str], ti: int
+def _gaps_as_nan(data_lines: list[str], delim: str) -> list[str]:
+    """The data rows with every empty cell (nothing, blanks or ``""`` between two delimiters)
+    written as ``nan``; blank lines stay blank (the parser skips them)."""
+    d = re.escape(delim)
+    blank = "[ ]*" if delim == "\t" else "[ \t]*"
+    gap = re.compile(rf"(^|{d})(?:{blank}|{blank}\"\"{blank})(?={d}|\r?$)")
+    return [gap.sub(r"\1nan", ln) if ln.strip() else ln for ln in data_lines]
+
+
+def _parse_numbers(tab: _Table, data_lines: list[str], names: list[str], ti: int, allow_nan: bool = False
                    ) -> tuple[np.ndarray, str]:
     """All data rows as a float64 (n, k) array (date-times in column ``ti`` as s since the first),
-    and the first date-time ('' without); a bad cell raises naming its line and column."""
+    and the first date-time ('' without); a bad cell raises naming its line and column.
+    ``allow_nan``: empty cells are gaps, read as NaN."""
     k = len(names)
+    if allow_nan:
+        data_lines = _gaps_as_nan(data_lines, tab.delim)
     body = "\n".join(data_lines)
     if not body.strip():
         return np.zeros((0, k)), ""
@@ -273,10 +302,10 @@ def _parse_numbers(tab: _Table, data_lines: list[str], names: list[str], ti: int
     if not tab.stamps:
         if arr is not None and arr.shape[1] == k:
             return arr, ""
-        _raise_bad_cell(tab, data_lines, names, ti)
+        _raise_bad_cell(tab, data_lines, names, ti, allow_nan)
     rows = [(i, _cells(ln, tab.delim)) for i, ln in enumerate(data_lines) if ln.strip()]
     if arr is None or any(len(c) != k for _i, c in rows) or arr.shape != (len(rows), k - 1):
-        _raise_bad_cell(tab, data_lines, names, ti)
+        _raise_bad_cell(tab, data_lines, names, ti, allow_nan)
     t, origin = _stamps(tab, rows, names[ti], ti)
     return np.insert(arr, ti, t, axis=1), origin
 
@@ -302,18 +331,23 @@ def _stamps(tab: _Table, rows: list[tuple[int, list[str]]], col: str, ti: int) -
     return out, rows[0][1][ti].strip()
 
 
-def _raise_bad_cell(tab: _Table, data_lines: list[str], names: list[str], ti: int) -> None:
+def _raise_bad_cell(tab: _Table, data_lines: list[str], names: list[str], ti: int, allow_nan: bool) -> None:
     """Find the first bad cell and say where it is."""
     k = len(names)
     comma = " (read with decimal comma)" if tab.decimal == "," else ""
+    row = 0
     for i, ln in enumerate(data_lines):
         if not ln.strip():
             continue
+        row += 1
         line = tab.data_start + i + 1
         cells = _cells(ln, tab.delim)
         if len(cells) != k:
             raise EpsrigError(f"{tab.src}: line {line}: {len(cells)} fields, the header has {k}")
         for j, c in enumerate(cells):
+            if not c.strip() and not allow_nan and not (tab.stamps and j == ti):
+                raise EpsrigError(f"{tab.src}: line {line} (data row {row}), column {names[j]!r}: empty cell "
+                                  "(--allow-nan accepts gaps as missing values)")
             if not (tab.stamps and j == ti) and not _is_number(c, tab.decimal):
                 raise EpsrigError(f"{tab.src}: line {line}, column {names[j]!r}: {c.strip()!r} is not "
                                   f"a number{comma}")

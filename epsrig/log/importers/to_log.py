@@ -12,10 +12,20 @@ import numpy as np
 
 from epsrig.errors import EpsrigError
 from epsrig.log.importers.columns import ImportResult, TimeBase, parse_maps
-from epsrig.log.importers.csv_file import read_csv
+from epsrig.log.importers.csv_file import COMPRESSED_SUFFIXES, read_csv
 from epsrig.log.importers.mat import read_mat
 from epsrig.log.importers.mdf import read_mdf
 from epsrig.log.writer import LogWriter
+
+_CSV = (".csv", ".txt", ".tsv")
+
+
+def _kind(path: Path) -> tuple[str, str]:
+    """(the file type's suffix, the compression suffix or ''): ``a.csv.gz`` -> (".csv", ".gz")."""
+    sfx = [s.lower() for s in path.suffixes]
+    if sfx and sfx[-1] in COMPRESSED_SUFFIXES:
+        return (sfx[-2] if len(sfx) > 1 else ""), sfx[-1]
+    return (sfx[-1] if sfx else ""), ""
 
 
 def write_log(out: Path, timebases: list[TimeBase], metadata: dict, force: bool = False) -> None:
@@ -43,12 +53,15 @@ def write_log(out: Path, timebases: list[TimeBase], metadata: dict, force: bool 
 
 def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, maps: Iterable[str] | None = None,
                 allow_nan: bool = False, force: bool = False, decimal: str | None = None) -> ImportResult:
-    """Import a .csv, .mf4/.mdf/.dat or .mat file into an epsrig log (default: same name, .mcap).
-    ``decimal`` ("." or ","; None detects it) applies to CSV files."""
+    """Import a .csv (also .csv.gz, .csv.bz2, .csv.xz), .mf4/.mdf/.dat or .mat file into an epsrig
+    log (default: same name without the compression suffix, .mcap). ``decimal`` ("." or ","; None detects it) applies to CSV files."""
     path = Path(path)
     mp = parse_maps(maps)
-    ext = path.suffix.lower()
-    if ext in (".csv", ".txt", ".tsv"):
+    ext, packed = _kind(path)
+    if packed and ext not in _CSV:
+        raise EpsrigError(f"{path}: compressed {ext or '(no type)'} file: only CSV is read compressed "
+                          f"(.csv{packed}); decompress it first")
+    if ext in _CSV:
         tb, warnings = read_csv(path, mp, allow_nan, decimal)
         tbs, fmt = [tb], "csv"
     elif decimal is not None:
@@ -60,12 +73,12 @@ def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, m
         tb, warnings = read_mat(path, mp, allow_nan)
         tbs, fmt = [tb], "mat"
     else:
-        raise EpsrigError(f"{path}: unknown file type {ext or '(none)'!r} (expected .csv, .mf4 or .mat)")
+        raise EpsrigError(f"{path}: unknown file type {ext or '(none)'!r} (expected .csv, .csv.gz, .csv.bz2, .csv.xz, .mf4 or .mat)")
     unused = [s for s in mp if not any(c.source == s or c.source.startswith(s + " ") for tb in tbs
                                        for c in tb.columns) and mp[s] != "t"]
     if unused:
         warnings.append(f"{path}: --map source(s) not found in the file: {', '.join(unused)}")
-    out = Path(out) if out else path.with_suffix(".mcap")
+    out = Path(out) if out else path.with_name(path.name[: len(path.name) - len(packed)]).with_suffix(".mcap")
     if out.resolve() == path.resolve():
         raise EpsrigError(f"{out}: the output would overwrite the input")
     meta = {"procedure": "import", "source_file": str(path), "source_format": fmt,
