@@ -53,6 +53,7 @@ def add_parser(sub) -> None:
     pf.add_argument("--no-torque-gain", dest="torque_gain", action="store_false",
                     help="report the motor torque-gain error (preloads of both signs) but do not write it "
                     "as mechanics.T_em_gain: the friction fit then absorbs it")
+    _force(pf)
     pf.set_defaults(func=_friction)
 
     pl = fsub.add_parser("lugre", help="LuGre sigma0, sigma1_0, omega_sigma1 from dynamic logs",
@@ -62,6 +63,7 @@ def add_parser(sub) -> None:
     _common(pl, params_required=True)
     pl.add_argument("--fit", default="sigma0,sigma1_0,omega_sigma1",
                     help="comma-separated LuGre parameters to fit (default: all three)")
+    _force(pl)
     pl.set_defaults(func=_lugre)
 
     pq = fsub.add_parser("frf", help="plant frequency response (H1, coherence) and J_1m",
@@ -76,6 +78,13 @@ def add_parser(sub) -> None:
         return 2
 
     p.set_defaults(func=_no_what)
+
+
+def _force(p) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="pool logs that the checks say come from different units (metadata, or for friction "
+                   "a per-log eq. (3) fit outside the others' intervals): warn instead of stop; faulted and "
+                   "unsuitable logs are left out all the same")
 
 
 def _common(p, params_required: bool = False) -> None:
@@ -140,6 +149,12 @@ def write_params(path: str | Path, doc: dict) -> Path:
     return path
 
 
+def _warn(msg: str) -> None:
+    from epsrig.cli import say
+
+    say(f"epsrig: warning: {msg}")
+
+
 def _note(notes: list[str], msg: str, quiet: bool = False) -> None:
     notes.append(msg)
     if not quiet:
@@ -177,19 +192,31 @@ def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = Fals
 
 
 def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain: bool = True,
-                      four_quadrant: bool = True) -> dict:
+                      four_quadrant: bool = True, pool_check: str | None = None) -> dict:
     """The pooled friction fit: windows, torque-gain error, eq. (3) fit, static map (4Q with both load
     signs). Returns a context dict with the JSON document (`doc`), the params-file dict
     (`params_doc`) and the pieces (for reports and for effect fits: `windows`, `fit`, `map`,
     `dynamic`, `params`). `torque_gain` false: g is reported, not written (nor corrected for);
-    `four_quadrant` false: the 2Q map whatever the load signs."""
+    `four_quadrant` false: the 2Q map whatever the load signs. `pool_check` "stop" or "warn": the
+    logs are checked to come from one unit first (`identification.pooling`; None: not checked)."""
     from identification.linear_fit import fit_linear
     from identification.static_map import both_load_signs, build_static_map, fit_quadrants
     from identification.torque_gain import corrected, fit_torque_gain
 
     mech = params.mechanics
     notes: list[str] = []
+    agreement = None
+    if pool_check and len(paths) > 1:
+        from identification import pooling
+
+        _, screened, facts = pooling.screen(paths, "static")
+        for n in screened:
+            _note(notes, n, quiet)
+        pooling.enforce(pooling.metadata_mismatch(facts), pool_check == "warn", _warn)
     windows, info, dynamic = collect_windows(paths, mech, notes, quiet)
+    if pool_check and len(paths) > 1:
+        agreement = pooling.static_agreement(windows, paths)
+        pooling.enforce(agreement.message, pool_check == "warn", _warn)
     if not windows:
         n_rej = sum(sum(i["rejected"].values()) for i in info)
         why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
@@ -218,6 +245,8 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain
            "metrics": fit.metrics(), "n_windows": len(windows), "logs": info,
            "dynamic_logs": [str(d) for d in dynamic], "map": "4Q" if qfit else "2Q",
            "torque_gain_error": tg, "notes": notes}
+    if agreement is not None:
+        doc["pooling"] = agreement.to_dict()
     if qfit:
         notes += qfit.notes
         doc["quadrants"] = {"params": qfit.quadrants, "ci95": qfit.ci95, "n_windows": qfit.n}
@@ -250,15 +279,19 @@ def _friction(args) -> int:
     if args.per_log:
         return _friction_per_log(args, params)
     ctx = fit_friction_logs(args.logs, params, quiet=args.json, torque_gain=args.torque_gain,
-                            four_quadrant=args.map_kind == "auto")
+                            four_quadrant=args.map_kind == "auto", pool_check="warn" if args.force else "stop")
     doc, params_doc = ctx["doc"], ctx["params_doc"]
     if args.with_effects:  # eq. (3) refitted jointly with model effects, then LuGre again (_fit_effects.py)
         from epsrig.commands._fit_effects import refit_with
+        from identification.pooling import screen
 
-        eff_doc, params_doc, more = refit_with(params, params_doc, args.logs, args.with_effects, args.effect_file,
+        logs, left, _ = screen(args.logs, "compare")  # a faulted run's samples after the fault are no data
+        for n in left if not args.json else ():
+            say(f"note: {n} (of the joint fit with the effects)")
+        eff_doc, params_doc, more = refit_with(params, params_doc, logs, args.with_effects, args.effect_file,
                                                keep_lugre=args.keep_lugre)
         doc = {**doc, "static_fit": {k: doc[k] for k in ("params", "ci95", "rmse")}, **eff_doc,
-               "notes": [*doc["notes"], *more]}
+               "notes": [*doc["notes"], *left, *more]}
     if args.out:
         write_params(args.out, params_doc)
         doc["out"] = str(args.out)
@@ -279,6 +312,10 @@ def _print_friction(doc: dict, say) -> None:
         rej = ", ".join(f"{v} {k}" for k, v in sorted(i["rejected"].items()))
         say(f"{i['log']}: {i['windows']} windows from {i['source']}" + (f"; rejected: {rej}" if rej else ""))
     say(f"eq. (3) from {doc['n_windows']} windows, rmse {doc['rmse']:.4g} Nm")
+    tested = [r for r in (doc.get("pooling") or {}).get("logs", []) if r.get("tested")]
+    if tested and not doc["pooling"]["disagreeing"]:
+        say(f"one unit: each log's eq. (3) within the other logs' intervals (Wald test, smallest p "
+            f"{min(r['p'] for r in tested):.2g}, level {doc['pooling']['level']:g})")
     searched = doc.get("searched", {})
     for k, v in doc["params"].items():
         unit = units.get(k[:2], "") if "." not in k else ""
