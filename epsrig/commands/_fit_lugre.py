@@ -68,13 +68,15 @@ def fit_lugre_logs(paths: list[str], params, names) -> LugreResult:
 
 def run(args) -> int:
     from epsrig.cli import emit_json, say
+    from identification.pooling import check_pool
 
     params = base_params(args.params)
-    res = fit_lugre_logs(args.logs, params, [n.strip() for n in args.fit.split(",") if n.strip()])
+    paths, left_out = check_pool(args.logs, "lugre", args.force, say, params)  # one unit, sliding, no fault
+    res = fit_lugre_logs(paths, params, [n.strip() for n in args.fit.split(",") if n.strip()])
     fit = res.fit
     doc = {"params": fit.params, "ci95": fit.ci95, "rmse": fit.rmse, "rmse_start": fit.rmse_start,
            "fixed": fit.fixed, "n_samples": fit.n, "tau_int": fit.tau_int, "nfev": fit.nfev,
-           **res.est_doc, "notes": res.notes}
+           **res.est_doc, "notes": res.notes, "left_out": left_out}
     if args.out:
         write_params(args.out, res.update_doc(params_doc_of(params)))
         doc["out"] = str(args.out)
