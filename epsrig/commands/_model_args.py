@@ -20,4 +20,7 @@ def add_model_args(p) -> None:
     p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
                    help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--force", action="store_true",
+                   help="pool logs whose metadata name different units: warn instead of stop (faulted runs "
+                   "are left out all the same)")
 

@@ -21,9 +21,12 @@ def handler(args) -> int:
     from epsrig.config import resolve
     from estimator.params import load_params
     from identification import compare as C
+    from identification.pooling import check_pool
 
     plist = [(str(resolve(p)), load_params(p)) for p in args.params]
-    doc = C.compare(args.logs, plist, ecu_delay=args.ecu_delay)
+    logs, left_out = check_pool(args.logs, "compare", args.force, say)  # one unit, no faulted run
+    doc = C.compare(logs, plist, ecu_delay=args.ecu_delay)
+    doc["left_out"] = left_out
     if args.report:
         say(f"report: {C.write_report(doc, args.report)}")
     if args.json:

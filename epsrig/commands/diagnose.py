@@ -26,10 +26,13 @@ def handler(args) -> int:
     from estimator.params import load_params
     from identification import effect_fit, experiment_design
     from identification.diagnose import diagnose
+    from identification.pooling import check_pool
 
     params = load_params(args.params)
-    logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in args.logs]
+    paths, left_out = check_pool(args.logs, "diagnose", args.force, say)  # one unit, no faulted run
+    logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in paths]
     doc = diagnose(logs, params, effect_files=args.effect_file)
+    doc["left_out"] = left_out
     doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file, rig=args.rig))
     if args.report:
         from identification.diagnose import write_report
