@@ -1,5 +1,5 @@
-"""`epsrig effects [--effect-file F.py ...] [--json]`: the library of model effects;
-`epsrig effects new NAME --from SIGNAL [--out FILE.py]`: a user effect file for one signal."""
+"""`epsrig effects [list] [--effect-file FILE ...] [--json]`: the library of model effects;
+`epsrig effects new NAME --from SIGNAL [--out FILE]`: a user effect file for one signal."""
 
 from __future__ import annotations
 
@@ -64,39 +64,57 @@ def effect_file_text(name: str, source: str) -> str:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("effects", help="list the model effects that can be added to the friction/plant model",
-                       description="List the effect library: built-in physical terms and user-defined ones "
-                                   "(--effect-file) with their equation and parameters. `effects new NAME "
-                                   "--from SIGNAL` writes a user effect file for a signal diagnose pointed at.")
-    p.add_argument("action", nargs="?", choices=["list", "new"], default="list",
-                   help="list (default) or new: write a user effect file")
-    p.add_argument("name", nargs="?", help="new: the effect's name (letters, digits, _)")
-    p.add_argument("--from", dest="source", metavar="SIGNAL",
-                   help="new: the signal, e.g. F_r, |F_r| or sign(F_r) (as diagnose ranks them)")
-    p.add_argument("--out", metavar="FILE.py", help="new: where to write (default NAME.py)")
-    p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
-                   help="also load user-defined effects from this Python file (repeatable)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
-    p.set_defaults(func=handler)
+    import argparse
+
+    p = sub.add_parser("effects", help="the model effects that can be added to the friction/plant model",
+                       description="The effect library: built-in physical terms and user-defined ones "
+                                   "(--effect-file) with their equation and parameters (`effects list`, also "
+                                   "what `epsrig effects` alone prints), and `effects new NAME --from SIGNAL`, "
+                                   "which writes a user effect file for a signal diagnose pointed at.")
+    _list_args(p, default=False)
+    esub = p.add_subparsers(title="action", metavar="ACTION", parser_class=type(p))
+    pl = esub.add_parser("list", help="list the effects with their equation and parameters (the default)",
+                         description="Every effect of the library (and of --effect-file) with its physics, "
+                                     "equation and parameters (unit, typical value, fixed/linear/searched).")
+    _list_args(pl, default=argparse.SUPPRESS)  # given after `list` or before it: either counts
+    pn = esub.add_parser("new", help="write a user effect file for one signal",
+                         description="Write NAME.py: an effect whose friction term is linear in one signal "
+                                     "(or its magnitude or sign), ready for `diagnose --effect-file`.")
+    pn.add_argument("name", metavar="NAME", help="the effect's name (letters, digits, _)")
+    pn.add_argument("--from", dest="source", metavar="SIGNAL", required=True,
+                    help="the signal, e.g. F_r, |F_r| or sign(F_r) (as diagnose ranks them)")
+    pn.add_argument("--out", metavar="FILE", help="the Python file to write (default NAME.py)")
+    pn.set_defaults(func=_new)
+    p.set_defaults(func=_list)
 
 
-def handler(args) -> int:
-    from epsrig.cli import emit_json, say
+def _list_args(p, default) -> None:
+    p.add_argument("--effect-file", action="append", default=[] if default is False else default,
+                   metavar="FILE", help="also load user-defined effects from this Python file (repeatable)")
+    p.add_argument("--json", action="store_true", default=default,
+                   help="the library as one JSON document on stdout")
+
+
+def _new(args) -> int:
+    from pathlib import Path
+
+    from epsrig.cli import say
     from epsrig.errors import EpsrigError
     from estimator.effects import library
 
-    if args.action == "new":
-        from pathlib import Path
+    out = Path(args.out or f"{args.name}.py")
+    if out.exists():
+        raise EpsrigError(f"effects new: {out} exists (choose another --out)")
+    out.write_text(effect_file_text(args.name, args.source))
+    library([str(out)])  # it must load
+    say(f"wrote {out}: epsrig diagnose LOG... --params PARAMS --effect-file {out}")
+    return 0
 
-        if not args.name or not args.source:
-            raise EpsrigError("effects new: give NAME and --from SIGNAL")
-        out = Path(args.out or f"{args.name}.py")
-        if out.exists():
-            raise EpsrigError(f"effects new: {out} exists (choose another --out)")
-        out.write_text(effect_file_text(args.name, args.source))
-        library([str(out)])  # it must load
-        say(f"wrote {out}: epsrig diagnose LOGS --params P --effect-file {out}")
-        return 0
+
+def _list(args) -> int:
+    from epsrig.cli import emit_json, say
+    from estimator.effects import library
+
     lib = library(args.effect_file)
     if args.json:
         emit_json({"effects": [e.describe() for e in lib.values()]})
