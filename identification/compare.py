@@ -6,9 +6,13 @@ For each log and each params file:
     balance, eq. (1d): T_f,meas = T_1m - F_r/i_APA - J_1m domega_rot/dt;
   * rack force: the offline estimator (paper Fig. 8, with the effects) F_r_hat against F_r.
 Metrics: RMSE, NRMSE fit % as MATLAB `compare` (100 (1 - |y - y_hat| / |y - mean(y)|)), max error.
-Where it fails: the error sliced by regime, each slice's share of the total squared error, the worst
-time windows; residual whiteness (autocorrelation with its 99 % band +-2.576/sqrt(N)) and the
-cross-correlation with each input, as MATLAB `resid`. Evaluation is on blocks of BLOCK samples
+Where it fails: the error sliced by regime, each slice's share of the total squared error with a
+family-wise p-value against circularly shifted residuals (`residual_null`: what any residual shows by
+chance), the worst time windows; the residual's autocorrelation (99 % band +-2.576/sqrt(N), the
+share of it its own past predicts) and its prewhitened cross-correlation with each input, as MATLAB
+`resid`. A rotor-angle phase slice is made only for an order known beforehand (a
+`rotor_angle_ripple` effect in the params) or for a searched order whose share beats the search on
+shifted residuals (p < ANGLE_P). Evaluation is on blocks of BLOCK samples
 (block means: a zero-phase low-pass that removes sensor noise) of valid samples (no missing signal,
 away from the end stops).
 """
@@ -25,9 +29,14 @@ from estimator.effects import apply_effect_params, estimate_with_effects, model_
 
 from .effect_data import BLOCK, LogData, prepare_log
 from .measured import ECU_DELAY, measured_friction
+from .residual_null import angle_order, predictable_share, prewhitened, slice_p_values
 
 Z99 = 2.576
 CCF_INPUTS = ("T_sen", "T_em", "omega_rot", "F_r", "x_r", "temp")
+#: family-wise level at which a slice counts as "where it fails" and a searched rotor-angle order
+#: gets its phase slices (1 % keeps a clean log's report free of chance findings in 99 of 100 logs)
+SLICE_P = 0.01
+ANGLE_P = 0.01
 
 
 def metrics(y: np.ndarray, yhat: np.ndarray) -> dict:
@@ -138,18 +147,26 @@ def regimes(b: dict, procedure: str = "") -> list[tuple[str, str, np.ndarray]]:
 
 
 def slice_table(e: np.ndarray, regs) -> list[dict]:
+    """One row per non-empty slice: its error, share of the squared error and of the time, and `p`,
+    the family-wise shift p-value of its concentration (`residual_null.slice_p_values`)."""
     e = np.nan_to_num(np.asarray(e, float))
     tot = float(e @ e) or 1.0
+    regs = [r for r in regs if int(r[2].sum())]
+    p = slice_p_values(e, [m for _, _, m in regs])
     rows = []
-    for fam, lab, m in regs:
+    for (fam, lab, m), pk in zip(regs, p, strict=True):
         n = int(m.sum())
-        if not n:
-            continue
         em = e[m]
         rows.append({"regime": fam, "slice": lab, "n": n, "fraction_of_time": n / len(e),
                      "rmse": float(np.sqrt(np.mean(em * em))), "bias": float(em.mean()),
-                     "share": float(em @ em) / tot})
+                     "share": float(em @ em) / tot, "p": float(pk)})
     return rows
+
+
+def failing_slices(rows: list[dict], k: int = 5) -> list[dict]:
+    """The slices where the model fails beyond chance (p < SLICE_P), most concentrated first."""
+    hot = [r for r in rows if r["p"] < SLICE_P and r["share"] > r["fraction_of_time"]]
+    return sorted(hot, key=lambda r: -r["share"] / max(r["fraction_of_time"], 1e-9))[:k]
 
 
 def worst_windows(t: np.ndarray, e: np.ndarray, win: float = 1.0, k: int = 5) -> list[dict]:
@@ -192,19 +209,27 @@ def ccf(e: np.ndarray, x: np.ndarray, maxlag: int) -> np.ndarray:
 
 
 def whiteness(e: np.ndarray, inputs: dict[str, np.ndarray], maxlag: int = 40) -> dict:
+    """Residual autocorrelation and cross-correlation with each input.
+
+    The ACF band +-2.576/sqrt(N) is the 99 % band of white noise; `predictable` says how much of the
+    residual its own past predicts, which is what "not white" costs. Each CCF is of the prewhitened
+    pair (`residual_null.prewhitened`): only then is the same band valid for an autocorrelated input."""
     maxlag = max(1, min(maxlag, len(e) // 2))  # a lag needs overlapping samples (short records)
     n = int(np.isfinite(e).sum())
     band = Z99 / math.sqrt(max(n, 1))
     a = acf(e, maxlag)
     out = {"band99": band, "lags": maxlag, "acf": a.tolist(),
            "acf_outside": float(np.mean(np.abs(a[1:]) > band)), "white": bool(np.mean(np.abs(a[1:]) > band) <= 0.05),
-           "ccf": {}}
+           "predictable": predictable_share(e), "ccf": {}}
     for k, x in inputs.items():
         if x is None or not np.all(np.isfinite(x)) or np.ptp(x) == 0:
             continue
-        c = ccf(e, x, maxlag)
-        out["ccf"][k] = {"ccf": c.tolist(), "max_abs": float(np.max(np.abs(c))),
-                         "outside": float(np.mean(np.abs(c) > band))}
+        ef, xf = prewhitened(np.nan_to_num(e), x)
+        lag = max(1, min(maxlag, len(ef) // 2))
+        c = ccf(ef, xf, lag)
+        bk = Z99 / math.sqrt(max(len(ef), 1))
+        out["ccf"][k] = {"ccf": c.tolist(), "max_abs": float(np.max(np.abs(c))), "lags": lag,
+                         "band99": bk, "outside": float(np.mean(np.abs(c) > bk)), "prewhitened": True}
     return out
 
 
@@ -225,6 +250,29 @@ def model_friction(lg: LogData, params) -> tuple[np.ndarray, np.ndarray]:
     T_extra = model_terms(params, sig)
     meas = measured_friction(sig, p2.mechanics)
     return T_lugre + T_extra, meas
+
+
+def _angle_slices(b: dict, e_f: np.ndarray, params) -> dict | None:
+    """Sets b["phi_order"] / b["phi_phase"] for the rotor-angle slices when an order is known from
+    the params or a searched one beats chance; returns what was found (None: no rotor angle)."""
+    if "phi_rot" not in b or len(e_f) <= 20:
+        return None
+    known = [float(fx.params["order"]) for fx in params.effects
+             if fx.name == "rotor_angle_ripple" and "order" in fx.params]
+    w, F = b["omega_rot"], b["F_r"]
+    basis = np.column_stack([np.ones_like(w), np.sign(w), w, F, np.sign(w) * np.abs(F)])
+    found = angle_order(b["phi_rot"], e_f, basis)
+    doc = {"order": found.order, "share": found.share, "p": found.p, "searched": f"1..{found.max_order}",
+           "slices_order": None, "from": None}
+    if known:
+        doc["slices_order"], doc["from"] = known[0], "params"
+    elif found.p < ANGLE_P:
+        doc["slices_order"], doc["from"] = found.order, "search"
+    if doc["slices_order"] is not None:
+        n = doc["slices_order"]
+        b["phi_order"] = int(n) if float(n).is_integer() else n
+        b["phi_phase"] = np.mod(n * b["phi_rot"], 2 * np.pi)
+    return doc
 
 
 def compare_one(lg: LogData, params, label: str = "") -> dict:
@@ -254,10 +302,7 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
         b["temp"] = agg(sig["temp"])
     if "sine" in lg.procedure or "sweep" in lg.procedure:
         b["freq"] = agg(sweep_frequency(sig["t"], np.nan_to_num(F)))
-    if len(e_f) > 20:
-        n_ord, _ = best_angle_order(b["phi_rot"], e_f - e_f.mean())
-        b["phi_order"] = n_ord
-        b["phi_phase"] = np.mod(n_ord * b["phi_rot"], 2 * np.pi)
+    angle = _angle_slices(b, e_f, params)
     regs = regimes(b, lg.procedure)
     inputs = {k: b.get(k) if k in b else (agg(sig[k]) if k in sig else None) for k in CCF_INPUTS}
     return {
@@ -268,6 +313,7 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
         "slices": {"friction": slice_table(e_f, regs), "rack_force": slice_table(e_F, regs)},
         "worst_windows": {"friction": worst_windows(b["t"], e_f), "rack_force": worst_windows(b["t"], e_F)},
         "whiteness": {"friction": whiteness(e_f, inputs), "rack_force": whiteness(e_F, inputs)},
+        "rotor_angle": angle,
         "_series": {"t": b["t"], "T_f_meas": fr_meas, "T_f_model": fr_mod, "F_r": agg(F), "F_r_hat": agg(F_hat),
                     "signals": {k: v for k, v in b.items() if isinstance(v, np.ndarray)}},
     }

@@ -38,12 +38,18 @@ def handler(args) -> int:
             f"{r['rack_force_rmse']:9.1f} {r['rack_force_fit_pct']:7.1f} {r['rack_force_max_abs']:8.1f}")
     for L in doc["logs"]:
         m = L["models"][0]
-        top = sorted(m["slices"]["friction"], key=lambda s: -s["share"] / max(s["fraction_of_time"], 1e-9))[:5]
+        top = C.failing_slices(m["slices"]["friction"])
         say(f"\n{L['log']}: where the friction model fails ({m['params']})")
         for s in top:
             say(f"  {s['regime']:28s} {s['slice']:22s} rmse {s['rmse']:.4f} Nm  {100 * s['share']:5.1f} % of error "
-                f"in {100 * s['fraction_of_time']:5.1f} % of time")
+                f"in {100 * s['fraction_of_time']:5.1f} % of time  (p {s['p']:.3f})")
+        if not top:
+            say(f"  no regime stands out beyond what a time-shifted residual shows (p >= {C.SLICE_P})")
+        a = m["rotor_angle"]
+        if a and a["from"] != "params":
+            say(f"  rotor angle: best order {a['order']} of {a['searched']} explains {100 * a['share']:.1f} % "
+                f"(p {a['p']:.3f} with the search{'' if a['from'] else '; no phase slices'})")
         w = m["whiteness"]["friction"]
-        say(f"  residual ACF: {100 * w['acf_outside']:.0f} % of lags outside the 99 % band "
-            f"({'white' if w['white'] else 'not white'})")
+        say(f"  residual ACF: {100 * w['acf_outside']:.0f} % of lags outside the 99 % band; its own past "
+            f"predicts {100 * w['predictable']:.0f} % of it")
     return 0
