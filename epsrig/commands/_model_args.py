@@ -14,12 +14,12 @@ ECU_DELAY_HELP_DEFAULT = 0.002
 def add_model_args(p) -> None:
     """The LOG positional and --report, --ecu-delay, --json, after the command's own options
     (the order of the help text)."""
-    p.add_argument("logs", nargs="+", metavar="LOG")
+    p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log(s) of one unit, pooled")
     p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
     # not given: None, which prepare_log / compare resolve to identification.measured.ECU_DELAY
     p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
                    help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="the result as one JSON document on stdout")
     p.add_argument("--force", action="store_true",
                    help="pool logs whose metadata name different units: warn instead of stop (faulted runs "
                    "are left out all the same)")

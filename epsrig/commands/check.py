@@ -17,10 +17,10 @@ problem on stderr (the report itself on stderr, or as JSON on stdout with --json
 def add_parser(sub) -> None:
     p = sub.add_parser("check", help="check which devices of the rig answer, and how well (changes no output)",
                        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--rig", default="sim", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    p.add_argument("--rig", default="sim", metavar="RIG", help="rig config: 'sim' (default), 'lab' or a TOML file")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds of rig time to listen (default 0.5)")
-    p.add_argument("--seed", type=int, default=0, help="simulated rig: noise seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="simulated rig: noise seed (default 0)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a rig config key, e.g. --set linear_motor.node_id=4")
     p.add_argument("--fault", dest="faults", action="append", default=[], metavar="KIND@SECONDS",

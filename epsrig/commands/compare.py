@@ -10,8 +10,8 @@ def add_parser(sub) -> None:
                        description="Friction model vs friction measured through the torque balance (eq. 1d) "
                                    "and estimated vs measured rack force, sliced by regime, with residual "
                                    "whiteness. Two --params files: before/after side by side.")
-    p.add_argument("--params", action="append", required=True, metavar="PARAMS.toml",
-                   help="params file (repeat once for before/after)")
+    p.add_argument("--params", action="append", required=True, metavar="PARAMS",
+                   help="EPS params file (required; give it twice for a before/after pair)")
     add_model_args(p)
     p.set_defaults(func=handler)
 

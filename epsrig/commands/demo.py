@@ -20,8 +20,9 @@ def add_parser(sub) -> None:
                        description="`epsrig investigate --quick --yes` on the simulated rig with a hidden "
                                    "effect that is revealed at the end.")
     p.add_argument("--out", metavar="DIR", help="folder for logs, params files and reports (default logs/demo-<time>)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the effect draw and of the rig")
-    p.add_argument("--effect", default=None, help=f"hide this effect instead of a random one of {', '.join(DEMO_EFFECTS)}")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="seed of the effect draw and of the rig (default: drawn at random)")
+    p.add_argument("--effect", default=None, metavar="EFFECT", help=f"hide this effect instead of a random one of {', '.join(DEMO_EFFECTS)}")
     p.add_argument("--no-live", action="store_true", help="no rerun live view")
     p.add_argument("--rig", choices=("sim-direct", "sim"), default="sim-direct",
                    help="simulated rig: 'sim-direct' (default: signal level, the same signals many times "

@@ -13,10 +13,11 @@ def add_parser(sub) -> None:
                                    "name the effects to add by forward selection (with a pair stage for two "
                                    "effects that hide each other), or 'none'; "
                                    "with 'none', rank the signals that explain what is left.")
-    p.add_argument("--params", required=True, metavar="PARAMS.toml")
-    p.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
+    p.add_argument("--params", required=True, metavar="PARAMS",
+                   help="EPS params file of the baseline model (required; e.g. from `epsrig fit friction`)")
+    p.add_argument("--effect-file", action="append", default=[], metavar="FILE",
                    help="user-defined effects to include as candidates (repeatable)")
-    p.add_argument("--rig", default="sim", help="rig named in the suggested `epsrig run` lines (default sim)")
+    p.add_argument("--rig", default="sim", metavar="RIG", help="rig named in the suggested `epsrig run` lines (default sim)")
     add_model_args(p)
     p.set_defaults(func=handler)
 

@@ -39,10 +39,10 @@ def add_parser(sub) -> None:
     _common(pf)
     pf.add_argument("--per-log", action="store_true",
                     help="fit each log on its own (in parallel over the cores) and print a table")
-    pf.add_argument("--jobs", type=int, default=0, help="worker processes for --per-log (0: all cores)")
+    pf.add_argument("--jobs", type=int, default=0, metavar="N", help="worker processes for --per-log (0: all cores)")
     pf.add_argument("--with", dest="with_effects", action="append", default=[], metavar="EFFECT",
                     help="add a model effect (see `epsrig effects`), fitted jointly with eq. (3); repeatable")
-    pf.add_argument("--effect-file", action="append", default=[], metavar="FILE.py",
+    pf.add_argument("--effect-file", action="append", default=[], metavar="FILE",
                     help="user-defined effects for --with (repeatable)")
     pf.add_argument("--keep-lugre", action="store_true",
                     help="with --with: keep the LuGre parameters and estimator settings of --params (default: "
@@ -61,7 +61,7 @@ def add_parser(sub) -> None:
                          "over the estimator's compiled friction model, on sine-sweep or presliding logs; "
                          "the static part comes from --params.")
     _common(pl, params_required=True)
-    pl.add_argument("--fit", default="sigma0,sigma1_0,omega_sigma1",
+    pl.add_argument("--fit", default="sigma0,sigma1_0,omega_sigma1", metavar="NAMES",
                     help="comma-separated LuGre parameters to fit (default: all three)")
     _force(pl)
     pl.set_defaults(func=_lugre)
@@ -70,7 +70,8 @@ def add_parser(sub) -> None:
                          description="Frequency response of freq-response logs (H1 estimate and "
                          "coherence), compared with the 1-mass and 2-mass models, and a fit of J_1m.")
     _common(pq)
-    pq.add_argument("--coh-min", type=float, default=0.9, help="coherence threshold for the J_1m fit")
+    pq.add_argument("--coh-min", type=float, default=0.9, metavar="COH",
+                    help="least coherence of the frequencies the J_1m fit uses (default 0.9)")
     pq.set_defaults(func=_frf)
 
     def _no_what(args) -> int:
@@ -89,11 +90,13 @@ def _force(p) -> None:
 
 def _common(p, params_required: bool = False) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log(s); several logs of one unit are pooled")
-    p.add_argument("--params", required=params_required, metavar="P",
-                   help="params file to start from (default config/eps.toml)")
-    p.add_argument("--out", metavar="PARAMS.toml", help="write the fitted params file here")
+    p.add_argument("--params", required=params_required, metavar="PARAMS",
+                   help="EPS params file to start from " + (
+                       "(required: the static friction comes from it, e.g. from `epsrig fit friction`)"
+                       if params_required else "(default: eps.toml of the config, the paper's values)"))
+    p.add_argument("--out", metavar="PARAMS", help="write the fitted params file here")
     p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--json", action="store_true", help="the result as one JSON document on stdout")
 
 
 # ---------------------------------------------------------------------------------------------------

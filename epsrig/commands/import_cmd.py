@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
         "rig log. Columns that are not contract signals are kept as extra signals (with a warning). "
         "Nothing is written unless the whole file is valid. Prints the path of the log.")
     p.add_argument("file", metavar="FILE", help="input .csv (or .csv.gz, .csv.bz2, .csv.xz), .mf4 or .mat file")
-    p.add_argument("--out", metavar="LOG.mcap",
+    p.add_argument("--out", metavar="LOG",
                    help="output log (default: FILE with suffix .mcap; run.csv.gz gives run.mcap)")
     p.add_argument("--map", action="append", default=[], metavar="NAME=SOURCE",
                    help="use the file's channel SOURCE as signal NAME, e.g. --map T_sen=TorsionBarTrq "

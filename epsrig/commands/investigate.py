@@ -29,10 +29,10 @@ def add_parser(sub) -> None:
                                    "diagnose, the suggested experiments (asked before each on a real rig "
                                    "unless --yes), diagnose of all logs, refit with the named effects, "
                                    "validation on a fresh sine sweep, one HTML report.")
-    p.add_argument("--rig", default="sim", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    p.add_argument("--rig", default="sim", metavar="RIG", help="rig config: 'sim' (default), 'lab' or a TOML file")
     p.add_argument("--out", metavar="DIR", help="folder for logs, params files and the report "
                    "(default logs/investigate-<time>)")
-    p.add_argument("--seed", type=int, default=0, help="simulated rig seed of the first run (each run adds 1)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="simulated rig seed of the first run (each run adds 1)")
     p.add_argument("--quick", action="store_true", help="short procedure settings (simulated rig)")
     p.add_argument("--yes", action="store_true", help="run the suggested experiments without asking")
     p.add_argument("--max-experiments", type=int, default=4, metavar="N",

@@ -22,13 +22,14 @@ and the exit code is non-zero (3 fault, 130 SIGINT, 143 SIGTERM) with a one-line
 def add_parser(sub) -> None:
     p = sub.add_parser("run", help="run a procedure on the rig (simulated or real), log to MCAP",
                        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("procedure", metavar="PROCEDURE", help="preload-id, sine-sweep, step, freq-response, "
-                   "torque-injection")
-    p.add_argument("--rig", default="sim", help="rig config: 'sim' (default), 'lab' or a TOML file")
-    p.add_argument("--params", default=None, metavar="P",
-                   help="EPS params file for the online estimator (default config/eps.toml)")
+    p.add_argument("procedure", metavar="PROCEDURE",
+                   help="a procedure that `epsrig procedures` lists, e.g. preload-id or sine-sweep")
+    p.add_argument("--rig", default="sim", metavar="RIG", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    p.add_argument("--params", default=None, metavar="PARAMS",
+                   help="EPS params file for the online estimator (default: eps.toml of the config, the "
+                   "paper's values)")
     p.add_argument("--out", default=None, metavar="DIR", help="folder for the log (default logs/)")
-    p.add_argument("--log", default=None, metavar="FILE.mcap", help="exact log path (overrides --out)")
+    p.add_argument("--log", default=None, metavar="LOG", help="exact log path (overrides --out)")
     p.add_argument("--realtime", action="store_true", help="run the simulated rig on the wall clock")
     p.add_argument("--rt-priority", type=int, default=20, metavar="N",
                    help="SCHED_FIFO priority of the tick loop in realtime runs (default 20; 0 = off; "
@@ -40,7 +41,9 @@ def add_parser(sub) -> None:
                    "duration; touches no bus")
     p.add_argument("--json", action="store_true", help="with --dry-run: the plan as JSON; else a JSON "
                    "summary of the run (path, exit reason, results) on stdout instead of the path")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="change a procedure parameter for this run (seed=3, t_pre=\"500 ms\"); rig.KEY a rig "
+                   "config key, params.KEY an EPS params key (repeatable)")
     p.add_argument("--fault", dest="faults", action="append", default=[], metavar="KIND@SECONDS",
                    help="inject a fault into the simulated rig (ecu_silent, ecu_bad_crc, drive_fault, "
                    "loadcell_dropout, loadcell_garbage, estop, bus_off, end_stop)")
