@@ -32,10 +32,10 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
     from identification.effect_data import prepare_log
 
     if params is None:
-        from epsrig.config import config_dir
+        from epsrig.config import config_path
         from estimator.params import load_params
 
-        params = load_params(config_dir() / "eps.toml")
+        params = load_params(config_path("eps.toml"))
     logs = [prepare_log(p, params) for p in paths]
     t0 = time.perf_counter()
     doc = diagnose(logs, params)

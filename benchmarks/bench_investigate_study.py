@@ -86,10 +86,10 @@ def _summary(doc: dict) -> dict:
 
 
 def study(root: Path, seeds, key: str = WORLD) -> list[dict]:
-    from epsrig.config import config_dir
+    from epsrig.config import config_path
     from estimator.params import load_params
 
-    params = load_params(config_dir() / "eps.toml")
+    params = load_params(config_path("eps.toml"))
     case = cases()[key]
     rows = []
     for s in seeds:

@@ -17,6 +17,7 @@ import json
 import os
 import pkgutil
 import sys
+from pathlib import Path
 from typing import Any
 
 import epsrig
@@ -50,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="epsrig", description="EPS test-rig software: run procedures, log to MCAP, "
                      "fit the friction model, estimate rack force, diagnose the model.")
     parser.add_argument("--version", action="version", version=f"epsrig {epsrig.__version__}")
+    parser.add_argument("--config", metavar="DIR", help="config folder looked in first, file by file "
+                        "(then $EPSRIG_CONFIG_DIR, ./config, the config shipped with epsrig)")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND", parser_class=_Parser)
     import epsrig.commands as pkg
 
@@ -69,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     notes.begin()
     try:
+        use_config_option(args.config)
         code = args.func(args)
         return int(code or 0)
     except EpsrigError as e:
@@ -85,6 +89,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"epsrig: internal error: {type(e).__name__}: {e} (EPSRIG_DEBUG=1 shows the traceback)",
               file=sys.stderr)
         return 70
+    finally:
+        use_config_option(None)  # main() runs in-process in tests: one call's --config ends with it
+
+
+def use_config_option(folder: str | None) -> None:
+    """`--config DIR`: first in the config lookup; a folder that is not there stops at once."""
+    from epsrig.config import set_config_option  # pydantic: imported only once a command runs
+
+    if folder is not None and not Path(folder).is_dir():
+        raise EpsrigError(f"--config {folder}: no such folder")
+    set_config_option(folder)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ string in a unit of another dimension is an error naming the key and the accepte
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import os
 import re
@@ -24,17 +25,77 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 
 from epsrig.errors import EpsrigError
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+#: The package whose data is the config shipped with epsrig: the repository's top-level config/
+#: folder, mapped into the wheel as epsrig/_config (setup.py), so an installed epsrig has its defaults.
+DEFAULT_CONFIG_PACKAGE = "epsrig._config"
+
+_config_option: Path | None = None  # `--config DIR` of the command line
 
 
-def config_dir() -> Path:
-    """The folder with the rig, EPS and procedure TOML files, the DBC and the EDS files."""
-    return Path(os.environ.get("EPSRIG_CONFIG_DIR", REPO_ROOT / "config"))
+def set_config_option(folder: str | Path | None) -> None:
+    """`--config DIR`: the first folder of the lookup (None: no such option)."""
+    global _config_option
+    _config_option = Path(folder) if folder is not None else None
+
+
+def default_config_dir() -> Path:
+    """The config shipped with epsrig (package data; a source checkout's config/ when editable)."""
+    root = importlib.resources.files(DEFAULT_CONFIG_PACKAGE)
+    if not isinstance(root, Path):  # a zipped install: the DBC/EDS readers need files on disk
+        raise EpsrigError(f"{DEFAULT_CONFIG_PACKAGE}: the default config is not a folder on disk ({root})")
+    return root
+
+
+def config_dirs() -> list[Path]:
+    """Where config files are looked up, file by file, first match wins: `--config DIR`,
+    $EPSRIG_CONFIG_DIR, ./config of the working directory, the config shipped with epsrig. A folder
+    named by the option or the variable must exist: a mistyped one must not fall through to the
+    defaults unnoticed."""
+    dirs: list[Path] = []
+    env = os.environ.get("EPSRIG_CONFIG_DIR")
+    for what, d in (("--config", _config_option), ("EPSRIG_CONFIG_DIR", Path(env) if env else None)):
+        if d is not None:
+            if not d.is_dir():
+                raise EpsrigError(f"{what} {d}: no such folder")
+            dirs.append(d.absolute())
+    dirs += [Path.cwd() / "config", default_config_dir()]
+    out: list[Path] = []
+    for d in dirs:  # the working directory may be the checkout whose config/ is the default
+        if not any(_same(d, o) for o in out):
+            out.append(d)
+    return out
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
+
+
+def find_config(name: str | Path) -> Path | None:
+    """The file `name` ('eps.toml', 'procedures/step.toml') of the first folder of `config_dirs()`
+    that has it, or None."""
+    for d in config_dirs():
+        if (d / name).is_file():
+            return d / name
+    return None
+
+
+def config_path(name: str | Path, what: str = "") -> Path:
+    """`find_config(name)`, or an error naming `what` asked for it and every folder looked in."""
+    p = find_config(name)
+    if p is None:
+        raise EpsrigError(f"{what + ': ' if what else ''}config file {name} not found (looked in "
+                          f"{', '.join(str(d) for d in config_dirs())})")
+    return p
 
 
 def logs_dir() -> Path:
-    """Default output folder for run logs."""
-    return Path(os.environ.get("EPSRIG_LOGS_DIR", REPO_ROOT / "logs"))
+    """Default output folder for run logs: $EPSRIG_LOGS_DIR, else ./logs of the working directory
+    (never the installed package or a source checkout that is not the working directory)."""
+    env = os.environ.get("EPSRIG_LOGS_DIR")
+    return Path(env).absolute() if env else Path.cwd() / "logs"
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -204,9 +265,10 @@ def load_toml(path: Path | str, model: type[M], overrides: list[str] | None = No
 
 
 def resolve(name_or_path: str | Path, suffix: str = ".toml", subdir: str = "") -> Path:
-    """A config name ('sim', 'eps': config/<name>.toml or config/rig.<name>.toml) or a path to a file:
-    the file that is meant, or a clear error. A path (a folder part or a suffix) is never looked up
-    in the config folder, so that a mistyped path is not silently replaced by a config file."""
+    """A config name ('sim', 'eps': <name>.toml or rig.<name>.toml of the config lookup,
+    `config_dirs()`) or a path to a file: the file that is meant, or a clear error. A path (a folder
+    part or a suffix) is never looked up in the config folders, so that a mistyped path is not
+    silently replaced by a config file."""
     p = Path(name_or_path)
     if p.is_file():
         return p
@@ -214,8 +276,11 @@ def resolve(name_or_path: str | Path, suffix: str = ".toml", subdir: str = "") -
         raise EpsrigError(f"{name_or_path}: is a folder, not a file")
     if p.suffix or len(p.parts) > 1:
         raise EpsrigError(f"{name_or_path}: file not found")
-    base = config_dir() / subdir if subdir else config_dir()
-    for cand in (base / f"{p.name}{suffix}", base / f"rig.{p.name}{suffix}"):
-        if cand.is_file():
-            return cand
-    raise EpsrigError(f"{name_or_path}: no such file (looked in {base} too)")
+    names = [f"{p.name}{suffix}", f"rig.{p.name}{suffix}"]
+    dirs = [d / subdir if subdir else d for d in config_dirs()]
+    for d in dirs:  # folder by folder: a lab's own rig.sim.toml wins over the shipped one
+        for cand in names:
+            if (d / cand).is_file():
+                return d / cand
+    raise EpsrigError(f"{name_or_path}: no such file ({' or '.join(names)}; looked in "
+                      f"{', '.join(str(d) for d in dirs)})")

@@ -2,14 +2,15 @@
 
 `PROCEDURES` maps each name (`epsrig run NAME`) to its class; `get(name)` gives an instance or a
 one-line error listing the known names; `load_params(name, overrides)` reads
-`config/procedures/<name>.toml` and applies `--set` overrides, validated the same way.
+`procedures/<name>.toml` of the config lookup (`epsrig.config.config_dirs`) and applies `--set`
+overrides, validated the same way.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from epsrig.config import config_dir, load_toml, validate
+from epsrig.config import find_config, load_toml, validate
 from epsrig.errors import EpsrigError
 
 from .base import Procedure, ProcedureParams
@@ -32,15 +33,16 @@ def get(name: str) -> Procedure:
         raise EpsrigError(f"unknown procedure {name!r} (known: {', '.join(PROCEDURES)})") from None
 
 
-def params_file(name: str) -> Path:
-    return config_dir() / "procedures" / f"{name}.toml"
+def params_file(name: str) -> Path | None:
+    """The TOML file of procedure `name`'s defaults, the first in the config lookup (None: none)."""
+    return find_config(Path("procedures") / f"{name}.toml")
 
 
 def load_params(name: str, overrides: list[str] | None = None) -> ProcedureParams:
     """Parameters of procedure `name`: its TOML file (when present) plus `--set` overrides."""
     proc = get(name)
     path = params_file(name)
-    if path.exists():
+    if path is not None:
         return load_toml(path, proc.Params, overrides)
     from epsrig.config import apply_overrides
 

@@ -25,7 +25,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from epsrig.config import Q, Section, config_dir
+from epsrig.config import Q, Section, config_path
 from epsrig.errors import EpsrigError
 from rig.command import STREAMS
 
@@ -195,10 +195,11 @@ class RigConfig(Section):
 
 
 def config_file(name: str, key: str) -> Path:
-    """A file named in the rig config (DBC, EDS): absolute, or relative to the config folder."""
+    """A file named in the rig config (DBC, EDS): absolute, or looked up in the config folders
+    (`epsrig.config.config_dirs`) like every config file."""
     p = Path(name)
     if not p.is_absolute():
-        p = config_dir() / p
+        return config_path(p, f"rig config key {key}")
     if not p.exists():
         raise EpsrigError(f"rig config key {key}: file {p} not found")
     return p

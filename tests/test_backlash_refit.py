@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.params import load_params
 from identification import experiment_design as X
 from identification.backlash_fit import fit_tie_rod_mass, with_tie_rod_mass
@@ -30,7 +30,7 @@ M_T = 5.76   # kg  the simulator's tie rods (rig/sim/config.py: m_t = i_ti^2 J_w
 
 
 def test_backlash_refit_lowers_the_fresh_sweep_rack_force_error(sim_log):
-    P = load_params(config_dir() / "eps.toml")
+    P = load_params(config_path("eps.toml"))
     paths = [sim_log("preload-id", rig="sim-direct", **PRE, seed=10, sets=LASH),
              sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=11, sets=LASH),
              sim_log("centre-reversal", rig="sim-direct", n_cycles=2, t_hold=0.8, seed=12, sets=LASH)]
@@ -62,7 +62,7 @@ def test_backlash_term_does_no_harm_without_lash(sim_log):
     """Without lash the gap is the joint's compliance C F_r (~0.15 mm at 750 N, smooth): the term
     is then the tie rods' small compliance motion, which is physics too, so it must not raise the
     error (measured 14.76 -> 14.60 N) and cannot do much (its share is under 5 %)."""
-    P = load_params(config_dir() / "eps.toml")
+    P = load_params(config_path("eps.toml"))
     fresh = prepare_log(sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=15), P)
     e0 = compare_one(fresh, P)["rack_force"]["rmse"]
     e1 = compare_one(fresh, with_tie_rod_mass(P, M_T))["rack_force"]["rmse"]

@@ -11,7 +11,7 @@ from epsrig.config import (
     Q,
     Section,
     apply_overrides,
-    config_dir,
+    config_path,
     load_toml,
     parse_override,
     parse_quantity,
@@ -135,7 +135,7 @@ def test_parse_quantity():
 def test_reference_eps_params_file_and_its_errors(tmp_path):
     from estimator.params import load_params
 
-    ref = config_dir() / "eps.toml"
+    ref = config_path("eps.toml")
     p = load_params(ref)
     assert p.mechanics.i_APA == 2400.0 and p.friction.k0_neg == 0.1258 and p.lugre.sigma0 == 4.5
     p = load_params(ref, ["friction.k0_pos=0.06 Nm", "mechanics.x_r_max=70 mm"])
@@ -148,7 +148,7 @@ def test_reference_eps_params_file_and_its_errors(tmp_path):
 
 
 def test_resolve_names_and_paths(tmp_path, monkeypatch):
-    assert resolve("eps") == config_dir() / "eps.toml"
+    assert resolve("eps") == config_path("eps.toml")
     f = tmp_path / "mine.toml"
     f.write_text("")
     assert resolve(f) == f
@@ -171,10 +171,10 @@ def test_params_names_resolve_the_same_for_every_loader():
     from estimator.params import load_params
     from procedures.session import prepare
 
-    by_name, by_path = load_params("eps"), load_params(config_dir() / "eps.toml")
+    by_name, by_path = load_params("eps"), load_params(config_path("eps.toml"))
     assert by_name == by_path
     assert base_params("eps") == by_path
-    assert prepare("step", params_path="eps").params_path == config_dir() / "eps.toml"
+    assert prepare("step", params_path="eps").params_path == config_path("eps.toml")
 
 
 def test_lab_rig_config_loads_and_validates():

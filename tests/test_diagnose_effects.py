@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from benchmarks.study_worlds import Case, case_logs, cases, effect_case
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.params import load_params
 from identification.compare import compare_one
 from identification.diagnose import diagnose
@@ -32,7 +32,7 @@ CASES = cases()
 
 @pytest.fixture(scope="module")
 def params():
-    return load_params(config_dir() / "eps.toml")
+    return load_params(config_path("eps.toml"))
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 
 from benchmarks.study_worlds import EFFECT_SETS
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.params import load_params
 from identification import experiment_design as X
 from identification.diagnose import diagnose
@@ -46,7 +46,7 @@ def _alpha(doc):
 
 
 def test_drift_on_a_time_ordered_schedule_is_separated_or_sent_to_a_random_schedule(sim_log):
-    P = load_params(config_dir() / "eps.toml")
+    P = load_params(config_path("eps.toml"))
     pair = [sim_log("preload-id", rig="sim-direct", **PRE, seed=3, sets=DRIFT),
             sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=4, sets=DRIFT)]
     doc = _decide(pair, P)

@@ -11,7 +11,7 @@ import pytest
 from test_compare_arrays import P, synth
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from epsrig.log import LogWriter
 from identification import compare as C
 from identification import effect_fit
@@ -61,7 +61,7 @@ def _cli(argv, capsys) -> dict:
 
 @pytest.mark.parametrize("cmd", ["compare", "diagnose"])
 def test_cli_ecu_delay_does_not_leak_between_calls(cmd, log, capsys):
-    base = [cmd, str(log), "--params", str(config_dir() / "eps.toml"), "--json"]
+    base = [cmd, str(log), "--params", str(config_path("eps.toml")), "--json"]
     d0 = _cli(base, capsys)                                 # default delay
     dD = _cli(base + ["--ecu-delay", str(D)], capsys)       # another delay, same process
     d0_again = _cli(base, capsys)                           # default again: unaffected by the call before
@@ -74,7 +74,7 @@ def test_cli_ecu_delay_does_not_leak_between_calls(cmd, log, capsys):
         from epsrig.jsonable import json_values
         from estimator.params import load_params
 
-        pl = [(str(config_dir() / "eps.toml"), load_params(config_dir() / "eps.toml"))]
+        pl = [(str(config_path("eps.toml")), load_params(config_path("eps.toml")))]
         for doc, d in ((d0, ECU_DELAY), (dD, D)):
             api = json.loads(json.dumps(json_values(C.strip_series(C.compare([str(log)], pl, ecu_delay=d)))))
             assert doc == api

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from epsrig.log import LogReader
 from estimator.effects import BUILTIN, EFFECT_INPUTS
 
@@ -39,7 +39,7 @@ def test_library_effects_use_only_logged_or_derived_signals():
 def effect_run(sim_run, tmp_path_factory):
     d = tmp_path_factory.mktemp("fx")
     params = d / "fx.toml"
-    params.write_text((config_dir() / "eps.toml").read_text() + EFFECTS)
+    params.write_text((config_path("eps.toml")).read_text() + EFFECTS)
     res = sim_run("sine-sweep", rig="sim-direct", sets=WARM, params=str(params), **SWEEP)
     assert res.code == 0, res.reason
     return res.path, params
@@ -106,7 +106,7 @@ PRELOAD = {"preloads": [-3000.0, 0.0, 3000.0], "omega_rot": [5.0, 20.0], "reps":
 
 def test_online_and_offline_agree_with_a_strong_load_term(sim_run, tmp_path, capsys):
     params = tmp_path / "lq.toml"
-    params.write_text((config_dir() / "eps.toml").read_text() + LOAD_TERM)
+    params.write_text((config_path("eps.toml")).read_text() + LOAD_TERM)
     res = sim_run("preload-id", rig="sim-direct", params=str(params),
                   sets=["rig.sim.effects.load_quadratic.enabled=true", "rig.sim.effects.load_quadratic.dT_ref=0.15"],
                   **PRELOAD)

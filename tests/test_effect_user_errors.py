@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 
 HEADER = "import numpy as np\nfrom estimator.effects import Effect, Param\n"
 
@@ -38,7 +38,7 @@ def test_effect_function_raising_names_file_and_line(cmd, tmp_path, preload_log,
     f = tmp_path / "broken.py"
     f.write_text(RAISES_IN_COLUMNS)
     if cmd == "diagnose":
-        argv = ["diagnose", str(preload_log), "--params", str(config_dir() / "eps.toml"), "--effect-file", str(f),
+        argv = ["diagnose", str(preload_log), "--params", str(config_path("eps.toml")), "--effect-file", str(f),
                 "--json"]
     else:
         argv = ["fit", "friction", str(preload_log), "--with", "broken", "--effect-file", str(f),

@@ -47,7 +47,7 @@ def _fit_then_estimate(sim_log, out, sets=()) -> tuple[dict, dict]:
     _cli("fit", "lugre", sweep_fit, "--params", out / "friction.toml", "--out", out / "fitted.toml")
     assert load_params(out / "fitted.toml").fit, "the fitted params file records its provenance"
     est = _cli("estimate", held_out, "--params", out / "fitted.toml")
-    ref = _cli("estimate", held_out, "--params", "config/eps.toml")
+    ref = _cli("estimate", held_out, "--params", "eps")
     print(f"\n{sets or 'matched plant'}, held-out sweep: fitted {est['rmse']:.1f} N "
           f"({100 * est['rmse'] / F_AMP:.2f} % of {F_AMP:.0f} N), config/eps.toml {ref['rmse']:.1f} N")
     return est, ref

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.params import load_params
 from identification import experiment_design as X
 from identification.effect_data import BLOCK, LogData
@@ -147,7 +147,7 @@ def pair(sim_log):
     from identification.diagnose import diagnose
     from identification.effect_data import prepare_log
 
-    P = load_params(config_dir() / "eps.toml")
+    P = load_params(config_path("eps.toml"))
     logs = [prepare_log(sim_log("preload-id", rig="sim-direct", **PRELOAD), P), prepare_log(sim_log("sine-sweep", rig="sim-direct", **SWEEP), P)]
     doc = diagnose(logs, P)
     return P, logs, doc
@@ -196,7 +196,7 @@ def test_negative_preloads_separate_a_torque_gain_error_from_kr(sim_log):
     from identification.diagnose import diagnose
     from identification.effect_data import prepare_log
 
-    P = load_params(config_dir() / "eps.toml")
+    P = load_params(config_path("eps.toml"))
     sets = ["rig.sim.mismatch.torque_constant.enabled=true", "rig.sim.mismatch.torque_constant.error=0.03"]
     kw = {"omega_rot": [5.0, 20.0], "reps": 1, "t_settle": 0.2, "t_measure": 0.4, "t_return": 1.0,
           "order": "random"}
@@ -219,7 +219,7 @@ def test_diagnose_json_and_text_carry_the_advice(sim_log, capsys):
     import json
 
     paths = [str(sim_log("preload-id", rig="sim-direct", **PRELOAD)), str(sim_log("sine-sweep", rig="sim-direct", **SWEEP))]
-    params = str(config_dir() / "eps.toml")
+    params = str(config_path("eps.toml"))
     assert main(["diagnose", *paths, "--params", params, "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert {"ambiguous", "unexcited", "next_experiments", "lash_test", "torque_gain"} <= set(doc)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.core import Estimator
 from estimator.friction import static_friction
 from estimator.offline import estimate_log_arrays
@@ -123,7 +123,7 @@ def test_4q_map_lowers_sweep_error_on_quadrant_friction(sim_log, tmp_path, capsy
 
 def _map_params(signed: bool) -> EpsParams:
     """A 4Q (or 2Q) map whose level is eq. (3) with kr doubled for F < 0 (exact on the grid)."""
-    p = load_params(config_dir() / "eps.toml")
+    p = load_params(config_path("eps.toml"))
     fr = p.friction
     om = [2.0, 10.0, 40.0]
     F = [-3000.0, 0.0, 3000.0] if signed else [0.0, 3000.0]

@@ -8,7 +8,7 @@ import pytest
 
 from benchmarks.bench_investigate_study import WORLD, loop_case
 from benchmarks.study_worlds import cases
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.params import load_params
 
 
@@ -18,7 +18,7 @@ from estimator.params import load_params
 def test_no_hidden_effect_stays_none_after_the_suggested_experiments(seed, tmp_path_factory):
     root = tmp_path_factory.getbasetemp() / "investigate_study"
     root.mkdir(exist_ok=True)
-    P = load_params(config_dir() / "eps.toml")
+    P = load_params(config_path("eps.toml"))
     r = loop_case(WORLD, cases()[WORLD], seed, root, P)
     # the loop did run experiments (the pair leaves Stribeck and backlash unexcited)
     assert {"low-speed-grid", "centre-reversal"} <= set(r["experiments"]), r["experiments"]

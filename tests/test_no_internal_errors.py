@@ -23,10 +23,10 @@ from test_compare_arrays import synth
 from test_ident_arrays import synth_preload_log
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from epsrig.log import LogWriter
 
-EPS = config_dir() / "eps.toml"
+EPS = config_path("eps.toml")
 SIGNALS = ["T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r"]
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow],
                     database=None)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from estimator.effects import estimate_with_effects, log_effect_signals
 from estimator.params import EpsParams, load_params
 from identification.output_lead import fit_output_lead, lead_from_logs
@@ -21,7 +21,7 @@ DELAY = "rig.sim.sensors.ecu_filter_delay"
 
 def test_default_output_lead_is_the_papers():
     assert EpsParams().estimator.output_lead == 0.0
-    assert load_params(config_dir() / "eps.toml").estimator.output_lead == 0.0
+    assert load_params(config_path("eps.toml")).estimator.output_lead == 0.0
 
 
 def test_lead_of_a_delayed_copy():
@@ -61,7 +61,7 @@ def test_lead_tracks_the_ecu_delay_of_the_rig(sweeps):
     """Two simulated rigs that differ only in the ECU filter delay (2 vs 6 ms): the identified leads
     differ by those 4 ms (to 10 %: the estimator's own phase is the same on both), and on the slow
     ECU the identified lead cuts the rack-force error by more than a third against lead 0."""
-    p = load_params(config_dir() / "eps.toml")
+    p = load_params(config_path("eps.toml"))
     a, b = (lead_from_logs([str(sweeps[d])], p) for d in (0.002, 0.006))
     assert b.raw - a.raw == pytest.approx(0.004, rel=0.1)
     assert b.ci95[1] - b.ci95[0] < 1e-3
@@ -70,7 +70,7 @@ def test_lead_tracks_the_ecu_delay_of_the_rig(sweeps):
 
 def test_fit_lugre_writes_the_lead(sweeps, tmp_path, capsys):
     out = tmp_path / "p.toml"
-    code = main(["fit", "lugre", str(sweeps[0.006]), "--params", str(config_dir() / "eps.toml"), "--json",
+    code = main(["fit", "lugre", str(sweeps[0.006]), "--params", str(config_path("eps.toml")), "--json",
                  "--out", str(out)])
     cap = capsys.readouterr()
     assert code == 0, cap.err
@@ -87,7 +87,7 @@ def test_fit_lugre_measures_the_sensor_noise(sim_log, tmp_path, capsys):
     log = sim_log("sine-sweep", rig="sim-direct", sets=["rig.sim.sensors.noise_omega_rot=0.3", "rig.sim.sensors.noise_phi_rot=1e-3"],
                   **SWEEP)
     out = tmp_path / "p.toml"
-    code = main(["fit", "lugre", str(log), "--params", str(config_dir() / "eps.toml"), "--json", "--out", str(out)])
+    code = main(["fit", "lugre", str(log), "--params", str(config_path("eps.toml")), "--json", "--out", str(out)])
     cap = capsys.readouterr()
     assert code == 0, cap.err
     doc = json.loads(cap.out)

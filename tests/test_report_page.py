@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_no_internal_errors import _preload_log  # noqa: E402
 
-EPS = str(config_dir() / "eps.toml")
+EPS = str(config_path("eps.toml"))
 
 
 @pytest.fixture(scope="module")

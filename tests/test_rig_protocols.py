@@ -13,7 +13,7 @@ import pytest
 from canopen.profiles.p402 import State402
 from crccheck.crc import Crc8Autosar
 
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from procedures.session import load_rig
 from rig import cia402_states as cs
 from rig import loadcell_protocol as P
@@ -22,7 +22,7 @@ from rig.e2e import CounterCheck, codecs_from_dbc, crc8_autosar, e2e_check, e2e_
 from rig.sim.bus import LockstepBus
 from rig.sim.drives.linear_motor import LinearMotorEmulator
 
-DBC = config_dir() / "eps_ecu.dbc"
+DBC = config_path("eps_ecu.dbc")
 
 
 def test_crc8_matches_crccheck():
@@ -152,7 +152,7 @@ def test_canopen_heartbeat_producer_would_start_a_thread_on_a_plain_network():
     heartbeat when 0x1017 is written (the emulator must keep it off)."""
     bus = can.Bus(interface="virtual", channel="test_plain_hb")
     net = canopen.Network(bus)
-    node = canopen.LocalNode(5, str(config_dir() / "linear_motor.eds"))
+    node = canopen.LocalNode(5, str(config_path("linear_motor.eds")))
     net.add_node(node)
     n0 = threading.active_count()
     node.sdo[0x1017].raw = 50

@@ -14,10 +14,10 @@ from test_compare_arrays import synth
 from test_ident_arrays import _sweep_signals, synth_preload_log
 
 from epsrig.cli import main
-from epsrig.config import config_dir
+from epsrig.config import config_path
 from epsrig.log import LogReader, LogWriter
 
-EPS = str(config_dir() / "eps.toml")
+EPS = str(config_path("eps.toml"))
 NOTE = re.compile(r"^epsrig: note: (?P<path>.+): truncated at byte \d+ of \d+ \(writer did not close the "
                   r"log\); read \d+ complete chunks, data up to log time [0-9.]+ s$")
 

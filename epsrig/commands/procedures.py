@@ -24,7 +24,7 @@ def describe() -> list[dict]:
             params.append({"name": key, "default": getattr(p, key), "unit": unit_of_field(cls.Params, key),
                            "type": getattr(ann, "__name__", str(ann))})
         out.append({"name": name, "title": cls.title, "paper": cls.paper,
-                    "file": str(params_file(name)), "params": params})
+                    "file": str(f) if (f := params_file(name)) else None, "params": params})
     return out
 
 

@@ -29,11 +29,16 @@ _GIT_COMMIT: str | None = None
 
 
 def git_commit() -> str:
-    """The epsrig source tree's git commit ('' when unknown); computed once per process."""
+    """The epsrig source tree's git commit ('' when unknown, e.g. installed from a wheel); computed
+    once per process. Only a checkout whose top folder holds the package: git would otherwise walk
+    up from site-packages and report the commit of whatever repository the venv sits in."""
     global _GIT_COMMIT
     if _GIT_COMMIT is None:
+        root = Path(__file__).resolve().parents[2]
+        if not (root / ".git").exists():
+            _GIT_COMMIT = ""
+            return _GIT_COMMIT
         try:
-            root = Path(__file__).resolve().parents[2]
             out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
                                  text=True, timeout=5)
             _GIT_COMMIT = out.stdout.strip() if out.returncode == 0 else ""

@@ -294,9 +294,9 @@ def load_sim_config(path: Path | str | None = None, overrides: list[str] | None 
 
     `overrides` are 'key=value' relative to `[sim]`, e.g. "effects.stribeck.enabled=true".
     """
-    from epsrig.config import config_dir
+    from epsrig.config import config_path
 
-    path = Path(path) if path is not None else config_dir() / "rig.sim.toml"
+    path = Path(path) if path is not None else config_path("rig.sim.toml")
     data = read_toml(path).get("sim", {})
     data = apply_overrides(data, overrides)
     return validate(data, SimConfig, f"{path} [sim]" + (" (with --set)" if overrides else ""))
