@@ -1,4 +1,5 @@
-"""`epsrig export LOG --out FILE.csv [--signals a,b,...]`: decoded signals to CSV, full precision."""
+"""`epsrig export LOG... --out FILE.csv|DIR/|PATTERN [--signals a,b,...]`: decoded signals to CSV, full
+precision, one file per log."""
 
 from __future__ import annotations
 
@@ -8,13 +9,18 @@ def add_parser(sub) -> None:
         "export", help="export a log's signals to CSV (t first, full precision)",
         description="Writes the decoded signals of a log to CSV: a header row of names, 't' first, every "
         "value in the shortest form that reads back to the same float64, so import -> export is lossless. "
-        "Signals from different channels are resampled onto the first one's time base (noted on stderr).")
-    p.add_argument("log", metavar="LOG", help="an epsrig MCAP log")
-    p.add_argument("--out", required=True, metavar="FILE.csv", help="output CSV ('-' for stdout)")
+        "Signals from different channels are resampled onto the first one's time base (noted on stderr). "
+        "Several logs: one CSV each, --out a folder (DIR/ gets LOG.csv per log) or a pattern with {stem} "
+        "(the log's name without .mcap), e.g. --out csv/{stem}.csv.")
+    p.add_argument("logs", nargs="+", metavar="LOG", help="epsrig MCAP log(s)")
+    p.add_argument("--out", required=True, metavar="PATH",
+                   help="output CSV ('-' for stdout, one log only); several logs: a folder ending in '/' or "
+                   "existing, or a pattern with {stem}")
     p.add_argument("--signals", metavar="a,b,...", help="signals to export (default: all)")
     p.add_argument("--units", action="store_true", help="unit suffixes in the header, e.g. 'F_r [N]'")
     p.add_argument("--json", action="store_true",
-                   help='one JSON document on stdout: {"csv", "rows", "signals", "notes"}')
+                   help='one JSON document on stdout: {"log", "csv", "rows", "signals", "notes"} (several '
+                   'logs: a list, one per log)')
     p.set_defaults(func=handler)
 
 
@@ -22,6 +28,7 @@ def handler(args) -> int:
     import sys
 
     from epsrig.cli import emit_json, say
+    from epsrig.commands._outputs import per_log_outputs
     from epsrig.errors import EpsrigError
     from epsrig.log.importers import export_csv
     from epsrig.notes import tell_once
@@ -29,13 +36,23 @@ def handler(args) -> int:
     names = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
     if args.signals is not None and not names:
         raise EpsrigError("--signals: no signal names given")
-    if args.json and args.out == "-":
-        raise EpsrigError("--json and --out - both want stdout")
-    rows, names, notes = export_csv(args.log, args.out, names, units=args.units, stream=sys.stdout)
-    for n in notes:
-        tell_once(n)  # the reader said its own (truncation) when it opened the log
+    if args.out == "-":
+        if args.json:
+            raise EpsrigError("--json and --out - both want stdout")
+        if len(args.logs) > 1:
+            raise EpsrigError(f"--out -: {len(args.logs)} logs do not fit one CSV stream (give a folder or a "
+                              "pattern with {stem})")
+        outs = ["-"]
+    else:
+        outs = [str(p) for p in per_log_outputs(args.logs, args.out, ".csv", "csv/{stem}.csv")]
+    docs = []
+    for log, out in zip(args.logs, outs, strict=True):
+        rows, cols, notes = export_csv(log, out, names, units=args.units, stream=sys.stdout)
+        for n in notes:
+            tell_once(n)  # the reader said its own (truncation) when it opened the log
+        docs.append({"log": str(log), "csv": out, "rows": rows, "signals": ["t", *cols], "notes": notes})
+        if not args.json and out != "-":
+            say(f"wrote {rows} rows x {len(cols) + 1} columns to {out}")
     if args.json:
-        emit_json({"csv": args.out, "rows": rows, "signals": ["t", *names], "notes": notes})
-    elif args.out != "-":
-        say(f"wrote {rows} rows x {len(names) + 1} columns to {args.out}")
+        emit_json(docs[0] if len(docs) == 1 else docs)
     return 0

@@ -1,4 +1,4 @@
-"""`epsrig info LOG [--json]`: duration, channels with counts and rates, metadata, procedure events."""
+"""`epsrig info LOG... [--json]`: duration, channels with counts and rates, metadata, procedure events."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ def add_parser(sub) -> None:
         "info", help="summary of a log: duration, channels, metadata, events",
         description="Shows a log's duration, its channels with message counts and rates, the run "
         "metadata (procedure, parameters, versions, seed), the exit reason and the procedure events. "
-        "A log cut short by a crash is read up to its last complete chunk and reported as truncated.")
-    p.add_argument("log", metavar="LOG", help="an epsrig MCAP log")
+        "A log cut short by a crash is read up to its last complete chunk and reported as truncated. "
+        "Several logs: one summary after the other (--json: a list of the documents, in the order given).")
+    p.add_argument("logs", nargs="+", metavar="LOG", help="epsrig MCAP log(s), one summary each")
     p.add_argument("--json", action="store_true",
-                   help='one JSON document on stdout: {"file", "duration", "truncated", "notes", '
+                   help='one JSON document on stdout (several logs: a list, one per log): {"file", "duration", "truncated", "notes", '
                    '"exit_reason", "metadata", "channels", "signals", "events": [{"t", "kind", "detail", '
                    '"params"}], "timing": realtime runs: {"lateness_ms": {"p50", "p99", "max"}, "overruns", '
                    '"ticks", "live_batches", "live_dropped"}, else null}')
@@ -54,10 +55,15 @@ def _timing_lines(timing: dict | None) -> list[str]:
 def handler(args) -> int:
     from epsrig.cli import emit_json
 
-    doc = describe(args.log)  # the reader says its notes (truncation) on stderr
+    docs = [describe(log) for log in args.logs]  # the reader says its notes (truncation) on stderr
     if args.json:
-        emit_json(doc)
+        emit_json(docs[0] if len(docs) == 1 else docs)
         return 0
+    print("\n\n".join(_text(doc) for doc in docs))
+    return 0
+
+
+def _text(doc: dict) -> str:
     out = [f"{doc['file']}",
            f"  duration     {doc['duration']:.3f} s",
            f"  truncated    {'yes' if doc['truncated'] else 'no'}",
@@ -76,5 +82,4 @@ def handler(args) -> int:
         params = f"  {_short(e['params'], 60)}" if e["params"] else ""
         t = f"{e['t']:.3f}" if isinstance(e["t"], int | float) else str(e["t"])
         out.append(f"    {t:>10}  {e['kind']:<10} {e['detail']}{params}")
-    print("\n".join(out))
-    return 0
+    return "\n".join(out)
