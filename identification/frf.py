@@ -15,6 +15,17 @@ That is linear in (b, J_1m, k): real part gives b, imaginary part J_1m and k, by
 the bins with coherence above a threshold, weighted by coherence / (1 - coherence) (the inverse of the
 relative variance of an H1 estimate), with a 95 % interval from the residual scatter.
 
+What the interval covers. The residual scatter is the noise of the coherent bins: it says nothing of
+a model error. Two parts of a model error can be told from one log, one cannot:
+- J_1m fitted on the lower and on the upper half of the used bins (`J_bands`): where the 1-mass
+  model holds both estimate the same J; a column or belt resonance makes J depend on frequency, and
+  half their difference is the model-error half-width `hJ_model`. `ci95_J_total` is the noise
+  interval widened by it (half-widths added in quadrature).
+- An error that is the same in every band (a gain error of the logged T_em, a window bias of the
+  spectra) shifts both halves alike and is in no interval from the log: on a simulated linear
+  1-mass plant the fit is 1.3 % low with a noise interval of +-0.02 % and bands that agree. The
+  CLI says so with every J_1m it prints.
+
 Refusals (statistics of the fit; `analyse` raises EpsrigError, `epsrig fit frf` names the log):
 - fewer than MIN_BINS coherent bins: J_1m and k come from the imaginary parts (two parameters) and
   the outlier clip scales by the MAD of the residuals; with 8 bins the residual keeps >= 6 degrees
@@ -79,6 +90,14 @@ class FrfResult:
     models: dict[str, np.ndarray] = field(default_factory=dict)  # name -> T_em -> omega_rot response
     fit_rmse: float = float("nan")  # relative residual of the 1/H fit
     notes: list[str] = field(default_factory=list)
+    J_bands: tuple[float, float] = (float("nan"), float("nan"))  # kg m^2  lower / upper half of the bins
+    ci95_J_total: list[float] = field(default_factory=list)      # noise and the band difference
+
+    @property
+    def hJ_model(self) -> float:
+        """Half the difference of the band estimates (0 when the bands are too few to fit)."""
+        d = abs(self.J_bands[1] - self.J_bands[0]) / 2
+        return float(d) if np.isfinite(d) else 0.0
 
     def model_error(self, name: str) -> float:
         """Median relative magnitude error of a model against H_plant over the coherent bins."""
@@ -153,6 +172,20 @@ def _column(sig, mech: Mechanics):
     return {"J_sw": J, "c_sen": float(c), "b_sen": float(max(b, 0.0))}
 
 
+def _band_estimates(f, H, coh, used) -> tuple[float, float]:
+    """J_1m from the lower and the upper half of the used bins, fitted as the whole (same weights)."""
+    idx = np.flatnonzero(used)
+    if len(idx) < 2 * 4:
+        return float("nan"), float("nan")
+    c = np.clip(coh[idx], 0, 0.999)
+    wgt = c / (1 - c)
+    half = len(idx) // 2
+    out = []
+    for part in (slice(0, half), slice(half, None)):
+        out.append(fit_inverse_1m(f[idx][part], H[idx][part], wgt[part])[1])
+    return float(out[0]), float(out[1])
+
+
 def model_1mass(f, J_c, b, k_lm, d_lm, mech: Mechanics):
     s = 2j * np.pi * f
     i2 = mech.i_APA**2
@@ -223,7 +256,9 @@ def analyse(sig: dict[str, np.ndarray], mech: Mechanics, t_range=None, nperseg: 
     col = col_params or _column(sig, mech)
     res = FrfResult(f=f, H_plant=Hp, coh_plant=cp, H_1m=H1m, coh_1m=coh, used=used, J_1m=J,
                     ci95_J=[J - hJ, J + hJ], b_eq=b, k_eq=k, k_lm=k_lm, d_lm=d_lm, column=col,
-                    fit_rmse=rel)
+                    fit_rmse=rel, J_bands=_band_estimates(f, H1m, coh, used))
+    h_tot = float(np.hypot(hJ, res.hJ_model))
+    res.ci95_J_total = [J - h_tot, J + h_tot]
     if n_out:
         res.notes.append(f"{n_out} coherent bins left out of the J_1m fit as outliers (non-linear response)")
     if np.isfinite(k_lm):

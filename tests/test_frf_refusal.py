@@ -69,3 +69,40 @@ def test_short_sim_sweep_refused_with_one_line(sim_log, capsys):
     assert code == 2
     assert len(err.splitlines()) == 1, err
     assert str(path) in err and "coherent bins" in err and "T_sweep" in err, err
+
+
+def test_frf_interval_widens_when_the_inertia_depends_on_frequency():
+    """A second inertia on a spring (resonance above the band) makes the apparent J_1m rise with
+    frequency: the band estimates part and the total interval holds that, the noise one does not."""
+    from scipy.signal import chirp
+
+    from estimator.params import EpsParams
+    from identification.frf import analyse
+
+    mech = EpsParams().mechanics
+    fs, i = 1000.0, mech.i_APA
+    t = np.arange(0, 40, 1 / fs)
+    T_em = 1.0 * chirp(t, 0.1, t[-1], 8.0)
+    J, J2, c2, b, k_lm, d_lm = mech.J_1m, 0.3 * mech.J_1m, 0.3 * mech.J_1m * (2 * np.pi * 12.0) ** 2, 2e-3, 1e5, 6000.0
+    x = np.zeros(4)  # phi, omega, phi2, omega2
+    phi, om, F = np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
+    h = 1 / fs / 10
+    for n in range(t.size):
+        for _ in range(10):
+            Fr = k_lm * x[0] / i + d_lm * x[1] / i
+            Tc = c2 * (x[2] - x[0])
+            x[1] += (T_em[n] - Fr / i - b * x[1] + Tc) / J * h
+            x[3] += -Tc / J2 * h
+            x[0] += x[1] * h
+            x[2] += x[3] * h
+        phi[n], om[n], F[n] = x[0], x[1], k_lm * x[0] / i + d_lm * x[1] / i
+    rng = np.random.default_rng(3)
+    sig = {"t": t, "T_em": T_em + rng.normal(0, 0.003, t.size), "T_sen": rng.normal(0, 0.01, t.size),
+           "omega_rot": om + rng.normal(0, 0.1, t.size), "F_r": F + rng.normal(0, 2.0, t.size),
+           "x_r": phi / i, "phi_rot": phi}
+    res = analyse(sig, mech, ci_rel_max=1.0)
+    lo, hi = res.J_bands
+    assert hi > lo * 1.05  # the apparent inertia rises toward the resonance
+    noise = (res.ci95_J[1] - res.ci95_J[0]) / 2
+    total = (res.ci95_J_total[1] - res.ci95_J_total[0]) / 2
+    assert res.hJ_model > noise and total >= res.hJ_model

@@ -451,12 +451,18 @@ def _frf(args) -> int:
     J = float(np.sum(w * Js) / np.sum(w))
     h = float(1.0 / np.sqrt(np.sum(w)))
     r0 = results[0]
+    # the model-error part: the largest band difference of the logs (it does not shrink with more logs)
+    h_tot = float(np.hypot(h, max(r.hJ_model for r in results)))
     doc = {"params": {"J_1m": J}, "ci95": {"J_1m": [J - h, J + h]},
+           "ci95_total": {"J_1m": [J - h_tot, J + h_tot]},
+           "ci95_covers": "ci95: the noise of the coherent bins; ci95_total: with the difference of the "
+                          "low- and high-frequency band estimates; an error common to all bands is in neither",
            "J_1m_nominal": params.mechanics.J_1m,
            "b_eq": r0.b_eq, "k_eq": r0.k_eq, "k_lm": r0.k_lm, "d_lm": r0.d_lm, "column": r0.column,
            "bins_used": int(r0.used.sum()), "fit_rel_rmse": r0.fit_rmse,
            "model_error": {k: r0.model_error(k) for k in r0.models},
-           "per_log": [{"log": str(p), "J_1m": r.J_1m, "ci95": r.ci95_J} for p, r in
+           "per_log": [{"log": str(p), "J_1m": r.J_1m, "ci95": r.ci95_J, "ci95_total": r.ci95_J_total,
+                        "J_bands": list(r.J_bands)} for p, r in
                        zip(args.logs, results, strict=True)],
            "notes": [n for r in results for n in r.notes]}
     if args.out:
@@ -472,8 +478,12 @@ def _frf(args) -> int:
     if args.json:
         emit_json(doc)
     else:
-        say(f"J_1m = {J:.4e} kg m^2, 95 % CI [{J - h:.4e}, {J + h:.4e}] (nominal "
+        say(f"J_1m = {J:.4e} kg m^2, 95 % CI [{J - h:.4e}, {J + h:.4e}] from the noise, "
+            f"[{J - h_tot:.4e}, {J + h_tot:.4e}] with the band difference (nominal "
             f"{params.mechanics.J_1m:.4e}); {int(r0.used.sum())} coherent bins")
+        lo, hi = r0.J_bands
+        say(f"  bands: J_1m {lo:.4e} below, {hi:.4e} above the middle bin; an error common to all bands "
+            f"(T_em gain, spectral bias) is in neither interval")
         for k, v in doc["model_error"].items():
             say(f"  {k} model: median |H| error {100 * v:.1f} %")
         for n in doc["notes"]:
