@@ -185,27 +185,39 @@ M = TypeVar("M", bound=BaseModel)
 
 
 # ---------------------------------------------------------------------------------------------------
-def _format_error(source: str, err: ValidationError) -> str:
+def _format_error(source: str, err: ValidationError, overrides: list[str] | None = None,
+                  set_prefix: str = "") -> str:
+    """One line naming the key; a key the user gave with `--set` is blamed on `--set KEY` (with the
+    prefix that routed it here, e.g. 'rig.'), not on the file it was applied to."""
     e = err.errors()[0]
     key = ".".join(str(p) for p in e["loc"]) or "(top level)"
     kind = e["type"]
+    given = next((k for k in (".".join(parse_override(o)[0]) for o in overrides or [])
+                  if key == k or key.startswith(k + ".")), None)
+    more = f" [+{err.error_count() - 1} more]" if err.error_count() > 1 else ""
     if kind == "extra_forbidden":
+        if given is not None:
+            return f"--set {set_prefix}{key}: unknown key (not a key of {source.removesuffix(' (with --set)')})"
         return f"{source}: unknown key '{key}'"
     if kind == "missing":
         return f"{source}: missing required key '{key}'"
     msg = e["msg"].removeprefix("Value error, ")
     got = e.get("input")
-    got_s = "" if isinstance(got, dict | list) else f" (got {got!r})"
-    more = f" [+{err.error_count() - 1} more]" if err.error_count() > 1 else ""
+    # the unit validators already say what they got: say it once
+    got_s = "" if isinstance(got, dict | list) or f"got {got!r}" in msg else f" (got {got!r})"
+    if given is not None:
+        return f"--set {set_prefix}{key}: {msg}{got_s}{more}"
     return f"{source}: key '{key}': {msg}{got_s}{more}"
 
 
-def validate(data: dict, model: type[M], source: str) -> M:
-    """Validate a dict against a model; a failure raises EpsrigError with one line naming the key."""
+def validate(data: dict, model: type[M], source: str, overrides: list[str] | None = None,
+             set_prefix: str = "") -> M:
+    """Validate a dict against a model; a failure raises EpsrigError with one line naming the key
+    (`overrides`: the `--set` items applied to `data`, so that their errors name `--set`)."""
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        raise EpsrigError(_format_error(source, err)) from None
+        raise EpsrigError(_format_error(source, err, overrides, set_prefix)) from None
 
 
 def read_toml(path: Path | str) -> dict:
@@ -257,11 +269,12 @@ def _deepcopy(d: Any) -> Any:
     return d
 
 
-def load_toml(path: Path | str, model: type[M], overrides: list[str] | None = None) -> M:
-    """Read a TOML file, apply `--set` overrides, validate against `model` (one-line errors)."""
+def load_toml(path: Path | str, model: type[M], overrides: list[str] | None = None, set_prefix: str = "") -> M:
+    """Read a TOML file, apply `--set` overrides, validate against `model` (one-line errors; an
+    error in an override names `--set {set_prefix}KEY`)."""
     data = apply_overrides(read_toml(path), overrides)
     source = str(path) + (" (with --set)" if overrides else "")
-    return validate(data, model, source)
+    return validate(data, model, source, overrides, set_prefix)
 
 
 def resolve(name_or_path: str | Path, suffix: str = ".toml", subdir: str = "") -> Path:

@@ -206,8 +206,8 @@ class EpsParams(Section):
     fit: dict = {}
 
 
-def load_params(path: Path | str, overrides: list[str] | None = None) -> EpsParams:
+def load_params(path: Path | str, overrides: list[str] | None = None, set_prefix: str = "") -> EpsParams:
     """Load and validate a params file (config/eps.toml or one written by `epsrig fit`); `path` is a
     file or a config name ('eps'), resolved as every config is (`epsrig.config.resolve`)."""
-    return load_toml(resolve(path), EpsParams, overrides)
+    return load_toml(resolve(path), EpsParams, overrides, set_prefix)
 

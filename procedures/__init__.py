@@ -46,7 +46,7 @@ def load_params(name: str, overrides: list[str] | None = None) -> ProcedureParam
         return load_toml(path, proc.Params, overrides)
     from epsrig.config import apply_overrides
 
-    return validate(apply_overrides({}, overrides), proc.Params, f"procedure {name} (with --set)")
+    return validate(apply_overrides({}, overrides), proc.Params, f"procedure {name} (with --set)", overrides)
 
 
 __all__ = ["PROCEDURES", "Procedure", "ProcedureParams", "get", "load_params", "params_file"]

@@ -43,7 +43,7 @@ def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = Non
     data = apply_overrides(data, overrides)
     data.setdefault("name", Path(path).stem)
     model = SimRigConfig if data.get("kind", "sim") == "sim" else RigConfig
-    return validate(data, model, str(path) + (" (with --set)" if overrides else ""))
+    return validate(data, model, str(path) + (" (with --set)" if overrides else ""), overrides, "rig.")
 
 
 def signal_level(cfg: RigConfig) -> bool:
@@ -141,7 +141,7 @@ def prepare(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     rig_cfg = load_rig(rig, rset)
     limits = rig_cfg.limits
     ppath = resolve(params_path or "eps")
-    eps = load_eps(ppath, eset)
+    eps = load_eps(ppath, eset, set_prefix="params.")
     m = eps.mechanics
     mech = Mechanics(i_APA=m.i_APA, i_pi=m.i_pi, J_1m=m.J_1m)
     fs = float(rig_cfg.fs)

@@ -103,13 +103,16 @@ def test_set_overrides_are_validated_like_the_file(tmp_path):
     p, load = _load(tmp_path, 'name = "lab"\n', ["limits.x_r_soft=50 mm", "node_id=7", "name=rig2"])
     cfg = load()
     assert cfg.limits.x_r_soft == pytest.approx(0.05) and cfg.node_id == 7 and cfg.name == "rig2"
-    for ov, expect in [(["limits.x_r_soft=80 mm"], "key 'limits.x_r_soft'"),
-                       (["limits.bogus=1"], "unknown key 'limits.bogus'"),
-                       (["node_id=abc"], "key 'node_id'"),
-                       (["limits.x_r_soft=3 s"], "unit 's' is not a unit of m")]:
+    # what the user typed is blamed on --set KEY, not on the file it was applied to; the value once
+    for ov, expect in [(["limits.x_r_soft=80 mm"], "--set limits.x_r_soft: "),
+                       (["limits.bogus=1"], f"--set limits.bogus: unknown key (not a key of {p})"),
+                       (["node_id=abc"], "--set node_id: "),
+                       (["limits.x_r_soft=3 s"], "--set limits.x_r_soft: unit 's' is not a unit of m")]:
         _, load = _load(tmp_path, 'name = "lab"\n', ov)
         msg = _error(load)
-        assert msg.startswith(f"{p} (with --set): ") and expect in msg, msg
+        assert msg.startswith(expect) and msg.count(repr(ov[0].split("=", 1)[1])) <= 1, msg
+    _, load = _load(tmp_path, 'name = "lab"\nnode_id = "x"\n', ["limits.x_r_soft=50 mm"])
+    assert _error(load).startswith(f"{p} (with --set): key 'node_id'"), "the file's own error names the file"
     assert _error(lambda: parse_override("node_id")) == "--set 'node_id': expected key=value"
     assert "empty key" in _error(lambda: parse_override("a..b=1"))
     assert "'name' is a value, not a section" in _error(lambda: apply_overrides({"name": "x"}, ["name.sub=1"]))
@@ -140,8 +143,8 @@ def test_reference_eps_params_file_and_its_errors(tmp_path):
     assert p.mechanics.i_APA == 2400.0 and p.friction.k0_neg == 0.1258 and p.lugre.sigma0 == 4.5
     p = load_params(ref, ["friction.k0_pos=0.06 Nm", "mechanics.x_r_max=70 mm"])
     assert p.friction.k0_pos == 0.06 and p.mechanics.x_r_max == pytest.approx(0.07)
-    with pytest.raises(EpsrigError, match=r"eps\.toml \(with --set\): key 'mechanics.J_1m'"):
-        load_params(ref, ["mechanics.J_1m=-1"])
+    with pytest.raises(EpsrigError, match=r"^--set params\.mechanics\.J_1m: "):
+        load_params(ref, ["mechanics.J_1m=-1"], set_prefix="params.")
     bad = tmp_path / "eps.toml"
     bad.write_text(ref.read_text().replace("k0_pos = 0.056", "k0_pos = 0.056\nk0_zero = 1"))
     assert _error(lambda: load_params(bad)) == f"{bad}: unknown key 'friction.k0_zero'"
