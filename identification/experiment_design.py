@@ -381,8 +381,10 @@ def text_lines(adv: dict) -> list[str]:
         lines.append(f"unexcited: {u['effect']}: {u['figure']}")
     lt = adv.get("lash_test")
     if lt:
-        lines.append(f"lash test: lash {1e3 * lt['lash']:.3f} +- {1e3 * lt['lash_se']:.3f} mm, held-out error "
-                     f"reduction {100 * lt['error_reduction']:.0f} % (p = {lt['p_value']:.2g})"
+        # significant figures, not fixed decimals: a lash of microns must not print as 0.000 +- 0.000;
+        # rounded before printing so that a tiny negative reduction prints 0.0, not -0
+        lines.append(f"lash test: lash {1e3 * lt['lash']:.2g} +- {1e3 * lt['lash_se']:.2g} mm, held-out error "
+                     f"reduction {round(100 * lt['error_reduction'], 1) + 0.0:.1f} % (p = {lt['p_value']:.2g})"
                      f"{': backlash named' if lt['significant'] else ''}")
     tg = adv.get("torque_gain")
     if tg and tg["determined"]:

@@ -203,8 +203,8 @@ def _diagnose(inv: Investigation, paths: list[str], P, rig: str, quick: bool, la
     lt = doc.get("lash_test")
     if lt:
         inv.evidence.append({"step": "lash test", "log": ", ".join(Path(p).name for p in lt["logs"]),
-                             "showed": f"lash {1e3 * lt['lash']:.3f} +- {1e3 * lt['lash_se']:.3f} mm, held-out "
-                                       f"error reduction {100 * lt['error_reduction']:.0f} % (p = {lt['p_value']:.2g})"
+                             "showed": f"lash {1e3 * lt['lash']:.2g} +- {1e3 * lt['lash_se']:.2g} mm, held-out "
+                                       f"error reduction {round(100 * lt['error_reduction'], 1) + 0.0:.1f} % (p = {lt['p_value']:.2g})"
                                        f"{'; names backlash' if lt['significant'] else ''}"})
     return doc
 
