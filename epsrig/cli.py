@@ -4,7 +4,7 @@ Each sub-command lives in its own module in `epsrig/commands/` with a function
 `add_parser(subparsers)` that registers it and sets `func=handler` on its parser; `handler(args)`
 returns the exit code (0 = success). Commands are discovered, so adding one touches no shared file.
 
-Conventions (ARCHITECTURE.md): `--help` everywhere; `--json` prints one JSON document on stdout;
+Conventions (docs/DEVELOPING.md): `--help` everywhere; `--json` prints one JSON document on stdout;
 human text, progress and warnings go to stderr; on bad input or a fault a non-zero exit with one
 line on stderr and no traceback (EPSRIG_DEBUG=1 shows it).
 """

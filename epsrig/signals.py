@@ -1,4 +1,4 @@
-"""The signal contract (ARCHITECTURE.md): names, SI units and meaning.
+"""The signal contract (docs/reference/signals.md): names, SI units and meaning.
 
 Every module that produces or consumes a logged signal uses these names. Units are SI, motor side
 unless the name says otherwise.

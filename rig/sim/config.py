@@ -1,7 +1,7 @@
 """`SimConfig`: the `[sim]` part of `config/rig.sim.toml` — the TRUE physics of the simulated rig.
 
 Everything here describes "the real world" of the simulator. The estimator's model (`config/eps.toml`)
-is a separate file: the two agree on the reference values (ARCHITECTURE.md "reference EPS"), and
+is a separate file: the two agree on the reference values (the paper's Table 2, docs/explanation/model.md), and
 differ wherever a hidden effect (`[sim.effects.*]`) is switched on.
 
 Sections (all SI; a string with a unit such as "75 mm" is accepted, see `epsrig.config.Q`):
