@@ -12,12 +12,14 @@ filter delay as in every other fit).
 
 Windows come from the procedure events when the log has them (docs/reference/log-format.md: a `step` event with
 `phase = "measure"` opens a window that lasts until the next `step` event), otherwise from the
-signals alone (imported CSV/MDF/MAT logs): stretches where the smoothed speed and the smoothed rack
-force are both steady. Either way, transients are trimmed by the same rule (a window starts once
-the signals have been steady for `settle`, an event window is clipped to that settled stretch), so
-that a log and its CSV export give (nearly) the same samples, and windows that are too short, not
-at constant speed or preload, at standstill, reversing, near a rack end stop or overlapping a
-fault are discarded (each rejection is counted by reason).
+signals alone (imported CSV/MDF/MAT logs): plateaus where the *mean* speed holds at a steady rack
+force (`identification.plateaus`: a ripple of the sample speed is allowed, a reversal, a drift or a
+transient is not). Either way, transients are trimmed by the same rule (a window opens `settle` after
+the speed reaches its level and spans whole periods of any ripple; an event window is clipped to
+that plateau), so that a log and its CSV export give (nearly) the same samples, and windows that are
+too short, not at constant speed or preload, at standstill, reversing or in stick-slip, near a rack
+end stop or overlapping a fault are discarded (each rejection is counted by reason, and recorded
+with its speed and load in `WindowSet.dropped`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from epsrig.errors import EpsrigError
 from estimator.params import Mechanics
 
 from .measured import ECU_DELAY, align, measured_friction, read_log
+from .plateaus import find_plateaus, mean_holds
 
 #: signals every friction fit needs (eq. 1); `x_r` is used for the end-stop check when present
 REQUIRED = ("T_sen", "T_em", "omega_rot", "F_r")
@@ -51,15 +54,18 @@ class Settings:
     omega_min: float = 0.3         # rad/s  below: standstill / creep (presliding, not the static map)
     target_tol: float = 0.1        # 1      event windows: mean speed within this of the target
     spread_outlier: float = 4.0    # 1      reject spread > this x the median spread (stick-slip)
-    omega_rel_tol: float = 0.05    # 1      allowed std of smoothed speed relative to its mean
-    omega_abs_tol: float = 0.05    # rad/s  ... plus this absolute allowance
+    # the mean speed of a window's two halves may differ by omega_rel_tol |omega| + omega_abs_tol: the
+    # levels of a preload grid are 2x or more apart, so 5 % tells a level from a transient between
+    # two, and a 5 % drift moves kw |omega| (under 10 % of the friction level) by < 0.5 % of the level
+    omega_rel_tol: float = 0.05    # 1
+    omega_abs_tol: float = 0.05    # rad/s  (the creep speed omega_min / 6: the speed sensor's resolution)
     F_rel_tol: float = 0.03        # 1      allowed std of smoothed rack force relative to its mean
     F_abs_tol: float = 15.0        # N      ... plus this absolute allowance
     x_r_margin: float = 0.03       # 1      reject when |x_r| > (1 - margin) * x_r_max
-    smooth: float = 0.05           # s      moving-average length for the steadiness tests
-    steady_len: float = 0.2        # s      rolling window of the signal-only steadiness test
-    settle: float = 0.2            # s      both routes: a window starts only after speed and force have
-                                   #        been steady (the rolling test) for smooth + settle
+    smooth: float = 0.05           # s      moving-average length of the speed (level, crossings) and force
+    steady_len: float = 0.2        # s      rolling window of the preload steadiness test
+    settle: float = 0.2            # s      both routes: a window opens this long after the speed reached
+                                   #        its level (overshoot of the speed hold, the bristles' state)
     recover_partial: bool = False  # event windows not steady throughout: keep their settled stretch
                                    # (off: such short post-breakaway stretches bias the CIs slightly)
     n_batches: int = 10            # batch means for the standard error of a window mean
@@ -73,9 +79,9 @@ class Window:
     t1: float
     i0: int
     i1: int
-    omega: float          # rad/s  mean omega_rot
-    F: float              # N      mean F_r (load)
-    T_f: float            # Nm     mean friction torque, eq. (1d); sign of omega
+    omega: float          # rad/s  mean omega_rot, weighted by omega (the speed of the work-weighted T_f)
+    F: float              # N      mean F_r (load), weighted by omega
+    T_f: float            # Nm     friction torque, eq. (1d), per radian of travel (`_stats`); sign of omega
     spread: float         # Nm     standard deviation of the per-sample T_f
     se: float             # Nm     standard error of T_f (batch means: honours autocorrelation)
     count: int            # samples
@@ -105,6 +111,13 @@ class WindowSet:
     rejected: Counter = field(default_factory=Counter)
     source: str = ""
     notes: list[str] = field(default_factory=list)
+    #: (omega_rot, F_r, reason) of every rejected candidate at a speed (`static_map.dropped_levels`)
+    dropped: list[tuple[float, float, str]] = field(default_factory=list)
+
+    def reject(self, why: str, omega: float = math.nan, F: float = math.nan) -> None:
+        self.rejected[why] += 1
+        if math.isfinite(omega) and math.isfinite(F):
+            self.dropped.append((float(omega), float(F), why))
 
     @property
     def n_candidates(self) -> int:
@@ -151,14 +164,22 @@ def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mechanics, st: Settings, source: s
         return None, "fault during window"
     om = om_s[i0:i1]
     F = F_s[i0:i1]
-    om_mean = float(np.mean(sig["omega_rot"][i0:i1]))
-    F_mean = float(np.mean(sig["F_r"][i0:i1]))
+    om_raw = sig["omega_rot"][i0:i1]
+    om_mean = float(np.mean(om_raw))
     if abs(om_mean) < st.omega_min:
         return None, "standstill"
     if np.any(np.sign(om) != np.sign(om_mean)):
         return None, "speed reverses"
-    if np.std(om) > st.omega_rel_tol * abs(om_mean) + st.omega_abs_tol:
+    # a procedure's window is held by the speed controller at its target: its smoothed speed has a
+    # small spread. A window found from the signals may carry a ripple (cogging, a torsion bar
+    # between the speed-holding robot and the rotor): there the mean speed must hold
+    if source == "events":
+        steady = np.std(om) <= st.omega_rel_tol * abs(om_mean) + st.omega_abs_tol
+    else:
+        steady = mean_holds(om_s, sig["omega_rot"], i0, i1, st.omega_rel_tol, st.omega_abs_tol)
+    if not steady:
         return None, "speed not constant"
+    F_mean = float(np.mean(sig["F_r"][i0:i1]))
     if np.std(F) > st.F_rel_tol * abs(F_mean) + st.F_abs_tol:
         return None, "preload not constant"
     if "x_r" in sig and np.any(np.abs(sig["x_r"][i0:i1]) > (1.0 - st.x_r_margin) * mech.x_r_max):
@@ -166,10 +187,18 @@ def _stats(sig, T_f, om_s, F_s, i0, i1, mech: Mechanics, st: Settings, source: s
     x = T_f[i0:i1]
     if not np.all(np.isfinite(x)):
         return None, "non-finite samples"
-    T_mean = float(np.mean(x))
-    w = Window(t0=float(t[i0]), t1=float(t[i1 - 1]), i0=int(i0), i1=int(i1), omega=om_mean, F=F_mean,
-               T_f=T_mean, spread=float(np.std(x, ddof=1)), se=_batch_se(x, st.n_batches),
-               count=int(i1 - i0), source=source, T_em=float(np.mean(sig["T_em"][i0:i1])))
+    # the window's level is the work against friction per radian of rotor travel, sum(T_f omega) /
+    # sum(omega): over whole periods of the speed's modulation a conservative ripple torque (cogging)
+    # and the inertia return their work, so neither biases it, while the plain time mean of a cogging
+    # torque does not vanish once it modulates the speed (the rotor lingers where it brakes). Eq. (3)
+    # weighted the same way holds at the work-weighted speed sum(omega^2) / sum(omega); without a
+    # modulation both are the plain means
+    wgt = om_raw / np.sum(om_raw) * len(om_raw) if source != "events" else np.ones(len(om_raw))
+    xw = x * wgt
+    w = Window(t0=float(t[i0]), t1=float(t[i1 - 1]), i0=int(i0), i1=int(i1),
+               omega=float(np.mean(om_raw * wgt)), F=float(np.mean(sig["F_r"][i0:i1] * wgt)),
+               T_f=float(np.mean(xw)), spread=float(np.std(x, ddof=1)), se=_batch_se(xw, st.n_batches),
+               count=int(i1 - i0), source=source, T_em=float(np.mean(sig["T_em"][i0:i1] * wgt)))
     return w, ""
 
 
@@ -194,7 +223,7 @@ def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Me
     faults = _fault_times(events)
     T_f = measured_friction(sig, mech)
     om_s, F_s = _smoothed(sig, st)
-    runs = _settled_runs(_steady_mask(sig, mech, st, om_s, F_s)[0], st, _fs(t))
+    runs = _settled_runs(_steady_mask(sig, mech, st, om_s, F_s), st, _fs(t))
     out = WindowSet([], Counter(), "events")
     for k, e in enumerate(steps):
         p = e.get("params") or {}
@@ -210,24 +239,24 @@ def windows_from_events(sig: dict[str, np.ndarray], events: list[dict], mech: Me
         w, why = _stats(sig, T_f, om_s, F_s, i0, i1, mech, st, "events", np.array([]))
         if w is not None or (st.recover_partial and why in (
                 "speed not constant", "preload not constant", "speed reverses", "standstill")):
-            # the same stationarity trimming as windows_from_signals: keep the part of the window
-            # inside a settled steady stretch (after a reversal the speed or the friction may still
-            # be settling when the procedure opens the window; recover_partial: the speed reached its
-            # target late in the window, e.g. breaking away from a reversal under high load)
+            # the same trimming as windows_from_signals: keep the part of the window inside a plateau
+            # (after a reversal the speed or the friction may still be settling when the procedure
+            # opens the window; recover_partial: the speed reached its target late in the window,
+            # e.g. breaking away from a reversal under high load)
             a2, b2 = _clip_to_runs(runs, i0, i1)
             w2, why2 = _stats(sig, T_f, om_s, F_s, a2, b2, mech, st, "events", np.array([]))
             if w2 is None and why2 == "too short":
                 why2 = "not settled"
             w, why = w2, (why2 if w is not None or w2 is not None else why)
+        om_t, F_t = _float_or_none(p.get("omega_rot_target")), _float_or_none(p.get("F_preload"))
         if w is None:
-            out.rejected[why] += 1
+            out.reject(why, *((om_t, F_t) if om_t is not None and F_t is not None else ()))
             continue
-        w.omega_target = _float_or_none(p.get("omega_rot_target"))
-        w.F_target = _float_or_none(p.get("F_preload"))
+        w.omega_target, w.F_target = om_t, F_t
         w.rep = int(p["rep"]) if p.get("rep") is not None else None
         if w.omega_target is not None and abs(w.omega - w.omega_target) > (
                 st.target_tol * abs(w.omega_target) + st.omega_abs_tol):
-            out.rejected["speed off target"] += 1  # e.g. still breaking away from a reversal
+            out.reject("speed off target", w.omega, w.F)  # e.g. still breaking away from a reversal
             continue
         out.windows.append(w)
     return _reject_outliers(out, st)
@@ -238,10 +267,12 @@ def _reject_outliers(ws: WindowSet, st: Settings) -> WindowSet:
     disturbance inside the window (the torque then is not a static friction level)."""
     if len(ws.windows) >= 5:
         med = float(np.median([w.spread for w in ws.windows]))
-        keep = [w for w in ws.windows if w.spread <= st.spread_outlier * med]
-        ws.rejected["friction spread outlier"] += len(ws.windows) - len(keep)
-        if not ws.rejected["friction spread outlier"]:
-            del ws.rejected["friction spread outlier"]
+        keep = []
+        for w in ws.windows:
+            if w.spread <= st.spread_outlier * med:
+                keep.append(w)
+            else:
+                ws.reject("friction spread outlier", w.omega, w.F)
         ws.windows = keep
     return ws
 
@@ -261,26 +292,18 @@ def _rolling_std(x: np.ndarray, n: int) -> np.ndarray:
 
 def windows_from_signals(sig: dict[str, np.ndarray], mech: Mechanics, st: Settings | None = None,
                          events: list[dict] | None = None) -> WindowSet:
-    """Windows from the signals alone: stretches of steady speed and steady rack force.
-
-    The speed and force are smoothed over `smooth`; a sample is steady when the rolling standard
-    deviation (over `steady_len`, centred) of both is within the tolerances, the speed is not at
-    standstill and the rack is not near an end stop. Runs of steady samples longer than
-    `min_duration` become windows after `smooth` + `settle` is cut from the start and `smooth` from
-    the end (`_settled_runs`; the same trimming clips the event windows).
-    """
+    """Windows from the signals alone: the plateaus of `identification.plateaus` (the mean speed
+    holds over whole periods of any ripple, no stick-slip) at a steady preload, each accepted or
+    rejected by the tests of every window (`_stats`)."""
     st = st or Settings()
-    t = sig["t"]
-    fs = _fs(t)
     om_s, F_s = _smoothed(sig, st)
-    steady, _ = _steady_mask(sig, mech, st, om_s, F_s)
     T_f = measured_friction(sig, mech)
     faults = _fault_times(events)
     out = WindowSet([], Counter(), "signals")
-    for a, b in _settled_runs(steady, st, fs):
-        w, why = _stats(sig, T_f, om_s, F_s, a, b, mech, st, "signals", faults)
+    for p in _plateaus(sig, mech, st, om_s, F_s):
+        w, why = (None, p.why) if p.why else _stats(sig, T_f, om_s, F_s, p.a, p.b, mech, st, "signals", faults)
         if w is None:
-            out.rejected[why] += 1
+            out.reject(why, *((p.omega, p.F) if why != "too short" else ()))
         else:
             out.windows.append(w)
     return _reject_outliers(out, st)
@@ -318,8 +341,28 @@ def _clip_to_runs(runs: list[tuple[int, int]], i0: int, i1: int) -> tuple[int, i
     return best
 
 
-def _steady_mask(sig, mech: Mechanics, st: Settings, om_s, F_s) -> tuple[np.ndarray, int]:
-    """Per-sample steadiness of speed and rack force (see `windows_from_signals`); (mask, n)."""
+def _plateaus(sig, mech: Mechanics, st: Settings, om_s, F_s):
+    """The plateaus of the log (`plateaus.find_plateaus`) where the rack force is steady (rolling
+    standard deviation over `steady_len` within tolerance) and the rack is clear of its end stops."""
+    fs = _fs(sig["t"])
+    n = max(3, int(round(st.steady_len * fs)))
+    F_m = uniform_filter1d(F_s, n, mode="nearest")
+    sd_F = _rolling_std(F_s, n)
+    moving = np.abs(uniform_filter1d(om_s, n, mode="nearest")) >= st.omega_min
+    # the noise floor of the steadiness statistic (its low quantile over the moving part of the log):
+    # a tolerance below what noise alone produces would split every window
+    floor_F = float(np.quantile(sd_F[moving], 0.1)) if moving.any() else 0.0
+    ok = sd_F <= np.maximum(st.F_rel_tol * np.abs(F_m) + st.F_abs_tol, 4.0 * floor_F)
+    if "x_r" in sig:
+        ok &= np.abs(sig["x_r"]) <= (1.0 - st.x_r_margin) * mech.x_r_max
+    return find_plateaus(sig["omega_rot"], sig["F_r"], ok, fs, st.omega_min, st.smooth, st.settle,
+                         st.min_duration)
+
+
+def _steady_mask(sig, mech: Mechanics, st: Settings, om_s, F_s) -> np.ndarray:
+    """Per-sample steadiness of speed and rack force for the event windows: the rolling standard
+    deviation (over `steady_len`, centred) of the smoothed speed and force within the tolerances, the
+    speed above standstill and the rack clear of its end stops."""
     fs = _fs(sig["t"])
     n = max(3, int(round(st.steady_len * fs)))
     om_m = uniform_filter1d(om_s, n, mode="nearest")
@@ -337,7 +380,7 @@ def _steady_mask(sig, mech: Mechanics, st: Settings, om_s, F_s) -> tuple[np.ndar
     )
     if "x_r" in sig:
         steady &= np.abs(sig["x_r"]) <= (1.0 - st.x_r_margin) * mech.x_r_max
-    return steady, n
+    return steady
 
 
 def find_windows(sig: dict[str, np.ndarray], events: list[dict] | None, mech: Mechanics,

@@ -168,3 +168,44 @@ def fit_quadrants(windows: list[Window], fit, F_zero: float = 100.0) -> Quadrant
             ci[q] = {k: [float(df.ci95[j, 0]), float(df.ci95[j, 1])] for j, k in enumerate(("k0", "kw", "kr"))}
         n[q] = len(ws)
     return QuadrantFit(quads, ci, n, notes)
+
+
+#: why a level was dropped, for the note of `fit friction`
+DROP_WHY = {"stick-slip": "stick-slip: the speed stops or reverses again and again (not gross sliding)",
+            "speed not constant": "the mean speed does not hold",
+            "not settled": "the speed never settles at its level",
+            "speed reverses": "the speed reverses",
+            "friction spread outlier": "friction spread far above the other windows'"}
+
+
+def dropped_levels(dropped: list[tuple[float, float, str]], kept: list[Window], F_zero: float = 100.0) -> list[str]:
+    """One line per reason: the (speed, load) levels whose candidate windows were rejected, with the
+    count, and "level lost" where no window of that direction, speed and load was kept. Levels are
+    clusters of |omega| (as in eq. 3's speed-level test) and of F_r (F_zero apart)."""
+    if not dropped:
+        return []
+    om_all = [abs(o) for o, _, _ in dropped] + [abs(w.omega) for w in kept]
+    F_all = [F for _, F, _ in dropped] + [w.F for w in kept]
+    om_lv = cluster_levels(om_all, SPEED_LEVEL_ABS, SPEED_LEVEL_REL)
+    F_lv = cluster_levels(F_all, F_zero, 0.05)
+
+    def key(om: float, F: float) -> tuple[int, int, int]:
+        return (1 if om >= 0 else -1, _nearest(om_lv, abs(om)), _nearest(F_lv, F))
+
+    have = {key(w.omega, w.F) for w in kept}
+    by_why: dict[str, dict[tuple[int, int, int], int]] = {}
+    for om, F, why in dropped:
+        k = key(om, F)
+        by_why.setdefault(why, {})[k] = by_why.setdefault(why, {}).get(k, 0) + 1
+    out = []
+    for why, cells in by_why.items():
+        parts = []
+        for d, i in sorted({(d, i) for d, i, _ in cells}):
+            js = sorted(j for dd, ii, j in cells if (dd, ii) == (d, i))
+            lost = [j for j in js if (d, i, j) not in have]
+            parts.append(f"{'+' if d > 0 else '-'}{om_lv[i]:.3g} rad/s at {', '.join(f'{F_lv[j]:.0f}' for j in js)} N "
+                         f"({sum(cells[(d, i, j)] for j in js)}; "
+                         + ("level lost" if len(lost) == len(js) else
+                            f"lost at {', '.join(f'{F_lv[j]:.0f}' for j in lost)} N" if lost else "others kept") + ")")
+        out.append(f"dropped {sum(cells.values())} window(s), {DROP_WHY.get(why, why)}: " + "; ".join(parts))
+    return out

@@ -101,31 +101,31 @@ def test_plant_preload_accuracy_and_ci_coverage_10_seeds(cfg, profile):
 
 
 def check_agreement(f_sg, f_ev, rel=0.02):
-    """Signal-only fit against event fit: every parameter within 2 %, and the fitted
-    friction level over the measured grid within 2 % everywhere. kw_neg is the sensitive one (the
-    smallest term: 0.27 % of the friction at 40 rad/s, 95 % CI about +-5 %): it only agrees because
-    both routes trim the same settled stretches (20 seeds: <= 1.7 %)."""
+    """Signal-only fit against event fit: every parameter inside the event fit's 95 % interval, and
+    the fitted friction level over the measured grid within 2 % everywhere. The two routes trim
+    differently (the signals' windows span whole periods of the speed's modulation, the events'
+    follow the procedure's steps) but share most samples, so their difference is a fraction of the
+    sampling noise either has; kw_neg is the sensitive one (the smallest term: 0.27 % of the friction
+    at 40 rad/s, 95 % CI about +-5 %)."""
+    ci = f_ev.ci95
     for k in PARAM_NAMES:
-        assert f_sg.params[k] == pytest.approx(f_ev.params[k], rel=rel), k
+        lo, hi = ci[k]
+        assert lo <= f_sg.params[k] <= hi, (k, f_sg.params[k], lo, hi)
     om = np.concatenate([f_ev.pos.X[:, 1], -f_ev.neg.X[:, 1]])
     F = np.concatenate([f_ev.pos.X[:, 2], f_ev.neg.X[:, 2]])
     assert np.allclose(f_sg.predict(om, F), f_ev.predict(om, F), rtol=rel)
 
 
 def test_plant_signal_windows_agree_with_event_windows(cfg, profile):
-    """Segments found from the signals alone give the event fit within 2 %: every accepted event
-    window is also a signal window with the very same samples (the same settle trimming in both
-    routes). Of the windows the events reject after reversals at 2 and 5 rad/s (fixed open-loop
-    schedule: the breakaway falls inside the measure step), the signals keep only the last
-    0.25-0.3 s of a few post-breakaway stretches (stationary there: no friction trend)."""
+    """Segments found from the signals alone give the event fit (`check_agreement`), from about as
+    many windows: each level the procedure measured is found again, give or take the windows the
+    events reject after reversals at 2 and 5 rad/s (fixed open-loop schedule: the breakaway falls
+    inside the measure step) and the signals keep."""
     sig, ev = run_plant(cfg, profile, 11)
     ev_ws = windows_from_events(sig, ev, Mechanics())
     sg_ws = windows_from_signals(sig, Mechanics())
-    ev_idx = {(w.i0, w.i1) for w in ev_ws.windows}
-    assert ev_idx <= {(w.i0, w.i1) for w in sg_ws.windows}
-    extra = [w for w in sg_ws.windows if (w.i0, w.i1) not in ev_idx]
-    assert len(extra) <= 0.15 * len(ev_idx), (sg_ws.rejected, ev_ws.rejected)
-    assert all(abs(w.omega) < 6.0 and w.count < 0.3 * FS for w in extra), extra
+    n_ev, n_sg = len(ev_ws.windows), len(sg_ws.windows)
+    assert 0.85 * n_ev <= n_sg <= 1.15 * n_ev, (n_sg, n_ev, sg_ws.rejected, ev_ws.rejected)
     check_agreement(fit_linear(sg_ws.windows), fit_linear(ev_ws.windows))
 
 

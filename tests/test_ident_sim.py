@@ -63,8 +63,9 @@ def test_fit_friction_csv_roundtrip_agrees(default_preload_log, capsys, tmp_path
     ev = fit_json(["fit", "friction", str(default_preload_log)], capsys)
     sg = fit_json(["fit", "friction", str(imp)], capsys)
     assert sg["logs"][0]["source"] == "signals"
-    for k in PARAM_NAMES:  # within 2 %, all six (both routes trim the same settled stretches)
-        assert sg["params"][k] == pytest.approx(ev["params"][k], rel=0.02), (k, sg["params"][k], ev["params"][k])
+    for k in PARAM_NAMES:  # inside the event fit's 95 % interval: the routes trim differently but share most samples
+        lo, hi = ev["ci95"][k]
+        assert lo <= sg["params"][k] <= hi, (k, sg["params"][k], lo, hi)
 
 
 def test_fit_friction_short_preset_and_report(preload_log, capsys, tmp_path):

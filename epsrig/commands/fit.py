@@ -11,6 +11,7 @@ written, so it is always a valid `--params` file.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from pathlib import Path
@@ -173,6 +174,7 @@ def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = Fals
 
     Returns (windows, per_log_info, dynamic_paths)."""
     from identification.segments import is_dynamic, log_windows
+    from identification.static_map import dropped_levels
 
     windows, info, dynamic = [], [], []
     for path in paths:
@@ -190,6 +192,7 @@ def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = Fals
                      "rejected": dict(ws.rejected)})
         if rej:
             _note(notes, f"{path}: {len(ws.windows)} windows ({ws.source}), rejected: {rej}", quiet=True)
+        info[-1]["dropped"] = dropped_levels(ws.dropped, ws.windows)
         windows += ws.windows
     return windows, info, dynamic
 
@@ -223,8 +226,9 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain
     if not windows:
         n_rej = sum(sum(i["rejected"].values()) for i in info)
         why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
-        raise EpsrigError(f"{', '.join(map(str, paths))}: no usable measuring window ({len(dynamic)} dynamic, "
-                          f"{n_rej} candidate windows rejected{': ' + why if why else ''})")
+        e = EpsrigError(f"no usable measuring window ({len(dynamic)} dynamic, "
+                        f"{n_rej} candidate windows rejected{': ' + why if why else ''})")
+        return _sliding_fit(paths, params, notes, info, dynamic, e, quiet)
     k_b = mech.T_em_gain
     tg = fit_torque_gain(windows, k_b)
     tg["written"] = bool(torque_gain and tg["determined"] and tg["significant"])
@@ -233,9 +237,8 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain
         tg["T_em_gain"] = k_b * (1.0 + tg["value"])
     try:
         fit = fit_linear(windows)
-    except EpsrigError as e:  # the windows' shortfall is the logs'
-        why = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
-        raise EpsrigError(f"{', '.join(map(str, paths))}: {e}" + (f" (windows rejected: {why})" if why else "")) from None
+    except EpsrigError as e:  # the windows cannot give eq. (3): the gross-sliding samples may
+        return _sliding_fit(paths, params, notes, info, dynamic, e, quiet)
     notes += fit.notes
     qfit = fit_quadrants(windows, fit) if four_quadrant and both_load_signs(windows) else None
     smap = build_static_map(windows, qfit or fit, signed=qfit is not None)
@@ -264,6 +267,46 @@ def fit_friction_logs(paths: list[str], params, quiet: bool = False, torque_gain
         params_doc["fit"]["torque_gain"] = {"logs": [str(x) for x in paths], "g": tg["value"], "ci95": tg["ci95"],
                                             "method": tg["method"]}
     return {"doc": doc, "params_doc": params_doc, "windows": windows, "fit": fit, "map": smap,
+            "dynamic": dynamic, "params": params, "notes": notes}
+
+
+def _sliding_fit(paths, params, notes, info, dynamic, why: EpsrigError, quiet: bool) -> dict:
+    """Eq. (3) from the gross-sliding samples of the static logs (`identification.effect_fit`, the
+    fit `epsrig investigate` falls back to) when the windows cannot give it: no static map then, and
+    one note saying so. Refuses (one line) when the logs have no sliding samples either."""
+    from identification.effect_data import prepare_log
+    from identification.effect_fit import fit_effects
+    from identification.linear_fit import PARAM_NAMES
+
+    static = [p for p in paths if str(p) not in {str(d) for d in dynamic}]
+    rej = "; ".join(f"{k}: {v}" for i in info for k, v in i["rejected"].items())
+    head = f"{', '.join(map(str, paths))}: {why}" + (f" (windows rejected: {rej})" if rej and rej not in str(why) else "")
+    if not static:
+        raise EpsrigError(head)
+    try:
+        _, fr = fit_effects([prepare_log(p, params) for p in static], params, [])
+    except EpsrigError as e:
+        raise EpsrigError(f"{head}; the sliding-sample fit fails too: {e}") from None
+    # the samples must determine eq. (3) as the windows would have: a gain whose 95 % interval covers
+    # zero (one speed level: kw is not seen) is no fit to write
+    vague = [k for k in PARAM_NAMES if k not in fr.ci95 or fr.ci95[k] >= abs(fr.values[k])]
+    if vague:
+        raise EpsrigError(f"{head}; the sliding-sample fit does not determine {', '.join(vague)} either "
+                          f"(95 % interval covers zero: " + ", ".join(
+                              f"{k} {fr.values[k]:.3g} +- {fr.ci95.get(k, math.inf):.2g}" for k in vague) + ")")
+    p_out = {k: max(float(fr.values[k]), 0.0) for k in PARAM_NAMES}
+    ci = {k: [fr.values[k] - fr.ci95[k], fr.values[k] + fr.ci95[k]] for k in PARAM_NAMES if k in fr.ci95}
+    _note(notes, f"eq. (3) cannot be fitted from the measuring windows ({why}): fitted on {fr.n} gross-sliding "
+          f"blocks of {', '.join(map(str, static))} instead (no static map written)", quiet)
+    params_doc = params_doc_of(params)
+    params_doc["friction"] = dict(p_out)
+    params_doc.pop("friction_map", None)  # a map of other logs would override the new eq. (3)
+    params_doc.setdefault("fit", {})["friction"] = {"logs": [str(x) for x in paths], "rmse": fr.rmse,
+                                                   "n_windows": 0, "ci95": ci, "method": "sliding samples"}
+    doc = {"params": p_out, "ci95": ci, "rmse": fr.rmse, "se": {k: (h[1] - h[0]) / 3.92 for k, h in ci.items()},
+           "metrics": {}, "n_windows": 0, "logs": info, "dynamic_logs": [str(d) for d in dynamic], "map": "none",
+           "method": "sliding samples", "notes": notes}
+    return {"doc": doc, "params_doc": params_doc, "windows": [], "fit": None, "map": None,
             "dynamic": dynamic, "params": params, "notes": notes}
 
 
@@ -298,7 +341,7 @@ def _friction(args) -> int:
     if args.out:
         write_params(args.out, params_doc)
         doc["out"] = str(args.out)
-    if args.report:
+    if args.report and ctx["fit"] is not None:
         from identification.report import friction_report
 
         doc["report"] = str(friction_report(args.report, ctx["windows"], ctx["fit"], ctx["map"]))
@@ -314,7 +357,10 @@ def _print_friction(doc: dict, say) -> None:
     for i in doc["logs"]:
         rej = ", ".join(f"{v} {k}" for k, v in sorted(i["rejected"].items()))
         say(f"{i['log']}: {i['windows']} windows from {i['source']}" + (f"; rejected: {rej}" if rej else ""))
-    say(f"eq. (3) from {doc['n_windows']} windows, rmse {doc['rmse']:.4g} Nm")
+        for line in i.get("dropped", ()):
+            say(f"  {line}")
+    say(f"eq. (3) from the gross-sliding samples, rmse {doc['rmse']:.4g} Nm" if doc.get("method") == "sliding samples"
+        else f"eq. (3) from {doc['n_windows']} windows, rmse {doc['rmse']:.4g} Nm")
     tested = [r for r in (doc.get("pooling") or {}).get("logs", []) if r.get("tested")]
     if tested and not doc["pooling"]["disagreeing"]:
         say(f"one unit: each log's eq. (3) within the other logs' intervals (Wald test, smallest p "
