@@ -152,7 +152,8 @@ def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float)
     tau = float(np.average([_tau_int(x) for x in parts], weights=w))
 
     def batch_means(b: int) -> np.ndarray:  # consecutive batches of b rows within each group
-        return np.concatenate([x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b])
+        kept = [x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b]
+        return np.concatenate(kept) if kept else np.empty(0)  # every group shorter than a batch: none
 
     b = max(1, int(math.ceil(BATCH_TAU * tau)))
     means = batch_means(b)
