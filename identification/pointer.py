@@ -30,13 +30,17 @@ level.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
+from .diagnose_stats import correlation_length
+
 NB = 6                # quantile bins per signal and speed sign
-STRUCTURE = 0.10      # share of the speed-corrected residual the top signal explains (held out)
+ALPHA = 0.05          # family-wise level over the signals ranked
+N_SHIFTS = 200        # circular shifts of the residual against the signals (the no-effect level)
 LB_LAGS = (5, 25)     # blocks: the 15 Hz low-pass correlates the blocks over ~4 lags (8 ms blocks)
 BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "temp", "t")
 SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
@@ -60,27 +64,25 @@ def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, in
 def binned_cv(x: np.ndarray, sgn: np.ndarray, z: np.ndarray, folds: np.ndarray, nb: int = NB) -> np.ndarray:
     """Held-out prediction of z by its mean per (quantile bin of x, speed sign)."""
     cell, nc = _cells(x, sgn, nb)
-    pred = np.zeros(len(z))
-    for j in np.unique(folds):
-        te = folds == j
-        s = np.bincount(cell[~te], z[~te], minlength=nc)
-        c = np.bincount(cell[~te], minlength=nc)
-        pred[te] = np.where(c > 0, s / np.maximum(c, 1), 0.0)[cell[te]]
-    return pred
+    return _cell_cv(cell, nc, z, folds)
+
+
+def _cell_cv(cell: np.ndarray, nc: int, z: np.ndarray, folds: np.ndarray) -> np.ndarray:
+    """Held-out prediction of z by its mean per cell, the cell means of each fold's training rows
+    (all folds in one pass: training sums are the totals minus the fold's own)."""
+    nf = int(folds.max()) + 1 if len(folds) else 1
+    idx = folds * nc + cell
+    s = np.bincount(idx, z, minlength=nf * nc).reshape(nf, nc)
+    c = np.bincount(idx, minlength=nf * nc).reshape(nf, nc)
+    s_tr, c_tr = s.sum(axis=0) - s, c.sum(axis=0) - c
+    mean = np.where(c_tr > 0, s_tr / np.maximum(c_tr, 1), 0.0)
+    return mean[folds, cell]
 
 
 def _share(z: np.ndarray, pred: np.ndarray) -> float:
     tot = float(z @ z)
     r = z - pred
     return 1.0 - float(r @ r) / tot if tot > 0 else 0.0
-
-
-def _shifted(x: np.ndarray, log_id: np.ndarray, frac: float) -> np.ndarray:
-    out = x.copy()
-    for i in np.unique(log_id):
-        m = log_id == i
-        out[m] = np.roll(x[m], int(frac * m.sum()))
-    return out
 
 
 def ljung_box(e: np.ndarray, log_id: np.ndarray) -> float:
@@ -112,25 +114,78 @@ def candidates(prob) -> dict[str, np.ndarray]:
     return out
 
 
-def rank(z, sgn, speed, sigs: dict, folds, log_id) -> list[dict]:
-    """Signals ranked by the share of the speed-corrected z their binned mean explains (held out)."""
-    cell, nc = _cells(speed, sgn)
-    mean = np.bincount(cell, z, minlength=nc) / np.maximum(np.bincount(cell, minlength=nc), 1)
-    z1 = z - mean[cell]          # what speed explains, in sample: the part not to be credited
+def _off_speed(v: np.ndarray, cell: np.ndarray, nc: int) -> np.ndarray:
+    """v minus its mean per speed cell (in sample): what speed does not explain of it."""
+    mean = np.bincount(cell, v, minlength=nc) / np.maximum(np.bincount(cell, minlength=nc), 1)
+    return v - mean[cell]
+
+
+def _signal_cells(x: np.ndarray, sgn: np.ndarray, cell_w: np.ndarray, nc_w: int) -> tuple[np.ndarray, int] | None:
+    """The cells of a signal orthogonalised against speed as the residual is (its mean per speed
+    cell removed): a signal that moves with the speed then gets no credit for the speed dependence
+    the in-sample speed correction leaves inside each speed bin. None: nothing left of it."""
+    if np.ptp(x) == 0:
+        return None
+    x1 = _off_speed(np.asarray(x, float), cell_w, nc_w)
+    if not np.ptp(x1) > 1e-12 * max(np.ptp(x), 1e-300):
+        return None
+    # a signal of both signs gets NB bins per sign, as its magnitude gets NB
+    nb = 2 * NB if x.min() < 0 < x.max() else NB
+    return _cells(x1, sgn, nb)
+
+
+def _lags(n: int, min_lag: int, k: int) -> np.ndarray:
+    """k circular shifts of a log of n rows, spread evenly over [min_lag, n - min_lag]."""
+    lo = min(max(min_lag, 1), n // 2)
+    return np.round(lo + (n - 2 * lo) * (np.arange(k) + 0.5) / k).astype(int)
+
+
+def rank(z, sgn, speed, sigs: dict, folds, log_id, n_shifts: int = 0, min_lag: int = 1):
+    """Signals ranked by the share of the speed-corrected z their (speed-orthogonalised) binned mean
+    explains, held out. With `n_shifts`, also each signal's share under that many circular shifts
+    of the residual against the signals (`null`: an array per signal, shift by shift)."""
+    cell_w, nc_w = _cells(speed, sgn)
+    z1 = _off_speed(z, cell_w, nc_w)   # what speed explains, in sample: the part not to be credited
+    lags = _lags(len(z1), min_lag, n_shifts) if n_shifts else np.zeros(0, int)
     rows = []
     for name, x in sigs.items():
-        if np.ptp(x) == 0:
+        cc = _signal_cells(np.asarray(x, float), sgn, cell_w, nc_w)
+        if cc is None:
             continue
-        # a signal of both signs gets NB bins per sign, as its magnitude gets NB
-        nb = 2 * NB if x.min() < 0 < x.max() else NB
-        pred = binned_cv(x, sgn, z1, folds, nb)
-        ex = _share(z1, pred)
-        null = max(_share(z1, binned_cv(_shifted(x, log_id, f), sgn, z1, folds, nb)) for f in (1 / 3, 0.5, 2 / 3))
-        c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 else 0.0
-        rows.append({"signal": name, "explained": float(ex), "no_effect_level": float(null),
-                     "beyond": float(ex - null), "sign": "+" if c >= 0 else "-"})
+        pred = _cell_cv(*cc, z1, folds)
+        c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 and np.std(x) > 0 else 0.0
+        null = np.array([_share(zs, _cell_cv(*cc, zs, folds)) for zs in (np.roll(z1, int(L)) for L in lags)])
+        rows.append({"signal": name, "explained": float(_share(z1, pred)), "sign": "+" if c >= 0 else "-",
+                     "null": null})
     rows.sort(key=lambda r: -r["explained"])
     return rows
+
+
+def calibrate(pooled: list[dict], nulls: dict[str, np.ndarray], alpha: float = ALPHA) -> None:
+    """Family-wise no-effect levels and p-values over the signals ranked (max-T over the shifts):
+    each signal's share is standardised by the mean and spread of its own shifted shares, the
+    largest standardised share over all signals is taken shift by shift, and a signal's corrected
+    p-value is the share of shifts whose largest beats it ((1 + count) / (1 + shifts)); its
+    no-effect level is where that p-value reaches alpha. A shift moves the residual against every
+    signal at once, so the correlations between the signals are kept in the maximum."""
+    names = [r["signal"] for r in pooled if r["signal"] in nulls]
+    if not names or not len(nulls[names[0]]):
+        for r in pooled:
+            r.update(no_effect_level=math.nan, p_value=1.0, beyond=math.nan)
+        return
+    N = np.vstack([nulls[n] for n in names])
+    mu, sd = N.mean(axis=1), N.std(axis=1, ddof=1)
+    sd = np.where(sd > 0, sd, 1e-12)
+    zmax = ((N - mu[:, None]) / sd[:, None]).max(axis=0)
+    q = float(np.quantile(zmax, 1 - alpha))
+    for r in pooled:
+        if r["signal"] not in nulls:
+            continue
+        i = names.index(r["signal"])
+        zo = (r["explained"] - mu[i]) / sd[i]
+        r["no_effect_level"] = float(mu[i] + q * sd[i])
+        r["p_value"] = float((1 + np.sum(zmax >= zo)) / (1 + len(zmax)))
+        r["beyond"] = float(r["explained"] - r["no_effect_level"])
 
 
 def _rho(a: np.ndarray, b: np.ndarray) -> float:
@@ -168,9 +223,10 @@ def collinear_groups(pooled: list[dict], sigs: dict[str, dict[str, np.ndarray]],
     return out
 
 
-def _top_text(top: dict) -> str:
-    s = (f"the top signal is {top['signal']} ({100 * top['explained']:.0f} % of the speed-corrected residual, "
-         f"no-effect level {100 * top['no_effect_level']:.0f} %)")
+def _top_text(top: dict, m: int) -> str:
+    s = (f"{top['signal']} explains {100 * top['explained']:.0f} % of the speed-corrected residual against a "
+         f"no-effect level of {100 * top['no_effect_level']:.0f} % (p = {top['p_value']:.2g} over {m} signals "
+         f"and {N_SHIFTS} shifts)")
     with_ = top.get("collinear_with", [])
     others, verb = ", ".join(with_), "moves" if len(with_) == 1 else "move"
     if with_ and top["parted_on"]:
@@ -180,6 +236,12 @@ def _top_text(top: dict) -> str:
         s += (f"; {others} {verb} with it on every log: a run that moves one while holding the other "
               f"(torque injection at a held load) tells them apart")
     return s + f"; try `epsrig effects new NAME --from {top['signal']}`"
+
+
+def _rows_lag(z: np.ndarray) -> int:
+    """The residual's correlation length in rows (first lag with autocorrelation below 1/e)."""
+    n = len(z)
+    return max(1, int(round(correlation_length(z, np.arange(n, dtype=float), np.zeros(n, int))[0])))
 
 
 def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
@@ -201,13 +263,17 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
         folds[m] = np.minimum((np.arange(int(m.sum())) * K_FOLDS) // max(int(m.sum()), 1), K_FOLDS - 1)
     per_log = []
     log_sigs: dict[str, dict[str, np.ndarray]] = {}
+    nulls: dict[str, np.ndarray] = {}
     for i, lg in enumerate(prob.logs):
         m = ok & (log_id == i)
         if m.sum() < 4 * NB * K_FOLDS:
             continue
         name = lg.name if lg.name not in log_sigs else f"{lg.name}#{i}"  # two logs of one name
         log_sigs[name] = {k: v[m] for k, v in sigs.items()}
-        per_log.append({"log": name, "ranking": rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], log_id[m])})
+        ranking = rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], log_id[m], N_SHIFTS, _rows_lag(z[m]))
+        for r in ranking:  # shift k of every log together: the pooled figure's null, shift by shift
+            nulls[r["signal"]] = np.maximum(nulls.get(r["signal"], -np.inf), r.pop("null"))
+        per_log.append({"log": name, "ranking": ranking})
     # a signal counts on the log where it shows most (an effect may be excited in one run only)
     best: dict[str, dict] = {}
     for pl in per_log:
@@ -215,15 +281,24 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
             if r["signal"] not in best or r["explained"] > best[r["signal"]]["explained"]:
                 best[r["signal"]] = {**r, "log": pl["log"]}
     pooled = sorted(best.values(), key=lambda r: -r["explained"])
+    calibrate(pooled, nulls)
     pooled = collinear_groups(pooled, log_sigs, {pl["log"]: {r["signal"]: r["explained"] for r in pl["ranking"]}
                                                  for pl in per_log})
     for pl in per_log:
         pl["ranking"] = pl["ranking"][:8]
     p_white = ljung_box(np.nan_to_num(e[ok]), log_id[ok])
-    top = pooled[0] if pooled else None
-    structure = bool(p_white < 0.01 or (top is not None and top["explained"] >= STRUCTURE
-                                         and top["explained"] > top["no_effect_level"]))
-    text = ("unexplained structure: " + (_top_text(top) if top else "the residual is not white")
-            if structure else "no structure left beyond the noise")
-    return {"structure": structure, "whiteness_p": p_white, "ranking": pooled, "per_log": per_log,
-            "text": text, "how": "binned mean of residual/u per speed sign, after the |omega_rot| binned mean"}
+    top = next((r for r in pooled if r["p_value"] < ALPHA), None)
+    if top is not None:
+        text = "unexplained structure: " + _top_text(top, len(pooled))
+    else:
+        b = pooled[0] if pooled else None
+        text = ("no signal explains more than its no-effect level"
+                + (f" (best {b['signal']}: {100 * b['explained']:.0f} % against {100 * b['no_effect_level']:.0f} %, "
+                   f"p = {b['p_value']:.2g} over {len(pooled)} signals and {N_SHIFTS} shifts)" if b else "")
+                + (f"; the residual is not white (Ljung-Box p = {p_white:.2g}): what is left follows no logged "
+                   "signal binned alone" if p_white < ALPHA else ""))
+    return {"structure": top is not None, "signal": top["signal"] if top else None,
+            "p_value": top["p_value"] if top else (pooled[0]["p_value"] if pooled else 1.0),
+            "whiteness_p": p_white, "ranking": pooled, "per_log": per_log, "text": text, "shifts": N_SHIFTS,
+            "how": "binned mean of residual/u per speed sign, both orthogonalised against |omega_rot|; no-effect "
+                   "levels from circular shifts of the residual, max-T over the signals"}

@@ -31,14 +31,14 @@ def test_shared_options_are_the_same_in_both_commands():
     _, pc = _sub("compare")
     _, pd = _sub("diagnose")
     oc, od = _opts(pc), _opts(pd)
-    shared = ("logs", "report", "ecu_delay", "json")
+    shared = ("logs", "report", "ecu_delay", "json", "force")
     for k in shared:
         assert oc[k] == od[k], k
     assert oc["ecu_delay"][3] is None  # not given -> the reference ECU's delay, resolved in the handler
     # each command keeps its own options, in the order of the help text
-    assert [a.dest for a in pc._actions] == ["help", "params", "logs", "report", "ecu_delay", "json"]
+    assert [a.dest for a in pc._actions] == ["help", "params", "logs", "report", "ecu_delay", "json", "force"]
     assert [a.dest for a in pd._actions] == ["help", "params", "effect_file", "rig", "logs", "report",
-                                              "ecu_delay", "json"]
+                                              "ecu_delay", "json", "force"]
     assert pc.get_default("func").__module__ == "epsrig.commands.compare"
     assert pd.get_default("func").__module__ == "epsrig.commands.diagnose"
 
