@@ -77,4 +77,4 @@ def test_cli_ecu_delay_does_not_leak_between_calls(cmd, log, capsys):
         pl = [(str(config_path("eps.toml")), load_params(config_path("eps.toml")))]
         for doc, d in ((d0, ECU_DELAY), (dD, D)):
             api = json.loads(json.dumps(json_values(C.strip_series(C.compare([str(log)], pl, ecu_delay=d)))))
-            assert doc == api
+            assert {k: v for k, v in doc.items() if k != "left_out"} == api  # the CLI adds the logs it left out

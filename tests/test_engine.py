@@ -149,7 +149,7 @@ def test_cli_dry_run_touches_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--set", "bogus=1"], "unknown key 'bogus'"),
+    (["--set", "bogus=1"], "--set bogus: unknown key"),
     (["--set", "T_sweep=3 N"], "T_sweep"),
     (["--set", "rig.limits.nope=1"], "nope"),
     (["--fault", "estop"], "KIND@SECONDS"),

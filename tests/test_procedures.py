@@ -54,7 +54,7 @@ def test_default_plans_fit_default_limits(name):
 def test_set_overrides_validated():
     p = load_params("preload-id", ["t_measure=500 ms", "preloads=[0, 1000]", "seed=4"])
     assert p.t_measure == 0.5 and p.preloads == [0.0, 1000.0] and p.seed == 4
-    with pytest.raises(EpsrigError, match="unknown key 'nope'"):
+    with pytest.raises(EpsrigError, match="--set nope: unknown key"):
         load_params("preload-id", ["nope=1"])
     with pytest.raises(EpsrigError, match="t_measure"):
         load_params("preload-id", ["t_measure=5 N"])
