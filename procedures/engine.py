@@ -20,9 +20,10 @@ them and closing the log is the session's (`procedures/session.py`).
 
 from __future__ import annotations
 
-import gc
+import copy
 import logging
 import math
+import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ from rig.config import Limits
 
 from .base import Procedure, ProcedureFault, ProcedureParams, Step, Tick
 from .ports import EngineRig, LiveSink, LogSink, OnlineEstimator
-from .runtime import Progress, StopSignals, TickTimes
+from .runtime import LoopCollector, Progress, StopSignals, TickTimes
 from .safety import Demand, Fault, SafetyLayer
 
 #: /signals: the decoded contract signals of the Reading, one sample per tick
@@ -57,6 +58,7 @@ EST_NAMES = ("F_r_hat", "T_f_hat")
 SAFE_TAIL_S = 0.2  # s of rig time logged after the safe state is reached
 SAFE_TIMEOUT_S = 0.1  # s the engine waits for the rig to confirm the safe state
 WATCHDOG_GRACE_S = 0.5  # s after the first reading: streams not heard from by then are stale
+REALTIME_SWITCH_S = 2e-4  # s, the interpreter's thread switch interval in a realtime loop (a fifth of a tick)
 
 
 @dataclass
@@ -71,6 +73,7 @@ class RunResult:
     t_safe: float = math.nan  # rig time the safe state was reached
     results: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # one line each: what the user should know
 
 
 def plan_duration(steps: list[Step], worst: bool = False) -> float:
@@ -190,10 +193,11 @@ class Engine:
     def run(self) -> RunResult:
         self._setup_log()
         n_max = int(round(plan_duration(self.steps, worst=True) * self.fs)) + 16
-        with StopSignals() as stopper:
+        with StopSignals() as stopper, LoopCollector():
             st = _RunState(Tick(mech=self.mech, dt=self.dt, shared=self.shared), TickTimes(n_max),
                            Progress(plan_duration(self.steps), self.progress_enabled), stopper)
             st.tick.cmd = st.demand
+            switch = sys.getswitchinterval()
             try:
                 self._start(st)
                 for si, step in enumerate(self.steps):
@@ -220,24 +224,31 @@ class Engine:
             finally:
                 st.progress.close()
             result = self._finish(st.fault, st.stop_reason, st.t, st.si, st.err)
-            gc.unfreeze()
+            sys.setswitchinterval(switch)
         self._record_stats(st)
         result.stats = self.stats
         return result
 
     def _start(self, st: _RunState) -> None:
         self.rig.start()
-        # everything allocated so far (imports, configs, drivers, numba) is moved out of the
-        # collector's view: a full collection then scans only what the loop allocates, so a
-        # GC pause does not make a realtime tick late
-        gc.collect()
-        gc.freeze()
         clk = self.rig.clock
+        rd = self.rig.read()
+        self._warm_up(rd)
         if clk.realtime:
+            # a thread that wants the GIL waits for the holder's switch interval (5 ms by default):
+            # with the log writer's thread beside the loop, that would be a late tick
+            sys.setswitchinterval(REALTIME_SWITCH_S)
             clk.reanchor()
         st.wall0 = time.perf_counter()
-        st.t_first = float(self.rig.read().t)
+        st.t_first = float(rd.t)
         self.safety.armed_watchdogs = False
+
+    def _warm_up(self, rd: Reading) -> None:
+        """What the first tick would compile or load, done before the clock starts: the estimator's
+        compiled kernels are loaded (numba's cache) by one step of a copy of it, whose state is then
+        dropped, so the run's estimate is the one without the warm-up."""
+        if self.est is not None:
+            copy.deepcopy(self.est).step_tick(rd)
 
     def _run_step(self, st: _RunState, si: int, step: Step) -> None:
         """The ticks of one step, until its duration, its end condition, a fault or an abort."""
@@ -310,9 +321,9 @@ class Engine:
         t = st.t
         self.stats.update({"ticks": st.k_tick, "wall_s": time.perf_counter() - st.wall0,
                            "rig_s": (t - st.t_first) if math.isfinite(t) else 0.0})
-        self.stats.update(st.times.stats(st.k_tick, 1.0 / self.fs))
-        self.stats["clamped"] = dict(self.safety.clamped)
         clk = self.rig.clock
+        self.stats.update(st.times.stats(st.k_tick, 1.0 / self.fs, realtime=clk.realtime))
+        self.stats["clamped"] = dict(self.safety.clamped)
         if clk.realtime:
             self.stats["clock_lateness_ms_p99"] = float(clk.lateness_p99()) * 1e3
 

@@ -1,8 +1,10 @@
 """Process-level helpers of a run: signals to an abort flag, the progress bar, the realtime
-scheduler priority, driver log records as run events, and the per-tick timing record."""
+scheduler priority and CPU affinity, the garbage collector kept out of the loop, driver log records
+as run events, and the per-tick timing record with its verdict."""
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -81,21 +83,42 @@ class TickTimes:
         self.cost = np.zeros(self.n_max)
         self.lateness = np.zeros(self.n_max)
 
-    def stats(self, n_ticks: int, period: float) -> dict:
-        """Mean and p99 tick cost (us), p50, p99 and max lateness (ms; relative to the earliest
-        tick, so a constant offset of the start does not count) and the overruns: ticks whose work
-        took longer than the tick `period` (s), so that the next tick could not start on time."""
+    def stats(self, n_ticks: int, period: float, realtime: bool = True) -> dict:
+        """Mean and p99 tick cost (us); for a realtime run also p50, p99 and max lateness (ms;
+        relative to the earliest tick, so a constant offset of the start does not count) and the
+        overruns: ticks whose work took longer than the tick `period` (s), so that the next tick
+        could not start on time. A lockstep run has no deadlines: its lateness would only say how
+        far the simulation ran ahead of the wall clock, so it gets none."""
         n = min(n_ticks, self.n_max)
         cost = self.cost[:n]
+        out = {"tick_cost_us_mean": float(cost.mean() * 1e6) if n else math.nan,
+               "tick_cost_us_p99": float(np.percentile(cost, 99) * 1e6) if n else math.nan}
+        if not realtime:
+            return out
         lat = self.lateness[:n] - (self.lateness[:n].min() if n else 0.0)
-        return {
-            "tick_cost_us_mean": float(cost.mean() * 1e6) if n else math.nan,
-            "tick_cost_us_p99": float(np.percentile(cost, 99) * 1e6) if n else math.nan,
+        out.update({
             "lateness_ms_p50": float(np.percentile(lat, 50) * 1e3) if n else math.nan,
             "lateness_ms_p99": float(np.percentile(lat, 99) * 1e3) if n else math.nan,
             "lateness_ms_max": float(lat.max() * 1e3) if n else math.nan,
             "overruns": int(np.count_nonzero(cost > period)),
-        }
+        })
+        return out
+
+
+def late_ticks(stats: dict, period: float) -> str | None:
+    """One line when a realtime run did not keep its tick: p99 or max start lateness beyond one
+    tick `period` (s), or ticks whose work took longer than it (overruns); None when it kept time
+    (and for a lockstep run, which has no lateness figures). A tick late by a whole period means
+    a command reached the devices a cycle late; the devices' own watchdogs (ECU override timeout,
+    drive SYNC watchdog) are a few periods, so this is the first sign before they trip."""
+    if "lateness_ms_p99" not in stats:
+        return None
+    p99, mx, over = stats["lateness_ms_p99"], stats["lateness_ms_max"], int(stats.get("overruns", 0))
+    per_ms = period * 1e3
+    if not (p99 > per_ms or mx > per_ms or over > 0):
+        return None
+    return (f"realtime ticks late: lateness p99 {p99:.2f} ms, max {mx:.2f} ms, {over} overruns in "
+            f"{int(stats.get('ticks', 0))} ticks (tick period {per_ms:g} ms)")
 
 
 def run_timing(stats: dict, live_batches: int | None, live_dropped: int | None) -> dict:
@@ -111,25 +134,51 @@ def run_timing(stats: dict, live_batches: int | None, live_dropped: int | None) 
 
 
 class RealtimePriority:
-    """SCHED_FIFO for the tick loop of a realtime run (Linux; needs CAP_SYS_NICE, else unchanged).
+    """SCHED_FIFO and CPU affinity for the tick loop of a realtime run (Linux; restored afterwards).
 
     On a shared or busy machine the default scheduler deschedules the loop for several ms at a time,
     which is what makes realtime ticks late; a FIFO priority keeps the 1 kHz loop on schedule (the
-    loop sleeps between ticks, and the kernel's RT throttling bounds it). Restored afterwards."""
+    loop sleeps between ticks, and the kernel's RT throttling bounds it). `cpus` pins the loop to
+    those cores (a core the lab keeps free of other work, e.g. with `isolcpus`). Both apply to the
+    calling thread only: threads started before (the log writer) keep the normal scheduler, so
+    they run in the loop's sleep. What the system refuses (no CAP_SYS_NICE, a core that does not
+    exist) leaves the setting as it was and is one line in `warnings`."""
 
-    def __init__(self, priority: int):
+    def __init__(self, priority: int, cpus: tuple[int, ...] | list[int] = ()):
         self.priority = int(priority)
+        self.cpus = tuple(int(c) for c in cpus)
         self.applied = False
+        self.pinned = False
+        self.warnings: list[str] = []
         self._old = None
+        self._old_cpus: set[int] | None = None
 
     def __enter__(self):
-        if self.priority > 0 and hasattr(os, "sched_setscheduler"):
-            try:
-                self._old = (os.sched_getscheduler(0), os.sched_getparam(0))
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-                self.applied = True
-            except (OSError, PermissionError):
-                self.applied = False
+        if self.priority > 0:
+            if not hasattr(os, "sched_setscheduler"):
+                self.warnings.append(f"realtime priority {self.priority}: SCHED_FIFO does not exist on "
+                                     f"{sys.platform}; the tick loop runs with the default scheduler")
+            else:
+                try:
+                    self._old = (os.sched_getscheduler(0), os.sched_getparam(0))
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                    self.applied = True
+                except OSError as e:
+                    self.warnings.append(f"realtime priority {self.priority}: SCHED_FIFO refused "
+                                         f"({e.strerror or e}; needs CAP_SYS_NICE or an rtprio limit); "
+                                         "the tick loop runs with the default scheduler")
+        if self.cpus:
+            if not hasattr(os, "sched_setaffinity"):
+                self.warnings.append(f"CPU affinity {list(self.cpus)}: not supported on {sys.platform}")
+            else:
+                try:
+                    self._old_cpus = os.sched_getaffinity(0)
+                    os.sched_setaffinity(0, self.cpus)
+                    self.pinned = True
+                except OSError as e:
+                    self.warnings.append(f"CPU affinity {list(self.cpus)}: refused ({e.strerror or e}; "
+                                         f"this machine has cores {sorted(os.sched_getaffinity(0))}); "
+                                         "the tick loop runs on any core")
         return self
 
     def __exit__(self, *exc):
@@ -138,6 +187,36 @@ class RealtimePriority:
                 os.sched_setscheduler(0, self._old[0], self._old[1])
             except OSError:
                 pass
+        if self.pinned and self._old_cpus is not None:
+            try:
+                os.sched_setaffinity(0, self._old_cpus)
+            except OSError:
+                pass
+        return False
+
+
+class LoopCollector:
+    """No full garbage collection inside a run's tick loop.
+
+    On entry everything allocated so far (imports, configs, drivers, compiled kernels) is collected
+    once and frozen out of the collector's view, and the automatic collector is switched off: a
+    collection of the older generations walks every tracked object and takes milliseconds, a whole
+    tick and more. The loop's garbage is freed by reference counting (its records are bytes and
+    floats, which are not even tracked); only reference cycles wait, and `__exit__` collects them
+    between procedures, where a pause costs nothing."""
+
+    def __enter__(self):
+        self._was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        return self
+
+    def __exit__(self, *exc):
+        gc.unfreeze()
+        if self._was_enabled:
+            gc.enable()
+        gc.collect()
         return False
 
 

@@ -23,7 +23,7 @@ from rig.sim.faults import FaultSpec, parse_fault
 
 from .base import Procedure, ProcedureParams, Step
 from .engine import Engine, RunResult, plan_duration
-from .runtime import RealtimePriority, rig_log_as_events, run_timing
+from .runtime import RealtimePriority, late_ticks, rig_log_as_events, run_timing
 
 
 def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
@@ -245,6 +245,10 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                 if writer is not None:
                     writer.add_metadata({"rt_priority": prio.priority if prio.applied else 0})
                 result = eng.run()
+            result.warnings += prio.warnings
+            late = late_ticks(result.stats, 1.0 / prep.fs)
+            if late:
+                result.warnings.append(late)
     except EpsrigError as e:
         result = RunResult(None, e.exit_code, str(e))
         raise

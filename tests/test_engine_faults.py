@@ -91,7 +91,9 @@ def test_signal_aborts_to_safe_state(tmp_path, sig, code):
     p.send_signal(sig)
     out, err = p.communicate(timeout=60)
     assert p.returncode == code, err
-    assert len(err.strip().splitlines()) == 1 and "aborted by" in err
+    # one error line; a loaded test machine may also be told that its realtime ticks were late
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("epsrig: warning: realtime ticks late")]
+    assert len(lines) == 1 and "aborted by" in lines[0], err
     r = LogReader(log)
     kinds = [e["kind"] for e in r.events]
     assert "abort" in kinds and "safe_state" in kinds

@@ -89,9 +89,11 @@ def handler(args) -> int:
     if args.json:
         emit_json({"path": str(res.path), "code": res.code, "exit_reason": res.reason,
                    "t_fault": res.t_fault, "t_safe": res.t_safe, "results": res.results,
-                   "stats": {k: v for k, v in res.stats.items() if k != "exception"}})
+                   "stats": {k: v for k, v in res.stats.items() if k != "exception"}, "warnings": res.warnings})
     else:
         print(res.path, flush=True)
+    for w in res.warnings:
+        say(f"epsrig: warning: {w}")
     if res.code != 0:
         raise EpsrigError(f"{args.procedure}: {res.reason} (log: {res.path})", exit_code=res.code)
     return 0
