@@ -24,6 +24,9 @@ def add_parser(sub) -> None:
                    "column must still be complete (default: an error naming the line and column)")
     p.add_argument("--decimal", choices=[".", ","], default=None,
                    help="CSV decimal separator (default: detected; ',' needs a ';' or tab separator)")
+    p.add_argument("--unit", metavar="NAME",
+                   help="the unit under test (serial number, name), recorded as the log's metadata 'unit': "
+                   "commands that pool logs stop when their units differ")
     p.add_argument("--force", action="store_true", help="overwrite an existing output log")
     p.add_argument("--json", action="store_true",
                    help='one JSON document on stdout: {"log", "rows", "signals", "warnings", "format"}')
@@ -35,7 +38,7 @@ def handler(args) -> int:
     from epsrig.log.importers import import_file
 
     res = import_file(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force,
-                      decimal=args.decimal)
+                      decimal=args.decimal, unit=args.unit)
     for w in res.warnings:
         say(f"epsrig: warning: {w}")
     if args.json:

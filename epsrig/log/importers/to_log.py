@@ -52,9 +52,12 @@ def write_log(out: Path, timebases: list[TimeBase], metadata: dict, force: bool 
 
 
 def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, maps: Iterable[str] | None = None,
-                allow_nan: bool = False, force: bool = False, decimal: str | None = None) -> ImportResult:
+                allow_nan: bool = False, force: bool = False, decimal: str | None = None,
+                unit: str | None = None) -> ImportResult:
     """Import a .csv (also .csv.gz, .csv.bz2, .csv.xz), .mf4/.mdf/.dat or .mat file into an epsrig
-    log (default: same name without the compression suffix, .mcap). ``decimal`` ("." or ","; None detects it) applies to CSV files."""
+    log (default: same name without the compression suffix, .mcap). ``decimal`` ("." or ","; None
+    detects it) applies to CSV files. ``unit``: the unit under test, recorded as metadata ``unit``
+    (what the pooling check compares)."""
     path = Path(path)
     mp = parse_maps(maps)
     ext, packed = _kind(path)
@@ -83,6 +86,10 @@ def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, m
         raise EpsrigError(f"{out}: the output would overwrite the input")
     meta = {"procedure": "import", "source_file": str(path), "source_format": fmt,
             "column_map": mp, "import_warnings": warnings}
+    if unit is not None:
+        if not unit.strip():
+            raise EpsrigError("--unit: empty unit name")
+        meta["unit"] = unit.strip()
     if tbs[0].origin:
         meta["time_origin"] = tbs[0].origin
     write_log(out, tbs, meta, force=force)

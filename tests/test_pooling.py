@@ -1,0 +1,173 @@
+"""Logs checked before they are pooled (identification/pooling.py): one unit, no faulted run.
+
+The acceptance: two simulated units' preload runs pooled in `fit friction` stop with one line
+naming the log of the other unit; a faulted sweep is left out of `compare` and `diagnose` with a
+note. The Wald test of the static maps is checked for its size on synthetic windows of one unit
+and for its power on two."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import SHORT
+from scipy import stats
+
+from epsrig.cli import main
+from epsrig.errors import EpsrigError
+from identification import pooling
+from identification.segments import Window
+
+OTHER_UNIT = ["rig.sim.friction.k0_pos=0.075", "rig.sim.friction.k0_neg=0.15"]  # Table 2: 0.056, 0.1258
+SHORT_SWEEP = SHORT["sine-sweep"]
+
+
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def two_units(sim_log):
+    a = sim_log("preload-id", rig="sim-direct", **SHORT["preload-id"])
+    b = sim_log("preload-id", rig="sim-direct", sets=OTHER_UNIT, **SHORT["preload-id"])
+    return a, b
+
+
+@pytest.fixture(scope="module")
+def faulted_sweep(sim_log):
+    return sim_log("sine-sweep", rig="sim-direct", faults=[("loadcell_dropout", 5.0)], **SHORT_SWEEP)
+
+
+def test_two_units_preload_runs_stop_naming_the_other_unit(two_units, tmp_path, capsys):
+    a, b = two_units
+    out = tmp_path / "p.toml"
+    code, stdout, err = run_cli(capsys, "fit", "friction", a, b, "--out", out)
+    assert code == 2 and stdout == "" and not out.exists()
+    assert err == (f"epsrig: error: {b}: another unit than {a}: metadata rig_config.sim.friction.k0_pos = 0.075 "
+                   "there 0.056 (+1 more) (--force pools them anyway)\n")
+    code, stdout, err = run_cli(capsys, "fit", "friction", a, b, "--force", "--json")
+    assert code == 0, err
+    assert f"epsrig: warning: {b}: another unit than {a}" in err
+    # the per-log maps disagree as well: k0_neg differs by 0.024 Nm, many times its interval
+    assert f"epsrig: warning: {b}: its static friction map disagrees with {a}'s beyond their intervals" in err
+    doc = json.loads(stdout)
+    assert doc["pooling"]["disagreeing"] == str(b)
+
+
+def test_lab_units_named_at_import_stop_the_pool(tmp_path, capsys):
+    # a rotor turning 10 rad/s for 0.1 s: 1 rad of travel, gross sliding for the LuGre screen
+    rows = "t,T_sen,T_em,omega_rot,phi_rot,F_r\n" + "".join(f"{i * 1e-3!r},0,0,10,{i * 1e-2!r},0\n"
+                                                         for i in range(100))
+    paths = []
+    for unit in ("EPS-0041", "EPS-0042"):
+        src = tmp_path / f"{unit}.csv"
+        src.write_text(rows)
+        code, out, err = run_cli(capsys, "import", src, "--unit", unit)
+        assert code == 0, err
+        paths.append(out.strip())
+    for cmd in (["fit", "friction"], ["fit", "lugre", "--params", "eps"], ["compare", "--params", "eps"],
+                ["diagnose", "--params", "eps"]):
+        code, out, err = run_cli(capsys, *cmd, *paths)
+        assert code == 2 and err == (f"epsrig: error: {paths[1]}: another unit than {paths[0]}: metadata unit = "
+                                     "'EPS-0042' there 'EPS-0041' (--force pools them anyway)\n"), cmd
+
+
+def test_a_faulted_sweep_is_left_out_of_compare_with_a_note(sine_sweep_log, faulted_sweep, capsys):
+    code, out, err = run_cli(capsys, "compare", sine_sweep_log, faulted_sweep, "--params", "eps", "--json")
+    assert code == 0, err
+    assert f"note: {faulted_sweep}: left out: faulted run (fault: no data from loadcell" in err
+    doc = json.loads(out)
+    assert [L["log"] for L in doc["logs"]] == [str(sine_sweep_log)] and len(doc["left_out"]) == 1
+    code, out, err = run_cli(capsys, "compare", faulted_sweep, "--params", "eps")
+    assert code == 2 and err.startswith(f"epsrig: error: {faulted_sweep}: no log left to use (faulted run")
+
+
+def test_a_faulted_sweep_is_left_out_of_diagnose_with_a_note(preload_log, faulted_sweep, monkeypatch, capsys):
+    import identification.diagnose as D
+    import identification.experiment_design as X
+
+    seen = []
+
+    def fake_diagnose(logs, params, effect_files=()):  # the pool diagnose gets, not its statistics
+        seen.extend(lg.name for lg in logs)
+        raise EpsrigError("stop here")
+
+    monkeypatch.setattr(D, "diagnose", fake_diagnose)
+    monkeypatch.setattr(X, "advise", lambda *a, **k: {})
+    code, out, err = run_cli(capsys, "diagnose", preload_log, faulted_sweep, "--params", "eps")
+    assert code == 2 and err.endswith("epsrig: error: stop here\n")
+    assert f"note: {faulted_sweep}: left out: faulted run (fault: no data from loadcell" in err
+    assert seen == [str(preload_log)]
+
+
+def test_fit_friction_keeps_a_faulted_preload_before_its_fault(two_units, sim_log, capsys):
+    a, _ = two_units
+    cut = sim_log("preload-id", rig="sim-direct", faults=[("loadcell_dropout", 9.0)], **SHORT["preload-id"])
+    facts = pooling.log_facts(cut)
+    assert facts.faulted and facts.t_fault == pytest.approx(9.0, abs=0.05)
+    kept, notes, _ = pooling.screen([a, cut], "static")
+    assert list(map(str, kept)) == [str(a), str(cut)] and notes == [f"{cut}: faulted run ({facts.exit_reason}): only its windows before "
+                                          f"t = {facts.t_fault:.3f} s are used"]
+    kept, notes, _ = pooling.screen([a, cut], "compare")
+    assert list(map(str, kept)) == [str(a)] and notes[0].startswith(f"{cut}: left out: faulted run")
+
+
+def test_lugre_leaves_out_a_log_without_gross_sliding():
+    from estimator.params import load_params
+
+    params = load_params("eps")
+    z_ss = max(params.friction.k0_pos, params.friction.k0_neg) / params.lugre.sigma0
+    rng = np.random.default_rng(1)
+    t = np.arange(20000) * 1e-3
+    noise = 0.05 * z_ss * rng.standard_normal(t.size)  # the resolver's 1.5e-3 rad step is 0.05 z_ss
+    presliding = z_ss * np.sin(2 * np.pi * t) + noise  # 2 z_ss peak to peak: bristles, no sliding
+    assert pooling._longest_travel(presliding, z_ss) < pooling.SLIDING_DISPLACEMENTS * z_ss
+    sliding = 4.0 * z_ss * np.sin(2 * np.pi * t) + noise  # 8 z_ss per half period
+    assert pooling._longest_travel(sliding, z_ss) == pytest.approx(8 * z_ss, rel=0.15)
+    ramp = np.linspace(0, 30 * z_ss, t.size) + noise  # one long run, noise does not split it
+    assert pooling._longest_travel(ramp, z_ss) == pytest.approx(30 * z_ss, rel=0.05)
+
+
+# ---------------------------------------------------------------------------------------------------
+# the Wald test on synthetic windows of eq. (3)
+TRUTH = {"pos": (0.056, 4.2e-4, 5.0e-5), "neg": (0.126, 6.7e-5, 4.3e-5)}
+SPEEDS, LOADS = (2.0, 5.0, 12.0, 30.0), (0.0, 1000.0, 2000.0, 3000.0)
+
+
+def _windows(rng, log: str, dk0: float = 0.0, se: float = 2e-4, tau: float = 1e-4) -> list[Window]:
+    """One log's windows: the eq. (3) truth (k0 + dk0) plus within-window (se) and between-window
+    (tau) errors, the error model `linear_fit` assumes."""
+    out = []
+    for d, sign in (("pos", 1.0), ("neg", -1.0)):
+        k0, kw, kr = TRUTH[d]
+        for w in SPEEDS:
+            for F in LOADS:
+                T_fs = k0 + dk0 + kw * w + kr * F + se * rng.standard_normal() + tau * rng.standard_normal()
+                out.append(Window(0.0, 1.0, 0, 1000, sign * w, F, sign * T_fs, se * 10, se, 1000, "signals",
+                                  log=log))
+    return out
+
+
+def test_wald_test_size_on_one_unit_and_power_on_two():
+    rng = np.random.default_rng(2024)
+    n = 300
+    rejected = sum(bool(pooling.static_agreement(_windows(rng, "a") + _windows(rng, "b"), ["a", "b"]).disagreeing)
+                   for _ in range(n))
+    # one unit: the rejection rate is at most the level, within the binomial 99.9 % band of n draws
+    assert rejected <= stats.binom.ppf(0.999, n, pooling.LEVEL), rejected
+    # three logs of one unit and one of another with k0 higher by 10 window errors: that one is named
+    for _ in range(20):
+        ws = _windows(rng, "a") + _windows(rng, "b") + _windows(rng, "c") + _windows(rng, "x", dk0=2.2e-3)
+        ag = pooling.static_agreement(ws, ["a", "b", "c", "x"])
+        assert ag.disagreeing == "x", ag.logs
+        assert "x: its static friction map disagrees with the other logs'" in ag.message
+
+
+def test_a_log_that_cannot_be_fitted_alone_is_untested_not_a_stop():
+    rng = np.random.default_rng(3)
+    few = [w for w in _windows(rng, "b") if abs(w.omega) == 5.0]  # one speed per direction: no own fit
+    ag = pooling.static_agreement(_windows(rng, "a") + few, ["a", "b"])
+    assert ag.disagreeing is None and ag.logs[0]["tested"] is False and "two speeds" in ag.logs[0]["why"]
