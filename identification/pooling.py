@@ -14,7 +14,8 @@ measurements of one unit. Three checks keep a glob from pooling what does not be
   two simulated units differ there and nowhere else). The estimator's params (``model_params``) are
   no part of the unit: a new run of the same unit with refitted params is the README's loop.
 * **static fit** (`static_agreement`, `fit friction`): each log's own eq. (3) fit against the fit
-  of all the other logs, a Wald test per speed direction (below).
+  of all the other logs, a Wald test per speed direction (below), on the windows at the speeds and
+  loads both sides cover (`common_support`).
 
 The Wald test. For log i and direction d, b_i and b_o are the eq. (3) parameter vectors (k0, kw, kr)
 fitted on the log's windows and on the other logs' windows, with the fits' own covariances C_i, C_o
@@ -55,6 +56,9 @@ UNIT_KEYS = ("unit", "unit_serial", "serial", "serial_number", "unit_id", "dut",
 #: T_fs / sigma0 of travel in one direction (LuGre eq. 2: z = z_ss (1 - exp(-sigma0 phi / T_fs)))
 SLIDING_DISPLACEMENTS = 3.0
 STEPS = ("static", "lugre", "compare", "diagnose")
+#: relative reach of a speed or load range's edge when two logs' ranges are intersected: a procedure
+#: holds its level within a few percent, so windows of one nominal level fall inside it
+SUPPORT_TOL = 0.1
 
 
 @dataclass
@@ -98,6 +102,19 @@ def unit_identity(metadata: dict) -> dict[str, Any]:
         if isinstance(rc.get("sim"), dict):
             out.update(_flat(rc["sim"], "rig_config.sim"))
     return out
+
+
+def recording_rig(metadatas: Sequence[dict]) -> str | None:
+    """The `--rig` that recorded every one of these logs ('sim', 'sim-direct', 'lab'), or None when
+    a log does not say (an imported DAQ export) or they were recorded on different rigs."""
+    rigs = set()
+    for md in metadatas:
+        rc = md.get("rig_config")
+        kind = rc.get("kind") if isinstance(rc, dict) else None
+        if kind not in ("sim", "lab"):
+            return None
+        rigs.add("sim-direct" if kind == "sim" and md.get("rig_transport") == "direct" else kind)
+    return rigs.pop() if len(rigs) == 1 else None
 
 
 def _flat(d: dict, prefix: str) -> dict[str, Any]:
@@ -240,6 +257,27 @@ def _worst(a, b, direction: str) -> str:
             f"{abs(a.beta[j] - b.beta[j]) / se[j]:.1f} standard errors apart")
 
 
+def _within(ws: Sequence, lo: float, hi: float, key) -> list:
+    return [w for w in ws if lo <= abs(key(w)) <= hi]
+
+
+def common_support(a: Sequence, b: Sequence) -> tuple[list, list]:
+    """The windows of `a` and `b` at the speeds and loads both cover. Eq. (3) is a straight line in
+    |omega_rot| and |F_r|; two logs of one unit that measured other ranges (a low-speed grid beside
+    a preload run) disagree about the line wherever the friction is not straight (a Stribeck rise,
+    a load-quadratic term), so their maps are compared where both measured. A range edge reaches
+    SUPPORT_TOL further: two runs hold the same nominal level at slightly different mean speeds."""
+    out_a, out_b = list(a), list(b)
+    for key in (lambda w: w.omega, lambda w: w.F):
+        va, vb = [abs(key(w)) for w in out_a], [abs(key(w)) for w in out_b]
+        if not va or not vb:
+            break
+        lo, hi = max(min(va), min(vb)), min(max(va), max(vb))
+        lo, hi = lo - SUPPORT_TOL * lo, hi + SUPPORT_TOL * hi
+        out_a, out_b = _within(out_a, lo, hi, key), _within(out_b, lo, hi, key)
+    return out_a, out_b
+
+
 def static_agreement(windows: Sequence, order: Sequence[str], level: float = LEVEL) -> Agreement:
     """Each log's eq. (3) fit against the other logs' (windows carry their `log`); `order`: the
     logs as given (with two logs the second is named). Logs whose windows cannot be fitted on their
@@ -256,9 +294,9 @@ def static_agreement(windows: Sequence, order: Sequence[str], level: float = LEV
     tested = logs[1:] if len(logs) == 2 else logs
     rows = []
     for lg in tested:
-        others = [w for o in logs if o != lg for w in by_log[o]]
+        own, others = common_support(by_log[lg], [w for o in logs if o != lg for w in by_log[o]])
         try:
-            fi, fo = fit_linear(by_log[lg]), fit_linear(others)
+            fi, fo = fit_linear(own), fit_linear(others)
         except EpsrigError as e:
             res.logs.append({"log": lg, "tested": False, "why": str(e)})
             continue

@@ -17,6 +17,7 @@ from scipy import stats
 from epsrig.cli import main
 from epsrig.errors import EpsrigError
 from identification import pooling
+from identification.linear_fit import fit_linear
 from identification.segments import Window
 
 OTHER_UNIT = ["rig.sim.friction.k0_pos=0.075", "rig.sim.friction.k0_neg=0.15"]  # Table 2: 0.056, 0.1258
@@ -171,3 +172,35 @@ def test_a_log_that_cannot_be_fitted_alone_is_untested_not_a_stop():
     few = [w for w in _windows(rng, "b") if abs(w.omega) == 5.0]  # one speed per direction: no own fit
     ag = pooling.static_agreement(_windows(rng, "a") + few, ["a", "b"])
     assert ag.disagreeing is None and ag.logs[0]["tested"] is False and "two speeds" in ag.logs[0]["why"]
+
+
+def test_logs_of_other_speed_ranges_are_compared_where_both_measured():
+    rng = np.random.default_rng(11)
+
+    def unit(log, speeds, dk0=0.0):
+        out = []
+        for d, sign in (("pos", 1.0), ("neg", -1.0)):
+            k0, kw, kr = TRUTH[d]
+            for v in speeds:
+                for F in LOADS:
+                    T = k0 + dk0 + kw * v + kr * F + 0.05 * np.exp(-(v / 1.1) ** 2) + 2.2e-4 * rng.standard_normal()
+                    out.append(Window(0.0, 1.0, 0, 1000, sign * v, F, sign * T, 2e-3, 2e-4, 1000, "signals", log=log))
+        return out
+
+    preload, grid = (2.0, 5.0, 12.0, 30.0), (0.3, 0.6, 1.0, 2.0, 5.0)
+    ws = unit("preload", preload) + unit("lowspeed", grid)
+    # over the whole ranges the straight line of each log differs (the rise is in one of them only) ...
+    a, b = [w for w in ws if w.log == "preload"], [w for w in ws if w.log == "lowspeed"]
+    assert pooling._wald(fit_linear(b).pos, fit_linear(a).pos)[2] < pooling.LEVEL / 10
+    # ... where both measured (2 and 5 rad/s) one unit agrees, and another unit is still named
+    assert pooling.static_agreement(ws, ["preload", "lowspeed"]).disagreeing is None
+    other = unit("preload", preload) + unit("other", grid, dk0=3e-3)
+    assert pooling.static_agreement(other, ["preload", "other"]).disagreeing == "other"
+
+
+def test_the_rig_of_the_suggested_runs_is_the_one_that_recorded_the_logs():
+    sim = {"rig_config": {"kind": "sim"}, "rig_transport": "protocol"}
+    direct = {"rig_config": {"kind": "sim"}, "rig_transport": "direct"}
+    assert pooling.recording_rig([sim, sim]) == "sim" and pooling.recording_rig([direct]) == "sim-direct"
+    assert pooling.recording_rig([sim, {"source": "import"}]) is None  # an imported log does not say
+    assert pooling.recording_rig([sim, direct]) is None
