@@ -17,7 +17,9 @@ def add_parser(sub) -> None:
                    help="EPS params file of the baseline model (required; e.g. from `epsrig fit friction`)")
     p.add_argument("--effect-file", action="append", default=[], metavar="FILE",
                    help="user-defined effects to include as candidates (repeatable)")
-    p.add_argument("--rig", default="sim", metavar="RIG", help="rig named in the suggested `epsrig run` lines (default sim)")
+    p.add_argument("--rig", default=None, metavar="RIG",
+                   help="rig named in the suggested `epsrig run` lines (default: the rig that recorded the logs; "
+                   "'lab' when they do not say, as imported ones)")
     add_model_args(p)
     p.set_defaults(func=handler)
 
@@ -27,14 +29,16 @@ def handler(args) -> int:
     from estimator.params import load_params
     from identification import effect_fit, experiment_design
     from identification.diagnose import diagnose
-    from identification.pooling import check_pool
+    from identification.pooling import check_pool, log_facts, recording_rig
 
     params = load_params(args.params)
     paths, left_out = check_pool(args.logs, "diagnose", args.force, say)  # one unit, no faulted run
     logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in paths]
     doc = diagnose(logs, params, effect_files=args.effect_file)
     doc["left_out"] = left_out
-    doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file, rig=args.rig))
+    recorded = recording_rig([log_facts(p).metadata for p in paths])
+    rig = args.rig or recorded or "lab"
+    doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file, rig=rig))
     if args.report:
         from identification.diagnose import write_report
 
@@ -71,4 +75,7 @@ def handler(args) -> int:
             say(f"  {s['signal']:34s} {100 * s['explained']:8.1f}% {100 * s['no_effect_level']:10.1f}%  {s['sign']:>5s}")
     for line in experiment_design.text_lines(doc):
         say(line)
+    if args.rig is None and recorded is None and doc.get("next_experiments"):
+        say("note: these logs do not say which rig recorded them: the suggested runs name the lab rig "
+            "(`--rig lab`, config rig.lab.toml); --rig names another")
     return 0
