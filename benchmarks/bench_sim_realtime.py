@@ -1,4 +1,5 @@
-"""`sim_realtime_factor`, `sim_direct_realtime_factor`, the load-cell link and `realtime_lateness_p99_ms`.
+"""`sim_realtime_factor`, `sim_direct_realtime_factor` and the load-cell link (realtime lateness:
+benchmarks/bench_realtime.py).
 
 * `sim_realtime_factor`: a 60 s sine sweep through the full stack (drivers, simulated devices and
   plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep, the load
@@ -15,9 +16,6 @@
   the worlds call), measured in this run: the ratio is the value over the plant's (x: the share of
   the plant's speed the whole rig keeps; us: the link's cost in plant ticks). Targets are kept as
   ``target``.
-* `realtime_lateness_p99_ms`: the same sweep with `--realtime` (monotonic clock, 1 kHz, load cell on
-  the pty): p99 of the tick start lateness against its deadline. Target <= 1 ms (the peer), and no
-  watchdog trip (the run must complete).
 """
 
 from __future__ import annotations
@@ -123,14 +121,12 @@ def run(quick: bool = False) -> dict:
             url.append(_sweep(tmp, T, False, f"url{i}", link="url"))
             pty.append(_sweep(tmp, T, False, f"pty{i}", link="pty"))
             direct.append(_sweep(tmp, T, False, f"direct{i}", rig="sim-direct"))
-        rt = _sweep(tmp, T, True, "realtime")
     plant = _plant_factor(5.0 if quick else 20.0)
     plant_us = 1e3 / plant  # us of wall time per 1 ms tick
     peer = f"plant alone {plant:.0f} x"
     f_url, f_pty, f_dir = ([_factor(r) for r in rs] for rs in (url, pty, direct))
     n = 500 if quick else 3000
     link = {k: _link_us(n, k) for k in ("pty", "url")}
-    p99 = rt.stats.get("clock_lateness_ms_p99", rt.stats["lateness_ms_p99"])
     out = {
         f"loadcell_link_{k}_us": {"value": round(v, 2), "unit": "us/tick", "peer": f"plant alone {plant_us:.1f} us/tick",
                                   "ratio": round(v / plant_us, 3)}
@@ -144,10 +140,6 @@ def run(quick: bool = False) -> dict:
                                          "ratio": round(max(f_dir) / plant, 4), "target": 50.0,
                                          "completed": all(r.code == 0 for r in direct),
                                          "runs": [round(f, 2) for f in f_dir]}
-    out["realtime_lateness_p99_ms"] = {"value": round(p99, 4), "unit": "ms", "peer": "target 1 ms",
-                                       "ratio": round(p99 / 1.0, 3), "completed": rt.code == 0,
-                                       "exit_reason": rt.reason,
-                                       "max_ms": round(rt.stats.get("lateness_ms_max", float("nan")), 3)}
     return out
 
 

@@ -32,6 +32,7 @@ from rig import loadcell_protocol as P
 from rig.check_canopen import DriveProbe
 from rig.config import RigConfig, config_file
 from rig.e2e import CounterCheck, FrameCodec, e2e_check, load_dbc
+from rig.transport import CAN_ERRORS, error_text
 
 DURATION = 0.5  # s of rig time the check listens (500 sensor frames at 1 kHz: rate to +-0.2 %)
 RATE_TOL = 0.10  # a message or stream rate off by more than this fraction of its nominal rate
@@ -179,8 +180,8 @@ class Check:
         rig.backend.run_started(rig.clock.now())  # injected faults count from the first tick
         self.dt = 1.0 / float(cfg.fs)
         self.sent: list[tuple[str, can.Message]] = []  # every frame the check sent (tests assert on it)
-        self.bus_state = {n: {"error_frames": 0, "bus_off": False, "send_errors": 0, "unknown_ids": {}}
-                          for n in rig.buses}
+        self.bus_state = {n: {"error_frames": 0, "bus_off": False, "send_errors": 0, "recv_errors": 0,
+                              "unknown_ids": {}} for n in rig.buses}
         self.bus_problems: list[str] = []
         self.ecu = EcuProbe(cfg.ecu)
         self.drives = {n: DriveProbe(n, n, getattr(cfg, n), config_file(getattr(cfg, n).eds, f"{n}.eds"),
@@ -201,18 +202,18 @@ class Check:
             try:
                 bus.send(msg)
                 return True
-            except can.CanError as e:
+            except CAN_ERRORS as e:  # bus-off, or the interface went away
                 st = self.bus_state[bus_name]
                 st["send_errors"] += 1
                 if st["send_errors"] == 1:
-                    self.bus_problems.append(f"bus {bus_name}: cannot send: {e}")
+                    self.bus_problems.append(f"bus {bus_name}: cannot send: {error_text(e)}")
                 return False
         return send
 
     def _pump(self) -> None:
         t = self.rig.clock.now()
         for name, bus in self.rig.buses.items():
-            while (msg := bus.recv(0)) is not None:
+            while (msg := self._recv(name, bus)) is not None:
                 if msg.is_error_frame:
                     self._error_frame(name, msg)
                     continue
@@ -224,6 +225,17 @@ class Check:
         if lc.t_update > self._lc_t:
             self._lc_t = lc.t_update
             self.lc_samples.append(lc.F_r)
+
+    def _recv(self, name: str, bus) -> can.Message | None:
+        """The next frame of `bus`; an interface that fails to receive is a problem, said once."""
+        try:
+            return bus.recv(0)
+        except CAN_ERRORS as e:
+            st = self.bus_state[name]
+            st["recv_errors"] += 1
+            if st["recv_errors"] == 1:
+                self.bus_problems.append(f"bus {name}: cannot receive: {error_text(e)}")
+            return None
 
     def _error_frame(self, name: str, msg: can.Message) -> None:
         st = self.bus_state[name]
@@ -306,8 +318,8 @@ class Check:
             if not state["was_streaming"]:
                 lc.command(P.SET_RATE, int(round(cfg.rate)).to_bytes(2, "little"), self.wait_until)
                 lc.command(P.START, b"", self.wait_until)
-        except EpsrigError as e:
-            problems.append(str(e))
+        except EpsrigError as e:  # a port that failed says how, not only that nothing answered
+            problems.append(f"loadcell: {lc.transport.details[0]}" if lc.transport.details else str(e))
             return None
         state.update(t0=self.rig.clock.now(), frames0=lc.stats["frames"])
         return state

@@ -10,9 +10,10 @@ Per tick (rig time advances only through `rig.advance()`):
     log /signals, /commands, /status, /estimator, raw CAN and serial, live view
     rig.advance()
 
-A fault (input limit, stale stream, drive fault, e-stop, an exception in a driver or a law) or an
-abort (Ctrl-C = SIGINT, SIGTERM) ends the plan in the tick it is seen: `fault` and `abort` events, the
-rig's safe-state sequence (`rig.safe_state()`), a `safe_state` event with the rig time it was reached,
+A fault (input limit, stale stream, drive fault, e-stop, a CAN interface or serial port that failed,
+an exception in a driver or a law) or an abort (Ctrl-C = SIGINT, SIGTERM) ends the plan in the tick
+it is seen: `fault` and `abort` events, the rig's safe-state sequence (`rig.safe_state()`), a
+`safe_state` event with the rig time it was reached (the exit reason says it, `safe_state_note`),
 then a short tail of logged ticks while the safe command is held (the LM force ramps down). What the
 engine needs of the rig, the clock, the log and the live view is in `procedures/ports.py`; opening
 them and closing the log is the session's (`procedures/session.py`).
@@ -74,6 +75,15 @@ class RunResult:
     results: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # one line each: what the user should know
+    late: str | None = None  # a realtime run did not keep its tick: that warning (also in `warnings`)
+
+
+def safe_state_note(t_end: float, t_safe: float) -> str:
+    """What the exit reason says of the safe state after a fault or abort detected at `t_end` (rig
+    time, s): when it was reached, or that the rig did not confirm it."""
+    if math.isnan(t_safe):
+        return "; the safe state was not confirmed (the log's safe_state_failed event says why)"
+    return f"; safe state reached {(t_safe - t_end) * 1e3:.0f} ms later (t = {t_safe:.3f} s)"
 
 
 def plan_duration(steps: list[Step], worst: bool = False) -> float:
@@ -230,8 +240,13 @@ class Engine:
         return result
 
     def _start(self, st: _RunState) -> None:
-        self.rig.start()
         clk = self.rig.clock
+        if self.w is not None:
+            # chunks compressed and written off the tick thread; started here, so that the thread
+            # takes the loop's scheduling one step lower (epsrig/log/background.py). A realtime
+            # writer that falls behind is a fault, a lockstep one is waited for.
+            self.w.start_thread(wait_when_full=not clk.realtime)
+        self.rig.start()
         rd = self.rig.read()
         self._warm_up(rd)
         if clk.realtime:
@@ -290,6 +305,9 @@ class Engine:
             cmd = safety.filter(rd, demand)
             if safety.fault is not None:
                 st.fault = safety.fault
+                return
+            if w is not None and w.backlog is not None:
+                st.fault = Fault(t, "log_backlog", w.backlog)
                 return
             rig.send(cmd)
             if sig_w is not None:
@@ -350,6 +368,7 @@ class Engine:
             code = 130 if stop_reason == "SIGINT" else 143
         self.event(t if math.isfinite(t) else 0.0, "abort", reason, step=step_name)
         t_safe = self._safe(t, reason)
+        reason += safe_state_note(fault.t if fault else t, t_safe)
         res = RunResult(None, code, reason, fault=fault, t_fault=fault.t if fault else math.nan, t_safe=t_safe)
         res.results = results
         if err is not None and fault is not None and fault.kind == "exception":

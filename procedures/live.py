@@ -21,7 +21,8 @@ Entities (timeline `t`, seconds of rig time):
   events                                        step / fault / safe_state text log
 
 Where it goes: `spawn=True` starts (or connects to) a rerun viewer; otherwise the recording is saved
-to `rrd_path` (next to the MCAP log, same stem, `.rrd`). `display_available()` decides the default.
+to `rrd_path` (next to the MCAP log, same stem, `.rrd`). `live_target()` decides (the default: a
+viewer when `display_available()`; a viewer asked for without a display saves instead).
 Both carry the layout of `procedures/live_blueprint.py`; a saved recording is written in chunks of
 a few seconds per series, a viewer gets every batch as it comes.
 """
@@ -65,6 +66,20 @@ def display_available() -> bool:
     if sys.platform in ("darwin", "win32"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def live_target(viewer: bool | None, display: bool | None = None) -> tuple[bool, str | None]:
+    """Where a run's live view goes: (spawn a viewer, a warning for the user or None).
+
+    `viewer`: True when asked for (``--viewer``), None for the default (a viewer when there is a
+    display, else a saved recording). A viewer needs a window: asked for without a display, the
+    recording is saved instead, and the warning says so."""
+    if display is None:
+        display = display_available()
+    if viewer and not display:
+        return False, ("--viewer: no display ($DISPLAY and $WAYLAND_DISPLAY unset), so no viewer can "
+                       "open; the live view is saved to a .rrd file instead")
+    return (display if viewer is None else bool(viewer)), None
 
 
 class LiveView:

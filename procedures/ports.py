@@ -60,6 +60,13 @@ class LogSink(Protocol):
     @property
     def closed(self) -> bool: ...
 
+    @property
+    def backlog(self) -> str | None:
+        """Why the log's writer thread fell behind the run (a `log_backlog` fault), or None."""
+
+    def start_thread(self, wait_when_full: bool = True) -> None:
+        """Write the log from a thread of its own from now on (a full queue waits, or sets `backlog`)."""
+
     def add_signals(self, topic: str, names: Sequence[str], units: Mapping[str, str] | None = None) -> None: ...
 
     def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None: ...

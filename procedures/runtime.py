@@ -140,8 +140,8 @@ class RealtimePriority:
     which is what makes realtime ticks late; a FIFO priority keeps the 1 kHz loop on schedule (the
     loop sleeps between ticks, and the kernel's RT throttling bounds it). `cpus` pins the loop to
     those cores (a core the lab keeps free of other work, e.g. with `isolcpus`). Both apply to the
-    calling thread only: threads started before (the log writer) keep the normal scheduler, so
-    they run in the loop's sleep. What the system refuses (no CAP_SYS_NICE, a core that does not
+    calling thread and the threads it starts later: the engine starts the log writer's thread
+    inside, which lowers itself one FIFO step (epsrig/log/background.py). What the system refuses (no CAP_SYS_NICE, a core that does not
     exist) leaves the setting as it was and is one line in `warnings`."""
 
     def __init__(self, priority: int, cpus: tuple[int, ...] | list[int] = ()):

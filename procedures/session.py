@@ -68,8 +68,9 @@ def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
     sim_bus: 'lockstep' (fast in-process bus, default) or 'python-can' (python-can VirtualBus,
         slower; start-up then uses the background pump thread like hardware).
     loadcell_link: the simulated load cell's serial line, 'url' (pyserial URL of an in-memory line,
-        the default in lockstep) or 'pty' (a pseudo-terminal, the default with `realtime`): the same
-        bytes either way."""
+        the default) or 'pty' (a pseudo-terminal): the same bytes either way. A realtime run on the
+        pty waits for the kernel's tty worker, a normal-priority thread that a busy machine starves
+        for milliseconds (late ticks, or a stale load cell): that measures the host, not the rig."""
     if not isinstance(cfg, RigConfig):
         raise EpsrigError("open_rig: cfg must be a RigConfig (use procedures.session.load_rig)")
     specs = [parse_fault(f) for f in faults or []]
@@ -81,7 +82,7 @@ def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
     clock = MonotonicClock(cfg.fs) if (realtime or not sim) else VirtualClock(cfg.fs)
     if signal_level(cfg):
         return DirectRig(cfg, seed, specs, clock)
-    link = loadcell_link or ("pty" if realtime else "url")
+    link = loadcell_link or "url"
     backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus, link) if sim else HardwareBackend(cfg)
     return Rig(cfg, backend, clock)
 
@@ -205,7 +206,8 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     """One whole run (what `epsrig run` does): prepare, open the rig, log, run, close.
 
     `faults`: simulator faults, ("ecu_silent", 3.0) or "ecu_silent@3.0" (`rig.sim.faults`).
-    `live`: None = on (viewer when a display is there, else `.rrd` next to the log), False = off.
+    `live`: None = on (viewer when a display is there, else `.rrd` next to the log), False = off;
+    `spawn`: True = a viewer asked for (without a display the `.rrd` is saved, with a warning).
     `rt_priority`: SCHED_FIFO priority of a realtime run (0 = leave the scheduler alone).
     `loadcell_link`: the simulated load cell's line, 'url' or 'pty' (default: `open_rig`'s).
     Raises EpsrigError for bad parameters before anything is opened; a fault or abort during the run
@@ -226,6 +228,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     rig_obj: Rig | None = None
     result: RunResult | None = None
     eng: Engine | None = None
+    early: list[str] = []  # warnings known before the run ends
     try:
         with rig_log_as_events(lambda: eng):  # driver warnings go into the log, stderr keeps one line
             # the rig first: a rig that cannot open leaves no log or recording of a run that never started
@@ -233,8 +236,10 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                                loadcell_link=loadcell_link)
             writer = _open_log(name, prep, log_path, realtime, specs) if write_log else None
             if live is not False:
-                from .live import LiveView
+                from .live import LiveView, live_target
 
+                spawn, note = live_target(spawn)
+                early += [note] if note else []
                 viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
                                   fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
             eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, watchdog=prep.watchdog,
@@ -245,10 +250,11 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                 if writer is not None:
                     writer.add_metadata({"rt_priority": prio.priority if prio.applied else 0})
                 result = eng.run()
-            result.warnings += prio.warnings
+            result.warnings += early + prio.warnings + unfired_faults(specs, result.stats.get("rig_s", 0.0))
             late = late_ticks(result.stats, 1.0 / prep.fs)
             if late:
                 result.warnings.append(late)
+                result.late = late
     except EpsrigError as e:
         result = RunResult(None, e.exit_code, str(e))
         raise
@@ -259,10 +265,29 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
         _close(rig_obj, viewer, writer, result, timed=realtime or prep.rig_cfg.kind != "sim")
     result.path = log_path if write_log else None
     if viewer is not None:
-        result.stats["live"] = viewer.target
-        result.stats["live_batches"] = viewer.batches
-        result.stats["live_dropped"] = viewer.dropped
+        _live_outcome(viewer, result)
     return result
+
+
+def unfired_faults(specs: list[FaultSpec], t_end: float) -> list[str]:
+    """One warning per requested fault whose time the run never reached (`t_end`: rig time of
+    its last tick, s): the run tested nothing of it."""
+    return [f"--fault {f.name}@{f.t:g} never fired: the run ended at t = {t_end:.3f} s, before {f.t:g} s"
+            for f in specs if f.t > t_end + 1e-9]
+
+
+def _live_outcome(viewer: Any, result: RunResult) -> None:
+    """The live view's figures in the run stats; `live` is "viewer", the saved `.rrd` path, or None
+    with a warning when the live-view process wrote nothing (it runs rerun in its own process)."""
+    target = viewer.target
+    if target != "viewer" and not (Path(target).is_file() and Path(target).stat().st_size > 0):
+        code = viewer.proc.returncode
+        result.warnings.append(f"live view: {target} was not written (the live-view process exited with "
+                               f"code {code}; is the rerun-sdk package installed?)")
+        target = None
+    result.stats["live"] = target
+    result.stats["live_batches"] = viewer.batches
+    result.stats["live_dropped"] = viewer.dropped
 
 
 def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None, timed: bool = False) -> None:

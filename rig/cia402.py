@@ -92,6 +92,8 @@ class Cia402Drive:
                  tx=None):
         self.name, self.kind, self.cfg, self.clock = name, kind, cfg, clock
         self.is_lm = kind == "linear_motor"
+        # the device as a fault line names it: "linear motor drive (node 2)"
+        self.who = f"{name.replace('_', ' ')} drive (node {cfg.node_id})"
         self.network = network
         self.node = BaseNode402(cfg.node_id, str(eds_path))
         network.add_node(self.node)
@@ -152,7 +154,9 @@ class Cia402Drive:
                 return
             self._reported.add(once_key)
         t = self.clock.now()
-        log.warning("%s: %s", self.name, detail)
+        if kind != "emcy":  # an EMCY line names its device after the code (`_on_emcy`)
+            detail = f"{self.who}: {detail}"
+        log.warning("%s", detail)
         self.faults.append(RigFault(t, self.name, kind, detail))
 
     def _on_heartbeat(self, state: int) -> None:
@@ -171,8 +175,8 @@ class Cia402Drive:
         elif entry.code & 0xFF00 == 0x9000:
             self.external_error = True  # external error: the STO / e-stop input of the drive
         if entry.code & 0xFF00:
-            self._fault("emcy", f"EMCY 0x{entry.code:04X} ({entry.get_desc() or 'device specific'}), "
-                        f"error register 0x{entry.register:02X}")
+            self._fault("emcy", f"EMCY 0x{entry.code:04X} ({entry.get_desc() or 'device specific'}) from the "
+                        f"{self.who}, error register 0x{entry.register:02X}")
 
     def handlers(self) -> dict[int, object]:
         return {self.tpdo_cob[n]: self._tpdo_handler(n) for n in self.tpdo_cob}

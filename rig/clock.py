@@ -55,7 +55,7 @@ class MonotonicClock:
 
     ``now()`` is the *nominal* tick time ``ticks / fs`` so that logged time stamps are on a regular
     grid; ``wall()`` is the real elapsed time.  ``lateness`` keeps the start lateness of every tick
-    (seconds, >= 0) for the ``realtime_lateness_p99_ms`` benchmark.
+    (seconds, >= 0): the wake-up lateness of the sleep itself.
     """
 
     realtime = True

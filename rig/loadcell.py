@@ -11,6 +11,8 @@ after garbage, and updates ``F_r`` (N) and ``t_update`` (rig time of the last va
 
 Garbage, CRC errors and sample-counter gaps never raise: they are counted (``stats``) and logged;
 ``garbage_fault_bytes`` skipped bytes within 100 ms add one fault message (at most one per second).
+A port that fails (a read or write error, or a device file that hung up: an unplugged USB adapter)
+is one ``transport`` fault message naming the port; it is not read again.
 """
 
 from __future__ import annotations
@@ -18,12 +20,19 @@ from __future__ import annotations
 import logging
 import math
 import os
+import select
+import sys
+
+if sys.platform != "win32":
+    import fcntl
+    import termios
 
 import serial
 
 from epsrig.errors import EpsrigError
 from rig import loadcell_protocol as P
 from rig.ecu import RigFault
+from rig.transport import TransportFaults
 
 log = logging.getLogger("rig.loadcell")
 
@@ -49,6 +58,12 @@ class LoadcellClient:
         self._win_garbage = 0
         self._t_last_fault = -math.inf
         self.raw: list[tuple[float, bytes, bool]] | None = None  # (t, data, is_rx) when capturing
+        self.label = f"serial port '{port}' of the load cell"
+        self.transport = TransportFaults(faults, clock)
+        self.failed = False  # the port went away: not read or written again
+        self._hup: select.poll | None = None
+        self._tty = False
+        self._inq = bytearray(4)
 
     def open(self) -> None:
         try:
@@ -59,6 +74,10 @@ class LoadcellClient:
         if isinstance(self.port, serial.Serial):  # the platform's device-file port
             self.fd = self.port.fileno()
             os.set_blocking(self.fd, False)
+            self._tty = os.isatty(self.fd)
+            if hasattr(select, "poll"):  # hang-up check of a read that returned nothing
+                self._hup = select.poll()
+                self._hup.register(self.fd, select.POLLIN)
 
     def close(self) -> None:
         if self.port is not None:
@@ -69,13 +88,27 @@ class LoadcellClient:
             self.port = None
         self.fd = -1
 
+    def _waiting(self) -> bool:
+        """Bytes are ready in the tty (FIONREAD). Asked before reading because a read (or poll) of
+        a tty whose bytes the kernel has not yet moved out of its flip buffer waits for the tty
+        worker, a normal-priority kernel thread: on a busy machine that is milliseconds in the
+        tick. Not yet moved means the next tick reads them. An error (a hung-up port) is left
+        for the read to report."""
+        try:
+            fcntl.ioctl(self.fd, termios.FIONREAD, self._inq)
+        except OSError:
+            return True
+        return self._inq != b"\0\0\0\0"
+
     # ---- commands -------------------------------------------------------------------------------
     def send_command(self, ftype: int, payload: bytes = b"") -> None:
         data = P.encode_frame(ftype, payload)
+        if self.failed:
+            return
         try:
             self.port.write(data)
         except (serial.SerialException, OSError) as e:
-            self._fault("serial", f"cannot write to {self.port_path}: {e}")
+            self._lost("write", e)
             return
         if self.raw is not None:
             self.raw.append((self.clock.now(), data, False))
@@ -110,15 +143,19 @@ class LoadcellClient:
         """Read and parse what arrived; returns the number of bytes read."""
         try:
             if self.fd >= 0:
+                if self._tty and not self._waiting():
+                    return 0
                 data = os.read(self.fd, 65536)
-            elif self.port is not None:
+                if not data and self._hung_up():
+                    raise serial.SerialException("the device hung up (disconnected?): read gives end of file")
+            elif self.port is not None and not self.failed:
                 data = self.port.read(65536)
             else:
                 return 0
         except BlockingIOError:
             return 0
         except (serial.SerialException, OSError) as e:
-            self._fault("serial", f"read error on {self.port_path}: {e}")
+            self._lost("read", e)
             return 0
         if not data:
             return 0
@@ -161,6 +198,18 @@ class LoadcellClient:
                 self._fault("loadcell_garbage", f"garbage on the serial line ({self._win_garbage} bytes "
                             f"skipped within 100 ms, {p.crc_errors} CRC errors so far)")
         return len(data)
+
+    def _hung_up(self) -> bool:
+        """The device file hung up: a tty in non-blocking raw mode reads nothing either way, poll
+        tells (POLLHUP / POLLERR, as pyserial checks)."""
+        if self._hup is None:
+            return False
+        return any(ev & (select.POLLHUP | select.POLLERR) for _, ev in self._hup.poll(0))
+
+    def _lost(self, op: str, e: BaseException) -> None:
+        self.failed = True
+        self.fd = -1  # nothing more is read from it (also ends the rig's wait for the emulator's bytes)
+        self.transport.failed("loadcell", self.label, op, e)
 
     def _fault(self, kind: str, detail: str) -> None:
         log.warning("loadcell: %s", detail)

@@ -66,6 +66,7 @@ from rig.command import (  # noqa: F401 - the rig's data types, re-exported
 from rig.config import RigConfig, config_file
 from rig.ecu import EcuClient, RigFault
 from rig.loadcell import LoadcellClient
+from rig.transport import CAN_ERRORS, TransportFaults, can_bus_label, error_text
 
 log = logging.getLogger("rig")
 
@@ -91,6 +92,7 @@ class Rig:
         self.clock = clock
         self.backend = backend
         self.faults: list[RigFault] = []
+        self.transport = TransportFaults(self.faults, clock)  # an interface failing mid-run: reported once
         self._n_read_faults = 0
         self._raw_can: list | None = [] if cfg.log_raw else None
         self._raw_serial: list | None = [] if cfg.log_raw else None
@@ -138,9 +140,15 @@ class Rig:
         bus = self.buses[bus_name]
         raw = self._raw_can
         clock = self.clock
+        label = can_bus_label(bus_name, self.cfg.buses[bus_name])
+        failed = self.transport.failed
 
         def tx(msg: can.Message) -> None:
-            bus.send(msg)
+            try:
+                bus.send(msg)
+            except CAN_ERRORS as e:  # reported naming the interface; the driver counts its lost frame
+                failed(bus_name, label, "send", e)
+                raise can.CanOperationError(error_text(e)) from e
             if raw is not None:
                 raw.append((bus_name, clock.now() - self.t0, msg.arbitration_id, msg.is_extended_id,
                             msg.data, False))
@@ -163,16 +171,21 @@ class Rig:
                     raise EpsrigError(f"rig config [buses.{name}]: CAN id 0x{min(clash):X} used by two devices")
                 table.update(p)
             net = self.networks.get(name)
-            self._pumps.append((name, bus, table, net, self.ecu if cfg.ecu.bus == name else None))
+            self._pumps.append((name, bus, table, net, self.ecu if cfg.ecu.bus == name else None,
+                                can_bus_label(name, cfg.buses[name])))
 
     def _pump(self) -> None:
         t = self.clock.now()
         raw = self._raw_can
         t_rel = t - self.t0
-        for name, bus, table, net, ecu in self._pumps:
+        for name, bus, table, net, ecu, label in self._pumps:
             recv = bus.recv
             while True:
-                msg = recv(0)
+                try:
+                    msg = recv(0)
+                except CAN_ERRORS as e:  # the interface went away: the rest of the rig keeps ticking
+                    self.transport.failed(name, label, "receive", e)
+                    break
                 if msg is None:
                     break
                 aid = msg.arbitration_id

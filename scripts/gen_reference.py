@@ -132,7 +132,8 @@ def cli_markdown() -> str:
              "Every command below is `epsrig COMMAND ...` (`.venv/bin/epsrig` after `make demo` or "
              "`make test`). Conventions for all of them: `--help` everywhere; `--json` prints one "
              "JSON document on stdout; human text, progress and warnings go to stderr; exit code 0 "
-             "on success, 2 on bad input, 3 on a rig fault, 130/143 when interrupted, each failure "
+             "on success, 2 on bad input, 3 on a rig fault, 4 on late realtime ticks with "
+             "`run --strict-timing`, 130/143 when interrupted, each failure "
              "with one line on stderr and no traceback (`EPSRIG_DEBUG=1` shows it).", "",
              "Options of `epsrig` itself, given before the command (`epsrig --config DIR run ...`):", "",
              "| argument | default | meaning |", "|---|---|---|", *_option_rows(top), "",

@@ -82,6 +82,8 @@ def test_each_fault_names_device_and_problem(fault):
         "bus_off": ({"bus drives", "linear_motor", "steering_robot"}, "bus-off"),
         "bus_off:ecu": ({"bus ecu", "ecu"}, "bus-off"),
         "end_stop": (set(), ""),
+        "can_bus_error": ({"bus drives", "linear_motor", "steering_robot"}, "cannot receive: CanOperationError"),
+        "serial_closed": ({"loadcell"}, "of the load cell failed on read"),
     }
     devices, word = expect[fault]
     rep, seen = _check([f"{fault}@0"])

@@ -22,7 +22,7 @@ from epsrig.log import LogReader
 
 REPO = Path(__file__).resolve().parent.parent
 FAULT_KINDS = ["ecu_silent", "ecu_bad_crc", "drive_fault", "loadcell_dropout", "loadcell_garbage", "estop",
-               "bus_off", "end_stop"]
+               "bus_off", "end_stop", "can_bus_error", "serial_closed"]
 T_FAULT = 1.5
 
 

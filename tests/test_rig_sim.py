@@ -274,6 +274,8 @@ FAULT_CASES = {
     "estop": lambda rds, rig: rds[-1].estop and set(rds[-1].drive_state.values()) == {"FAULT"},
     "bus_off": lambda rds, rig: "bus_off" in _kinds(rds) and rds[-1].age["linear_motor"] > 0.05,
     "end_stop": lambda rds, rig: (max(r.x_r for r in rds) > 0.07 and "limit_switch" in _kinds(rds)),
+    "can_bus_error": lambda rds, rig: "transport" in _kinds(rds) and rds[-1].age["linear_motor"] > 0.05,
+    "serial_closed": lambda rds, rig: "transport" in _kinds(rds) and rds[-1].age["loadcell"] > 0.05,
 }
 
 

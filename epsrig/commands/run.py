@@ -6,11 +6,16 @@ import argparse
 
 from epsrig.errors import EpsrigError
 
+TIMING_EXIT = 4  # --strict-timing: the run completed, but its realtime ticks were late
+
 HELP = """\
 Runs a procedure (see `epsrig procedures`) through the engine: read sensors, online estimator,
 control law, safety layer, rig.send, log, live view, once per tick. Prints the path of the MCAP log
 on stdout. On a fault or abort the rig goes to the safe state, the log is closed with the reason,
-and the exit code is non-zero (3 fault, 130 SIGINT, 143 SIGTERM) with a one-line reason on stderr.
+and the exit code is non-zero (3 fault, 130 SIGINT, 143 SIGTERM) with a one-line reason on stderr:
+the device and the fault, and when the safe state was reached. A realtime run whose ticks were late
+warns; with --strict-timing it exits 4 (after the log is closed). A requested --fault whose time the
+run never reached is a warning. The live view's saved .rrd is named on stderr.
 
 --set KEY=VALUE (repeatable; VALUE may carry a unit, "60 mm"):
   KEY                a procedure parameter, e.g. t_measure=0.5, preloads=[0,1000], seed=3
@@ -35,7 +40,11 @@ def add_parser(sub) -> None:
                    help="SCHED_FIFO priority of the tick loop in realtime runs (default 20; 0 = off; "
                    "needs CAP_SYS_NICE, else ignored)")
     p.add_argument("--no-live", action="store_true", help="no rerun live view")
-    p.add_argument("--viewer", action="store_true", help="spawn a rerun viewer even without $DISPLAY")
+    p.add_argument("--viewer", action="store_true", help="spawn a rerun viewer (needs a display; without one "
+                   "the live view is saved to a .rrd next to the log, with a warning)")
+    p.add_argument("--strict-timing", action="store_true", help="a realtime run (--realtime, the lab rig) "
+                   "whose ticks were late (lateness or tick work beyond one tick period) exits 4 instead of "
+                   "only warning; a lockstep run has no deadlines")
     p.add_argument("--dry-run", action="store_true",
                    help="validate the parameters against the rig limits, print the plan and its "
                    "duration; touches no bus")
@@ -46,7 +55,8 @@ def add_parser(sub) -> None:
                    "config key, params.KEY an EPS params key (repeatable)")
     p.add_argument("--fault", dest="faults", action="append", default=[], metavar="KIND@SECONDS",
                    help="inject a fault into the simulated rig (ecu_silent, ecu_bad_crc, drive_fault, "
-                   "loadcell_dropout, loadcell_garbage, estop, bus_off, end_stop)")
+                   "loadcell_dropout, loadcell_garbage, estop, bus_off, end_stop, can_bus_error, "
+                   "serial_closed; docs/reference/protocols.md)")
     p.set_defaults(func=handler)
 
 
@@ -86,14 +96,22 @@ def handler(args) -> int:
     res = run_procedure(args.procedure, sets=args.sets, rig=args.rig, out=args.out, path=args.log,
                         params_path=args.params, realtime=args.realtime, live=live,
                         spawn=True if args.viewer else None, faults=args.faults, rt_priority=args.rt_priority)
+    strict = args.strict_timing and res.late and res.code == 0  # a fault or abort says more
+    code = TIMING_EXIT if strict else res.code
     if args.json:
-        emit_json({"path": str(res.path), "code": res.code, "exit_reason": res.reason,
+        emit_json({"path": str(res.path), "code": code, "exit_reason": res.reason,
                    "t_fault": res.t_fault, "t_safe": res.t_safe, "results": res.results,
                    "stats": {k: v for k, v in res.stats.items() if k != "exception"}, "warnings": res.warnings})
     else:
         print(res.path, flush=True)
     for w in res.warnings:
-        say(f"epsrig: warning: {w}")
+        if not (strict and w == res.late):  # with --strict-timing the lateness is the error line
+            say(f"epsrig: warning: {w}")
+    saved = res.stats.get("live")
+    if saved and saved != "viewer":
+        say(f"epsrig: live view saved to {saved} (open it with: rerun {saved})")
     if res.code != 0:
         raise EpsrigError(f"{args.procedure}: {res.reason} (log: {res.path})", exit_code=res.code)
+    if strict:
+        raise EpsrigError(f"{args.procedure}: --strict-timing: {res.late} (log: {res.path})", exit_code=TIMING_EXIT)
     return 0

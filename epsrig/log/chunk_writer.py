@@ -7,6 +7,10 @@ time, so a killed writer loses at most that much.  A chunk is followed by its me
 ``_finish`` writes the summary section (schemas, channels, statistics, chunk indexes, metadata
 indexes, summary offsets) and the footer, so standard readers use the index.
 
+``start_thread`` moves the chunk writes (compression, checksum, the file) onto a thread of their
+own (``epsrig.log.background``) with the same bytes in the same order: a run's tick then only cuts
+the chunk.
+
 Time: MCAP ``log_time``/``publish_time`` are ``round((t - log_time_origin) * 1e9)`` ns (clamped at
 0), where ``t`` is the float64 time in s that the payload carries.
 """
@@ -26,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from epsrig.errors import EpsrigError
+from epsrig.log.background import MAX_JOBS, BackgroundWriter
 from epsrig.log.metadata import dumps
 from epsrig.log.records import (
     MAGIC,
@@ -125,6 +130,7 @@ class ChunkWriter:
         self._lt_range: list[int] | None = None
         self._n_chunks = 0
         self._closed = False
+        self._bg: BackgroundWriter | None = None
         self._emit(MAGIC)
         self._emit(record(OP_HEADER, pstr(PROFILE) + pstr(LIBRARY)))
 
@@ -156,8 +162,7 @@ class ChunkWriter:
         meta = {"epsrig.kind": kind, **meta}
         chan = record(OP_CHANNEL, struct.pack("<HH", cid, cid) + pstr(topic) + pstr(message_encoding)
                        + pmap(meta))
-        self._emit(schema)
-        self._emit(chan)
+        self._later(self._emit, schema + chan)
         self._schemas.append(schema)
         self._channel_recs.append(chan)
         ch = _WChan(cid, topic, kind)
@@ -210,38 +215,42 @@ class ChunkWriter:
             self._last_flush_lt = lt
 
     def _write_chunk(self, ch: _WChan) -> None:
+        """Cut the pending chunk of `ch` and write it (now, or on the writer thread in order)."""
         if ch.pend_lt:
             self._settle(ch)
         if ch.n_buf == 0:
             return
-        data = bytes(ch.buf)
-        idx = ch.idx
-        if not ch.idx_sorted:
+        method = self._raw_compression if ch.kind in RAW_KINDS else self._compression
+        self._later(self._emit_chunk, ch.id, ch.buf, ch.idx, ch.idx_sorted, ch.lt_min, ch.lt_max, method)
+        self._stats_chunk(ch)
+        ch.buf = bytearray()  # the cut buffers now belong to the job
+        ch.idx = bytearray()
+        ch.n_buf = 0
+        ch.idx_sorted = True
+        ch.lt_last = -1
+
+    def _emit_chunk(self, cid: int, data: bytearray, idx: bytearray, idx_sorted: bool, lt_min: int,
+                    lt_max: int, method: str) -> None:
+        """Chunk record, message index and chunk index of one cut chunk; the file flushed."""
+        if not idx_sorted:
             a = np.frombuffer(bytes(idx), dtype="<u8").reshape(-1, 2)
             idx = a[np.argsort(a[:, 0], kind="stable")].tobytes()
-        method = self._raw_compression if ch.kind in RAW_KINDS else self._compression
         comp = self._zc.compress(data) if method else data
         crc = zlib.crc32(data)
-        body_head = (struct.pack("<QQQI", ch.lt_min, ch.lt_max, len(data), crc) + pstr(method)
+        body_head = (struct.pack("<QQQI", lt_min, lt_max, len(data), crc) + pstr(method)
                      + struct.pack("<Q", len(comp)))
         head = struct.pack("<BQ", OP_CHUNK, len(body_head) + len(comp)) + body_head
         chunk_start = self._emit(head)
         self._emit(comp)
         chunk_len = self._pos - chunk_start
-        mi = record(OP_MESSAGE_INDEX, struct.pack("<HI", ch.id, len(idx)) + bytes(idx))
+        mi = record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(idx)) + bytes(idx))
         mi_start = self._emit(mi)
         self._chunk_indexes.append(record(
             OP_CHUNK_INDEX,
-            struct.pack("<QQQQ", ch.lt_min, ch.lt_max, chunk_start, chunk_len)
-            + struct.pack("<I", 10) + struct.pack("<HQ", ch.id, mi_start)
+            struct.pack("<QQQQ", lt_min, lt_max, chunk_start, chunk_len)
+            + struct.pack("<I", 10) + struct.pack("<HQ", cid, mi_start)
             + struct.pack("<Q", len(mi)) + pstr(method)
             + struct.pack("<QQ", len(comp), len(data))))
-        self._stats_chunk(ch)
-        ch.buf = bytearray()
-        ch.idx = bytearray()
-        ch.n_buf = 0
-        ch.idx_sorted = True
-        ch.lt_last = -1
         self._f.flush()
 
     def _stats_chunk(self, ch: _WChan) -> None:
@@ -252,25 +261,56 @@ class ChunkWriter:
             self._lt_range[1] = max(self._lt_range[1], ch.lt_max)
         self._n_chunks += 1
 
+    def _later(self, fn, *args) -> None:
+        """`fn(*args)` now, or on the writer thread after everything handed to it before."""
+        if self._bg is None:
+            fn(*args)
+        else:
+            self._bg.submit(fn, *args)
+
     # -- public API ----------------------------------------------------------------------------------
+    def start_thread(self, wait_when_full: bool = True, max_jobs: int = MAX_JOBS) -> None:
+        """From now on chunks and records are written by a thread (epsrig.log.background), in the
+        same order and bytes. `wait_when_full`: a full queue makes the caller wait (lockstep), else
+        the jobs are kept in memory and `backlog` says so (realtime). Started once; `close` ends it."""
+        if self._bg is None and not self._closed:
+            self._bg = BackgroundWriter(f"log-writer {self.path.name}", max_jobs, wait_when_full)
+
+    @property
+    def backlog(self) -> str | None:
+        """Why the writer thread fell behind (its queue was full), or None."""
+        bg = self._bg
+        return None if bg is None else bg.backlog
+
     def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None:
         """A Metadata record (values stored as JSON strings).  Several ``run`` records are merged by
         the reader in order, so a writer may add keys later."""
         rec = record(OP_METADATA, pstr(name) + pmap({str(k): dumps(v) for k, v in metadata.items()}))
+        self._later(self._emit_metadata, rec, name)
+        self._metadata_count += 1
+
+    def _emit_metadata(self, rec: bytes, name: str) -> None:
         off = self._emit(rec)
         self._metadata_indexes.append(record(OP_METADATA_INDEX, struct.pack("<QQ", off, len(rec))
                                               + pstr(name)))
-        self._metadata_count += 1
 
     def flush(self) -> None:
         """Write every pending chunk and flush the file (no fsync)."""
         for ch in self._chans.values():
             self._write_chunk(ch)
-        self._f.flush()
+        self._later(self._f.flush)
 
     def _finish(self) -> None:
         """DataEnd, the summary section and the footer; closes the file (pending chunks first)."""
         self.flush()
+        bg, self._bg = self._bg, None
+        if bg is not None:
+            try:
+                bg.close()
+            except BaseException:
+                self._f.close()
+                self._closed = True
+                raise
         self._emit(record(OP_DATA_END, struct.pack("<I", 0)))
         summary_start = self._pos
         counts = b"".join(struct.pack("<HQ", c.id, c.count) for c in self._chans.values())

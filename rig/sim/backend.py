@@ -49,6 +49,7 @@ class SimBackend:
         uid = f"{os.getpid()}.{next(_uid)}"  # channels of this rig only (several rigs in one process)
         channels = {n: f"{cfg.buses[n].channel}#{uid}" for n in used}
         self.lockstep = sim_bus == "lockstep"
+        self.realtime = bool(getattr(clock, "realtime", False))
         if self.lockstep:
             def mk(ch):
                 return LockstepBus(ch, clock=clock)
@@ -71,7 +72,11 @@ class SimBackend:
         self.world.step(t)
 
     def serial_written(self) -> int | None:
-        return self.world.lc.bytes_written
+        """What the emulator wrote, for the lockstep barrier of `Rig._poll_serial`. A realtime rig
+        gets None, like hardware: the driver takes what the pty has delivered by the tick and the
+        rest next tick; waiting for the kernel's tty worker (a normal-priority thread) on a busy
+        machine would stall the tick by milliseconds. The load-cell watchdog still bounds the age."""
+        return None if self.realtime else self.world.lc.bytes_written
 
     def run_started(self, t0: float) -> None:
         self.world.t_run0 = t0

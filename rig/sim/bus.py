@@ -12,7 +12,9 @@ VirtualBus to cross-check the drivers against the stock interface.
 Bus-level faults (``rig/sim/faults.py``): ``set_bus_off()`` puts one endpoint (the rig PC's
 controller) in bus-off: its sends raise ``can.CanOperationError`` like socketcan's ENOBUFS /
 ENETDOWN, it receives nothing, and one error frame (``CAN_ERR_BUSOFF``, arbitration id 0x040 as
-socketcan reports it) is queued for it.
+socketcan reports it) is queued for it. ``interface_down()`` takes the rig PC's interface away (link
+down, adapter unplugged): its sends and receives raise ``can.CanOperationError`` with socketcan's
+texts and errno (ENETDOWN), on a ``LockstepBus`` and on python-can's VirtualBus alike.
 
 ``after_send`` (optional callable) runs after each send; the rig uses it during start-up so that a
 blocking SDO request of canopen's client is answered synchronously by the emulator (see
@@ -29,6 +31,28 @@ import can
 _channels: dict[str, list[LockstepBus]] = {}
 
 CAN_ERR_BUSOFF = 0x040
+ENETDOWN = 100  # errno of socketcan's send / recv once the interface is down
+
+
+def _network_down(what: str) -> can.CanOperationError:
+    return can.CanOperationError(f"{what}: Network is down", ENETDOWN)
+
+
+def interface_down(bus: can.BusABC) -> None:
+    """Every later send and receive on `bus` raises as socketcan's do when the interface went away."""
+    if isinstance(bus, LockstepBus):
+        bus.is_down = True
+        bus.is_bus_off = True  # nothing more is queued for it
+        bus._q.clear()
+        return
+
+    def send(msg, timeout=None):
+        raise _network_down("Failed to transmit")
+
+    def recv(timeout=None):
+        raise _network_down("Error receiving")
+
+    bus.send, bus.recv = send, recv  # python-can's VirtualBus has no such state of its own
 
 
 class LockstepBus(can.BusABC):
@@ -41,6 +65,7 @@ class LockstepBus(can.BusABC):
         self.receive_own_messages = receive_own_messages
         self._q: deque[can.Message] = deque()
         self.is_bus_off = False
+        self.is_down = False  # the interface went away (interface_down)
         self.accept: frozenset | None = None  # hardware acceptance filter (CAN ids), None = all
         self.after_send = None
         self._peers = _channels.setdefault(self._channel, [])
@@ -51,6 +76,8 @@ class LockstepBus(can.BusABC):
     # python-can API -------------------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self.is_bus_off:
+            if self.is_down:
+                raise _network_down("Failed to transmit")
             raise can.CanOperationError("bus-off: CAN controller is in bus-off state", 105)
         if self.clock is not None:
             msg.timestamp = self.clock.now()
@@ -67,6 +94,8 @@ class LockstepBus(can.BusABC):
         q = self._q
         if q:
             return q.popleft()
+        if self.is_down:
+            raise _network_down("Error receiving")
         if not timeout:
             return None
         end = time.monotonic() + timeout

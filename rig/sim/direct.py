@@ -35,7 +35,7 @@ from rig.sim.plant import Plant
 from rig.sim.world import physics_step
 
 #: fault kinds that only exist at the frame / byte level
-WIRE_FAULTS = ("ecu_bad_crc", "loadcell_garbage", "bus_off")
+WIRE_FAULTS = ("ecu_bad_crc", "loadcell_garbage", "bus_off", "can_bus_error", "serial_closed")
 
 
 class DirectWorld:

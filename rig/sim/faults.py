@@ -23,6 +23,13 @@ end_stop          the linear motor's controller runs away (+3000 N towards the n
                   sign of x_r) while its power stage is enabled: the rack is driven into its
                   end stop (x_r beyond the soft limit, limit switch, EMCY 0x8612) unless the
                   drive is disabled first (the safe state does that)
+can_bus_error     the rig PC's CAN interface on the drives bus (``can_bus_error:ecu`` for the
+                  ECU bus) goes away (link down, USB adapter unplugged): every send and receive
+                  raises ``can.CanOperationError`` as python-can's socketcan does (ENETDOWN);
+                  the devices on it lose SYNC / override frames and fall back on their watchdogs
+serial_closed     the load cell's serial line goes away (USB adapter unplugged): the pty hangs
+                  up, the in-memory line fails every read and write with pyserial's
+                  ``SerialException``; the amplifier sends nothing more
 ================  ===========================================================================
 """
 
@@ -34,7 +41,7 @@ from dataclasses import dataclass, replace
 from epsrig.errors import EpsrigError
 
 KINDS = ("ecu_silent", "ecu_bad_crc", "drive_fault", "loadcell_dropout", "loadcell_garbage", "estop",
-         "bus_off", "end_stop")
+         "bus_off", "end_stop", "can_bus_error", "serial_closed")
 RUNAWAY_FORCE = 3000.0  # N
 
 
@@ -76,7 +83,8 @@ def parse_fault(item) -> FaultSpec:
         raise EpsrigError(f"fault kind {kind!r} unknown (known: {', '.join(KINDS)})")
     if not t >= 0:
         raise EpsrigError(f"fault {kind}: time must be >= 0 s (got {t})")
-    allowed = {"drive_fault": ("", "linear_motor", "steering_robot"), "bus_off": ("", "drives", "ecu")}
+    allowed = {"drive_fault": ("", "linear_motor", "steering_robot"), "bus_off": ("", "drives", "ecu"),
+               "can_bus_error": ("", "drives", "ecu")}
     if target and target not in allowed.get(kind, ("",)):
         raise EpsrigError(f"fault {kind}:{target}: unknown target")
     return FaultSpec(kind, t, target)
@@ -115,6 +123,10 @@ class FaultSchedule:
             world.robot.estop = True
         elif k == "bus_off":
             world.set_bus_off(f.target or "drives")
+        elif k == "can_bus_error":
+            world.set_bus_down(f.target or "drives")
+        elif k == "serial_closed":
+            world.lc.hang_up()
         elif k == "end_stop":
             x = world.meas.get("x_r", 0.0)
             world.lm.runaway = RUNAWAY_FORCE if x >= 0 else -RUNAWAY_FORCE

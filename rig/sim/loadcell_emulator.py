@@ -10,8 +10,8 @@ at the configured rate from the plant's measured load-cell force (``Plant.measur
 The amplifier models: tare (average of the next n samples, subtracted from then on), rate limited
 by the line (``rate * 12 bytes * 10 bit`` must fit the baud rate, else the SET_RATE is refused),
 overload status bit, sample counter.  Fault injection: ``dropout`` (the amplifier goes quiet: no
-frames, no answers) and ``garbage`` (random bytes - seeded - interleaved with and inside frames,
-like a noisy line).
+frames, no answers), ``garbage`` (random bytes - seeded - interleaved with and inside frames,
+like a noisy line) and ``hang_up()`` (the line goes away: the driver's port fails).
 """
 
 from __future__ import annotations
@@ -106,6 +106,17 @@ class LoadcellEmulator(LoadcellAmplifier):
                     os.close(fd)
                 except OSError:
                     pass
+
+    def hang_up(self) -> None:
+        """The line goes away (USB adapter unplugged): the pty's master side closes, so the driver's
+        device file hangs up; the in-memory line fails the driver's reads and writes."""
+        self.dropout = True
+        if self.line is not None:
+            self.line.hung_up = True
+        elif self.master >= 0:
+            self._rx_poll.unregister(self.master)
+            os.close(self.master)
+            self.master = -1
 
     def _write(self, data: bytes) -> None:
         line = self.line

@@ -38,6 +38,7 @@ class MemoryLine:
         self.url = f"{SCHEME}://{device}/{os.getpid()}.{next(_uid)}"
         self.to_driver = bytearray()
         self.to_device = bytearray()
+        self.hung_up = False  # the device went away: the driver's reads and writes fail
         _lines[self.url] = self
 
     def close(self) -> None:
@@ -72,7 +73,11 @@ class Serial(SerialBase):
     def read(self, size: int = 1) -> bytes:
         if not self.is_open:
             raise PortNotOpenError()
-        buf = self._line.to_driver
+        line = self._line
+        if line.hung_up:  # what pyserial's posix port raises for an unplugged adapter
+            raise SerialException("device reports readiness to read but returned no data "
+                                  "(device disconnected or multiple access on port?)")
+        buf = line.to_driver
         if not buf:
             return b""
         data = bytes(buf[:size])
@@ -82,6 +87,8 @@ class Serial(SerialBase):
     def write(self, data) -> int:
         if not self.is_open:
             raise PortNotOpenError()
+        if self._line.hung_up:
+            raise SerialException("write failed: [Errno 5] Input/output error")
         self._line.to_device += data
         return len(data)
 

@@ -25,7 +25,7 @@ import math
 from typing import TYPE_CHECKING
 
 from rig.config import config_file
-from rig.sim.bus import LockstepBus
+from rig.sim.bus import LockstepBus, interface_down
 from rig.sim.drives.linear_motor import LinearMotorEmulator
 from rig.sim.drives.steering_robot import SteeringRobotEmulator
 from rig.sim.ecu_emulator import EcuEmulator
@@ -82,6 +82,12 @@ class World:
         b = self.driver_buses.get(bus_name)
         if b is not None and hasattr(b, "set_bus_off"):
             b.set_bus_off()
+
+    def set_bus_down(self, bus_name: str) -> None:
+        """The rig's interface on `bus_name` goes away (``can_bus_error``)."""
+        b = self.driver_buses.get(bus_name)
+        if b is not None:
+            interface_down(b)
 
     def service(self) -> None:
         """Answer pending requests (SDO, NMT, serial commands) without advancing physics."""
