@@ -51,14 +51,14 @@ def _make_log(path: Path, quick: bool) -> str:
 
 
 def run(quick: bool = False) -> dict:
-    from epsrig.commands.fit import base_params, fit_friction_logs
+    from epsrig.app import fit_friction_logs, load_params_file
     from epsrig.log import LogReader
     from identification.segments import OPTIONAL, REQUIRED
 
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "preload-id.mcap"
         source = _make_log(path, quick)
-        params = base_params(None)
+        params = load_params_file(None)
         fit_friction_logs([str(path)], params, quiet=True)  # warm-up (imports, numba caches)
         reps = 3 if quick else 5
         t_fit, t_read = [], []
@@ -73,4 +73,4 @@ def run(quick: bool = False) -> dict:
         fit_s, read_s = min(t_fit), min(t_read)
         return {"fit_friction_s": {"value": fit_s, "unit": "s", "peer": "log read only",
                                    "ratio": fit_s / read_s, "peer_value": read_s,
-                                   "n_windows": ctx["doc"]["n_windows"], "log": source}}
+                                   "n_windows": ctx.doc["n_windows"], "log": source}}

@@ -170,13 +170,13 @@ def test_resolve_never_swaps_a_mistyped_path_for_a_config_file(tmp_path):
 def test_params_names_resolve_the_same_for_every_loader():
     """`--params eps` means config/eps.toml for estimate, compare, diagnose, fit and run alike: they
     all go through estimator.params.load_params -> epsrig.config.resolve."""
-    from epsrig.commands.fit import base_params
+    from epsrig.app import load_params_file
     from estimator.params import load_params
     from procedures.session import prepare
 
     by_name, by_path = load_params("eps"), load_params(config_path("eps.toml"))
     assert by_name == by_path
-    assert base_params("eps") == by_path
+    assert load_params_file("eps").params == by_path
     assert prepare("step", params_path="eps").params_path == config_path("eps.toml")
 
 

@@ -36,6 +36,8 @@ def test_tree_keeps_the_contracts():
     ("rig/x.py", "import epsrig.log\nimport identification.frf\n", "Layers"),
     ("procedures/x.py", "import rig.sim.plant\n", "Only the session imports rig.sim"),
     ("identification/x.py", "from epsrig.commands import fit\n", "Nothing below the CLI"),
+    ("procedures/x.py", "from epsrig.app import fit_friction\n", "Only the CLI imports the application layer"),
+    ("epsrig/app/x.py", "from epsrig.commands import fit\n", "Layers"),
 ])
 def test_wrong_import_breaks_the_contract(tmp_path, module, source, contract):
     for pkg in PACKAGES:

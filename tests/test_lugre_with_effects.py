@@ -107,7 +107,7 @@ def test_lugre_fit_uses_the_static_friction_the_estimator_uses(sim_log, tmp_path
     # a map 0.03 Nm above eq. (3) everywhere: used, it would move the LuGre fit
     doc["friction_map"]["T_pos"] = [[v + 0.03 for v in row] for row in doc["friction_map"]["T_pos"]]
     doc["friction_map"]["T_neg"] = [[v + 0.03 for v in row] for row in doc["friction_map"]["T_neg"]]
-    from epsrig.commands.fit import write_params
+    from epsrig.app import write_params
 
     linear = {**doc, "estimator": {**doc.get("estimator", {}), "friction_source": "linear"}}
     write_params(tmp_path / "off.toml", linear)

@@ -143,9 +143,8 @@ class _Runner:
 def _fit_base(pre: str, sweep: str, out: Path):
     """Eq. (3) from the preload-id windows (the sliding-sample fit when the windows do not pass), then
     the LuGre parameters and the rig's estimator settings on the sweep: the user's baseline."""
+    from epsrig.app import fit_friction_logs, fit_lugre_logs, load_params_file, write_params
     from epsrig.cli import say
-    from epsrig.commands._fit_lugre import fit_lugre_logs
-    from epsrig.commands.fit import base_params, fit_friction_logs, write_params
     from epsrig.errors import EpsrigError
     from estimator.params import load_params
     from identification.effect_data import prepare_log
@@ -153,13 +152,13 @@ def _fit_base(pre: str, sweep: str, out: Path):
     from identification.lugre_fit import LUGRE_NAMES
 
     say("\n== epsrig fit friction (eq. 3 from the constant-speed windows)")
-    p0 = base_params(None)
+    p0 = load_params_file(None)
     path = out / "base.toml"
     try:
-        write_params(path, fit_friction_logs([pre], p0, quiet=True)["params_doc"])
+        write_params(path, fit_friction_logs([pre], p0, quiet=True).params_doc)
     except EpsrigError as e:
         say(f"  static-window fit failed ({e}); using the sliding-sample fit of eq. (3) instead")
-        write_params(path, fit_effects([prepare_log(pre, p0)], p0, [])[0].model_dump())
+        write_params(path, fit_effects([prepare_log(pre, p0.params)], p0.params, [])[0].model_dump())
     say(f"\n== epsrig fit lugre {Path(sweep).name} (eq. 2 and the rig's estimator settings)")
     P = load_params(path)
     try:
@@ -235,11 +234,10 @@ def _named(doc: dict) -> list[str]:
 
 
 def _refit(inv: Investigation, P_base):
-    """`fit friction LOGS --with NAMED --params base.toml` on all logs (`_fit_effects.refit_with`; the
+    """`fit friction LOGS --with NAMED --params base.toml` on all logs (`epsrig.app.refit_with`; the
     baseline params when none is named)."""
+    from epsrig.app import fit_friction_logs, refit_with, write_params
     from epsrig.cli import say
-    from epsrig.commands._fit_effects import refit_with
-    from epsrig.commands.fit import fit_friction_logs, write_params
     from epsrig.errors import EpsrigError
     from estimator.params import load_params
 
@@ -249,12 +247,13 @@ def _refit(inv: Investigation, P_base):
         return path, load_params(path)
     say(f"\n== epsrig fit friction --with {' --with '.join(inv.named)} (all logs)")
     try:
-        start = fit_friction_logs(inv.logs, P_base, quiet=True)["params_doc"]
+        start = fit_friction_logs(inv.logs, P_base, quiet=True).params_doc
     except EpsrigError as e:  # the windows of these logs do not give eq. (3): the joint fit starts at the base
         say(f"  windows fit on all logs failed ({e}); the joint fit starts from {path.with_name('base.toml').name}")
         start = P_base.model_dump()
-    doc, out, notes = refit_with(P_base, start, inv.logs, inv.named)
-    write_params(path, out)
+    refit = refit_with(P_base, start, inv.logs, inv.named)
+    doc, notes = refit.doc, refit.notes
+    write_params(path, refit.params_doc)
     newp = load_params(path)
     for ent in newp.effects:
         say(f"  {ent.name}: " + ", ".join(f"{k} = {v:.4g}" for k, v in ent.params.items()))
