@@ -146,3 +146,12 @@ def freq_response_log(sim_log) -> Path:
 @pytest.fixture(scope="session")
 def torque_injection_log(sim_log) -> Path:
     return sim_log("torque-injection", rig="sim-direct", **SHORT["torque-injection"])
+
+
+#: tests of a minute or more (each runs a page of the docs as written): started first, so that the
+#: two workers share the rest of the suite beside them instead of waiting on them at the end
+LONG_FIRST = ("test_tutorials.py::test_page_runs_as_written",)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    items.sort(key=lambda it: not any(s in it.nodeid for s in LONG_FIRST))  # stable: the rest keep their order
