@@ -320,14 +320,19 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
 
 
 def compare(log_paths: list[str], params_list: list[tuple[str, object]],
-            ecu_delay: float | None = ECU_DELAY) -> dict:
+            ecu_delay: float | None = ECU_DELAY, progress=None) -> dict:
     """`epsrig compare`: one entry per log, one model per params file (before/after side by side);
-    `ecu_delay` (s, None = ECU_DELAY): the ECU filter delay F_r is aligned by (effect_fit.align)."""
+    `ecu_delay` (s, None = ECU_DELAY): the ECU filter delay F_r is aligned by (effect_fit.align);
+    `progress(what)`: called after each (log, params) comparison."""
     out = {"logs": []}
     base = params_list[0][1]
     for path in log_paths:
         lg = prepare_log(path, base, ecu_delay=ecu_delay)
-        models = [compare_one(lg, p, label) for label, p in params_list]
+        models = []
+        for label, p in params_list:
+            models.append(compare_one(lg, p, label))
+            if progress is not None:
+                progress(f"{Path(path).name} / {label}")
         out["logs"].append({"log": str(path), "procedure": lg.procedure,
                             "duration": float(lg.sig["t"][-1] - lg.sig["t"][0]) if len(lg.sig["t"]) else 0.0,
                             "models": models})

@@ -194,7 +194,8 @@ def _load_dir_text(ld: dict | None) -> str:
 
 
 def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: CrossVal, alpha: float,
-                     margin: float, tau: float, lib, m_tests: int | None = None) -> tuple[list[dict], np.ndarray, int]:
+                     margin: float, tau: float, lib, m_tests: int | None = None,
+                     progress=None) -> tuple[list[dict], np.ndarray, int]:
     """One forward-selection step: every candidate against the baseline `keep` (the batch test and
     the gates of `diagnose_stats`) at alpha / M, M the (candidate, kind) tests of the step or
     `m_tests`. Returns (rows, baseline held-out residual, M)."""
@@ -210,6 +211,8 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: Cross
     rows = []
     group = prob.log_id * len(KINDS) + prob.kind
     for c in cands:
+        if progress is not None:
+            progress(" + ".join([*keep, c]))
         e1, sse1, _ = cv(keep + [c])
         by = {KINDS[g]: st.score(sse0[g], sse1[g], cnt[g], n_train, margin, e0[prob.kind == g],
                                  e1[prob.kind == g], group[prob.kind == g]) for g in kinds_of(c)}
@@ -313,14 +316,14 @@ def _cautions(params, rows: list[dict], named: list[str]) -> list[str]:
 
 
 def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alpha: float, margin: float,
-            tau: float, lib, max_effects: int) -> dict:
+            tau: float, lib, max_effects: int, progress=None) -> dict:
     """Forward selection from `base`, then the pair stage when nothing passed alone. Returns the named
     effects in order, the steps, the last step's M, the pair stage (or None), the first step's rows
     (each with `named` and a `why_not` that says why a candidate that passed was not named) and the
     first step's baseline residual `e0`."""
     named: list[str] = []
     steps: list[dict] = []
-    rows, e0, M = _test_candidates(prob, base, cands, cv, alpha, margin, tau, lib)
+    rows, e0, M = _test_candidates(prob, base, cands, cv, alpha, margin, tau, lib, progress=progress)
     first_rows = rows
     while rows and rows[0]["significant"] and len(named) < max_effects:
         named.append(rows[0]["name"])
@@ -328,7 +331,7 @@ def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alph
         rest = [c for c in cands if c not in named]
         if not rest or len(named) >= max_effects:
             break
-        rows, _, M = _test_candidates(prob, base + named, rest, cv, alpha, margin, tau, lib)
+        rows, _, M = _test_candidates(prob, base + named, rest, cv, alpha, margin, tau, lib, progress=progress)
         steps[-1]["next"] = [{"name": r["name"], "significant": r["significant"], "why_not": r["why_not"]}
                              for r in rows[:3]]
     pairs = None
@@ -356,9 +359,11 @@ def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alph
 
 
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
-             k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3) -> dict:
+             k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3,
+             progress=None) -> dict:
     """Forward selection (module docstring): name the best candidate that passes, refit with it, test
-    the rest; `verdict` is the first named effect or "none", `effects_named` all in order."""
+    the rest; `verdict` is the first named effect or "none", `effects_named` all in order.
+    `progress(what)`: called before each candidate model is cross-validated."""
     keep = [e.name for e, _ in entries_of(params)]
     files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
     lib = library(files)
@@ -377,7 +382,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         load_dir = {kk: ld_rows[0][kk] for kk in ("significant", "p_value", "rms_removed", "error_reduction",
                                                  "params", "why_not")}
     e_params = cv(keep)[0]
-    sel = _select(prob, base, cands, cv, alpha, margin, tau, lib, max_effects)
+    sel = _select(prob, base, cands, cv, alpha, margin, tau, lib, max_effects, progress)
     named, steps, M, pairs, rows, e0 = sel["named"], sel["steps"], sel["M"], sel["pairs"], sel["rows"], sel["e0"]
     verdict = named[0] if named else "none"
     f = cv.folds

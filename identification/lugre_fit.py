@@ -118,12 +118,12 @@ def prepare_log(lg: IdentLog, params) -> dict:
 
 
 def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4,
-              edge: float = 0.2) -> LuGreFit:
+              edge: float = 0.2, progress=None) -> LuGreFit:
     """Fit the LuGre parameters `fit_names` to one or more prepared records (see `prepare`).
 
     `params` is an EpsParams: its static friction part and the LuGre values not fitted stay fixed;
     its LuGre values are the starting point. `edge` seconds at each record end are not scored (the
-    zero-phase filter's edge transients)."""
+    zero-phase filter's edge transients). `progress`: called once per simulation of the records."""
     from estimator.friction import lugre_run
 
     if not data:
@@ -158,6 +158,8 @@ def fit_lugre(data: list[dict], params, fit_names=LUGRE_NAMES, decimate: int = 4
 
     def resid(theta):
         sims = simulate(theta)
+        if progress is not None:
+            progress()
         return np.concatenate([(d["T_meas"] - s)[i] for d, s, i in zip(data, sims, idx, strict=True)])
 
     th0 = np.log([start[k] for k in names])

@@ -80,13 +80,14 @@ class LugreResult:
 
 
 def fit_lugre(logs: Sequence[str], params: ParamsFile | EpsParams | str, names: Sequence[str] = LUGRE_NAMES, *,
-              force: bool = False, out=None, report=None, say=stderr) -> LugreResult:
+              force: bool = False, out=None, report=None, say=stderr, progress=None) -> LugreResult:
     """`epsrig fit lugre LOG... --params P`: the logs of one unit, sliding, without a fault (`force`:
     other units pooled with a warning), the fit, then the params file `out` and the report folder
-    `report` when given. The static friction comes from `params`."""
+    `report` when given. The static friction comes from `params`; `progress()` is called once per
+    simulation of the logs."""
     src = as_params_file(params)
     paths, left_out = check_pool([str(p) for p in logs], "lugre", force, say, src.params)
-    res = fit_lugre_logs(paths, src.params, list(names))
+    res = fit_lugre_logs(paths, src.params, list(names), progress)
     res.left_out = left_out
     if out:
         write_params(out, res.update_doc(src.table()))
@@ -96,7 +97,7 @@ def fit_lugre(logs: Sequence[str], params: ParamsFile | EpsParams | str, names: 
     return res
 
 
-def fit_lugre_logs(paths: list[str], params: EpsParams, names) -> LugreResult:
+def fit_lugre_logs(paths: list[str], params: EpsParams, names, progress=None) -> LugreResult:
     """Fit the LuGre parameters `names` on the logs `paths` (with `params`' effects), then the rig's
     estimator settings with them (`rig_estimator_settings`)."""
     bad = [n for n in names if n not in LUGRE_NAMES]
@@ -109,7 +110,7 @@ def fit_lugre_logs(paths: list[str], params: EpsParams, names) -> LugreResult:
         if lg.procedure == "preload-id":
             notes.append(f"{path}: preload-id log (constant speed): little dynamic information")
         data.append(prepare_log(lg, params))
-    fit = lugre_fit.fit_lugre(data, params, names)
+    fit = lugre_fit.fit_lugre(data, params, names, progress=progress)
     upd, doc, rec, lines = rig_estimator_settings(
         logs, params.model_copy(update={"lugre": params.lugre.model_copy(update=fit.params)}), notes)
     return LugreResult(fit, [str(x) for x in paths], upd, doc, rec, lines, notes + list(fit.notes))

@@ -19,13 +19,15 @@ def add_parser(sub) -> None:
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
     from epsrig.config import resolve
+    from epsrig.progress import bar
     from estimator.params import load_params
     from identification import compare as C
     from identification.pooling import check_pool
 
     plist = [(str(resolve(p)), load_params(p)) for p in args.params]
     logs, left_out = check_pool(args.logs, "compare", args.force, say)  # one unit, no faulted run
-    doc = C.compare(logs, plist, ecu_delay=args.ecu_delay)
+    with bar("compare", total=len(logs) * len(plist), unit="comparison") as tick:
+        doc = C.compare(logs, plist, ecu_delay=args.ecu_delay, progress=tick)
     doc["left_out"] = left_out
     if args.report:
         say(f"report: {C.write_report(doc, args.report)}")

@@ -26,6 +26,7 @@ def add_parser(sub) -> None:
 
 def handler(args) -> int:
     from epsrig.cli import emit_json, say
+    from epsrig.progress import bar
     from estimator.params import load_params
     from identification import effect_fit, experiment_design
     from identification.diagnose import diagnose
@@ -34,7 +35,8 @@ def handler(args) -> int:
     params = load_params(args.params)
     paths, left_out = check_pool(args.logs, "diagnose", args.force, say)  # one unit, no faulted run
     logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in paths]
-    doc = diagnose(logs, params, effect_files=args.effect_file)
+    with bar("diagnose", unit="model") as tick:
+        doc = diagnose(logs, params, effect_files=args.effect_file, progress=tick)
     doc["left_out"] = left_out
     recorded = recording_rig([log_facts(p).metadata for p in paths])
     rig = args.rig or recorded or "lab"

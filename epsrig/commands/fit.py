@@ -116,10 +116,12 @@ def _friction(args) -> int:
 def _lugre(args) -> int:
     from epsrig import app
     from epsrig.cli import say
+    from epsrig.progress import bar
 
     names = [n.strip() for n in args.fit.split(",") if n.strip()]
-    res = app.fit_lugre(args.logs, app.load_params_file(args.params), names, force=args.force, out=args.out,
-                        report=args.report, say=say)
+    with bar("fit lugre", unit="simulation") as tick:
+        res = app.fit_lugre(args.logs, app.load_params_file(args.params), names, force=args.force, out=args.out,
+                            report=args.report, say=say, progress=tick)
     return _show(res, args.json)
 
 
