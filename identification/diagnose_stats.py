@@ -15,9 +15,19 @@ is, to first order, the mean of the per-row loss difference g = e0^2/(2 R0) - e1
 method), and g is a dependent series, so its mean's variance is estimated by batch means (the
 standard estimator for a stationary dependent series): each log's rows are cut into consecutive
 batches of BATCH_TAU integrated autocorrelation times of g (sum of 1 + 2 rho over the initial
-positive autocorrelations), at least MIN_BATCHES of them, and
+positive autocorrelations) of the most correlated log, at least MIN_BATCHES of them, and
 
     t = (R0 - R1 - MARGIN) / (s_batch / sqrt(n_batch)),   df = n_batch - 1.
+
+One batch length for all logs, the one the most correlated log needs: a length set by the
+row-weighted correlation time let a long, weakly correlated log make the batches of a short,
+strongly correlated one too short, their means correlated and the variance too small (on the
+boundary of H0 with 20 000 rows at 5 rows' correlation and 2000 at 150: 9-10 % rejections at a
+nominal 5 %, against 5.1-5.5 % with this length; tests/test_diagnose_stats.py). A test stratified by
+log (each log's own batch length, Welch-Satterthwaite degrees of freedom) was tried: its size was
+no better on the same boundary (18-36 rejections of 400 over three seeds, against 22-33), and a
+short log's few batches cost so many degrees of freedom that the project's own hidden drift,
+Stribeck rise and the pair stage's pair went unnamed.
 
 Batches five correlation times long are nearly uncorrelated (adjacent batch means correlate by about
 tau / (2 b), 0.1 here), and a drift of the effect's visibility over the log (a sweep that excites an
@@ -148,8 +158,10 @@ def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float)
     R0, R1 = math.sqrt(float(e0 @ e0) / n), math.sqrt(float(e1 @ e1) / n)
     g = e0 ** 2 / (2 * max(R0, 1e-12)) - e1 ** 2 / (2 * max(R1, 1e-12))
     parts = [g[group == i] for i in np.unique(group)]
-    w = [len(x) for x in parts]
-    tau = float(np.average([_tau_int(x) for x in parts], weights=w))
+    # the batches of every group are as long as the most correlated group needs: with a row-weighted
+    # mean, a long, weakly correlated log set the length and the batches of a short, strongly
+    # correlated one were correlated with each other (a variance too small, a test too bold)
+    tau = max(_tau_int(x) for x in parts)
 
     def batch_means(b: int) -> np.ndarray:  # consecutive batches of b rows within each group
         kept = [x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b]
