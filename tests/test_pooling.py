@@ -92,7 +92,7 @@ def test_a_faulted_sweep_is_left_out_of_diagnose_with_a_note(preload_log, faulte
 
     seen = []
 
-    def fake_diagnose(logs, params, effect_files=()):  # the pool diagnose gets, not its statistics
+    def fake_diagnose(logs, params, effect_files=(), **options):  # the pool diagnose gets, not its statistics
         seen.extend(lg.name for lg in logs)
         raise EpsrigError("stop here")
 
