@@ -75,53 +75,74 @@ def hit(key: str, case: Case, res: dict) -> bool:
     return set(case.expect) <= set(res["named"])
 
 
+def measure_case(task: tuple) -> dict:
+    """One (case, seed) of the study: its logs (made if missing), the params, the decision (and with
+    `loop` the suggested experiments and the decision on all logs). A task of `study`."""
+    key, case, s, root, fitted, both, loop = task
+    paths = case_logs(key, case, s, root, both_signs=both)
+    P = fitted_params(paths) if fitted else None
+    res = diagnose_case(paths, P)
+    if loop:  # the suggested experiments, then the decision on all logs (the params stay)
+        from benchmarks.bench_investigate_study import experiment_log
+
+        tag = case_tag(key, both_signs=both, size=case.size)
+        xs = [experiment_log(tag, case, s, root, proc, kw) for proc, kw in res["next"]]
+        res = {**diagnose_case(paths + xs, P), "named_pair": res["named"],
+               "experiments": [proc for proc, _ in res["next"]]}
+    res["seed"] = s
+    res["hit"] = hit(key, case, res)
+    res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)
+    return res
+
+
 def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False,
-          both_signs: bool | None = None, size: float = 1.0, loop: bool = False) -> dict:
+          both_signs: bool | None = None, size: float = 1.0, loop: bool = False, scheduler: str | None = None,
+          workers: int = 0) -> dict:
     """`fitted`: the fitted-params protocol (params from `fit friction` + `fit lugre` on the case's
     runs, preloads of both signs unless `both_signs` is False) instead of one-sign preloads and
     config/eps.toml; `size`: the hidden effects' sizes times the rig config's; `loop`: run the
     experiments the first decision suggests (`next_experiments`, full settings) and decide again on
-    all logs, as `epsrig investigate` does."""
+    all logs, as `epsrig investigate` does. Each (case, seed) is a Dask task (`epsrig.scale`: a
+    local cluster of `workers` processes, 0 all cores, 1 none; or the cluster at `scheduler`); the
+    result is the serial one, in its order, and a case that fails is reported, not measured."""
+    from epsrig.scale import Failed, run_cases
+
     both = fitted if both_signs is None else both_signs
-    out: dict = {}
+    tasks = []
     for key, case in cases(size).items():
         if only and not key.startswith(only):
             continue
         n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
-        rows = []
         for s in range(n):
             if existing and not (Path(root) / f"{case_tag(key, both_signs=both, size=case.size)}-s{s}-sine-sweep.mcap").exists():
                 continue
-            paths = case_logs(key, case, s, root, both_signs=both)
-            try:
-                P = fitted_params(paths) if fitted else None
-                res = diagnose_case(paths, P)
-                if loop:  # the suggested experiments, then the decision on all logs (the params stay)
-                    from benchmarks.bench_investigate_study import experiment_log
+            tasks.append((key, case, s, Path(root), fitted, both, loop))
 
-                    tag = case_tag(key, both_signs=both, size=case.size)
-                    xs = [experiment_log(tag, case, s, root, proc, kw) for proc, kw in res["next"]]
-                    res = {**diagnose_case(paths + xs, P), "named_pair": res["named"],
-                           "experiments": [proc for proc, _ in res["next"]]}
-            except RuntimeError as e:  # a fit that refuses these logs: the case is not measured
-                print(key, s, "not measured:", e, flush=True)
-                continue
-            res["seed"] = s
-            res["hit"] = hit(key, case, res)
-            res["exact"] = res["hit"] and set(res["named"]) <= set(case.expect)
-            rows.append(res)
-            print(key, s, res.get("experiments"), res["verdict"], res["named"], res["top_signal"], res["hit"], res["exact"], res["best"][:2],
-                  flush=True)
-        if rows:
-            out[key] = {"hits": sum(r["hit"] for r in rows), "exact": sum(r["exact"] for r in rows), "of": len(rows),
-                        "runs": rows}
+    def show(i: int, res) -> None:
+        if isinstance(res, Failed):  # a fit that refuses these logs, a run that faulted: not measured
+            print(res.case, "not measured:", res.error, flush=True)
+            return
+        print(tasks[i][0], res["seed"], res.get("experiments"), res["verdict"], res["named"], res["top_signal"],
+              res["hit"], res["exact"], res["best"][:2], flush=True)
+
+    done = run_cases(measure_case, tasks, names=[f"{t[0]} seed {t[2]}" for t in tasks], scheduler=scheduler,
+                     workers=workers, desc="diagnose study", each=show)
+    out: dict = {}
+    for (key, *_), res in zip(tasks, done, strict=True):
+        if isinstance(res, Failed):
+            continue
+        r = out.setdefault(key, {"hits": 0, "exact": 0, "of": 0, "runs": []})
+        r["hits"] += res["hit"]
+        r["exact"] += res["exact"]
+        r["of"] += 1
+        r["runs"].append(res)
     return out
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, scheduler: str | None = None, workers: int = 0) -> dict:
     root = Path(os.environ.get("EPSRIG_STUDY_LOGS", Path(tempfile.gettempdir()) / "epsrig-diagnose-study"))
     root.mkdir(parents=True, exist_ok=True)
-    res = study(root, SEEDS_QUICK if quick else SEEDS_FULL)
+    res = study(root, SEEDS_QUICK if quick else SEEDS_FULL, scheduler=scheduler, workers=workers)
     if os.environ.get("EPSRIG_STUDY_OUT"):
         Path(os.environ["EPSRIG_STUDY_OUT"]).write_text(json.dumps(res, indent=1, default=str))
     out = {}
@@ -137,13 +158,23 @@ def run(quick: bool = False) -> dict:
 
 if __name__ == "__main__":
     # python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] [--size K] [--loop]
-    # [--make]: the logs made so far (--make: make the missing ones too)
+    # [--make] [--seeds N] [--workers N | --scheduler ADDRESS]: the logs made so far (--make: make the
+    # missing ones too); --workers 1: serial, in this process
     import sys
 
     argv = sys.argv[1:]
-    size = float(argv.pop(argv.index("--size") + 1)) if "--size" in argv else 1.0
+
+    def opt(name: str, default):
+        return type(default)(argv.pop(argv.index(name) + 1)) if name in argv else default
+
+    size = opt("--size", 1.0)
+    seeds = opt("--seeds", SEEDS_FULL)
+    workers = opt("--workers", 0)
+    scheduler = opt("--scheduler", "") or None
     a = [x for x in argv if not x.startswith("--")]
-    r = study(Path(a[0]), SEEDS_FULL, a[1] if len(a) > 1 else "", existing="--make" not in argv,
+    t0 = time.perf_counter()
+    r = study(Path(a[0]), seeds, a[1] if len(a) > 1 else "", existing="--make" not in argv,
               fitted="--fitted" in argv, both_signs=False if "--one-sign" in argv else None, size=size,
-              loop="--loop" in argv)
+              loop="--loop" in argv, scheduler=scheduler, workers=workers)
     print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))
+    print(f"wall {time.perf_counter() - t0:.1f} s", file=sys.stderr)

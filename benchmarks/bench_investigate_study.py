@@ -85,24 +85,38 @@ def _summary(doc: dict) -> dict:
                         for r in doc["effects"]}}
 
 
-def study(root: Path, seeds, key: str = WORLD) -> list[dict]:
+def _loop_task(task: tuple) -> dict:
+    return loop_case(*task)
+
+
+def study(root: Path, seeds, key: str = WORLD, scheduler: str | None = None, workers: int = 0) -> list[dict]:
+    """`loop_case` per seed, each a Dask task (`epsrig.scale`: a local cluster of `workers`
+    processes, 0 all cores, 1 none; or the cluster at `scheduler`): the rows in the order of
+    `seeds`, as a serial run gives them; a seed that fails is reported and left out."""
     from epsrig.config import config_path
+    from epsrig.scale import Failed, run_cases
     from estimator.params import load_params
 
     params = load_params(config_path("eps.toml"))
     case = cases()[key]
-    rows = []
-    for s in seeds:
-        r = loop_case(key, case, s, root, params)
-        rows.append(r)
-        print(key, s, r["verdict"], r["experiments"], r["best"][:2], f"{r['seconds']:.0f} s", flush=True)
-    return rows
+    seeds = list(seeds)
+
+    def show(i: int, r) -> None:
+        if isinstance(r, Failed):
+            print(r.case, "not measured:", r.error, flush=True)
+        else:
+            print(key, seeds[i], r["verdict"], r["experiments"], r["best"][:2], f"{r['seconds']:.0f} s", flush=True)
+
+    done = run_cases(_loop_task, [(key, case, s, Path(root), params) for s in seeds],
+                     names=[f"{key} seed {s}" for s in seeds], scheduler=scheduler, workers=workers,
+                     desc="investigate study", unit="seed", each=show)
+    return [r for r in done if not isinstance(r, Failed)]
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, scheduler: str | None = None, workers: int = 0) -> dict:
     root = Path(os.environ.get("EPSRIG_STUDY_LOGS", Path(tempfile.gettempdir()) / "epsrig-diagnose-study"))
     root.mkdir(parents=True, exist_ok=True)
-    rows = study(root, range(SEEDS_QUICK if quick else SEEDS_FULL))
+    rows = study(root, range(SEEDS_QUICK if quick else SEEDS_FULL), scheduler=scheduler, workers=workers)
     if os.environ.get("EPSRIG_STUDY_OUT"):
         Path(os.environ["EPSRIG_STUDY_OUT"]).write_text(json.dumps(rows, indent=1, default=str))
     hits = sum(r["hit"] for r in rows)
@@ -111,11 +125,15 @@ def run(quick: bool = False) -> dict:
         "ratio": hits / max(len(rows), 1)}}
 
 
-if __name__ == "__main__":  # python -m benchmarks.bench_investigate_study ROOT [FIRST_SEED N_SEEDS]
+if __name__ == "__main__":
+    # python -m benchmarks.bench_investigate_study ROOT [FIRST_SEED N_SEEDS] [--workers N | --scheduler ADDRESS]
+    # (--workers 1: serial, in this process)
     import sys
 
     a = sys.argv[1:]
+    workers = int(a.pop(a.index("--workers") + 1)) if "--workers" in a else 0
+    scheduler = a.pop(a.index("--scheduler") + 1) if "--scheduler" in a else None
     first, n = (int(a[1]), int(a[2])) if len(a) > 2 else (0, SEEDS_FULL)
-    out = study(Path(a[0]), range(first, first + n))
+    out = study(Path(a[0]), range(first, first + n), scheduler=scheduler, workers=workers)
     print(json.dumps({"hits": sum(r["hit"] for r in out), "of": len(out),
                       "named": {r["seed"]: r["named"] for r in out if r["named"]}}))

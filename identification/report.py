@@ -8,6 +8,8 @@
   (hysteresis), with the starting and the fitted parameters.
 - frf: Bode magnitude and phase of the measured T_em -> omega_rot response (H1) with the 1-mass and
   2-mass models, coherence, and the inverse 1-mass response used for the J_1m fit (paper Fig. 5).
+- population (`fit friction --per-log`): the per-log table and each eq. (3) parameter over the
+  units, the flagged units marked (`identification.population`).
 """
 
 from __future__ import annotations
@@ -287,3 +289,57 @@ def frf_report(outdir, res, J_nominal: float | None = None, title: str = "Plant 
                 ("Notes", "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in res.notes) + "</ul>")]
     verdict = f"J_1m = {res.J_1m:.4g} kg m^2 (95 % CI {res.ci95_J[0]:.4g} .. {res.ci95_J[1]:.4g})"
     return _page(out, title, sections, images, verdict)
+
+
+# ---------------------------------------------------------------------------------------------------
+def population_report(outdir, pop, table: tuple[list[str], list[list]] | None = None,
+                      title: str = "Friction per log: the population") -> Path:
+    """`fit friction --per-log --report`: the per-log table and, per parameter of the population
+    (`identification.population`), a box of the units' values with each unit as a point, the band
+    median +- 3.5 robust sigma (at least the fits' resolution) shaded and the flagged units marked
+    in red with their names."""
+    from .population import Z_FLAG
+
+    rep = Report(outdir, title, _population_verdict(pop))
+    if table is not None:
+        rep.table(*table, head="Per log")
+    if not pop.formed:
+        rep.text(pop.note)
+        return rep.write()
+    plt = pyplot()
+    cols = 3
+    rows = -(-len(pop.params) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 3.8 * rows), squeeze=False, layout="constrained")
+    jitter = np.random.default_rng(0).uniform(-0.12, 0.12, len(pop.units))  # fixed: the same plot each time
+    for ax, s in zip(axes.flat, pop.params, strict=False):
+        v = np.asarray(s.values)
+        ax.boxplot(v, widths=0.4, showfliers=False)
+        ax.axhspan(s.median - Z_FLAG * s.scale, s.median + Z_FLAG * s.scale, color="#4a4", alpha=0.12)
+        ax.axhline(s.median, color="#4a4", lw=1)
+        ok = np.ones(len(v), bool)
+        ok[list(s.flagged)] = False
+        ax.plot(1 + jitter[ok], v[ok], "o", color="#333", ms=4)
+        ax.plot(1 + jitter[~ok], v[~ok], "o", color="#c22", ms=6)
+        if s.flagged:  # named below the axes: points of equal value would stack labels beside them
+            ax.set_xlabel("\n".join(f"{pop.units[i]} (z {s.z[i]:.1f})" for i in s.flagged), fontsize=8,
+                          color="#c22")
+        ax.set_xticks([])
+        ax.set_title(f"{s.name}: median {s.median:.4g}, sigma {s.sigma:.2g}", fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+    for ax in list(axes.flat)[len(pop.params):]:
+        ax.set_visible(False)
+    rep.figure(fig, "population.png", f"Each unit's eq. (3) parameters (points), their box, the median and the band "
+               f"median +- {Z_FLAG:g} max(robust sigma, fit se) (green); red: flagged, {pop.rule}")
+    rep.table(["parameter", "median", "robust sigma", "fit se", "flagged"],
+              [[s.name, s.median, s.sigma, s.resolution, ", ".join(pop.units[i] for i in s.flagged)]
+               for s in pop.params],
+              head="Population")
+    return rep.write()
+
+
+def _population_verdict(pop) -> str:
+    if not pop.formed:
+        return pop.note
+    if not pop.flagged_units:
+        return f"{len(pop.units)} units, none outside the population"
+    return f"{len(pop.units)} units, {len(pop.flagged_units)} outside the population: " + ", ".join(pop.flagged_units)

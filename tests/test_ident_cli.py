@@ -84,13 +84,14 @@ def test_fit_friction_imported_log_without_events(logs, capsys):
 
 
 def test_fit_friction_per_log_table(logs, capsys, tmp_path):
-    code, so, se = run(["fit", "friction", str(logs["pre1"]), str(logs["pre2"]), "--per-log",
+    # --jobs 1: the fits in this process (the Dask path and its equality with this: tests/test_scale.py)
+    code, so, se = run(["fit", "friction", str(logs["pre1"]), str(logs["pre2"]), "--per-log", "--jobs", "1",
                         "--out", str(tmp_path)], capsys)
     assert code == 0, se
     assert "pre1.mcap" in se and "pre2.mcap" in se and "k0_pos" in se
     assert load_params(tmp_path / "pre1.toml").friction.k0_neg == pytest.approx(TRUTH["k0_neg"], rel=0.05)
-    code, so, se = run(["fit", "friction", str(logs["pre1"]), str(logs["pre2"]), "--per-log", "--json"],
-                       capsys)
+    code, so, se = run(["fit", "friction", str(logs["pre1"]), str(logs["pre2"]), "--per-log", "--jobs", "1",
+                        "--json"], capsys)
     doc = json.loads(so)
     assert [Path(r["log"]).name for r in doc["logs"]] == ["pre1.mcap", "pre2.mcap"]
     assert doc["logs"][0]["params"]["k0_pos"] != doc["logs"][1]["params"]["k0_pos"]

@@ -1,6 +1,7 @@
 """`epsrig fit friction|lugre|frf`: identification from logs (docs/explanation/identification.md).
 
-    epsrig fit friction LOG... [--params P] [--out PARAMS.toml] [--report DIR] [--json] [--per-log]
+    epsrig fit friction LOG... [--params P] [--out PARAMS.toml] [--report DIR] [--json]
+                               [--per-log [--jobs N | --scheduler ADDRESS]]
     epsrig fit lugre LOG... --params P [--out PARAMS.toml] [--report DIR] [--json]
     epsrig fit frf LOG... [--params P] [--out PARAMS.toml] [--report DIR] [--json]
 
@@ -32,8 +33,14 @@ def add_parser(sub) -> None:
                          "mechanics.T_em_gain when it is determined and significant).")
     _common(pf)
     pf.add_argument("--per-log", action="store_true",
-                    help="fit each log on its own (in parallel over the cores) and print a table")
-    pf.add_argument("--jobs", type=int, default=0, metavar="N", help="worker processes for --per-log (0: all cores)")
+                    help="fit each log on its own (Dask tasks, in parallel over the cores) and print a table, "
+                    "then the population: per parameter median and robust sigma (1.4826 MAD), the logs with a "
+                    "robust z-score above 3.5 flagged (with --report: a plot of it)")
+    pf.add_argument("--jobs", type=int, default=0, metavar="N",
+                    help="worker processes of the local Dask cluster for --per-log (0: all cores; 1: no cluster)")
+    pf.add_argument("--scheduler", metavar="ADDRESS",
+                    help="--per-log on an existing Dask cluster (e.g. tcp://HOST:8786) instead of a local one; "
+                    "its workers need epsrig and the logs under the same paths")
     pf.add_argument("--with", dest="with_effects", action="append", default=[], metavar="EFFECT",
                     help="add a model effect (see `epsrig effects`), fitted jointly with eq. (3); repeatable")
     pf.add_argument("--effect-file", action="append", default=[], metavar="FILE",
@@ -97,11 +104,17 @@ def _common(p, params_required: bool = False) -> None:
 def _friction(args) -> int:
     from epsrig import app
     from epsrig.cli import say
+    from epsrig.errors import EpsrigError
 
+    if args.scheduler and not args.per_log:
+        raise EpsrigError("--scheduler runs the fits of --per-log on a cluster: add --per-log")
+    if args.jobs < 0:
+        raise EpsrigError(f"--jobs {args.jobs}: give a number of worker processes, or 0 for all cores")
     if args.per_log:
         params = app.load_params_file(args.params)
         app.check_effects(args.with_effects, args.effect_file)
-        res = app.fit_friction_per_log(args.logs, params, jobs=args.jobs, out=args.out)
+        res = app.fit_friction_per_log(args.logs, params, jobs=args.jobs, scheduler=args.scheduler, out=args.out,
+                                       report=args.report)
         _show(res, args.json)
         failure = res.failure()
         if failure is not None:
