@@ -17,8 +17,8 @@ Tick = Callable[..., None]
 
 
 def on_terminal() -> bool:
-    isatty = getattr(sys.stderr, "isatty", None)
-    return bool(isatty and isatty())
+    """stderr is a terminal (the one test of it for every bar: analysis and runs)."""
+    return sys.stderr.isatty()
 
 
 @contextmanager

@@ -45,7 +45,7 @@ from .effect_data import LogData
 from .effect_fit import Problem
 from .load_direction import LOAD_DIRECTION, both_load_signs
 from .load_direction import NAME as LOAD_DIR
-from .pointer import pointer
+from .pointer import cell_cv, pointer
 
 KINDS = ("sliding", "zero check")
 PAIR_TOP = 3  # candidates tried in pairs by the pair stage (3 pairs)
@@ -99,15 +99,7 @@ def _binned_cv(x: np.ndarray, sgn: np.ndarray, e: np.ndarray, folds: np.ndarray,
     if len(edges) < 3:
         return 0.0
     cell = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2) * 2 + (sgn > 0)
-    ncell = 2 * (len(edges) - 1)
-    pred = np.zeros(len(e))
-    for j in range(k):
-        te = folds == j
-        tr = ~te
-        s = np.bincount(cell[tr], e[tr], minlength=ncell)
-        c = np.bincount(cell[tr], minlength=ncell)
-        mean = np.where(c > 0, s / np.maximum(c, 1), 0.0)
-        pred[te] = mean[cell[te]]
+    pred = cell_cv(cell, 2 * (len(edges) - 1), e, folds)
     tot = float(e @ e)
     r = e - pred
     return max(0.0, 1.0 - float(r @ r) / tot) if tot > 0 else 0.0

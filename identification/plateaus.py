@@ -72,7 +72,8 @@ def speed_noise(omega: np.ndarray) -> float:
     return float(np.median(np.abs(d2)) / 0.6745 / math.sqrt(6.0)) if d2.size else 0.0
 
 
-def _edges(mask: np.ndarray) -> list[tuple[int, int]]:
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[a, b) of every run of True in `mask`."""
     e = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
     return [(int(a), int(b)) for a, b in zip(e[::2], e[1::2], strict=True)]
 
@@ -141,14 +142,14 @@ def find_plateaus(omega: np.ndarray, F: np.ndarray, ok: np.ndarray, fs: float, o
     n_lvl = int(round(LEVEL_LEN * fs))
     out: list[Plateau] = []
     for d in (1, -1):
-        for a, b in _edges(ok & (d * om_c >= omega_min)):
+        for a, b in true_runs(ok & (d * om_c >= omega_min)):
             if b - a < n_min:
                 continue
             # stops: the speed at creep (below omega_min) or reversed; they separate the levels of a
             # run (the speed hold passes through a stop between two levels of one sign) and they
             # are the stick phases of stick-slip
             stop = (d * om_f[a:b] < omega_min) | (d * om_r[a:b] < -thr)
-            for p in _pieces(omega, F, om_f, a, b, d, [(a + i, a + j) for i, j in _edges(stop)],
+            for p in _pieces(omega, F, om_f, a, b, d, [(a + i, a + j) for i, j in true_runs(stop)],
                              n_min + n_settle, n_min, n_settle):
                 out += _by_level(p, omega, F, om_c, d, 2 * n_lvl) if p.why == "stick-slip" else [p]
     out.sort(key=lambda p: p.a)

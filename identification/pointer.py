@@ -61,13 +61,7 @@ def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, in
     return cell * 2 + (sgn > 0), 2 * max(len(edges) - 1, 1)
 
 
-def binned_cv(x: np.ndarray, sgn: np.ndarray, z: np.ndarray, folds: np.ndarray, nb: int = NB) -> np.ndarray:
-    """Held-out prediction of z by its mean per (quantile bin of x, speed sign)."""
-    cell, nc = _cells(x, sgn, nb)
-    return _cell_cv(cell, nc, z, folds)
-
-
-def _cell_cv(cell: np.ndarray, nc: int, z: np.ndarray, folds: np.ndarray) -> np.ndarray:
+def cell_cv(cell: np.ndarray, nc: int, z: np.ndarray, folds: np.ndarray) -> np.ndarray:
     """Held-out prediction of z by its mean per cell, the cell means of each fold's training rows
     (all folds in one pass: training sums are the totals minus the fold's own)."""
     nf = int(folds.max()) + 1 if len(folds) else 1
@@ -140,7 +134,7 @@ def _lags(n: int, min_lag: int, k: int) -> np.ndarray:
     return np.round(lo + (n - 2 * lo) * (np.arange(k) + 0.5) / k).astype(int)
 
 
-def rank(z, sgn, speed, sigs: dict, folds, log_id, n_shifts: int = 0, min_lag: int = 1):
+def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
     """Signals ranked by the share of the speed-corrected z their (speed-orthogonalised) binned mean
     explains, held out. With `n_shifts`, also each signal's share under that many circular shifts
     of the residual against the signals (`null`: an array per signal, shift by shift)."""
@@ -152,9 +146,9 @@ def rank(z, sgn, speed, sigs: dict, folds, log_id, n_shifts: int = 0, min_lag: i
         cc = _signal_cells(np.asarray(x, float), sgn, cell_w, nc_w)
         if cc is None:
             continue
-        pred = _cell_cv(*cc, z1, folds)
+        pred = cell_cv(*cc, z1, folds)
         c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 and np.std(x) > 0 else 0.0
-        null = np.array([_share(zs, _cell_cv(*cc, zs, folds)) for zs in (np.roll(z1, int(L)) for L in lags)])
+        null = np.array([_share(zs, cell_cv(*cc, zs, folds)) for zs in (np.roll(z1, int(L)) for L in lags)])
         rows.append({"signal": name, "explained": float(_share(z1, pred)), "sign": "+" if c >= 0 else "-",
                      "null": null})
     rows.sort(key=lambda r: -r["explained"])
@@ -270,7 +264,7 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
             continue
         name = lg.name if lg.name not in log_sigs else f"{lg.name}#{i}"  # two logs of one name
         log_sigs[name] = {k: v[m] for k, v in sigs.items()}
-        ranking = rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], log_id[m], N_SHIFTS, _rows_lag(z[m]))
+        ranking = rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], N_SHIFTS, _rows_lag(z[m]))
         for r in ranking:  # shift k of every log together: the pooled figure's null, shift by shift
             nulls[r["signal"]] = np.maximum(nulls.get(r["signal"], -np.inf), r.pop("null"))
         per_log.append({"log": name, "ranking": ranking})

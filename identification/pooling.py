@@ -338,11 +338,12 @@ def enforce(problem: str | None, force: bool, warn: Callable[[str], None]) -> No
 
 
 def check_pool(paths: Sequence[str], step: str, force: bool, say: Callable[[str], None], params=None
-               ) -> tuple[list[str], list[str]]:
+               ) -> tuple[list[str], list[str], list[LogFacts]]:
     """What a pooling command runs first: screen the logs for `step`, then the metadata check on
-    the kept ones. Returns (kept logs, notes) and says each note; stops (or warns) on another unit."""
+    the kept ones. Returns (kept logs, notes, the kept logs' facts) and says each note; stops (or
+    warns) on another unit."""
     kept, notes, facts = screen(paths, step, params)
     for n in notes:
         say(f"note: {n}")
     enforce(metadata_mismatch(facts), force, lambda m: say(f"epsrig: warning: {m}"))
-    return kept, notes
+    return kept, notes, facts

@@ -36,7 +36,7 @@ from epsrig.errors import EpsrigError
 from estimator.params import Mechanics
 
 from .measured import ECU_DELAY, align, measured_friction, read_log
-from .plateaus import find_plateaus, mean_holds
+from .plateaus import find_plateaus, mean_holds, true_runs
 
 #: signals every friction fit needs (eq. 1); `x_r` is used for the end-stop check when present
 REQUIRED = ("T_sen", "T_em", "omega_rot", "F_r")
@@ -319,12 +319,11 @@ def _settled_runs(steady: np.ndarray, st: Settings, fs: float) -> list[tuple[int
     stops where it would leave less than `min_duration` (short procedure presets: the last
     `min_duration` of the run is kept). Shorter runs are no candidates at all: short steady blips
     are everywhere in a transient."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], steady.astype(np.int8), [0]))))
     cut = max(1, int(round(st.smooth * fs)))
     lead = cut + int(round(st.settle * fs))
     keep = int(math.ceil(st.min_duration * fs)) + 1  # samples of the shortest usable window
     out = []
-    for a, b in zip(edges[::2], edges[1::2], strict=True):
+    for a, b in true_runs(steady):
         if (b - a) / fs >= st.min_duration:
             # the settle cut never leaves less than min_duration of a run that has it
             out.append((int(a) + min(lead, max(cut, int(b) - cut - keep - int(a))), int(b) - cut))
@@ -346,15 +345,8 @@ def _plateaus(sig, mech: Mechanics, st: Settings, om_s, F_s):
     standard deviation over `steady_len` within tolerance) and the rack is clear of its end stops."""
     fs = _fs(sig["t"])
     n = max(3, int(round(st.steady_len * fs)))
-    F_m = uniform_filter1d(F_s, n, mode="nearest")
-    sd_F = _rolling_std(F_s, n)
     moving = np.abs(uniform_filter1d(om_s, n, mode="nearest")) >= st.omega_min
-    # the noise floor of the steadiness statistic (its low quantile over the moving part of the log):
-    # a tolerance below what noise alone produces would split every window
-    floor_F = float(np.quantile(sd_F[moving], 0.1)) if moving.any() else 0.0
-    ok = sd_F <= np.maximum(st.F_rel_tol * np.abs(F_m) + st.F_abs_tol, 4.0 * floor_F)
-    if "x_r" in sig:
-        ok &= np.abs(sig["x_r"]) <= (1.0 - st.x_r_margin) * mech.x_r_max
+    ok = _steady(F_s, n, moving, st.F_rel_tol, st.F_abs_tol) & _clear_of_stops(sig, mech, st)
     return find_plateaus(sig["omega_rot"], sig["F_r"], ok, fs, st.omega_min, st.smooth, st.settle,
                          st.min_duration)
 
@@ -365,22 +357,25 @@ def _steady_mask(sig, mech: Mechanics, st: Settings, om_s, F_s) -> np.ndarray:
     speed above standstill and the rack clear of its end stops."""
     fs = _fs(sig["t"])
     n = max(3, int(round(st.steady_len * fs)))
-    om_m = uniform_filter1d(om_s, n, mode="nearest")
-    F_m = uniform_filter1d(F_s, n, mode="nearest")
-    sd_om, sd_F = _rolling_std(om_s, n), _rolling_std(F_s, n)
-    moving = np.abs(om_m) >= st.omega_min
-    # the noise floor of the steadiness statistic (its low quantile over the moving part of the log):
-    # a tolerance below what noise alone produces would split every window
-    floor_om = float(np.quantile(sd_om[moving], 0.1)) if moving.any() else 0.0
-    floor_F = float(np.quantile(sd_F[moving], 0.1)) if moving.any() else 0.0
-    steady = (
-        moving
-        & (sd_om <= np.maximum(st.omega_rel_tol * np.abs(om_m) + st.omega_abs_tol, 4.0 * floor_om))
-        & (sd_F <= np.maximum(st.F_rel_tol * np.abs(F_m) + st.F_abs_tol, 4.0 * floor_F))
-    )
-    if "x_r" in sig:
-        steady &= np.abs(sig["x_r"]) <= (1.0 - st.x_r_margin) * mech.x_r_max
-    return steady
+    moving = np.abs(uniform_filter1d(om_s, n, mode="nearest")) >= st.omega_min
+    return (moving & _steady(om_s, n, moving, st.omega_rel_tol, st.omega_abs_tol)
+            & _steady(F_s, n, moving, st.F_rel_tol, st.F_abs_tol) & _clear_of_stops(sig, mech, st))
+
+
+def _steady(x_s: np.ndarray, n: int, moving: np.ndarray, rel_tol: float, abs_tol: float) -> np.ndarray:
+    """The rolling standard deviation (over n samples, centred) of the smoothed signal within
+    rel_tol |rolling mean| + abs_tol, or within 4x its noise floor (its low quantile over the
+    `moving` part of the log): a tolerance below what noise alone produces would split every window."""
+    sd = _rolling_std(x_s, n)
+    floor = float(np.quantile(sd[moving], 0.1)) if moving.any() else 0.0
+    return sd <= np.maximum(rel_tol * np.abs(uniform_filter1d(x_s, n, mode="nearest")) + abs_tol, 4.0 * floor)
+
+
+def _clear_of_stops(sig, mech: Mechanics, st: Settings) -> np.ndarray | bool:
+    """The rack clear of its end stops (|x_r| within (1 - x_r_margin) x_r_max; True without x_r)."""
+    if "x_r" not in sig:
+        return True
+    return np.abs(sig["x_r"]) <= (1.0 - st.x_r_margin) * mech.x_r_max
 
 
 def find_windows(sig: dict[str, np.ndarray], events: list[dict] | None, mech: Mechanics,

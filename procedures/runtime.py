@@ -17,6 +17,8 @@ from typing import Protocol
 
 import numpy as np
 
+from epsrig.progress import on_terminal
+
 
 class StopSignals:
     """SIGINT / SIGTERM → a flag checked once per tick (handlers restored on exit)."""
@@ -47,7 +49,7 @@ class Progress:
 
     def __init__(self, total_s: float, enabled: bool | None):
         self.bar = None
-        if enabled is False or (enabled is None and not sys.stderr.isatty()):
+        if enabled is False or (enabled is None and not on_terminal()):
             return
         import shutil
 

@@ -27,7 +27,7 @@ def _explained(sigs, rng):
         z = 1e-4 * np.maximum(-s["F_r"], 0.0) + 0.02 * rng.standard_normal(n)
         sgn = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
         folds = np.minimum(np.arange(n) * 5 // n, 4)
-        rows = rank(z, sgn, np.ones(n), s, folds, np.zeros(n, int))
+        rows = rank(z, sgn, np.ones(n), s, folds)
         out[lg] = {r["signal"]: r["explained"] for r in rows}
     return out
 

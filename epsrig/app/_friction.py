@@ -152,10 +152,9 @@ def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = Fals
             continue
         rej = ", ".join(f"{v} {k}" for k, v in sorted(ws.rejected.items()))
         info.append({"log": str(path), "source": ws.source, "windows": len(ws.windows),
-                     "rejected": dict(ws.rejected)})
+                     "rejected": dict(ws.rejected), "dropped": dropped_levels(ws.dropped, ws.windows)})
         if rej:
             _note(notes, f"{path}: {len(ws.windows)} windows ({ws.source}), rejected: {rej}", None)
-        info[-1]["dropped"] = dropped_levels(ws.dropped, ws.windows)
         windows += ws.windows
     return windows, info, dynamic
 

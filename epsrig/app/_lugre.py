@@ -86,7 +86,7 @@ def fit_lugre(logs: Sequence[str], params: ParamsFile | EpsParams | str, names: 
     `report` when given. The static friction comes from `params`; `progress()` is called once per
     simulation of the logs."""
     src = as_params_file(params)
-    paths, left_out = check_pool([str(p) for p in logs], "lugre", force, say, src.params)
+    paths, left_out, _ = check_pool([str(p) for p in logs], "lugre", force, say, src.params)
     res = fit_lugre_logs(paths, src.params, list(names), progress)
     res.left_out = left_out
     if out:

@@ -25,7 +25,7 @@ def handler(args) -> int:
     from identification.pooling import check_pool
 
     plist = [(str(resolve(p)), load_params(p)) for p in args.params]
-    logs, left_out = check_pool(args.logs, "compare", args.force, say)  # one unit, no faulted run
+    logs, left_out, _ = check_pool(args.logs, "compare", args.force, say)  # one unit, no faulted run
     with bar("compare", total=len(logs) * len(plist), unit="comparison") as tick:
         doc = C.compare(logs, plist, ecu_delay=args.ecu_delay, progress=tick)
     doc["left_out"] = left_out

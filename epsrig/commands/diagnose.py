@@ -30,15 +30,15 @@ def handler(args) -> int:
     from estimator.params import load_params
     from identification import effect_fit, experiment_design
     from identification.diagnose import diagnose
-    from identification.pooling import check_pool, log_facts, recording_rig
+    from identification.pooling import check_pool, recording_rig
 
     params = load_params(args.params)
-    paths, left_out = check_pool(args.logs, "diagnose", args.force, say)  # one unit, no faulted run
+    paths, left_out, facts = check_pool(args.logs, "diagnose", args.force, say)  # one unit, no faulted run
     logs = [effect_fit.prepare_log(p, params, ecu_delay=args.ecu_delay) for p in paths]
     with bar("diagnose", unit="model") as tick:
         doc = diagnose(logs, params, effect_files=args.effect_file, progress=tick)
     doc["left_out"] = left_out
-    recorded = recording_rig([log_facts(p).metadata for p in paths])
+    recorded = recording_rig([f.metadata for f in facts])
     rig = args.rig or recorded or "lab"
     doc.update(experiment_design.advise(doc, logs, params, effect_files=args.effect_file, rig=rig))
     if args.report:
