@@ -27,8 +27,7 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
     """What `epsrig diagnose` decides on these logs with `params` (default: config/eps.toml, the
     paper's numbers, which `diagnose` refits as its baseline): the forward selection and the lash
     test (`experiment_design.named`)."""
-    from identification import experiment_design
-    from identification.diagnose import diagnose
+    from epsrig.app import diagnose_data
     from identification.effect_data import prepare_log
 
     if params is None:
@@ -38,9 +37,8 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
         params = load_params(config_path("eps.toml"))
     logs = [prepare_log(p, params) for p in paths]
     t0 = time.perf_counter()
-    doc = diagnose(logs, params)
-    doc.update(experiment_design.advise(doc, logs, params))
-    named = experiment_design.named(doc)
+    res = diagnose_data(logs, params)
+    doc, named = res.to_json(), res.named
     pt = doc.get("pointer") or {}
     return {"verdict": named[0] if named else "none", "named": named, "seconds": time.perf_counter() - t0,
             "top_signal": (pt.get("ranking") or [{}])[0].get("signal"),

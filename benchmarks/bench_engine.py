@@ -21,7 +21,7 @@ def _run(tmp: Path, on: bool, T: float, tag: str) -> dict:
     res = run_procedure("sine-sweep", sets=[f"T_sweep={T}", "t_pre=0.5", "t_post=0.5", "t_fade=0.5"],
                         path=tmp / f"{tag}.mcap", live=None if on else False, spawn=False, progress=False,
                         estimator=on, write_log=on)
-    if res.code != 0:
+    if not res.completed:
         raise RuntimeError(f"bench_engine: run failed: {res.reason}")
     return res.stats
 

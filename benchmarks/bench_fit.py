@@ -23,7 +23,7 @@ def _make_log(path: Path, quick: bool) -> str:
         from procedures.session import run_procedure
 
         res = run_procedure("preload-id", sets=sets, path=path, live=False, progress=False)
-        if res.code == 0:
+        if res.completed:
             return "full simulated rig"
     except Exception:  # noqa: BLE001 - fall back to the plant when the rig stack is not there
         pass

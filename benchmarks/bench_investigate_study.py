@@ -34,17 +34,12 @@ WORLD = "variant:all"
 QUICK = True
 
 
-def _decide(paths: list[Path], params, quick: bool = QUICK) -> dict:
-    """The document `epsrig diagnose` prints on these logs (the forward selection, the advice)."""
-    from identification import experiment_design
-    from identification.diagnose import diagnose
+def _decide(paths: list[Path], params, quick: bool = QUICK):
+    """What `epsrig diagnose` finds on these logs (the forward selection, the advice)."""
+    from epsrig.app import diagnose_data
     from identification.effect_data import prepare_log
 
-    logs = [prepare_log(p, params) for p in paths]
-    doc = diagnose(logs, params)
-    doc.pop("_residual", None)
-    doc.update(experiment_design.advise(doc, logs, params, quick=quick))
-    return doc
+    return diagnose_data([prepare_log(p, params) for p in paths], params, quick=quick)
 
 
 def experiment_log(key: str, case: Case, seed: int, root: Path, proc: str, sets: dict[str, str]) -> Path:
@@ -56,16 +51,16 @@ def experiment_log(key: str, case: Case, seed: int, root: Path, proc: str, sets:
 
 def loop_case(key: str, case: Case, seed: int, root: Path, params, quick: bool = QUICK) -> dict:
     """Standard pair -> decision -> the suggested experiments -> decision on all logs."""
-    from identification import experiment_design
-
     t0 = time.perf_counter()
     paths = case_logs(key, case, seed, root, quick=True)
-    before = _decide(paths, params, quick)
+    res_before = _decide(paths, params, quick)
+    before = res_before.to_json()
     runs = [(s["procedure"], s["params"]) for s in before["next_experiments"]]
     paths += [experiment_log(key, case, seed, root, p, kw) for p, kw in runs]
-    after = _decide(paths, params, quick)
-    named = experiment_design.named(after)
-    return {"seed": seed, "named_pair": experiment_design.named(before), "experiments": [p for p, _ in runs],
+    res_after = _decide(paths, params, quick)
+    after = res_after.to_json()
+    named = res_after.named
+    return {"seed": seed, "named_pair": res_before.named, "experiments": [p for p, _ in runs],
             "pair": _summary(before), "all": _summary(after),
             "named": named, "verdict": named[0] if named else "none", "hit": not named,
             "lash": (after.get("lash_test") or {}).get("lash"),

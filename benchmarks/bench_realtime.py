@@ -87,7 +87,7 @@ def _rows(rig: str, res, peer: dict, load: float) -> dict:
             "value": round(v, 3), "unit": "ms",
             "peer": f"bare 1 kHz loop, 30 us work: {q} {peer[q]:.3f} ms; target {target:g} ms",
             "ratio": round(v / peer[q], 3) if peer[q] > 0 else None, "target": target,
-            "completed": res.code == 0, "exit_reason": res.reason, "overruns": int(s.get("overruns", -1)),
+            "completed": res.completed, "exit_reason": res.reason, "overruns": int(s.get("overruns", -1)),
             "ticks": int(s.get("ticks", 0)), "loadavg": round(load, 2)}
     return out
 

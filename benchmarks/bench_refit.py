@@ -48,7 +48,7 @@ def _fresh(proc: str, kw: dict, sets, params: Path, path: Path) -> Path:
     if not path.exists():
         res = run_procedure(proc, sets=run_sets(kw) + [f"seed={FRESH_SEED}", *sets], path=path, live=False,
                             progress=False, estimator=True, params_path=params, rig="sim-direct")
-        if res.code != 0:
+        if not res.completed:
             raise RuntimeError(f"{proc} {path}: {res.reason}")
     return path
 

@@ -134,11 +134,11 @@ def run(quick: bool = False) -> dict:
     out["sim_realtime_factor"] = {"value": round(max(f_url), 2), "unit": "x",
                                   "peer": f"{peer}; pty link {max(f_pty):.2f} x; target 8",
                                   "ratio": round(max(f_url) / plant, 4), "target": 8.0,
-                                  "completed": all(r.code == 0 for r in url), "runs": [round(f, 2) for f in f_url],
+                                  "completed": all(r.completed for r in url), "runs": [round(f, 2) for f in f_url],
                                   "pty_value": round(max(f_pty), 2), "pty_runs": [round(f, 2) for f in f_pty]}
     out["sim_direct_realtime_factor"] = {"value": round(max(f_dir), 2), "unit": "x", "peer": f"{peer}; target 50",
                                          "ratio": round(max(f_dir) / plant, 4), "target": 50.0,
-                                         "completed": all(r.code == 0 for r in direct),
+                                         "completed": all(r.completed for r in direct),
                                          "runs": [round(f, 2) for f in f_dir]}
     return out
 

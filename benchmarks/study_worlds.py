@@ -142,7 +142,7 @@ def make_log(path: Path, proc: str, sets: list[str], what: str) -> Path:
         tmp = path.with_suffix(f".{os.getpid()}.part.mcap")  # two processes may make the same log
         res = run_procedure(proc, sets=sets, path=tmp, live=False, progress=False, estimator=False,
                             rig="sim-direct")
-        if res.code != 0:
+        if not res.completed:
             raise RuntimeError(f"{what} {proc}: {res.reason}")
         tmp.rename(path)
     return path

@@ -13,33 +13,30 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import pkgutil
+import signal
 import sys
 from pathlib import Path
-from typing import Any
 
 import epsrig
 from epsrig import notes
-from epsrig.errors import EpsrigError
-from epsrig.jsonable import json_values
+from epsrig.console import emit_json, say  # noqa: F401 - the commands' writers, re-exported
+from epsrig.errors import EpsrigError, InputError, Interrupted, RigFault, TimingError
+
+#: the process exit code of each kind of error (its most specific kind listed counts)
+EXIT_CODES: dict[type[EpsrigError], int] = {EpsrigError: 2, InputError: 2, RigFault: 3, TimingError: 4}
+SIGNAL_EXIT = 128  # a run a signal aborted exits as a shell reports a process the signal ended: 128 + its number
+INTERNAL_EXIT = 70  # EX_SOFTWARE (sysexits.h): an exception that is not an EpsrigError, a bug
 
 
-def emit_json(doc: Any) -> None:
-    """Print one JSON document on stdout: the one encoder of the CLI (NaN/inf print as null)."""
-
-    def default(o: Any) -> Any:
-        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-    json.dump(json_values(doc), sys.stdout, default=default, indent=1, allow_nan=False)
-    sys.stdout.write("\n")
-    sys.stdout.flush()
-
-
-def say(*parts: Any) -> None:
-    """Human-readable text for the user: always stderr, so that stdout stays machine-readable."""
-    print(*parts, file=sys.stderr, flush=True)
+def exit_code(error: EpsrigError | None) -> int:
+    """The exit code of a command that ended with `error` (0 for None)."""
+    if error is None:
+        return 0
+    if isinstance(error, Interrupted):
+        return SIGNAL_EXIT + signal.Signals[error.signal].value
+    return next(EXIT_CODES[kind] for kind in type(error).__mro__ if kind in EXIT_CODES)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,10 +74,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(code or 0)
     except EpsrigError as e:
         print(f"epsrig: error: {e}", file=sys.stderr)
-        return e.exit_code
+        return exit_code(e)
     except KeyboardInterrupt:
         print("epsrig: interrupted", file=sys.stderr)
-        return 130
+        return SIGNAL_EXIT + signal.SIGINT
     except BrokenPipeError:
         return 0
     except Exception as e:  # noqa: BLE001 - the contract: no traceback on the console
@@ -88,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"epsrig: internal error: {type(e).__name__}: {e} (EPSRIG_DEBUG=1 shows the traceback)",
               file=sys.stderr)
-        return 70
+        return INTERNAL_EXIT
     finally:
         use_config_option(None)  # main() runs in-process in tests: one call's --config ends with it
 

@@ -7,6 +7,7 @@ unless the name says otherwise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from operator import attrgetter
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,13 @@ SIGNALS: dict[str, Signal] = {
 }
 
 CONTRACT_NAMES: tuple[str, ...] = tuple(SIGNALS)
+
+#: the columns of a run log's /signals channel, in order: the decoded rig signals of a tick's
+#: `rig.command.Reading` (its fields of these names), one row per tick
+SIGNAL_COLUMNS: tuple[str, ...] = ("T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "delta_sw", "omega_sw",
+                                   "temp")
+#: the /signals row of a tick: signal_row(reading) -> the SIGNAL_COLUMNS values in column order
+signal_row = attrgetter(*SIGNAL_COLUMNS)
 
 
 def unit_of(name: str) -> str:

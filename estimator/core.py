@@ -40,6 +40,10 @@ from epsrig.numba_cache import bind_cache_to_sources
 from estimator.friction import (
     FP_K0N,
     FP_K0P,
+    FP_KRN,
+    FP_KRP,
+    FP_KWN,
+    FP_KWP,
     FP_LEN,
     FP_S0,
     FP_S2,
@@ -52,41 +56,8 @@ from estimator.friction import (
     t_fs,
     t_fs_linear,
 )
+from estimator.layout import CFG_LAYOUT, N_LAST, N_OUT, NRING, OUT_NAMES, ST_LEN, Cfg, Out, State, pack
 from estimator.observer import MODE_FRICTION, MODE_RACK_FORCE, design_observer
-
-# ---- config vector layout -----------------------------------------------------------------------
-C_DT, C_MODE, C_FC, C_DZ, C_SPA, C_SPB, C_A_ACC, C_A_OUT = 0, 1, 2, 3, 4, 5, 6, 7
-C_IPA, C_IPI, C_J, C_DLY_T, C_DLY_S = 8, 9, 10, 11, 12
-C_ADAPT, C_TAU, C_AOMIN, C_AOMAX, C_ATSEN, C_AXR, C_K0MIN, C_K0MAX = 13, 14, 15, 16, 17, 18, 19, 20
-C_LEAD = 21        # output lead (s), order-2 disturbance model only
-C_DZA = 23         # half width of the creep play on the angle inside the dead zone (rad, 0 = off)
-C_WSRC = 22        # speed of the friction path: 0 measured omega_rot, 1 observer omega, 2 observer angle rate
-C_DWELL = 24       # standstill dwell (samples): the eq. (4) window must hold this long before the limiter acts
-C_FREEZE = 25      # 1: bristles frozen (no creep play) while the debounced standstill holds
-C_KTEM = 26        # T_em_gain: motor torque applied per reported T_em (eq. 1a)
-C_AD = 27          # 16 entries, row-major A_d (4 x 4)
-C_BD = C_AD + 16   # 4
-C_K = C_BD + 4     # 8, row-major K (4 x 2)
-C_FP = C_K + 8     # FP_LEN
-C_MAP = C_FP + FP_LEN  # n_om, n_F, om grid, F grid, T_pos (n*m), T_neg (n*m)
-
-# ---- state vector layout ------------------------------------------------------------------------
-S_PHI, S_OMEGA, S_D, S_Z, S_U, S_OMEGA_PREV, S_ACC, S_FOUT = 0, 1, 2, 3, 4, 5, 6, 7
-S_INIT, S_K, S_FFB, S_HEAD, S_K0P, S_K0N, S_DD, S_PHI_PREV, S_PLAY = 8, 9, 10, 11, 12, 13, 20, 21, 22
-S_STILL = 23       # samples the eq. (4) standstill window has held without a break (debounce counter)
-S_MOVED = 24       # 1 once the friction-path speed has left the standstill window (|w| >= SP_A)
-S_LAST = 14        # 6 entries: last valid T_sen, T_em, omega, phi, F_meas, T_extra
-S_RING = 26        # 4 * NRING: T_sen, T_em, omega, phi
-NRING = 256        # power of two (index masks)
-ST_LEN = S_RING + 4 * NRING
-
-# ---- output vector layout -----------------------------------------------------------------------
-OUT_NAMES = ("F_r_hat", "T_f_hat", "F_r_raw", "T_f_obs", "T_f_model", "z", "T_1m", "u", "omega_hat",
-             "phi_hat", "domega_rot", "limiter", "k0_pos", "k0_neg", "adapt", "omega_sync", "phi_sync",
-             "T_sen_sync", "F_r_rate")
-(O_FHAT, O_TFHAT, O_FRAW, O_TFOBS, O_TFMOD, O_Z, O_T1M, O_U, O_OMH, O_PHH, O_ACC, O_LIM,
- O_K0P, O_K0N, O_ADAPT, O_OMS, O_PHS, O_TSS, O_DD) = range(len(OUT_NAMES))
-N_OUT = len(OUT_NAMES)
 
 
 @njit(cache=True, inline="always")
@@ -110,79 +81,79 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
     Only st, cfg and out are arrays; the helpers take scalars, so the compiled loop does no
     reference counting per sample."""
     # hold the last valid value of any NaN input (a sensor stream that has not updated)
-    v0 = _pick(T_sen, st[S_LAST + 0])
-    v1 = _pick(T_em, st[S_LAST + 1])
-    v2 = _pick(omega_m, st[S_LAST + 2])
-    v3 = _pick(phi_m, st[S_LAST + 3])
-    Fm = _pick(F_meas, st[S_LAST + 4])
-    Tx = _pick(T_extra, st[S_LAST + 5])
-    st[S_LAST + 0] = v0
-    st[S_LAST + 1] = v1
-    st[S_LAST + 2] = v2
-    st[S_LAST + 3] = v3
-    st[S_LAST + 4] = Fm
-    st[S_LAST + 5] = Tx
-    mode = int(cfg[C_MODE])
-    if st[S_INIT] < 0.5:
+    v0 = _pick(T_sen, st[State.last + 0])  # the `last` block: T_sen, T_em, omega, phi, F_meas, T_extra
+    v1 = _pick(T_em, st[State.last + 1])
+    v2 = _pick(omega_m, st[State.last + 2])
+    v3 = _pick(phi_m, st[State.last + 3])
+    Fm = _pick(F_meas, st[State.last + 4])
+    Tx = _pick(T_extra, st[State.last + 5])
+    st[State.last + 0] = v0
+    st[State.last + 1] = v1
+    st[State.last + 2] = v2
+    st[State.last + 3] = v3
+    st[State.last + 4] = Fm
+    st[State.last + 5] = Tx
+    mode = int(cfg[Cfg.mode])
+    if st[State.init] < 0.5:
         if v0 != v0 or v1 != v1 or v2 != v2 or v3 != v3 or (mode == 1 and Fm != Fm):
             for i in range(N_OUT):
                 out[i, r] = np.nan
             return
     if Tx != Tx:
         Tx = 0.0
-    dt = cfg[C_DT]
+    dt = cfg[Cfg.dt]
     fs = 1.0 / dt
-    i_APA = cfg[C_IPA]
-    J = cfg[C_J]
+    i_APA = cfg[Cfg.i_APA]
+    J = cfg[Cfg.J_1m]
 
     # 1. time synchronisation (ring buffer, linear interpolation for fractional delays)
-    head = int(st[S_HEAD])
-    if st[S_INIT] < 0.5:
+    head = int(st[State.head])
+    if st[State.init] < 0.5:
         for j in range(NRING):
-            st[S_RING + j] = v0
-            st[S_RING + NRING + j] = v1
-            st[S_RING + 2 * NRING + j] = v2
-            st[S_RING + 3 * NRING + j] = v3
+            st[State.ring + j] = v0
+            st[State.ring + NRING + j] = v1
+            st[State.ring + 2 * NRING + j] = v2
+            st[State.ring + 3 * NRING + j] = v3
     head = (head + 1) & (NRING - 1)
-    st[S_HEAD] = head
-    st[S_RING + head] = v0
-    st[S_RING + NRING + head] = v1
-    st[S_RING + 2 * NRING + head] = v2
-    st[S_RING + 3 * NRING + head] = v3
-    ia, ib, wt = _ring_index(head, cfg[C_DLY_T])
-    Ts = (1.0 - wt) * st[S_RING + ia] + wt * st[S_RING + ib]
-    Te = (1.0 - wt) * st[S_RING + NRING + ia] + wt * st[S_RING + NRING + ib]
-    ia, ib, ws = _ring_index(head, cfg[C_DLY_S])
-    om = (1.0 - ws) * st[S_RING + 2 * NRING + ia] + ws * st[S_RING + 2 * NRING + ib]
-    ph = (1.0 - ws) * st[S_RING + 3 * NRING + ia] + ws * st[S_RING + 3 * NRING + ib]
+    st[State.head] = head
+    st[State.ring + head] = v0
+    st[State.ring + NRING + head] = v1
+    st[State.ring + 2 * NRING + head] = v2
+    st[State.ring + 3 * NRING + head] = v3
+    ia, ib, wt = _ring_index(head, cfg[Cfg.delay_torque])
+    Ts = (1.0 - wt) * st[State.ring + ia] + wt * st[State.ring + ib]
+    Te = (1.0 - wt) * st[State.ring + NRING + ia] + wt * st[State.ring + NRING + ib]
+    ia, ib, ws = _ring_index(head, cfg[Cfg.delay_speed])
+    om = (1.0 - ws) * st[State.ring + 2 * NRING + ia] + ws * st[State.ring + 2 * NRING + ib]
+    ph = (1.0 - ws) * st[State.ring + 3 * NRING + ia] + ws * st[State.ring + 3 * NRING + ib]
 
     # 2. eq. (1a)
-    T1m = cfg[C_KTEM] * Te + (cfg[C_IPI] / i_APA) * Ts
-    init = st[S_INIT] < 0.5
+    T1m = cfg[Cfg.T_em_gain] * Te + (cfg[Cfg.i_pi] / i_APA) * Ts
+    init = st[State.init] < 0.5
     if init:
-        st[S_PHI] = ph
-        st[S_OMEGA] = om
-        st[S_D] = i_APA * (T1m - Tx) if mode == MODE_RACK_FORCE else T1m - Fm / i_APA - Tx
-        st[S_DD] = 0.0
-        st[S_U] = 0.0 if mode == MODE_RACK_FORCE else st[S_D]
-        st[S_FOUT] = st[S_D]
-        st[S_FFB] = st[S_D]
-        st[S_Z] = 0.0
-        st[S_K0P] = cfg[C_FP + FP_K0P]
-        st[S_K0N] = cfg[C_FP + FP_K0N]
-        st[S_INIT] = 1.0
-        st[S_K] = 0.0
+        st[State.phi] = ph
+        st[State.omega] = om
+        st[State.d] = i_APA * (T1m - Tx) if mode == MODE_RACK_FORCE else T1m - Fm / i_APA - Tx
+        st[State.dd] = 0.0
+        st[State.u] = 0.0 if mode == MODE_RACK_FORCE else st[State.d]
+        st[State.fout] = st[State.d]
+        st[State.ffb] = st[State.d]
+        st[State.z] = 0.0
+        st[State.k0_pos] = cfg[Cfg.fp + FP_K0P]
+        st[State.k0_neg] = cfg[Cfg.fp + FP_K0N]
+        st[State.init] = 1.0
+        st[State.k] = 0.0
 
     # 3. LDO (eq. 11, discrete): prediction with the previous input u_{k-1}, correction with y_k.
     #    The input of this sample, u_k, only enters the next prediction, so the friction model below
     #    may use this sample's filtered speed without an algebraic loop.
-    x0 = st[S_PHI]
-    x1 = st[S_OMEGA]
-    x2 = st[S_D]
-    x3 = st[S_DD]
-    up = st[S_U]
-    a = C_AD
-    b = C_BD
+    x0 = st[State.phi]
+    x1 = st[State.omega]
+    x2 = st[State.d]
+    x3 = st[State.dd]
+    up = st[State.u]
+    a = Cfg.A_d
+    b = Cfg.B_d
     if not init:
         p0 = cfg[a + 0] * x0 + cfg[a + 1] * x1 + cfg[a + 2] * x2 + cfg[a + 3] * x3 + cfg[b + 0] * up
         p1 = cfg[a + 4] * x0 + cfg[a + 5] * x1 + cfg[a + 6] * x2 + cfg[a + 7] * x3 + cfg[b + 1] * up
@@ -190,35 +161,35 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
         p3 = cfg[a + 12] * x0 + cfg[a + 13] * x1 + cfg[a + 14] * x2 + cfg[a + 15] * x3 + cfg[b + 3] * up
         e0 = ph - p0
         e1 = om - p1
-        k = C_K
+        k = Cfg.K
         x0 = p0 + cfg[k + 0] * e0 + cfg[k + 1] * e1
         x1 = p1 + cfg[k + 2] * e0 + cfg[k + 3] * e1
         x2 = p2 + cfg[k + 4] * e0 + cfg[k + 5] * e1
         x3 = p3 + cfg[k + 6] * e0 + cfg[k + 7] * e1
-    st[S_PHI] = x0
-    st[S_OMEGA] = x1
-    st[S_D] = x2
-    st[S_DD] = x3
-    st[S_K] += 1.0
+    st[State.phi] = x0
+    st[State.omega] = x1
+    st[State.d] = x2
+    st[State.dd] = x3
+    st[State.k] += 1.0
 
     # 4. output low-pass (and the order-2 lead that re-synchronises with the load cell)
-    fout = st[S_FOUT] + cfg[C_A_OUT] * (x2 + cfg[C_LEAD] * x3 - st[S_FOUT])
-    st[S_FOUT] = fout
+    fout = st[State.fout] + cfg[Cfg.a_out] * (x2 + cfg[Cfg.output_lead] * x3 - st[State.fout])
+    st[State.fout] = fout
 
     # 5. speed for the friction path: measured (paper) or the observer's filtered speed
-    if cfg[C_WSRC] > 1.5:
-        w = (x0 - st[S_PHI_PREV]) * fs if not init else x1
-    elif cfg[C_WSRC] > 0.5:
+    if cfg[Cfg.friction_speed] > 1.5:
+        w = (x0 - st[State.phi_prev]) * fs if not init else x1
+    elif cfg[Cfg.friction_speed] > 0.5:
         w = x1
     else:
         w = om
-    st[S_PHI_PREV] = x0
+    st[State.phi_prev] = x0
     if init:
-        st[S_OMEGA_PREV] = w
-        st[S_ACC] = 0.0
-    acc = st[S_ACC] + cfg[C_A_ACC] * ((w - st[S_OMEGA_PREV]) * fs - st[S_ACC])
-    st[S_ACC] = acc
-    st[S_OMEGA_PREV] = w
+        st[State.omega_prev] = w
+        st[State.acc] = 0.0
+    acc = st[State.acc] + cfg[Cfg.a_acc] * ((w - st[State.omega_prev]) * fs - st[State.acc])
+    st[State.acc] = acc
+    st[State.omega_prev] = w
 
     # 6. friction model (eq. 2) on the dead-zoned speed; load = current rack-force estimate
     # dead zone: |w| < dead_zone feeds zero speed to eq. (2a), so z does not drift on speed noise.
@@ -226,26 +197,26 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
     # model sees the rate of a play operator (backlash of half width creep_play) on the observer
     # angle, which ignores angle noise inside the band but passes real displacement (pre-sliding:
     # z ~ displacement). Outside the dead zone the play is reset onto the angle.
-    if abs(w) < cfg[C_SPA] and abs(acc) < cfg[C_SPB]:
-        st[S_STILL] += 1.0
+    if abs(w) < cfg[Cfg.SP_A] and abs(acc) < cfg[Cfg.SP_B]:
+        st[State.still] += 1.0
     else:
-        st[S_STILL] = 0.0
-        if abs(w) >= cfg[C_SPA]:
-            st[S_MOVED] = 1.0
-    if cfg[C_DWELL] > 0.0:
-        still = st[S_STILL] > cfg[C_DWELL] and st[S_MOVED] > 0.5
+        st[State.still] = 0.0
+        if abs(w) >= cfg[Cfg.SP_A]:
+            st[State.moved] = 1.0
+    if cfg[Cfg.standstill_dwell] > 0.0:
+        still = st[State.still] > cfg[Cfg.standstill_dwell] and st[State.moved] > 0.5
     else:
-        still = st[S_STILL] > 0.0
+        still = st[State.still] > 0.0
     om_fm = w
-    play = st[S_PLAY]
+    play = st[State.play]
     if init:
         play = x0
-    if still and cfg[C_FREEZE] > 0.5:
+    if still and cfg[Cfg.standstill_freeze] > 0.5:
         om_fm = 0.0
         play = x0
-    elif abs(w) < cfg[C_DZ]:
+    elif abs(w) < cfg[Cfg.dead_zone]:
         om_fm = 0.0
-        dlt = cfg[C_DZA]
+        dlt = cfg[Cfg.creep_play]
         if dlt > 0.0:
             if x0 - play > dlt:
                 om_fm = (x0 - dlt - play) * fs
@@ -255,20 +226,20 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
                 play = x0 + dlt
     else:
         play = x0
-    st[S_PLAY] = play
+    st[State.play] = play
     F_load = fout if mode == MODE_RACK_FORCE else Fm
-    f = C_FP
+    f = Cfg.fp
     if cfg[f + FP_USE_MAP] > 0.5:
-        Tfs = _t_fs_map_cfg(cfg, om_fm, F_load, st[S_K0P], st[S_K0N])
+        Tfs = _t_fs_map_cfg(cfg, om_fm, F_load, st[State.k0_pos], st[State.k0_neg])
     else:
-        Tfs = t_fs_linear(om_fm, F_load, st[S_K0P], st[S_K0N], cfg[f + 2], cfg[f + 3], cfg[f + 4],
-                          cfg[f + 5])
-    z, Tf_model = lugre_update(st[S_Z], om_fm, Tfs, cfg[f + FP_S0], cfg[f + FP_S10], cfg[f + FP_WS1],
+        Tfs = t_fs_linear(om_fm, F_load, st[State.k0_pos], st[State.k0_neg], cfg[f + FP_KWP], cfg[f + FP_KWN], cfg[f + FP_KRP],
+                          cfg[f + FP_KRN])
+    z, Tf_model = lugre_update(st[State.z], om_fm, Tfs, cfg[f + FP_S0], cfg[f + FP_S10], cfg[f + FP_WS1],
                                cfg[f + FP_S2], dt)
-    st[S_Z] = z
+    st[State.z] = z
 
     # 7. standstill limiter, eq. (4), debounced (`still` above): it acts only once the rotor has moved
-    #    and the window |w| < SP_A, |dw| < SP_B has then held for `standstill_dwell` (C_DWELL samples;
+    #    and the window |w| < SP_A, |dw| < SP_B has then held for `standstill_dwell` (Cfg.standstill_dwell samples;
     #    0 = eq. (4) as printed). Sticks at sine reversals (0.1-0.5 s) and the load build-up at the start
     #    of a run are shorter / come before any motion; there friction holds a changing load and
     #    |T_f| > |T_1m| is real. A true standstill (Fig. 12) lasts seconds.
@@ -279,7 +250,7 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
         aT = abs(T1m)
         if abs(Tf) > aT:
             Tf = aT if Tf > 0.0 else -aT
-    if cfg[C_FC] < 0.5:
+    if cfg[Cfg.fc] < 0.5:
         Tf = 0.0
 
     # 8. observer input of this sample (eq. 5b), used by the next prediction
@@ -287,50 +258,50 @@ def _step(st, cfg, T_sen, T_em, omega_m, phi_m, T_extra, F_meas, out, r):
         u = T1m - Tf - Tx
     else:
         u = T1m - Fm / i_APA - Tx
-    st[S_U] = u
+    st[State.u] = u
 
     if mode == MODE_RACK_FORCE:
-        st[S_FFB] = fout
-        out[O_FHAT, r] = fout
-        out[O_TFHAT, r] = Tf
-        out[O_TFOBS, r] = np.nan
+        st[State.ffb] = fout
+        out[Out.F_r_hat, r] = fout
+        out[Out.T_f_hat, r] = Tf
+        out[Out.T_f_obs, r] = np.nan
     else:
-        out[O_FHAT, r] = Fm
-        out[O_TFHAT, r] = fout
-        out[O_TFOBS, r] = fout
+        out[Out.F_r_hat, r] = Fm
+        out[Out.T_f_hat, r] = fout
+        out[Out.T_f_obs, r] = fout
 
     # 9. error-injection adaptation (Fig. 13): direction-gated integrators on k0_pos / k0_neg
     ad = 0.0
-    if cfg[C_ADAPT] > 0.5:
+    if cfg[Cfg.adapt] > 0.5:
         aom = abs(w)
-        if (aom >= cfg[C_AOMIN] and aom <= cfg[C_AOMAX] and abs(Ts) <= cfg[C_ATSEN]
-                and abs(ph / i_APA) <= cfg[C_AXR] and w * z > 0.0):
+        if (aom >= cfg[Cfg.omega_min] and aom <= cfg[Cfg.omega_max] and abs(Ts) <= cfg[Cfg.T_sen_max]
+                and abs(ph / i_APA) <= cfg[Cfg.x_r_max] and w * z > 0.0):
             err = (T1m - Tx - J * acc) - Tf_model
             if w > 0.0:
                 ad = 1.0
-                k0 = st[S_K0P] + err * dt / cfg[C_TAU]
-                st[S_K0P] = min(max(k0, cfg[C_K0MIN]), cfg[C_K0MAX])
+                k0 = st[State.k0_pos] + err * dt / cfg[Cfg.tau]
+                st[State.k0_pos] = min(max(k0, cfg[Cfg.k0_min]), cfg[Cfg.k0_max])
             else:
                 ad = -1.0
-                k0 = st[S_K0N] - err * dt / cfg[C_TAU]
-                st[S_K0N] = min(max(k0, cfg[C_K0MIN]), cfg[C_K0MAX])
+                k0 = st[State.k0_neg] - err * dt / cfg[Cfg.tau]
+                st[State.k0_neg] = min(max(k0, cfg[Cfg.k0_min]), cfg[Cfg.k0_max])
 
-    out[O_FRAW, r] = x2
-    out[O_TFMOD, r] = Tf_model
-    out[O_Z, r] = z
-    out[O_T1M, r] = T1m
-    out[O_U, r] = u
-    out[O_OMH, r] = x1
-    out[O_PHH, r] = x0
-    out[O_ACC, r] = acc
-    out[O_LIM, r] = lim
-    out[O_K0P, r] = st[S_K0P]
-    out[O_K0N, r] = st[S_K0N]
-    out[O_ADAPT, r] = ad
-    out[O_OMS, r] = om
-    out[O_PHS, r] = ph
-    out[O_TSS, r] = Ts
-    out[O_DD, r] = x3
+    out[Out.F_r_raw, r] = x2
+    out[Out.T_f_model, r] = Tf_model
+    out[Out.z, r] = z
+    out[Out.T_1m, r] = T1m
+    out[Out.u, r] = u
+    out[Out.omega_hat, r] = x1
+    out[Out.phi_hat, r] = x0
+    out[Out.domega_rot, r] = acc
+    out[Out.limiter, r] = lim
+    out[Out.k0_pos, r] = st[State.k0_pos]
+    out[Out.k0_neg, r] = st[State.k0_neg]
+    out[Out.adapt, r] = ad
+    out[Out.omega_sync, r] = om
+    out[Out.phi_sync, r] = ph
+    out[Out.T_sen_sync, r] = Ts
+    out[Out.F_r_rate, r] = x3
 
 
 @njit(cache=True)
@@ -350,10 +321,10 @@ def _t_fs_map_cfg(cfg, omega, F, k0p, k0n):
 @njit(cache=True, inline="always")
 def cfg_views(cfg):
     """(fp, om_grid, F_grid, T_pos, T_neg): views of the friction vector and the map in cfg."""
-    fp = cfg[C_FP:C_FP + FP_LEN]
-    n_om = int(cfg[C_MAP])
-    n_F = int(cfg[C_MAP + 1])
-    p = C_MAP + 2
+    fp = cfg[Cfg.fp:Cfg.fp + FP_LEN]
+    n_om = int(cfg[Cfg.map])
+    n_F = int(cfg[Cfg.map + 1])
+    p = Cfg.map + 2
     om_grid = cfg[p:p + n_om]
     p += n_om
     F_grid = cfg[p:p + n_F]
@@ -407,42 +378,32 @@ def build_config(params, fs: float | None = None, fc: bool = True, mode: str = "
     for name, d in (("delay_torque", s.delay_torque), ("delay_speed", s.delay_speed)):
         if d * fs > NRING - 2:
             raise EpsrigError(f"estimator.{name} = {d} s exceeds the sync buffer ({(NRING - 2) / fs} s)")
-    ad = s.adaptation
-    head = np.zeros(C_AD)
-    head[C_DT] = 1.0 / fs
-    head[C_MODE] = m
-    head[C_FC] = 1.0 if fc else 0.0
-    head[C_DZ] = s.dead_zone
-    head[C_DZA] = s.creep_play
-    head[C_SPA] = s.SP_A
-    head[C_SPB] = s.SP_B
-    head[C_DWELL] = s.standstill_dwell * fs
-    head[C_FREEZE] = 1.0 if s.standstill_freeze else 0.0
-    head[C_A_ACC] = _lp_alpha(s.accel_cutoff, fs)
-    head[C_A_OUT] = _lp_alpha(s.output_cutoff, fs)
-    head[C_IPA] = me.i_APA
-    head[C_IPI] = me.i_pi
-    head[C_J] = me.J_1m
-    head[C_KTEM] = me.T_em_gain
-    head[C_DLY_T] = s.delay_torque * fs
-    head[C_DLY_S] = s.delay_speed * fs
-    head[C_ADAPT] = 1.0 if (ad.enable if adapt is None else adapt) else 0.0
-    head[C_TAU] = ad.tau
-    head[C_AOMIN] = ad.omega_min
-    head[C_AOMAX] = ad.omega_max
-    head[C_ATSEN] = ad.T_sen_max
-    head[C_AXR] = ad.x_r_max
-    head[C_K0MIN] = ad.k0_min
-    head[C_K0MAX] = ad.k0_max
-    head[C_LEAD] = s.output_lead if s.disturbance_order == 2 else 0.0
     srcs = {"measured": 0.0, "observer": 1.0, "angle": 2.0}
     if s.friction_speed not in srcs:
         raise EpsrigError(f"estimator.friction_speed: {s.friction_speed!r} is not one of {', '.join(srcs)}")
-    head[C_WSRC] = srcs[s.friction_speed]
-    cfg = np.concatenate([head, design.Ad.ravel(), design.Bd.ravel(), design.K.ravel(), fp,
-                          [float(om_g.size), float(F_g.size)], om_g, F_g, Tp.ravel(), Tn.ravel()])
-    assert cfg[C_FP + FP_K0P] == fp[FP_K0P]
+    ad = s.adaptation
+    cfg = pack(CFG_LAYOUT, {
+        "dt": 1.0 / fs, "mode": m, "fc": 1.0 if fc else 0.0, "dead_zone": s.dead_zone, "SP_A": s.SP_A,
+        "SP_B": s.SP_B, "a_acc": _lp_alpha(s.accel_cutoff, fs), "a_out": _lp_alpha(s.output_cutoff, fs),
+        "i_APA": me.i_APA, "i_pi": me.i_pi, "J_1m": me.J_1m, "T_em_gain": me.T_em_gain,
+        "delay_torque": s.delay_torque * fs, "delay_speed": s.delay_speed * fs,
+        "adapt": 1.0 if (ad.enable if adapt is None else adapt) else 0.0, "tau": ad.tau,
+        "omega_min": ad.omega_min, "omega_max": ad.omega_max, "T_sen_max": ad.T_sen_max, "x_r_max": ad.x_r_max,
+        "k0_min": ad.k0_min, "k0_max": ad.k0_max,
+        "output_lead": s.output_lead if s.disturbance_order == 2 else 0.0,
+        "friction_speed": srcs[s.friction_speed], "creep_play": s.creep_play,
+        "standstill_dwell": s.standstill_dwell * fs, "standstill_freeze": 1.0 if s.standstill_freeze else 0.0,
+        "A_d": design.Ad.ravel(), "B_d": design.Bd.ravel(), "K": design.K.ravel(), "fp": fp,
+        "map": np.concatenate([[float(om_g.size), float(F_g.size)], om_g, F_g, Tp.ravel(), Tn.ravel()]),
+    })
     return np.ascontiguousarray(cfg), design
+
+
+def initial_state() -> np.ndarray:
+    """The kernel's state before the first sample: no input seen yet (the last valid ones NaN)."""
+    st = np.zeros(ST_LEN)
+    st[State.last:State.last + N_LAST] = np.nan
+    return st
 
 
 class Estimator:
@@ -464,14 +425,13 @@ class Estimator:
                  adapt: bool | None = None, settings=None):
         self.params = params
         self.cfg, self.design = build_config(params, fs, fc, mode, adapt, settings)
-        self.fs = 1.0 / self.cfg[C_DT]
+        self.fs = 1.0 / self.cfg[Cfg.dt]
         self.fc = fc
         self.mode = mode
         self.reset()
 
     def reset(self) -> None:
-        self.st = np.zeros(ST_LEN)
-        self.st[S_LAST:S_LAST + 6] = np.nan
+        self.st = initial_state()
         self._out = np.full((N_OUT, 1), np.nan)
         self.last = self._out[:, 0]
 
@@ -481,7 +441,7 @@ class Estimator:
         out = self.last
         _step(self.st, self.cfg, float(T_sen), float(T_em), float(omega_rot), float(phi_rot),
               float(T_extra), float(F_r), self._out, 0)
-        return float(out[0]), float(out[1])
+        return float(out[0]), float(out[1])  # F_r_hat, T_f_hat: the first two outputs
 
     def output(self, name: str) -> float:
         """A named kernel output of the last step (see OUT_NAMES)."""
@@ -490,9 +450,10 @@ class Estimator:
     @property
     def k0(self) -> tuple[float, float]:
         """(k0_pos, k0_neg) in use (adapted when adapt=True)."""
-        return float(self.st[S_K0P]), float(self.st[S_K0N])
+        return float(self.st[State.k0_pos]), float(self.st[State.k0_neg])
 
 
-# the step kernel holds the friction kernels it calls: its cache must follow estimator/friction.py too
-bind_cache_to_sources((_step, _run, _t_fs_map_cfg, cfg_views, _rts), ("core.py", "friction.py"),
+# the step kernel holds the friction kernels it calls and the layouts' indices as constants: its cache
+# must follow estimator/friction.py and estimator/layout.py too
+bind_cache_to_sources((_step, _run, _t_fs_map_cfg, cfg_views, _rts), ("core.py", "friction.py", "layout.py"),
                       os.path.dirname(os.path.abspath(__file__)))

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from epsrig.errors import EpsrigError
-from estimator.core import C_DT, N_OUT, OUT_NAMES, S_LAST, ST_LEN, _rts, _run, build_config
+from estimator.core import N_OUT, OUT_NAMES, _rts, _run, build_config, initial_state
+from estimator.layout import Cfg
 from estimator.observer import rts_gain
 
 _REQUIRED = ("T_sen", "T_em", "omega_rot", "phi_rot")
@@ -40,7 +41,7 @@ def estimate_log_arrays(params, signals: dict, fc: bool = True, *, fs: float | N
             raise EpsrigError(f"estimate: signal {name} missing (needs {', '.join(_REQUIRED)})")
     n = np.asarray(signals["T_sen"]).shape[0]
     cfg, design = build_config(params, fs, fc, mode, adapt, settings)
-    rate = 1.0 / cfg[C_DT]
+    rate = 1.0 / cfg[Cfg.dt]
     t = signals.get("t")
     if t is not None and len(t) > 2:
         dt_med = float(np.median(np.diff(np.asarray(t, float))))
@@ -52,8 +53,7 @@ def estimate_log_arrays(params, signals: dict, fc: bool = True, *, fs: float | N
     if mode == "friction" and "F_r" not in signals:
         raise EpsrigError("estimate: friction mode needs the measured signal F_r")
     Fm = _col(signals, "F_r", n, np.nan) if mode == "friction" else np.full(n, np.nan)
-    st = np.zeros(ST_LEN)
-    st[S_LAST:S_LAST + 6] = np.nan
+    st = initial_state()
     out = np.empty((N_OUT, n))
     _run(st, cfg, *cols, Tx, Fm, out)
     res = {name: out[i] for i, name in enumerate(OUT_NAMES)}

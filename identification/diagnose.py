@@ -32,7 +32,9 @@ held-out fraction of residual variance removed, so a signal no effect uses still
 
 from __future__ import annotations
 
+import html
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -41,11 +43,13 @@ from estimator.effects import entries_of, library
 from . import diagnose_stats as st
 from .compare import best_angle_order, regimes, slice_table
 from .diagnose_stats import ALPHA, K_FOLDS, MARGIN
+from .diagnosis import Diagnosis, Residual
 from .effect_data import LogData
 from .effect_fit import Problem
 from .load_direction import LOAD_DIRECTION, both_load_signs
 from .load_direction import NAME as LOAD_DIR
 from .pointer import cell_cv, pointer
+from .report import Report, pyplot
 
 KINDS = ("sliding", "zero check")
 PAIR_TOP = 3  # candidates tried in pairs by the pair stage (3 pairs)
@@ -288,22 +292,16 @@ def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, 
             "named": max(best, key=lambda t: t["error_reduction"])["pair"] if best else []}
 
 
-def _cautions(params, rows: list[dict], named: list[str]) -> list[str]:
-    """What the user should know about the params the diagnosis rests on and what a named effect
-    will do for the estimate."""
+def _cautions(params, rows: list[dict], named: list[str], lib) -> list[str]:
+    """What the user should know about the params the diagnosis rests on and, from each candidate's
+    effect (`Effect.cautions`), what a named effect will do for the estimate."""
     out = []
     if "lugre" not in (params.fit or {}):
         out.append(f"sigma0 = {params.lugre.sigma0:.3g} Nm/rad is not fitted on a log (no [fit.lugre]): the rows "
                    "counted as gross sliding (five presliding angles T_fs/sigma0 after a reversal) rest on it, and "
                    "softer bristles leave presliding rows in the fit; run `epsrig fit lugre` on a sweep first")
-    delay = next((r["params"] for r in rows if r["name"] == "signal_delay"), {})
-    late = max(delay, key=delay.get) if delay else ""
-    if "signal_delay" in named and late == "d_omega_rot" and params.estimator.friction_speed != "measured":
-        out.append(f"signal_delay: omega_rot is late ({1e3 * delay[late]:.1f} ms), but the estimator's friction "
-                   f"speed follows its observer (estimator.friction_speed = "
-                   f"\"{params.estimator.friction_speed}\"), which leans on phi_rot: the refit can lower the "
-                   "rack-force error only as far as the late speed reaches it (measured on the simulated "
-                   "mismatch world, 4 and 12 ms: 6 % and 4 %); with friction_speed = \"measured\" it matters")
+    for r in rows:
+        out += lib[r["name"]].cautions(params, r, named)
     return out
 
 
@@ -352,7 +350,7 @@ def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alph
 
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
              k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3,
-             progress=None) -> dict:
+             progress=None) -> Diagnosis:
     """Forward selection (module docstring): name the best candidate that passes, refit with it, test
     the rest; `verdict` is the first named effect or "none", `effects_named` all in order.
     `progress(what)`: called before each candidate model is cross-validated."""
@@ -391,54 +389,47 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         rest = {"blocks": int(len(yr)), "reading_mean": float(np.mean(yr)),
                 "T_sen_mean": float(np.mean(yr) / prob.logs[0].sig["r"]),
                 "rmse": float(np.sqrt(np.nansum(e0[ns:] ** 2) / max(np.isfinite(e0[ns:]).sum(), 1)))}
-    doc = {
-        "baseline": {"rmse": rmse0, "rmse_rel_std": rmse0 / sd if sd > 0 else math.nan,
-                     "rmse_in_sample": base_fit.rmse, "effects": base,
-                     "params": {kk: base_fit.values[kk] for kk in base_fit.values},
-                     "zero_check": rest},
-        "effects": rows,
-        "signals": srank,
-        "verdict": verdict,
-        "effects_named": named,
-        "load_direction": load_dir,
-        "selection": steps,
-        "explanation": explain(verdict, rows[0] if rows else None, srank, where, lib, rest) + _load_dir_text(load_dir),
-        "test": {"method": "blocked CV in time with a gap of the residual's correlation length, one-sided "
-                           "batch-means test on the held-out rows of H0: RMS removed <= margin, "
-                           "Bonferroni, forward selection with a pair stage; identifiability and "
-                           "flexibility gates",
-                 "folds": k, "alpha": alpha, "alpha_pairs": alpha * st.PAIR_SHARE, "bonferroni_m": M, "margin": margin,
-                 "gap_s": gap, "tau_rows": tau},
-        "pair_stage": pairs,
-        "cautions": _cautions(params, rows, named),
-        "where": sorted(where, key=lambda r: -r["concentration"])[:12],
-        "data": {"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
-                 "zero_check_blocks": int(len(prob.y) - ns)},
-    }
-    if verdict == "none":
-        doc["pointer"] = pointer(prob, e_params[:ns], srank)
-    doc["_residual"] = {"t": prob.t[:ns], "log_id": prob.log_id[:ns], "e": e0[:ns], "y": y}
-    return doc
+    return Diagnosis(
+        baseline={"rmse": rmse0, "rmse_rel_std": rmse0 / sd if sd > 0 else math.nan,
+                  "rmse_in_sample": base_fit.rmse, "effects": base,
+                  "params": {kk: base_fit.values[kk] for kk in base_fit.values},
+                  "zero_check": rest},
+        effects=rows,
+        signals=srank,
+        verdict=verdict,
+        effects_named=named,
+        load_direction=load_dir,
+        selection=steps,
+        explanation=explain(verdict, rows[0] if rows else None, srank, where, lib, rest) + _load_dir_text(load_dir),
+        test={"method": "blocked CV in time with a gap of the residual's correlation length, one-sided "
+                        "batch-means test on the held-out rows of H0: RMS removed <= margin, "
+                        "Bonferroni, forward selection with a pair stage; identifiability and "
+                        "flexibility gates",
+              "folds": k, "alpha": alpha, "alpha_pairs": alpha * st.PAIR_SHARE, "bonferroni_m": M, "margin": margin,
+              "gap_s": gap, "tau_rows": tau},
+        pair_stage=pairs,
+        cautions=_cautions(params, rows, named, lib),
+        where=sorted(where, key=lambda r: -r["concentration"])[:12],
+        data={"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
+              "zero_check_blocks": int(len(prob.y) - ns)},
+        residual=Residual(prob.t[:ns], prob.log_id[:ns], e0[:ns], y),
+        pointer=pointer(prob, e_params[:ns], srank) if verdict == "none" else None,
+    )
 
 
-def write_report(doc: dict, logs: list[LogData], out_dir):
+def write_report(d: Diagnosis, logs: list[LogData], out_dir):
     """PNG plots (held-out error reduction per effect, signals ranking, residual against the top
     signals) and one self-contained HTML page with the verdict and the tables."""
-    import html
-    from pathlib import Path
-
-    from .report import Report, pyplot
-
     plt = pyplot()
-    rep = Report(out_dir, "Diagnose: which effects are missing", f"verdict: {doc['verdict']}. {doc['explanation']}")
+    rep = Report(out_dir, "Diagnose: which effects are missing", f"verdict: {d.verdict}. {d.explanation}")
     parts = rep.parts
-    parts += [f"<p>Baseline held-out residual RMS {doc['baseline']['rmse']:.4g} Nm. Test: "
-             f"{html.escape(doc['test']['method'])}, folds {doc['test']['folds']}, alpha {doc['test']['alpha']} / "
-             f"{doc['test']['bonferroni_m']}, margin {doc['test']['margin']} Nm, gap {doc['test']['gap_s']:.3g} s. "
-             f"Named: {html.escape(', '.join(doc['effects_named']) or 'none')}.</p>",
+    parts += [f"<p>Baseline held-out residual RMS {d.baseline['rmse']:.4g} Nm. Test: "
+             f"{html.escape(d.test['method'])}, folds {d.test['folds']}, alpha {d.test['alpha']} / "
+             f"{d.test['bonferroni_m']}, margin {d.test['margin']} Nm, gap {d.test['gap_s']:.3g} s. "
+             f"Named: {html.escape(', '.join(d.effects_named) or 'none')}.</p>",
              "<div class='scroll'><table><tr><th>effect</th><th>error reduction</th><th>p</th><th>folds improved</th>"
              "<th>named</th><th>why not</th><th>params</th></tr>"]
-    for r in doc["effects"]:
+    for r in d.effects:
         ps = ", ".join(f"{k}={v:.4g}" for k, v in r["params"].items())
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{100 * r['error_reduction']:.1f} %</td>"
                      f"<td>{r['p_value']:.2g}</td><td>{r['folds_improved']}/{r['folds']}</td>"
@@ -448,17 +439,17 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
     img = rep.figure
 
     fig, ax = plt.subplots(1, 2, figsize=(12, 3.5))
-    ax[0].barh([r["name"] for r in doc["effects"]][::-1], [r["error_reduction"] for r in doc["effects"]][::-1],
-               color=["tab:green" if r["significant"] else "tab:gray" for r in doc["effects"]][::-1])
+    ax[0].barh([r["name"] for r in d.effects][::-1], [r["error_reduction"] for r in d.effects][::-1],
+               color=["tab:green" if r["significant"] else "tab:gray" for r in d.effects][::-1])
     ax[0].set_xlabel("held-out error reduction")
-    sg = doc["signals"][:10]
+    sg = d.signals[:10]
     ax[1].barh([s["name"] for s in sg][::-1], [s["explained"] for s in sg][::-1])
     ax[1].set_xlabel("share of the residual explained (held out)")
     img(fig, "effects_signals.png")
-    res = doc.get("_residual")
+    res = d.residual
     if res is not None and logs:
-        e = res["e"]
-        top = [s["name"] for s in doc["signals"][:4]]
+        e = res.e
+        top = [s["name"] for s in d.signals[:4]]
         fig, axs = plt.subplots(1, len(top), figsize=(3.2 * len(top), 2.8), sharey=True)
         for a, name in zip(np.atleast_1d(axs), top, strict=False):
             x = np.concatenate([lg.agg(lg.sig[name]) for lg in logs if len(lg.y)])
@@ -468,15 +459,15 @@ def write_report(doc: dict, logs: list[LogData], out_dir):
         np.atleast_1d(axs)[0].set_ylabel("held-out residual (Nm)")
         img(fig, "residual_vs_signals.png")
         fig, ax = plt.subplots(figsize=(12, 3))
-        for i in np.unique(res["log_id"]):
-            m = res["log_id"] == i
-            ax.plot(res["t"][m], e[m], lw=0.6, label=Path(logs[int(i)].name).name)
+        for i in np.unique(res.log_id):
+            m = res.log_id == i
+            ax.plot(res.t[m], e[m], lw=0.6, label=Path(logs[int(i)].name).name)
         ax.set_xlabel("t (s)")
         ax.set_ylabel("residual (Nm)")
         ax.legend(fontsize=7)
         img(fig, "residual_time.png")
     parts.append("<h2>Where</h2><div class='scroll'><table><tr><th>regime</th><th>slice</th><th>time %</th><th>share of error %</th></tr>")
-    for r in doc["where"]:
+    for r in d.where:
         parts.append(f"<tr><td>{html.escape(r['regime'])}</td><td>{html.escape(r['slice'])}</td>"
                      f"<td>{100 * r['fraction_of_time']:.1f}</td><td>{100 * r['share']:.1f}</td></tr>")
     parts.append("</table></div>")

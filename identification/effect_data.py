@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from epsrig.errors import EpsrigError
-from estimator.effects import derive, effect_signals
+from estimator.effects import derive, effect_signals, estimate_with_effects
 
 from .measured import ECU_DELAY, align, measured_friction, read_log
 
@@ -77,6 +77,12 @@ class LogData:
         if smooth and LOWPASS and len(x) > 30:
             x = _lowpass(np.nan_to_num(x), self.sig["dt"])
         return x[self.blocks].mean(axis=1)
+
+    def rack_force_error(self, params) -> np.ndarray:
+        """F_r - F_r_hat (N) of the offline estimator with `params` on the signals as read (what the
+        online estimator sees; `estimator.effects.RecordedLog`)."""
+        F_hat = np.asarray(estimate_with_effects(params, self.raw)["F_r_hat"], float)
+        return np.asarray(self.raw["F_r"], float) - F_hat
 
     def agg_rest(self, x: np.ndarray) -> np.ndarray:
         """Block means of a full-rate series over the zero-check blocks (no filter: a short window)."""

@@ -1,7 +1,7 @@
 """What the logs cannot tell, and the experiment that can (`diagnose`'s `ambiguous`, `unexcited`,
 `next_experiments` and `lash_test`).
 
-Inputs: the document `identification.diagnose.diagnose` returns (per candidate the fitted parameters
+Inputs: the `Diagnosis` that `identification.diagnose.diagnose` returns (per candidate the fitted parameters
 and, per kind of observation, the held-out SSE of every fold) and the prepared logs it was computed
 on (`effect_fit.LogData`), so nothing here refits a candidate.
 
@@ -16,7 +16,8 @@ Ambiguous (two reasons):
   torque-sensor offset in pure sliding (exactly u+ - u-, a shift of k0+ against k0-) shows here, and a
   motor torque-gain error (T_extra = g T_em, not a library effect: `torque_gain`) against kr+/kr-.
 
-Unexcited: an effect whose regressor the logs barely move, with the figure (see `EXCITATION`).
+Unexcited: an effect whose regressor the logs barely move, with the figure: each effect's own
+check (`Effect.excitation`, on the logs seen through `LogsExcitation`), built-in or from a user file.
 Next experiments (`experiments.py`): for every unexcited effect and every ambiguous group, the
 procedure (and its parameters) that adds the missing excitation, as an `epsrig run` line to paste.
 
@@ -36,10 +37,12 @@ import numpy as np
 from scipy import stats
 
 from estimator.effects import entries_of, library
+from estimator.effects.backlash import LASH_F_MAX, LASH_F_MIN, MIN_REST_S, rest_near_centre
 
+from .diagnosis import Diagnosis
 from .effect_data import LogData
 from .effect_fit import BASE_NAMES, Problem
-from .experiments import BASE_GROUPS, EXPERIMENTS, command, merge_params, next_experiments  # noqa: F401 - re-exported
+from .experiments import BASE_GROUPS, EXPERIMENTS, advised, command, merge_params, next_experiments  # noqa: F401 - re-exported
 from .segments import DYNAMIC_PROCEDURES, log_windows
 from .torque_gain import fit_torque_gain
 
@@ -47,113 +50,53 @@ AMBIG_ALPHA = 0.05
 #: candidates below this held-out error reduction are not grouped by score (nothing to tell apart)
 AMBIG_MIN_REDUCTION = 0.1
 COLLINEAR = 0.9
-#: rad/s  Stribeck: steady sliding below this speed (omega_s = 2 rad/s: exp(-(1.5/2)^2) = 57 % of the
-#:        rise; a 2 rad/s window with its speed noise does not count)
-LOW_SPEED = 1.5
-MIN_LOW_BLOCKS = 100          # blocks (0.8 s at 8 ms) of steady sliding below LOW_SPEED
-#: backlash: the rack at rest (|omega_rot| < REST_OMEGA) near the centre (|x_r| < CENTRE_X) under a low
-#: force of either sign (LASH_F_MIN <= |F_r| <= LASH_F_MAX), at least MIN_REST_S on each side
-REST_OMEGA = 0.5              # rad/s
-CENTRE_X = 0.01               # m
-LASH_F_MIN, LASH_F_MAX = 50.0, 1000.0   # N
-MIN_REST_S = 0.5              # s
-NEG_F = 100.0                 # N     a preload counts as negative below -NEG_F
-MIN_NEG_SHARE = 0.05          #       share of sliding blocks with F_r < -NEG_F
-MIN_TEMP_SPAN = 5.0           # degC
-MIN_X_SPAN = 0.5              #       share of x_r_max the sliding rack must cover (position_friction)
-MIN_REVS = 2.0                # rotor revolutions in sliding (rotor_angle_ripple)
-MIN_LOAD_LEVELS = 3           # distinct |F_r| levels (250 N bins) in sliding (load_quadratic)
-#: m/s^2-free figures for the dynamic effects: the torque a 10 % inertia error or a 2 ms delay (the ECU filter's order) would
-#: leave, against diagnose's minimum RMS removed (0.5 mNm)
-MIN_ABS = 0.5e-3
 LASH_K = 10
 LASH_MIN_REDUCTION = 0.25
 LASH_MIN = 20e-6              # m     smallest lash worth naming (the rack position resolution is ~1 um)
 
 
 
-def _cat(logs: list[LogData], name: str, rest: bool = True) -> np.ndarray | None:
+def _cat(logs: list[LogData], name: str) -> np.ndarray | None:
+    """Block means of signal `name` over the sliding blocks of `logs`; None when a log lacks it."""
     if not all(name in lg.sig for lg in logs):
         return None
-    parts = [lg.agg(lg.sig[name]) for lg in logs]
-    if rest:
-        parts += [lg.agg_rest(lg.sig[name]) for lg in logs]
-    return np.concatenate(parts)
+    return np.concatenate([lg.agg(lg.sig[name]) for lg in logs]) if logs else np.zeros(0)
 
 
 # -- excitation -------------------------------------------------------------------------------------
-def excitation(logs: list[LogData], zero_blocks: int) -> dict[str, dict]:
-    """Per effect: the figure that shows how well the logs excite its regressor, and whether that is
-    enough ("excited"). Block figures count gross-sliding blocks of all logs; the rest figures
-    (backlash) count every log, also one without sliding (a centre-reversal)."""
-    pos, neg = _rest_centre(logs)
-    logs = [lg for lg in logs if len(lg.y)]
-    w = _cat(logs, "omega_rot", rest=False)
-    F = _cat(logs, "F_r", rest=False)
-    n = len(w)
-    dt_blk = float(logs[0].sig["dt"]) * logs[0].blocks.shape[1] if logs else 0.0
+class LogsExcitation:
+    """The prepared logs as an effect's excitation check reads them (estimator.effects.ExcitationData):
+    block figures over the gross-sliding blocks of the logs that have them, full-rate figures over
+    every log, also one without sliding (a centre-reversal)."""
+
+    def __init__(self, logs: list[LogData], zero_blocks: int):
+        self._logs = list(logs)
+        self._sliding = [lg for lg in logs if len(lg.y)]
+        self.zero_blocks = int(zero_blocks)
+        first = self._sliding[0] if self._sliding else None
+        self.block_s = float(first.sig["dt"]) * first.blocks.shape[1] if first else 0.0
+
+    def sliding(self, name: str) -> np.ndarray | None:
+        return _cat(self._sliding, name)
+
+    def constant(self, name: str) -> float:
+        return float(self._logs[0].sig[name])
+
+    def full_rate(self) -> list[tuple[dict, np.ndarray]]:
+        return [(lg.sig, lg.valid_full) for lg in self._logs]
+
+
+def excitation(logs: list[LogData], zero_blocks: int, lib=None) -> dict[str, dict]:
+    """Per effect of `lib` (default: the built-in library) and the torque-gain error: the figure that
+    shows how well the logs excite its regressor, and whether that is enough ("excited"); effects
+    without a requirement are left out."""
+    data = LogsExcitation(logs, zero_blocks)
     out: dict[str, dict] = {}
-    low = int((np.abs(w) < LOW_SPEED).sum())
-    out["stribeck"] = {"excited": low >= MIN_LOW_BLOCKS, "value": low, "threshold": MIN_LOW_BLOCKS,
-                       "figure": f"{low} blocks ({low * dt_blk:.1f} s) of steady sliding below {LOW_SPEED} rad/s "
-                                 f"(needs {MIN_LOW_BLOCKS})"}
-    out["backlash"] = {"excited": min(pos, neg) >= MIN_REST_S, "value": min(pos, neg), "threshold": MIN_REST_S,
-                       "figure": f"rack at rest near the centre (|x_r| < {CENTRE_X * 1e3:.0f} mm) under a low force: "
-                                 f"{pos:.2f} s with F_r > 0, {neg:.2f} s with F_r < 0 (needs {MIN_REST_S} s each side)"}
-    sh = float((F < -NEG_F).mean()) if n else 0.0
-    out["torque_gain"] = {"excited": sh >= MIN_NEG_SHARE, "value": sh, "threshold": MIN_NEG_SHARE,
-                          "figure": f"{100 * sh:.1f} % of the sliding blocks under a negative load F_r < -{NEG_F:.0f} N "
-                                    f"(needs {100 * MIN_NEG_SHARE:.0f} %): with one load sign a torque-gain error "
-                                    "scales like kr+ against kr-"}
-    temp = _cat(logs, "temp", rest=False)
-    if temp is not None and np.isfinite(temp).any():
-        span = float(np.nanmax(temp) - np.nanmin(temp))
-        out["friction_drift"] = {"excited": span >= MIN_TEMP_SPAN, "value": span, "threshold": MIN_TEMP_SPAN,
-                                 "figure": f"temperature span {span:.1f} degC in sliding (needs {MIN_TEMP_SPAN} degC)"}
-    out["torque_offset"] = {"excited": zero_blocks > 0, "value": zero_blocks, "threshold": 1,
-                            "figure": f"{zero_blocks} zero-check blocks (at rest, wheel free, no force): without them "
-                                      "a sensor offset is a shift of k0+ against k0-"}
-    x = _cat(logs, "x_r", rest=False)
-    if x is not None:
-        xmax = float(logs[0].sig["x_r_max"])
-        cover = float(np.nanmax(np.abs(x)) / xmax) if n else 0.0
-        out["position_friction"] = {"excited": cover >= MIN_X_SPAN, "value": cover, "threshold": MIN_X_SPAN,
-                                    "figure": f"sliding rack reaches {100 * cover:.0f} % of x_r_max "
-                                              f"(needs {100 * MIN_X_SPAN:.0f} %)"}
-    revs = float(np.abs(w).sum() * dt_blk / (2 * math.pi))
-    out["rotor_angle_ripple"] = {"excited": revs >= MIN_REVS, "value": revs, "threshold": MIN_REVS,
-                                 "figure": f"{revs:.1f} rotor revolutions in sliding (needs {MIN_REVS:.0f})"}
-    lev = len(np.unique(np.round(np.abs(F) / 250.0))) if n else 0
-    out["load_quadratic"] = {"excited": lev >= MIN_LOAD_LEVELS, "value": lev, "threshold": MIN_LOAD_LEVELS,
-                             "figure": f"{lev} load levels |F_r| (250 N bins) in sliding (needs {MIN_LOAD_LEVELS})"}
-    dw = _cat(logs, "domega", rest=False)
-    J = float(logs[0].sig["J_1m"])
-    tin = 0.1 * J * float(np.sqrt(np.mean(dw * dw))) if n else 0.0
-    out["inertia_error"] = {"excited": tin >= MIN_ABS, "value": tin, "threshold": MIN_ABS,
-                            "figure": f"a 10 % inertia error leaves {1e3 * tin:.2f} mNm RMS in sliding "
-                                      f"(needs {1e3 * MIN_ABS} mNm)"}
-    dte = _cat(logs, "dT_em", rest=False)
-    if dte is not None:
-        td = 2e-3 * float(np.sqrt(np.mean(dte * dte))) if n else 0.0
-        out["signal_delay"] = {"excited": td >= MIN_ABS, "value": td, "threshold": MIN_ABS,
-                               "figure": f"a 2 ms delay of T_em leaves {1e3 * td:.2f} mNm RMS in sliding "
-                                         f"(needs {1e3 * MIN_ABS} mNm)"}
+    for eff in advised(lib).values():
+        rec = eff.excitation(data)
+        if rec is not None:
+            out[eff.name] = rec
     return out
-
-
-def _rest_centre(logs: list[LogData]) -> tuple[float, float]:
-    """Seconds with the rack at rest near the centre under a low positive / negative force."""
-    pos = neg = 0.0
-    for lg in logs:
-        s = lg.sig
-        if "x_r" not in s:
-            continue
-        m = lg.valid_full & (np.abs(s["omega_rot"]) < REST_OMEGA) & (np.abs(s["x_r"]) < CENTRE_X)
-        aF = np.abs(s["F_r"])
-        m &= (aF >= LASH_F_MIN) & (aF <= LASH_F_MAX)
-        pos += float((m & (s["F_r"] > 0)).sum()) * s["dt"]
-        neg += float((m & (s["F_r"] < 0)).sum()) * s["dt"]
-    return pos, neg
 
 
 # -- ambiguity --------------------------------------------------------------------------------------
@@ -217,7 +160,7 @@ def columns(prob: Problem, rows: list[dict]) -> dict[str, np.ndarray]:
             cols[r["name"]] = M
     for g, names in BASE_GROUPS.items():
         cols[g] = prob.B[:, [BASE_NAMES.index(k) for k in names]]
-    te = _cat(prob.logs, "T_em", rest=False)
+    te = _cat(prob.logs, "T_em")
     if te is not None:   # the zero check (override off) does not see a gain error
         cols["torque_gain"] = np.concatenate([te, np.zeros(len(prob.y) - prob.n_slide)])[:, None]
     return cols
@@ -302,9 +245,7 @@ def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
         s = lg.sig
         if "x_r" not in s or "phi_rot" not in s:
             continue
-        aF = np.abs(s["F_r"])
-        m = (lg.valid_full & np.isfinite(s["phi_rot"]) & (np.abs(s["omega_rot"]) < REST_OMEGA)
-             & (np.abs(s["x_r"]) < CENTRE_X) & (aF >= LASH_F_MIN) & (aF <= LASH_F_MAX))
+        m = rest_near_centre(s, lg.valid_full & np.isfinite(s["phi_rot"]))
         if (m & (s["F_r"] > 0)).sum() * s["dt"] < MIN_REST_S or (m & (s["F_r"] < 0)).sum() * s["dt"] < MIN_REST_S:
             continue
         idx = np.flatnonzero(m)
@@ -340,33 +281,33 @@ def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
                     f"[{LASH_F_MIN:.0f}, {LASH_F_MAX:.0f}] N, blocked {k}-fold CV, one-sided paired t-test"}
 
 
-def advise(doc: dict, logs: list[LogData], params, effect_files=(), rig: str = "sim",
+def advise(d: Diagnosis, logs: list[LogData], params, effect_files=(), rig: str = "sim",
            quick: bool = False) -> dict:
-    """`ambiguous`, `unexcited`, `next_experiments` and `lash_test` for a diagnose document `doc`
-    computed on `logs` with `params` (the same effect files)."""
+    """`ambiguous`, `unexcited`, `next_experiments` and `lash_test` for the diagnosis `d` computed on
+    `logs` with `params` (the same effect files)."""
     files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
     lib = library(files)
     keep = {e.name for e, _ in entries_of(params)}
     prob = Problem(logs, lib)
-    zero = int(doc.get("data", {}).get("zero_check_blocks", 0))
-    exc = excitation(logs, zero)
-    cand = {r["name"] for r in doc["effects"]} | {"torque_gain"}
+    zero = d.zero_check_blocks
+    exc = excitation(logs, zero, lib)
+    cand = {r["name"] for r in d.effects} | {"torque_gain"}
     unexcited = [{"effect": e, **v} for e, v in exc.items() if not v["excited"] and e in cand and e not in keep]
-    cols = columns(prob, doc["effects"])
-    ambiguous = score_groups(doc["effects"]) + collinear_groups(cols, prob.kind)
+    cols = columns(prob, d.effects)
+    ambiguous = score_groups(d.effects) + collinear_groups(cols, prob.kind)
     lash = lash_test(logs)
     if lash is not None and lash["significant"]:
         unexcited = [u for u in unexcited if u["effect"] != "backlash"]
     return {"ambiguous": ambiguous, "unexcited": unexcited, "lash_test": lash,
             "torque_gain": torque_gain(logs, params, prob, cols.get("torque_gain")),
-            "next_experiments": next_experiments(unexcited, ambiguous, rig, quick, doc["effects"])}
+            "next_experiments": next_experiments(unexcited, ambiguous, rig, quick, d.effects, lib)}
 
 
-def named(doc: dict) -> list[str]:
-    """Effects the logs name: diagnose's forward selection (`effects_named`, in order) and a
-    significant lash test."""
-    out = list(doc.get("effects_named") or ([] if doc.get("verdict", "none") == "none" else [doc["verdict"]]))
-    lt = doc.get("lash_test")
+def named(d: Diagnosis, advice: dict) -> list[str]:
+    """Effects the logs name: the diagnosis' forward selection (`effects_named`, in order) and a
+    significant lash test of the `advice`."""
+    out = list(d.effects_named)
+    lt = advice.get("lash_test")
     if lt and lt["significant"] and "backlash" not in out:
         out.append("backlash")
     return out

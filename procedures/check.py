@@ -1,6 +1,6 @@
 """``epsrig check``: which devices of a rig answer, and how well, without commanding anything.
 
-The check opens the rig's buses and serial port (``procedures.session.open_rig``), but never starts the rig:
+The check opens the rig's buses and serial port (``rig.backends.open_rig``), but never starts the rig:
 no override frame, no SYNC, no RPDO, no NMT command, no controlword, no tare.  It listens for
 ``duration`` seconds of rig time and asks what can be asked without changing an output:
 
@@ -29,6 +29,7 @@ import can
 
 from epsrig.errors import EpsrigError
 from rig import loadcell_protocol as P
+from rig.backends import open_rig, signal_level
 from rig.check_canopen import DriveProbe
 from rig.config import RigConfig, config_file
 from rig.e2e import CounterCheck, FrameCodec, e2e_check, load_dbc
@@ -389,8 +390,6 @@ def _open_lab_buses(cfg: RigConfig) -> tuple[dict, list[str]]:
 def opened_rig(cfg: RigConfig, seed: int = 0, faults=None):
     """The rig of `cfg` opened for a check (never started), closed after; the drivers' warnings
     are held back meanwhile (they repeat what the report says)."""
-    from procedures.session import open_rig
-
     rig_log = logging.getLogger("rig")
     level = rig_log.level
     rig_log.setLevel(logging.ERROR)
@@ -410,8 +409,6 @@ def check_rig(cfg: RigConfig, seed: int = 0, faults=None, duration: float = DURA
         raise EpsrigError(f"--duration must be > 0 s (got {duration})")
     if faults and cfg.kind != "sim":
         raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
-    from procedures.session import signal_level
-
     if signal_level(cfg):
         raise EpsrigError("check: the signal-level rig (transport = 'direct') has no buses or serial port "
                           "to check; use --rig sim")

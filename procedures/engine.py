@@ -28,10 +28,12 @@ import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
-from epsrig.errors import EpsrigError
+from epsrig.errors import EpsrigError, Interrupted, RigFault, TimingError
+from epsrig.signals import SIGNAL_COLUMNS, signal_row
 from estimator.params import Mechanics
 from rig.command import Reading
 from rig.config import Limits
@@ -42,7 +44,7 @@ from .runtime import LoopCollector, Progress, StopSignals, TickTimes
 from .safety import Demand, Fault, SafetyLayer
 
 #: /signals: the decoded contract signals of the Reading, one sample per tick
-SIGNAL_NAMES = ("T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "delta_sw", "omega_sw", "temp")
+SIGNAL_NAMES = SIGNAL_COLUMNS
 #: /commands: what the safety layer let through to rig.send (and the law's raw demand)
 COMMAND_NAMES = ("override_enable", "T_override", "lm_mode", "F_lm", "robot_mode", "omega_sw_cmd",
                  "T_override_demand", "F_lm_demand", "omega_sw_demand")
@@ -62,12 +64,24 @@ WATCHDOG_GRACE_S = 0.5  # s after the first reading: streams not heard from by t
 REALTIME_SWITCH_S = 2e-4  # s, the interpreter's thread switch interval in a realtime loop (a fifth of a tick)
 
 
+class RunStatus(Enum):
+    """How a run ended; which process exit code that is, is the command line's business."""
+
+    COMPLETED = "completed"  # the plan ran to its end
+    FAULT = "fault"  # a fault ended it (input limit, stale stream, drive fault, e-stop, ...): safe state
+    INTERRUPTED = "interrupted"  # SIGINT or SIGTERM aborted it (`RunResult.signal`): safe state
+    LATE = "late"  # the plan ran to its end, but its realtime ticks were late and strict timing was asked
+    # the two the log is closed with when the session raises instead of returning a result:
+    ERROR = "error"  # it could not start or go on: a user-facing error (bad input, a rig that does not open)
+    INTERNAL_ERROR = "internal error"  # an exception outside the tick loop: a bug
+
+
 @dataclass
 class RunResult:
-    """What a run ended with. `code` 0 = completed; `reason` is the one-line exit reason."""
+    """What a run ended with: its `status` and `reason`, the one-line exit reason."""
 
     path: Path | None
-    code: int
+    status: RunStatus
     reason: str
     fault: Fault | None = None
     t_fault: float = math.nan  # rig time the fault was detected
@@ -75,7 +89,39 @@ class RunResult:
     results: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # one line each: what the user should know
-    late: str | None = None  # a realtime run did not keep its tick: that warning (also in `warnings`)
+    #: a realtime run did not keep its tick: the timing verdict, one line (not repeated in `warnings`)
+    late: str | None = None
+    signal: str = ""  # INTERRUPTED: the signal's name, "SIGINT" or "SIGTERM"
+
+    @property
+    def completed(self) -> bool:
+        """The plan ran to its end (and kept its timing, when strict timing was asked)."""
+        return self.status is RunStatus.COMPLETED
+
+    def warning_lines(self) -> list[str]:
+        """The warnings to show beside the outcome: `warnings`, then the timing verdict unless it is
+        the outcome itself (`RunStatus.LATE`: the error line says it)."""
+        return self.warnings + ([self.late] if self.late and self.status is not RunStatus.LATE else [])
+
+    def error(self, what: str) -> EpsrigError | None:
+        """The error of a run that did not complete, for a caller that needed it to: ``WHAT: reason
+        (log: PATH)``, of the kind of its status (None when it completed)."""
+        tail = f" (log: {self.path})"
+        if self.completed:
+            return None
+        if self.status is RunStatus.FAULT:
+            return RigFault(f"{what}: {self.reason}{tail}")
+        if self.status is RunStatus.INTERRUPTED:
+            return Interrupted(f"{what}: {self.reason}{tail}", self.signal)
+        if self.status is RunStatus.LATE:
+            return TimingError(f"{what}: --strict-timing: {self.late}{tail}")
+        return EpsrigError(f"{what}: {self.reason}{tail}")
+
+    def to_json(self) -> dict:
+        """The run as `epsrig run --json` prints it (beside the exit code, which the CLI adds)."""
+        return {"path": str(self.path), "exit_reason": self.reason, "t_fault": self.t_fault, "t_safe": self.t_safe,
+                "results": self.results, "stats": {k: v for k, v in self.stats.items() if k != "exception"},
+                "warnings": self.warnings + ([self.late] if self.late else [])}
 
 
 def safe_state_note(t_end: float, t_safe: float) -> str:
@@ -293,8 +339,7 @@ class Engine:
             if est_step is not None:
                 tick.F_r_hat, tick.T_f_hat = est_step(rd)
             if sig_w is not None:  # every sample is logged, also the one showing a fault
-                sig_w("/signals", t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r,
-                                      rd.delta_sw, rd.omega_sw, rd.temp))
+                sig_w("/signals", t, signal_row(rd))
                 if est_step is not None:
                     sig_w("/estimator", t, (tick.F_r_hat, tick.T_f_hat))
             step.law(tick)
@@ -357,19 +402,20 @@ class Engine:
                     self.w.add_metadata({"results": results})
             self._safe(t, "end of plan", event=False)
             self.event(t, "end", "completed")
-            return RunResult(None, 0, "completed", results=results)
+            return RunResult(None, RunStatus.COMPLETED, "completed", results=results)
         step_name = self.steps[si].name if 0 <= si < len(self.steps) else ""
         if fault is not None:
             self.event(fault.t, "fault", fault.detail, fault_kind=fault.kind, step=step_name, **fault.params)
             reason = f"fault: {fault.detail}"
-            code = 3
+            status = RunStatus.FAULT
         else:
             reason = f"aborted by {stop_reason}"
-            code = 130 if stop_reason == "SIGINT" else 143
+            status = RunStatus.INTERRUPTED
         self.event(t if math.isfinite(t) else 0.0, "abort", reason, step=step_name)
         t_safe = self._safe(t, reason)
         reason += safe_state_note(fault.t if fault else t, t_safe)
-        res = RunResult(None, code, reason, fault=fault, t_fault=fault.t if fault else math.nan, t_safe=t_safe)
+        res = RunResult(None, status, reason, fault=fault, t_fault=fault.t if fault else math.nan, t_safe=t_safe,
+                        signal="" if fault is not None else str(stop_reason))
         res.results = results
         if err is not None and fault is not None and fault.kind == "exception":
             res.stats["exception"] = repr(err)
@@ -421,8 +467,7 @@ class Engine:
         if w is None:
             return
         t = float(rd.t)
-        w.write("/signals", t, (rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot, rd.F_r, rd.x_r, rd.delta_sw,
-                                rd.omega_sw, rd.temp))
+        w.write("/signals", t, signal_row(rd))
         self._log_status(t, rd, -1.0)
         if self.est is not None:
             F_hat, T_hat = self.est.step_tick(rd)

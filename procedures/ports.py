@@ -53,6 +53,9 @@ class EngineRig(Protocol):
 
     def drain_raw(self) -> tuple[list[CanFrame], list[SerialChunk]]: ...
 
+    def close(self) -> None:
+        """Release buses and ports (the session's, after the run and its safe state)."""
+
 
 class LogSink(Protocol):
     """Where a run is recorded (an MCAP log)."""

@@ -11,80 +11,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from epsrig.errors import EpsrigError
+from epsrig.errors import EpsrigError, InputError
 from estimator.params import Mechanics
-from rig.backend import Backend, HardwareBackend
-from rig.clock import MonotonicClock, VirtualClock
+from rig.backends import FaultSpec, load_rig, open_rig, parse_fault
 from rig.config import Limits, RigConfig
-from rig.rig import Rig
-from rig.sim.backend import SimBackend, SimRigConfig
-from rig.sim.direct import DirectRig
-from rig.sim.faults import FaultSpec, parse_fault
 
 from .base import Procedure, ProcedureParams, Step
-from .engine import Engine, RunResult, plan_duration
+from .engine import Engine, RunResult, RunStatus, plan_duration
+from .ports import EngineRig
 from .runtime import RealtimePriority, late_ticks, rig_log_as_events, run_timing
-
-
-def load_rig(name_or_path: str | Path = "sim", overrides: list[str] | None = None) -> RigConfig:
-    """``"sim"``, ``"sim-direct"``, ``"lab"`` (config/rig.<name>.toml) or a path -> the validated config
-    of the rig its ``kind`` names: :class:`SimRigConfig` (with the [sim] physics) or :class:`RigConfig`
-    (lab). A top-level ``extends = "sim"`` reads that config first and puts this file's keys over it.
-
-    ``overrides`` are ``dotted.key=value`` strings (``--set rig.limits.x_r_soft=60mm`` arrives
-    here as ``limits.x_r_soft=60mm``)."""
-    from epsrig.config import apply_overrides, read_toml, resolve, validate
-
-    path = resolve(name_or_path)
-    data = read_toml(path)
-    base = data.pop("extends", None)  # a config of its own on top of another one (e.g. sim-direct on sim)
-    if base is not None:
-        data = _merged(read_toml(resolve(base)), data)
-    data = apply_overrides(data, overrides)
-    data.setdefault("name", Path(path).stem)
-    model = SimRigConfig if data.get("kind", "sim") == "sim" else RigConfig
-    return validate(data, model, str(path) + (" (with --set)" if overrides else ""), overrides, "rig.")
-
-
-def signal_level(cfg: RigConfig) -> bool:
-    """The config is of the signal-level simulated rig (no buses, no serial port: `rig.sim.direct`)."""
-    return isinstance(cfg, SimRigConfig) and cfg.transport == "direct"
-
-
-def _merged(base: dict, top: dict) -> dict:
-    out = dict(base)
-    for k, v in top.items():
-        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def open_rig(cfg: RigConfig, seed: int = 0, faults=None, realtime: bool = False,
-             sim_bus: str = "lockstep", loadcell_link: str | None = None) -> Rig:
-    """The rig of config `cfg` on its backend: the simulated world (kind 'sim') or the lab hardware;
-    a sim config with ``transport = "direct"`` gives the signal-level rig (`rig.sim.direct.DirectRig`).
-
-    faults: [("ecu_silent", 3.0), ...] or ["ecu_silent@3.0", ...] (simulated rig only).
-    realtime: pace the ticks with the monotonic clock (always on for kind 'lab').
-    sim_bus: 'lockstep' (fast in-process bus, default) or 'python-can' (python-can VirtualBus,
-        slower; start-up then uses the background pump thread like hardware).
-    loadcell_link: the simulated load cell's serial line, 'url' (pyserial URL of an in-memory line,
-        the default) or 'pty' (a pseudo-terminal): the same bytes either way. A realtime run on the
-        pty waits for the kernel's tty worker, a normal-priority thread that a busy machine starves
-        for milliseconds (late ticks, or a stale load cell): that measures the host, not the rig."""
-    if not isinstance(cfg, RigConfig):
-        raise EpsrigError("open_rig: cfg must be a RigConfig (use procedures.session.load_rig)")
-    specs = [parse_fault(f) for f in faults or []]
-    sim = cfg.kind == "sim"
-    if sim and not isinstance(cfg, SimRigConfig):
-        raise EpsrigError("open_rig: a simulated rig needs its [sim] physics (use procedures.session.load_rig)")
-    if specs and not sim:
-        raise EpsrigError("--fault: fault injection exists only on the simulated rig (kind = 'sim')")
-    clock = MonotonicClock(cfg.fs) if (realtime or not sim) else VirtualClock(cfg.fs)
-    if signal_level(cfg):
-        return DirectRig(cfg, seed, specs, clock)
-    link = loadcell_link or "url"
-    backend: Backend = SimBackend(cfg, clock, seed, specs, sim_bus, link) if sim else HardwareBackend(cfg)
-    return Rig(cfg, backend, clock)
 
 
 def split_sets(sets: list[str] | None) -> tuple[list[str], list[str], list[str]]:
@@ -202,7 +137,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                   realtime: bool = False, live: bool | None = False, spawn: bool | None = None,
                   faults: list | None = None, progress: bool | None = None,
                   estimator: bool = True, write_log: bool = True, rt_priority: int = 20,
-                  loadcell_link: str | None = None) -> RunResult:
+                  loadcell_link: str | None = None, strict_timing: bool = False) -> RunResult:
     """One whole run (what `epsrig run` does): prepare, open the rig, log, run, close.
 
     `faults`: simulator faults, ("ecu_silent", 3.0) or "ecu_silent@3.0" (`rig.sim.faults`).
@@ -210,12 +145,14 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
     `spawn`: True = a viewer asked for (without a display the `.rrd` is saved, with a warning).
     `rt_priority`: SCHED_FIFO priority of a realtime run (0 = leave the scheduler alone).
     `loadcell_link`: the simulated load cell's line, 'url' or 'pty' (default: `open_rig`'s).
-    Raises EpsrigError for bad parameters before anything is opened; a fault or abort during the run
-    is in the returned RunResult (code != 0), with the log closed."""
+    `strict_timing`: a completed realtime run whose ticks were late ends `RunStatus.LATE` (the log
+    still says it completed), else the lateness is a warning.
+    Raises InputError for bad parameters before anything is opened; a fault or abort during the run
+    is in the returned RunResult (its `status`), with the log closed."""
     prep = prepare(name, sets=sets, rig=rig, params_path=params_path, faults=faults)
-    if prep.problems:
-        raise EpsrigError(f"{name}: {prep.problems[0]}" + (f" [+{len(prep.problems) - 1} more]"
-                                                            if len(prep.problems) > 1 else ""))
+    problem = plan_error(name, prep.problems)
+    if problem is not None:
+        raise problem
     specs = prep.faults
     log_path = Path(path) if path else default_log_path(out, name)
     writer = None
@@ -225,7 +162,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
 
         est = EffectEstimator(prep.eps_params, fs=prep.fs, fc=True)
     viewer = None
-    rig_obj: Rig | None = None
+    rig_obj: EngineRig | None = None
     result: RunResult | None = None
     eng: Engine | None = None
     early: list[str] = []  # warnings known before the run ends
@@ -251,22 +188,30 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                     writer.add_metadata({"rt_priority": prio.priority if prio.applied else 0})
                 result = eng.run()
             result.warnings += early + prio.warnings + unfired_faults(specs, result.stats.get("rig_s", 0.0))
-            late = late_ticks(result.stats, 1.0 / prep.fs)
-            if late:
-                result.warnings.append(late)
-                result.late = late
+            result.late = late_ticks(result.stats, 1.0 / prep.fs)
     except EpsrigError as e:
-        result = RunResult(None, e.exit_code, str(e))
+        result = RunResult(None, RunStatus.ERROR, str(e))
         raise
     except Exception as e:
-        result = RunResult(None, 70, f"internal error: {type(e).__name__}: {e}")
+        result = RunResult(None, RunStatus.INTERNAL_ERROR, f"internal error: {type(e).__name__}: {e}")
         raise
     finally:
         _close(rig_obj, viewer, writer, result, timed=realtime or prep.rig_cfg.kind != "sim")
     result.path = log_path if write_log else None
     if viewer is not None:
         _live_outcome(viewer, result)
+    if strict_timing and result.late and result.status is RunStatus.COMPLETED:  # a fault or abort says more
+        result.status = RunStatus.LATE
     return result
+
+
+def plan_error(name: str, problems: list[str]) -> InputError | None:
+    """The one line that stops procedure `name` before it starts: its first problem against the rig
+    limits and how many more there are (None without problems)."""
+    if not problems:
+        return None
+    more = f" [+{len(problems) - 1} more]" if len(problems) > 1 else ""
+    return InputError(f"{name}: {problems[0]}{more}")
 
 
 def unfired_faults(specs: list[FaultSpec], t_end: float) -> list[str]:
@@ -290,7 +235,7 @@ def _live_outcome(viewer: Any, result: RunResult) -> None:
     result.stats["live_dropped"] = viewer.dropped
 
 
-def _close(rig_obj: Rig | None, viewer: Any, writer: Any, result: RunResult | None, timed: bool = False) -> None:
+def _close(rig_obj: EngineRig | None, viewer: Any, writer: Any, result: RunResult | None, timed: bool = False) -> None:
     """Rig (to its safe state), live view, then the log with the exit reason, whatever happened;
     a realtime run's log also gets its timing (`runtime.run_timing`)."""
     if rig_obj is not None:

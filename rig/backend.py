@@ -1,8 +1,8 @@
 """What is behind the rig's buses: the `Backend` protocol and the lab hardware backend.
 
 `rig.rig.Rig` runs the same drivers against either backend; which one is chosen once, by the
-session (`procedures.session.open_rig`): the lab hardware here (python-can interfaces, a serial
-port), or the simulated world (`rig.sim.backend.SimBackend`), which the rig never imports.
+backend table of `rig.backends.open_rig`: the lab hardware here (python-can interfaces, a serial
+port), or the simulated world (`rig.sim.backend.SimBackend`), which the drivers never import.
 """
 
 from __future__ import annotations

@@ -33,6 +33,7 @@ from __future__ import annotations
 import logging
 import math
 import struct
+from typing import NamedTuple
 
 import can
 from canopen.profiles.p402 import BaseNode402
@@ -67,6 +68,17 @@ from rig.ecu import RigFault
 __all__ = ["CSV", "CST", "PP", "PV", "Cia402Drive", "pdo_layout", "state_of"]
 
 log = logging.getLogger("rig.cia402")
+
+
+class SiFactors(NamedTuple):
+    """SI per drive increment in the rig frame: position (m or rad per increment, then the offset),
+    velocity (0x606C; 0x2100 counts ten of its increments), torque (per mille of rated force)."""
+
+    position: float
+    position_offset: float
+    velocity: float
+    velocity16: float
+    torque: float
 
 
 # the PDO layout this driver configures: (pdo number, [(index, subindex, struct code)], sync type)
@@ -181,47 +193,64 @@ class Cia402Drive:
     def handlers(self) -> dict[int, object]:
         return {self.tpdo_cob[n]: self._tpdo_handler(n) for n in self.tpdo_cob}
 
-    def _tpdo_handler(self, n: int):
-        """A decoder for TPDO n compiled from the configured mapping: one struct unpack, then plain
-        assignments (no canopen, no per-variable objects in the loop)."""
-        f = self._tfmt[n]
+    def si_factors(self) -> SiFactors:
+        """Drive units -> SI in the rig frame (the same products for every client of this drive)."""
         cfg = self.cfg
+        d = cfg.direction
+        return SiFactors(position=d * cfg.position_unit, position_offset=cfg.position_offset,
+                         velocity=d * cfg.velocity_unit, velocity16=10.0 * d * cfg.velocity_unit,
+                         torque=d * cfg.rated_torque * 1e-3)
+
+    def _tpdo_handler(self, n: int):
+        """The decoder of TPDO n for its configured mapping: one struct unpack, then each mapped
+        object's value where the driver keeps it (no canopen, no per-variable objects in the loop).
+        Objects the driver does not read go to ``tpdo_values`` only."""
+        f = self._tfmt[n]
+        size, unpack = f.size, f.unpack_from
         entries = [e[0] for e in self.tpdo_layout[n - 1][1]]
         has_v16 = any(e[0] == 0x2100 for e in self.tpdo_layout[0][1])
-        names = [f"v{i}" for i in range(len(entries))]
-        body = []
-        for idx, v in zip(entries, names, strict=True):
-            if idx == 0x6041:
-                body.append(f"    if {v} != self.statusword: set_sw({v})")
-                body.append(f"    tpdo_values[0x6041] = {v}")
-            elif idx == 0x6064:
-                body.append(f"    self.position = {v} * {cfg.direction * cfg.position_unit!r} + {cfg.position_offset!r}")
-            elif idx == 0x606C and not has_v16:
-                body.append(f"    self.velocity = {v} * {cfg.direction * cfg.velocity_unit!r}")
-            elif idx == 0x2100:
-                body.append(f"    self.velocity = {v} * {10.0 * cfg.direction * cfg.velocity_unit!r}")
-            elif idx == 0x6077:
-                body.append(f"    self.torque = {v} * {cfg.direction * cfg.rated_torque * 1e-3!r}")
-            elif idx == 0x6061:
-                body.append(f"    self.mode_display = {v}")
-                body.append(f"    tpdo_values[0x6061] = {v}")
-            elif idx == 0x60FD:
-                body.append(f"    if {v} != self.digital_inputs: set_inputs({v})")
-            else:
-                body.append(f"    tpdo_values[{idx}] = {v}")
-        src = (f"def on_tpdo(msg, t):\n    data = msg.data\n    if len(data) < {f.size}:\n"
-               f"        short(len(data))\n        return\n    stats['tpdo'] += 1\n"
-               f"    {', '.join(names)}, = unpack(data)\n" + "\n".join(body) + f"\n    t_tpdo[{n}] = t\n")
+        at = {idx: i for i, idx in enumerate(entries)}
+        k = self.si_factors()
+        i_sw, i_pos, i_torque, i_mode, i_inputs = (at.get(idx, -1) for idx in (0x6041, 0x6064, 0x6077, 0x6061,
+                                                                               0x60FD))
+        i_vel, k_vel = (at[0x2100], k.velocity16) if 0x2100 in at else (
+            (at.get(0x606C, -1), k.velocity) if not has_v16 else (-1, 0.0))
+        read = {i_sw, i_pos, i_torque, i_mode, i_inputs, i_vel}
+        others = tuple((i, idx) for i, idx in enumerate(entries) if i not in read)
+        has_sw, has_pos, has_vel, has_torque, has_mode, has_inputs = (
+            i >= 0 for i in (i_sw, i_pos, i_vel, i_torque, i_mode, i_inputs))
+        k_pos, x0, k_torque = k.position, k.position_offset, k.torque
+        stats, t_tpdo, tpdo_values = self.stats, self.t_tpdo, self.node.tpdo_values
+        set_sw, set_inputs = self._set_statusword, self._set_inputs
 
-        def short(length: int) -> None:
-            self.stats["tpdo_errors"] += 1
-            log.debug("%s: TPDO%d too short (%d bytes)", self.name, n, length)
-
-        ns = {"self": self, "unpack": f.unpack_from, "set_sw": self._set_statusword,
-              "set_inputs": self._set_inputs, "tpdo_values": self.node.tpdo_values, "stats": self.stats,
-              "t_tpdo": self.t_tpdo, "short": short}
-        exec(compile(src, f"<TPDO{n} {self.name}>", "exec"), ns)  # noqa: S102 - generated from the mapping
-        return ns["on_tpdo"]
+        def on_tpdo(msg, t: float) -> None:
+            data = msg.data
+            if len(data) < size:
+                stats["tpdo_errors"] += 1
+                log.debug("%s: TPDO%d too short (%d bytes)", self.name, n, len(data))
+                return
+            stats["tpdo"] += 1
+            v = unpack(data)
+            if has_sw:
+                sw = v[i_sw]
+                if sw != self.statusword:
+                    set_sw(sw)
+                tpdo_values[0x6041] = sw
+            if has_pos:
+                self.position = v[i_pos] * k_pos + x0
+            if has_vel:
+                self.velocity = v[i_vel] * k_vel
+            if has_torque:
+                self.torque = v[i_torque] * k_torque
+            if has_mode:
+                self.mode_display = tpdo_values[0x6061] = v[i_mode]
+            if has_inputs and v[i_inputs] != self.digital_inputs:
+                set_inputs(v[i_inputs])
+            if others:
+                for i, idx in others:
+                    tpdo_values[idx] = v[i]
+            t_tpdo[n] = t
+        return on_tpdo
 
     def _set_statusword(self, v: int) -> None:
         self.node.tpdo_values[0x6041] = v

@@ -13,8 +13,8 @@ Tables (all quantities SI; strings with units such as ``"10 ms"`` are accepted):
 * ``[watchdogs]``: max age of each input stream and of the drives' heartbeats (all required).
 * ``[emulation]``: behaviour of the simulated devices (ECU assist law, ramps) - sim only.
 
-The simulated rig's config adds ``[sim]``, the plant physics (:class:`rig.sim.backend.SimRigConfig`);
-``procedures.session.load_rig`` reads a file into the model its ``kind`` names.
+The simulated rig's config adds ``[sim]``, the plant physics (:class:`rig.sim.config.SimRigConfig`);
+``rig.backends.load_rig`` reads a file into the model its ``kind`` names.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The Rig: the only thing the procedure engine touches (one tick: read, send, advance).
 
-    from procedures.session import load_rig, open_rig    # the backend is chosen there
+    from rig.backends import load_rig, open_rig           # the backend is chosen there
     from rig.rig import Command
     rig = open_rig(load_rig("sim"), seed=0, faults=[("ecu_silent", 3.0)], realtime=False)
     rig.start()
@@ -14,8 +14,9 @@
 
 One tick (``advance``), the same code for the simulated and the real rig:
 
-1. the latest ``Command`` goes to the drivers: override frame (E2E), RPDOs, then one SYNC per
-   drives bus (the SYNC producer is the tick);
+1. the latest ``Command`` goes to the drivers (``rig.control.RigControl``, the same code as the
+   signal-level rig's): override frame (E2E), RPDOs, then one SYNC per drives bus (the SYNC
+   producer is the tick);
 2. the backend's ``step`` (``rig.backend``): on the simulated rig the world steps (emulators read
    those frames, plant physics, emulators send sensor frames / TPDOs / DATA frames);
 3. the clock ticks: virtual (lockstep, no sleeping) or monotonic (sleeps to the next deadline);
@@ -43,14 +44,14 @@ import math
 import select
 import threading
 import time
+from collections.abc import Callable
 
 import can
 import canopen
 
 from epsrig.errors import EpsrigError
-from rig.backend import Backend
-from rig.cia402 import CST, PP, PV, Cia402Drive
-from rig.clock import MonotonicClock
+from rig.backend import Backend, HardwareBackend
+from rig.cia402 import Cia402Drive
 from rig.command import (  # noqa: F401 - the rig's data types, re-exported
     LM_FORCE,
     LM_OFF,
@@ -64,6 +65,7 @@ from rig.command import (  # noqa: F401 - the rig's data types, re-exported
     Reading,
 )
 from rig.config import RigConfig, config_file
+from rig.control import RigControl
 from rig.ecu import EcuClient, RigFault
 from rig.loadcell import LoadcellClient
 from rig.transport import CAN_ERRORS, TransportFaults, can_bus_label, error_text
@@ -93,13 +95,11 @@ class Rig:
         self.backend = backend
         self.faults: list[RigFault] = []
         self.transport = TransportFaults(self.faults, clock)  # an interface failing mid-run: reported once
-        self._n_read_faults = 0
         self._raw_can: list | None = [] if cfg.log_raw else None
-        self._raw_serial: list | None = [] if cfg.log_raw else None
         self._closed = False
         self._err_reported: set[str] = set()  # bus problems reported once each
+        self.stats = {"unknown_frames": 0, "error_frames": 0, "handler_errors": 0, "send_ignored": 0}
         self.buses = backend.buses
-        port = backend.loadcell_port
         self.ecu = EcuClient(self.buses[cfg.ecu.bus], cfg.ecu, config_file(cfg.ecu.dbc, "ecu.dbc"),
                              self.clock, tx=self._sender(cfg.ecu.bus), faults=self.faults)
         self.ecu.T_limit = cfg.limits.T_override_max
@@ -114,22 +114,12 @@ class Rig:
                                  cfg.steering_robot,
                                  config_file(cfg.steering_robot.eds, "steering_robot.eds"),
                                  self.clock, self.faults, tx=self._sender(cfg.steering_robot.bus))
-        self.loadcell = LoadcellClient(cfg.loadcell, port, self.clock, self.faults)
+        self.loadcell = LoadcellClient(cfg.loadcell, backend.loadcell_port, self.clock, self.faults)
         if cfg.log_raw:
             self.loadcell.raw = []
+        self.control = RigControl(cfg, clock, self.ecu, self.lm, self.robot, self.loadcell, self.faults,
+                                  self.stats)
         self._build_dispatch()
-        self._init_run_state()
-
-    def _init_run_state(self) -> None:
-        """The command, safe-state latch and counters of a rig not yet started."""
-        self.cmd = Command()
-        self.t0 = 0.0
-        self.started = False
-        self._safe = False
-        self._safe_t0 = NAN
-        self._safe_F0 = 0.0
-        self._F_sent = 0.0
-        self.stats = {"unknown_frames": 0, "error_frames": 0, "handler_errors": 0, "send_ignored": 0}
         self._lock = threading.RLock()
         self._bg: threading.Thread | None = None
         self._bg_stop = False
@@ -150,7 +140,7 @@ class Rig:
                 failed(bus_name, label, "send", e)
                 raise can.CanOperationError(error_text(e)) from e
             if raw is not None:
-                raw.append((bus_name, clock.now() - self.t0, msg.arbitration_id, msg.is_extended_id,
+                raw.append((bus_name, clock.now() - self.control.t0, msg.arbitration_id, msg.is_extended_id,
                             msg.data, False))
         return tx
 
@@ -177,7 +167,7 @@ class Rig:
     def _pump(self) -> None:
         t = self.clock.now()
         raw = self._raw_can
-        t_rel = t - self.t0
+        t_rel = t - self.control.t0
         for name, bus, table, net, ecu, label in self._pumps:
             recv = bus.recv
             while True:
@@ -246,16 +236,16 @@ class Rig:
         finally:
             self._in_service = False
 
-    def _wait_until(self, pred, timeout: float, what: str) -> None:
+    def _service_and_poll(self) -> None:
+        self._service_now()
+        self._poll_serial(self.clock.now())
+
+    def wait_until(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
+        """Until pred() holds, or EpsrigError(what) after `timeout` s: whole ticks of rig time in
+        lockstep, the start-up pump thread's ticks on hardware."""
         if self._bg is None:  # lockstep: deterministic, ticks of rig time
-            n = max(1, int(math.ceil(timeout / self.dt)))
-            for _ in range(n + 1):
-                self._service_now()
-                self._poll_serial(self.clock.now())
-                if pred():
-                    return
-                self._cycle()
-            raise EpsrigError(f"{what} (within {timeout:.3g} s)")
+            self.control.wait_ticks(pred, timeout, what, self._service_and_poll, self._cycle)
+            return
         end = time.monotonic() + timeout
         while True:
             with self._lock:
@@ -276,7 +266,7 @@ class Rig:
 
     def start(self) -> None:
         """NMT, drives to OPERATION ENABLED, load-cell stream on (tared), ECU alive."""
-        if self.started:
+        if self.control.started:
             return
         self._in_service = False
         lockstep = self.backend.lockstep
@@ -288,13 +278,9 @@ class Rig:
             self._bg.start()
         try:
             self.loadcell.open()
-            self.lm.configure(self._wait_until)
-            self.robot.configure(self._wait_until)
-            self.loadcell.start(self._wait_until)
-            self._wait_until(lambda: self.ecu.t_sensors > -math.inf, 0.1 + self.cfg.ecu.status_timeout,
-                             "ECU: no sensor frames")
-            self._wait_until(lambda: self.lm.t_update > -math.inf and self.robot.t_update > -math.inf,
-                             0.1, "drives: no TPDOs after NMT start")
+            self.control.configure_devices(self.wait_until, "frames")
+            self.wait_until(lambda: self.lm.t_update > -math.inf and self.robot.t_update > -math.inf,
+                            0.1, "drives: no TPDOs after NMT start")
         finally:
             if lockstep:
                 self.backend.set_send_hook(None)
@@ -302,64 +288,23 @@ class Rig:
                 self._bg_stop = True
                 self._bg.join(2.0)
                 self._bg = None
-        self.t0 = self.clock.now()
-        self.backend.run_started(self.t0)
         if self._raw_can is not None:
             self._raw_can.clear()  # start-up traffic is not part of the run log
         if self.loadcell.raw is not None:
             self.loadcell.raw.clear()
-        if isinstance(self.clock, MonotonicClock):
-            self.clock.lateness.clear()
-        self.started = True
+        self.backend.run_started(self.control.begin_run())
 
     # ---- the tick -------------------------------------------------------------------------------
     def send(self, cmd: Command) -> None:
-        """The command for the next tick (ignored, and counted, while latched in the safe state)."""
-        if self._safe:
-            self.stats["send_ignored"] += 1
-            return
-        self.cmd = cmd
-
-    def _apply(self, t: float) -> None:
-        cmd = self.cmd
-        if self._safe:
-            ramp = self.cfg.limits.safe_ramp_time
-            k = max(0.0, 1.0 - (t - self._safe_t0 + self.dt) / ramp)
-            F = self._safe_F0 * k
-            self.ecu.set_override(False, 0.0)
-            self.lm.command(F != 0.0, CST, F)
-            self.robot.quick_stop(True)
-            self._F_sent = F
-            return
-        self.ecu.set_override(cmd.override_enable, cmd.T_override)
-        m = cmd.lm_mode
-        if m == LM_FORCE:
-            self.lm.command(True, CST, cmd.F_lm)
-            self._F_sent = cmd.F_lm
-        elif m == LM_POSITION:
-            self.lm.command(True, PP, 0.0, position=cmd.x_lm)
-            self._F_sent = NAN
-        else:
-            self.lm.command(False, CST, 0.0)
-            self._F_sent = 0.0
-        r = cmd.robot_mode
-        if r == ROBOT_VELOCITY:
-            self.robot.command(True, PV, cmd.omega_sw)
-        elif r == ROBOT_POSITION:
-            self.robot.command(True, PP, 0.0, position=cmd.delta_sw)
-        else:
-            self.robot.command(False, PV, 0.0)
+        """The command for the next tick (`RigControl.send`)."""
+        self.control.send(cmd)
 
     def _cycle(self) -> None:
         t = self.clock.now()
         # the serial link: what the amplifier sent during the previous tick (one tick of transport
         # latency, like a USB-serial adapter; the pty's kernel work has had a tick to finish)
         self._poll_serial(t)
-        if self.started:  # during start-up the drives hold OPERATION ENABLED with zero set-points
-            self._apply(t)
-        self.ecu.transmit(t)
-        self.lm.transmit(t)
-        self.robot.transmit(t)
+        self.control.outputs(t)
         for name, net in self.networks.items():
             try:
                 net.send_message(net.sync.cob_id, b"")  # SYNC producer: one per tick
@@ -378,15 +323,11 @@ class Rig:
         if raw is not None and len(raw) > 200000:  # nobody drains: keep memory bounded
             self.stats["raw_dropped"] = self.stats.get("raw_dropped", 0) + len(raw)
             raw.clear()
-        hb = self.cfg.watchdogs.heartbeat
-        self.lm.check_heartbeat(t1, hb)
-        self.robot.check_heartbeat(t1, hb)
+        self.control.supervise(t1)
 
     def advance(self) -> None:
         """One engine tick (see module docstring)."""
-        if not self.started:
-            raise EpsrigError("rig: advance() before start()")
-        self._cycle()
+        self.control.advance(self._cycle)
 
     def idle_tick(self) -> None:
         """One tick in which the rig sends nothing (a check listens to the buses itself): the
@@ -396,65 +337,12 @@ class Rig:
         self._poll_serial(self.clock.now())
 
     def read(self) -> Reading:
-        now = self.clock.now()
-        ecu, lm, robot, lc = self.ecu, self.lm, self.robot, self.loadcell
-        new = self.faults[self._n_read_faults:]
-        self._n_read_faults = len(self.faults)
-        return Reading(
-            now - self.t0, ecu.T_sen, ecu.T_em, ecu.omega_rot, ecu.phi_rot, ecu.temp, lc.F_r,
-            lm.position, robot.position, robot.velocity,
-            {"ecu": now - ecu.t_sensors, "loadcell": now - lc.t_update, "linear_motor": now - lm.t_update,
-             "steering_robot": now - robot.t_update, "ecu_status": now - ecu.t_status},
-            ecu.override_state == 1, ecu.fault_bits, {"linear_motor": lm.state, "steering_robot": robot.state},
-            lm.interlock or robot.interlock, new,
-            {"linear_motor": now - lm.t_heartbeat, "steering_robot": now - robot.t_heartbeat},
-            ecu.override_state, lm.torque, self._safe and self.is_safe())
-
-    # ---- safe state -----------------------------------------------------------------------------
-    def is_safe(self) -> bool:
-        """Every device confirmed the safe state, or cannot be reached and protects itself
-        (ECU: its override timeout; drives: their SYNC watchdog) - see docs."""
-        now = self.clock.now()
-        cfg = self.cfg
-        # ECU: its status frame confirms the release, or - no valid status since the release was
-        # sent - the ECU's own override timeout has passed (it either got our enable=0 frames, or
-        # it got nothing and left override by itself)
-        st = self.ecu.t_status
-        ecu_ok = (st >= self._safe_t0 and self.ecu.override_state != 1) or (
-            st < self._safe_t0 and now - self._safe_t0 >= cfg.ecu.override_timeout - 1e-9)
-        lm = self.lm
-        lm_stale = now - lm.t_update > lm.cfg.sync_watchdog + 0.002
-        lm_ok = lm_stale or (self._F_sent == 0.0 and (abs(lm.torque) < 0.01 * lm.cfg.rated_torque
-                                                        or (lm.state != "OPERATION ENABLED"
-                                                            and not math.isfinite(lm.torque))))
-        r = self.robot
-        r_stale = now - r.t_update > r.cfg.sync_watchdog + 0.002
-        # robot: quick stop acknowledged (set-point ramped to zero, holding standstill); the wheel
-        # itself settles with the robot's velocity loop (its speed stays in the log)
-        r_ok = r_stale or r.state != "OPERATION ENABLED"
-        return ecu_ok and lm_ok and r_ok
+        """Latest decoded values, ages and new faults (`RigControl.read`)."""
+        return self.control.read()
 
     def safe_state(self, timeout: float = 0.05) -> float:
-        """Override released, LM force ramped to zero (``limits.safe_ramp_time``), robot stopped
-        (quick stop on its quick-stop deceleration).  Latches (later ``send`` is ignored), advances
-        ticks until every device confirmed it (or `timeout`), returns the rig time reached.
-        ``timeout=0`` only latches: the caller keeps ticking (and logging) until ``Reading.safe``."""
-        if not self._safe:
-            self._safe = True
-            self._safe_t0 = self.clock.now()
-            F = self._F_sent if math.isfinite(self._F_sent) else (self.lm.torque if math.isfinite(
-                self.lm.torque) else 0.0)
-            self._safe_F0 = F
-        if not self.started or timeout <= 0:  # latch only: the caller ticks and watches Reading.safe
-            return self.clock.now() - self.t0
-        n = int(math.ceil(timeout / self.dt - 1e-9))
-        for _ in range(n):
-            self._cycle()
-            if self.is_safe():
-                break
-        else:
-            log.warning("rig: safe state not confirmed within %.0f ms", timeout * 1e3)
-        return self.clock.now() - self.t0
+        """The safe-state sequence, ticking until confirmed (`RigControl.safe_state`)."""
+        return self.control.safe_state(self._cycle, timeout)
 
     # ---- raw frames, close ----------------------------------------------------------------------
     def drain_raw(self) -> tuple[list, list]:
@@ -467,24 +355,18 @@ class Rig:
         chunks: list = []
         raw = self.loadcell.raw
         if raw:
-            t0 = self.t0
+            t0 = self.control.t0
             chunks = [("loadcell" if rx else "loadcell_tx", t - t0, d) for t, d, rx in raw]
             raw.clear()
         return frames, chunks
 
     def close(self) -> None:
+        """The safe state (when the run has not reached it), then the load-cell port, the buses and
+        the backend."""
         if self._closed:
             return
         self._closed = True
-        try:
-            if self.started and not self._safe:
-                self.safe_state()
-        except Exception as e:  # noqa: BLE001 - closing must not mask the run's result
-            log.warning("rig: safe state at close failed: %s", e)
-        self._release()
-
-    def _release(self) -> None:
-        """Close the load-cell port, the buses and the backend."""
+        self.control.settle(self._cycle)
         self.loadcell.close()
         for b in self.buses.values():
             try:
@@ -498,3 +380,10 @@ class Rig:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def open_lab_rig(cfg: RigConfig, clock, *, seed: int, faults: list, sim_bus: str, loadcell_link: str) -> Rig:
+    """The lab rig (`rig.backends.BACKENDS` entry "lab"): the drivers on the interfaces of [buses]
+    and the amplifier's serial device. The simulated world's options do not apply (`open_rig`
+    refuses faults on it)."""
+    return Rig(cfg, HardwareBackend(cfg), clock)

@@ -52,7 +52,7 @@ def instrument(eng) -> None:
             d = getattr(rig, dev)
             for a in ("transmit", "receive"):
                 _wrap(d, a, f"rig.advance > {dev}.{a}")
-        _wrap(rig, "_apply", "rig.advance > _apply")
+        _wrap(rig.control, "apply", "rig.advance > control.apply")
         _wrap(rig.loadcell, "poll", "rig.advance > loadcell.poll")
         _instrument_world(world)
     backend = getattr(rig, "backend", None)
@@ -60,7 +60,7 @@ def instrument(eng) -> None:
         _wrap(backend, "step", "rig.advance > backend.step")
         _wrap(rig, "_pump", "rig.advance > _pump")
         _wrap(rig, "_poll_serial", "rig.advance > _poll_serial")
-        _wrap(rig, "_apply", "rig.advance > _apply")
+        _wrap(rig.control, "apply", "rig.advance > control.apply")
     if eng.est is not None:
         _wrap(eng.est, "step_tick", "estimator.step_tick")
         _wrap(eng.est.est, "step", "estimator.step_tick > Estimator.step")

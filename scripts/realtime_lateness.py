@@ -88,7 +88,7 @@ def instrument(eng) -> None:
     _wrap(rig.clock, "tick", "advance > clock.tick (sleep)")
     _wrap(rig, "_pump", "advance > _pump")
     _wrap(rig, "_poll_serial", "advance > _poll_serial")
-    _wrap(rig, "_apply", "advance > _apply")
+    _wrap(getattr(rig, "control", None), "apply", "advance > control.apply")
     _wrap(getattr(rig, "backend", None), "step", "advance > world.step")
     if getattr(rig, "backend", None) is None:
         _wrap(rig.world, "step", "advance > world.step")
@@ -164,7 +164,7 @@ def report(rig: str, res, cap: dict, top: int) -> None:
     lat = lat - lat.min()
     cost = cap["times"].cost[:n] * 1e3
     s = res.stats
-    print(f"\n== {rig}: exit {res.code} ({res.reason}), {n} ticks, lateness p50 {s['lateness_ms_p50']:.2f} "
+    print(f"\n== {rig}: {res.status.value} ({res.reason}), {n} ticks, lateness p50 {s['lateness_ms_p50']:.2f} "
           f"p99 {s['lateness_ms_p99']:.2f} max {s['lateness_ms_max']:.2f} ms, {s['overruns']} overruns, "
           f"cost mean {s['tick_cost_us_mean']:.0f} us p99 {s['tick_cost_us_p99']:.0f} us")
     for w in res.warnings:

@@ -9,7 +9,7 @@
 
     def test_fault(sim_run):
         res = sim_run("step", faults=[("estop", 1.0)])         # procedures.engine.RunResult
-        res.path, res.code, res.reason, res.t_fault, res.t_safe
+        res.path, res.status, res.reason, res.t_fault, res.t_safe
 
 Keyword arguments are procedure parameters (`--set` keys, values as Python numbers/lists/strings);
 `sets=[...]` passes raw `--set` strings (e.g. "rig.limits.x_r_soft=0.05"), `faults=[(kind, t)]`
@@ -80,8 +80,8 @@ class _SimLogs:
                                             faults=[tuple(f) for f in faults], params_path=params, rig=rig)
         return self.cache[key]
 
-    def log(self, procedure: str, *, sets=(), faults=(), params=None, rig: str = "sim", **kw) -> tuple[Path, int, str]:
-        """(path, exit code, reason) of a run, built by whichever worker asks first."""
+    def log(self, procedure: str, *, sets=(), faults=(), params=None, rig: str = "sim", **kw) -> tuple[Path, bool, str]:
+        """(path, completed, reason) of a run, built by whichever worker asks first."""
         from procedures.session import run_procedure
 
         set_list, key = self._key(procedure, sets, faults, params, rig, kw)
@@ -92,9 +92,9 @@ class _SimLogs:
             if not done.exists():
                 res = run_procedure(procedure, sets=set_list, path=path, live=False, progress=False,
                                     faults=[tuple(f) for f in faults], params_path=params, rig=rig)
-                done.write_text(json.dumps({"code": res.code, "reason": res.reason}))
+                done.write_text(json.dumps({"completed": res.completed, "reason": res.reason}))
         doc = json.loads(done.read_text())
-        return path, doc["code"], doc["reason"]
+        return path, doc["completed"], doc["reason"]
 
 
 @pytest.fixture(scope="session")
@@ -116,8 +116,8 @@ def sim_log(_sim_logs):
     """Factory: `sim_log(procedure, rig="sim", **params)` → path of a completed simulated run's MCAP log
     (fails the test when the run did not complete)."""
     def make(procedure: str, **kw) -> Path:
-        path, code, reason = _sim_logs.log(procedure, **kw)
-        if code != 0 and not kw.get("faults"):
+        path, completed, reason = _sim_logs.log(procedure, **kw)
+        if not completed and not kw.get("faults"):
             pytest.fail(f"simulated {procedure} run did not complete: {reason}")
         return path
     return make

@@ -2,8 +2,8 @@
 
 Plant: 0.3 mm lash in the rack/tie-rod joint (tie rods m_t = i_ti^2 J_wh = 5.76 kg between the joint
 and the load cell). The lash test of the centre-reversal names `backlash`; the refit gives the
-term's tie-rod mass from the rack-force estimate of the standard sweep
-(`identification.backlash_fit`), and the estimator with it is validated on a sweep of another seed.
+term's tie-rod mass from the rack-force estimate of the standard sweep (the effect's refit step,
+`estimator.effects.backlash`), and the estimator with it is validated on a sweep of another seed.
 Measured (seeds below): 20.45 N without the term, 15.66 N with it (m_t 6.9 kg), 14.69 N on the same
 fresh sweep of the plant without lash, the floor the term can reach. The old gated term fitted on
 the sweep's blocks raised it to 23.4 N.
@@ -14,13 +14,14 @@ from __future__ import annotations
 import math
 
 from epsrig.config import config_path
+from estimator.effects.backlash import BACKLASH, with_tie_rod_mass
 from estimator.params import load_params
 from identification import experiment_design as X
-from identification.backlash_fit import fit_tie_rod_mass, with_tie_rod_mass
 from identification.compare import compare_one
 from identification.diagnose import diagnose
 from identification.effect_data import prepare_log
 from identification.effect_fit import fit_effects
+from identification.segments import DYNAMIC_PROCEDURES
 
 LASH = ["rig.sim.effects.backlash.enabled=true"]
 PRE = {"preloads": [0.0, 1500.0, 3000.0], "omega_rot": [2.0, 5.0, 20.0], "reps": 1, "t_settle": 0.2,
@@ -36,15 +37,17 @@ def test_backlash_refit_lowers_the_fresh_sweep_rack_force_error(sim_log):
              sim_log("centre-reversal", rig="sim-direct", n_cycles=2, t_hold=0.8, seed=12, sets=LASH)]
     logs = [prepare_log(p, P) for p in paths]
     doc = diagnose(logs, P)
-    doc.update(X.advise(doc, logs, P))
-    assert "backlash" in X.named(doc), doc["lash_test"]
+    adv = X.advise(doc, logs, P)
+    assert "backlash" in X.named(doc, adv), adv["lash_test"]
     newp, _ = fit_effects(logs, P, ["backlash"])
-    tm = fit_tie_rod_mass(logs, newp)
-    assert tm is not None and tm["logs"] == [str(paths[1])]
+    step = BACKLASH.refit_step(newp, [lg for lg in logs if lg.procedure in DYNAMIC_PROCEDURES])
+    tm = step.doc["backlash_mass"]
+    assert tm["logs"] == [str(paths[1])] and step.params.fit["backlash_mass"] == tm
     # the mass the estimate asks for is the tie rods' (within 50 %: the estimator's own filters and
     # the ECU delay between phi_rot and x_r shift the crossing by a sample or two)
     assert 0.5 * M_T < tm["m_t"] < 1.5 * M_T, tm
-    after = with_tie_rod_mass(newp, tm["m_t"])
+    after = step.params
+    assert [e.params for e in after.effects if e.name == "backlash"] == [{"m_t": tm["m_t"]}]
     fresh = prepare_log(sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=15, sets=LASH), P)
     floor = prepare_log(sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=15), P)
     e_before = compare_one(fresh, P)["rack_force"]["rmse"]

@@ -105,14 +105,14 @@ def test_joint_fit_recovers_load_quadratic_and_diagnose_names_it():
     assert fr.effect_params["load_quadratic"]["kq_pos"] == pytest.approx(kq, rel=0.1)
     assert newp.effects[0].name == "load_quadratic" and newp.estimator.friction_source == "linear"
     doc = diagnose([lg], P)
-    assert doc["verdict"] == "load_quadratic"
-    assert doc["signals"][0]["name"] in ("F_r", "abs_F")
+    assert doc.verdict == "load_quadratic"
+    assert doc.signals[0]["name"] in ("F_r", "abs_F")
 
 
 def test_no_effect_in_synthetic_data_gives_none():
     for seed in (3, 4):
         lg = prepare(synth(seed=seed), P, "synth", "preload-id", ecu_delay=0.0)
-        assert diagnose([lg], P)["verdict"] == "none"
+        assert diagnose([lg], P).verdict == "none"
 
 
 USER_EFFECT = textwrap.dedent('''
@@ -146,7 +146,7 @@ def test_user_defined_effect_goes_through_fit_diagnose_and_estimator_terms(tmp_p
     sig = synth(seed=5, extra=extra)
     lg = prepare(sig, P, "synth", "preload-id", ecu_delay=0.0)
     doc = diagnose([lg], P, effect_files=[str(f)])
-    assert doc["verdict"] == "seal_windup"
+    assert doc.verdict == "seal_windup"
     newp, fr = fit_effects([lg], P, ["seal_windup"], [str(f)])
     assert fr.effect_params["seal_windup"]["c_seal"] == pytest.approx(0.03, rel=0.15)
     assert newp.effects[0].file == str(f.resolve())

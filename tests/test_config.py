@@ -7,6 +7,7 @@ import math
 
 import pytest
 
+from epsrig.cli import exit_code
 from epsrig.config import (
     Q,
     Section,
@@ -42,7 +43,7 @@ def _error(fn) -> str:
     with pytest.raises(EpsrigError) as ei:
         fn()
     msg = str(ei.value)
-    assert "\n" not in msg and ei.value.exit_code == 2
+    assert "\n" not in msg and exit_code(ei.value) == 2
     return msg
 
 

@@ -52,17 +52,17 @@ def _held_out(root, key: str, case: Case, proc: str, params):
 
 
 def _why(doc) -> list:
-    return [(r["name"], round(r["error_reduction"], 3), r["why_not"]) for r in doc["effects"]]
+    return [(r["name"], round(r["error_reduction"], 3), r["why_not"]) for r in doc.effects]
 
 
 @pytest.mark.parametrize("key,seed", [("matched:none", 0), ("matched:none", 1), ("variant:all", 0)])
 def test_no_hidden_effect_gives_none(key, seed, study_root, params):
     doc = diagnose(_logs(study_root, key, CASES[key], seed, params), params)
-    assert doc["verdict"] == "none" and doc["effects_named"] == [], _why(doc)
+    assert doc.verdict == "none" and doc.effects_named == [], _why(doc)
     # every candidate says why it was not named
-    assert all(r["why_not"] and not r["named"] for r in doc["effects"])
-    assert doc["test"]["gap_s"] > 0 and doc["test"]["margin"] == 0.5e-3
-    z = doc["baseline"]["zero_check"]
+    assert all(r["why_not"] and not r["named"] for r in doc.effects)
+    assert doc.test["gap_s"] > 0 and doc.test["margin"] == 0.5e-3
+    z = doc.baseline["zero_check"]
     assert z is not None and z["blocks"] >= 50 and abs(z["T_sen_mean"]) < 0.01, z
 
 
@@ -76,8 +76,8 @@ def test_hidden_effect_is_named_and_helps_held_out(name, study_root, params):
     key = f"matched:{name}"
     logs = _logs(study_root, key, CASES[key], 0, params)
     doc = diagnose(logs, params)
-    assert doc["verdict"] == name, _why(doc)
-    row = {r["name"]: r for r in doc["effects"]}[name]
+    assert doc.verdict == name, _why(doc)
+    row = {r["name"]: r for r in doc.effects}[name]
     assert row["named"] and row["why_not"] == [] and row["flexibility"]["beats_basis"]
     before, _ = fit_effects(logs, params, [])
     after, _ = fit_effects(logs, params, [name])
@@ -92,8 +92,8 @@ def test_direction_dependent_friction_points_at_the_rack_force(study_root, param
     key = "variant:quadrant_friction"
     logs = _logs(study_root, key, CASES[key], 0, params)
     doc = diagnose(logs, params)
-    assert doc["verdict"] == "none", _why(doc)
-    pt = doc["pointer"]
+    assert doc.verdict == "none", _why(doc)
+    pt = doc.pointer
     assert pt["structure"]
     top = pt["ranking"][0]
     assert top["signal"] in ("F_r", "sign(F_r)"), pt["ranking"][:4]
@@ -119,9 +119,9 @@ def test_direction_dependent_friction_points_at_the_rack_force(study_root, param
 def test_two_effects_are_named_in_order(study_root, params):
     case = effect_case(("inertia_error", "rotor_angle_ripple"), mismatch=False)
     doc = diagnose(_logs(study_root, "matched:inertia+ripple", case, 0, params), params)
-    assert set(doc["effects_named"]) == {"inertia_error", "rotor_angle_ripple"}, _why(doc)
-    assert doc["verdict"] == doc["effects_named"][0]
-    assert doc["selection"][0]["named"] == doc["verdict"]
+    assert set(doc.effects_named) == {"inertia_error", "rotor_angle_ripple"}, _why(doc)
+    assert doc.verdict == doc.effects_named[0]
+    assert doc.selection[0]["named"] == doc.verdict
 
 
 #: the library's ripple at its true order, under another name: it explains what rotor_angle_ripple does
@@ -147,15 +147,15 @@ def test_a_candidate_that_passed_but_was_not_named_says_why(study_root, params, 
     f.write_text(RIPPLE_TWIN)
     cands = ["rotor_angle_ripple", "ripple_twin", "backlash"]
     doc = diagnose(logs, params, effect_files=[str(f)], candidates=cands)
-    rows = {r["name"]: r for r in doc["effects"]}
-    named = doc["effects_named"]
+    rows = {r["name"]: r for r in doc.effects}
+    named = doc.effects_named
     assert len(named) == 1 and named[0] in ("rotor_angle_ripple", "ripple_twin"), _why(doc)
     other = rows[({"rotor_angle_ripple", "ripple_twin"} - set(named)).pop()]
     assert other["significant"] and not other["named"]
     assert other["why_not"][0].startswith(f"not significant once {named[0]} joined the baseline: "), other["why_not"]
     one = diagnose(logs, params, effect_files=[str(f)], candidates=cands, max_effects=1)
-    other = {r["name"]: r for r in one["effects"]}[({"rotor_angle_ripple", "ripple_twin"} - set(one["effects_named"])).pop()]
-    assert other["why_not"] == [f"not tested after {one['effects_named'][0]}: at most 1 effects are named"]
+    other = {r["name"]: r for r in one.effects}[({"rotor_angle_ripple", "ripple_twin"} - set(one.effects_named)).pop()]
+    assert other["why_not"] == [f"not tested after {one.effects_named[0]}: at most 1 effects are named"]
 
 
 def test_two_effects_that_hide_each_other_are_named_by_the_pair_stage(study_root, params):
@@ -165,18 +165,18 @@ def test_two_effects_that_hide_each_other_are_named_by_the_pair_stage(study_root
     logs = _logs(study_root, "matched:delay+drift", case, 0, params)
     cands = ["signal_delay", "friction_drift", "load_quadratic"]
     doc = diagnose(logs, params, candidates=cands)
-    ps = doc["pair_stage"]
+    ps = doc.pair_stage
     assert ps is not None and ps["pairs_of_all"] == 3, _why(doc)
     # no single passes on its own: that is what the pair stage is for
-    assert all(r["p_value"] >= doc["test"]["alpha"] / doc["test"]["bonferroni_m"] for r in doc["effects"])
-    assert set(doc["effects_named"]) == {"signal_delay", "friction_drift"}, ps["tried"]
-    pair = next(t for t in ps["tried"] if set(t["pair"]) == set(doc["effects_named"]))
+    assert all(r["p_value"] >= doc.test["alpha"] / doc.test["bonferroni_m"] for r in doc.effects)
+    assert set(doc.effects_named) == {"signal_delay", "friction_drift"}, ps["tried"]
+    pair = next(t for t in ps["tried"] if set(t["pair"]) == set(doc.effects_named))
     assert pair["p_value"] < ps["level"] and all(not g["why_not"] for g in pair["given_other"].values())
-    rows = {r["name"]: r for r in doc["effects"]}
+    rows = {r["name"]: r for r in doc.effects}
     assert rows["signal_delay"]["named_with"] == "friction_drift" and rows["load_quadratic"]["why_not"]
     # the late signal is omega_rot, which the estimator's observer speed hardly leans on: the user is
     # told that the refit cannot buy much rack-force accuracy there
-    assert any(c.startswith("signal_delay: omega_rot is late") for c in doc["cautions"]), doc["cautions"]
+    assert any(c.startswith("signal_delay: omega_rot is late") for c in doc.cautions), doc.cautions
 
 
 def test_refit_keeps_the_load_direction_the_diagnosis_scored(study_root, params):
@@ -208,6 +208,6 @@ def test_unfitted_bristle_stiffness_is_a_caution(study_root, params):
     key = "matched:none"
     logs = _logs(study_root, key, CASES[key], 0, params)
     doc = diagnose(logs, params, candidates=["torque_offset"])
-    assert len(doc["cautions"]) == 1 and "fit lugre" in doc["cautions"][0]
+    assert len(doc.cautions) == 1 and "fit lugre" in doc.cautions[0]
     fitted = params.model_copy(update={"fit": {"lugre": {"sigma0": params.lugre.sigma0}}})
-    assert diagnose(logs, fitted, candidates=["torque_offset"])["cautions"] == []
+    assert diagnose(logs, fitted, candidates=["torque_offset"]).cautions == []

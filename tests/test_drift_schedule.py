@@ -13,10 +13,10 @@ from __future__ import annotations
 import json
 
 from benchmarks.study_worlds import EFFECT_SETS
+from epsrig.app import diagnose_data
 from epsrig.config import config_path
 from estimator.params import load_params
 from identification import experiment_design as X
-from identification.diagnose import diagnose
 from identification.effect_data import prepare_log
 
 DRIFT = list(EFFECT_SETS["friction_drift"][0])
@@ -35,14 +35,11 @@ def _value(v: str):
 
 
 def _decide(paths, P):
-    logs = [prepare_log(p, P) for p in paths]
-    doc = diagnose(logs, P)
-    doc.update(X.advise(doc, logs, P, quick=True))
-    return doc
+    return diagnose_data([prepare_log(p, P) for p in paths], P, quick=True)
 
 
-def _alpha(doc):
-    return next(r["params"]["alpha"] for r in doc["effects"] if r["name"] == "friction_drift")
+def _alpha(res):
+    return res.diagnosis.row("friction_drift")["params"]["alpha"]
 
 
 def test_drift_on_a_time_ordered_schedule_is_separated_or_sent_to_a_random_schedule(sim_log):
@@ -50,21 +47,21 @@ def test_drift_on_a_time_ordered_schedule_is_separated_or_sent_to_a_random_sched
     pair = [sim_log("preload-id", rig="sim-direct", **PRE, seed=3, sets=DRIFT),
             sim_log("sine-sweep", rig="sim-direct", **SWEEP, seed=4, sets=DRIFT)]
     doc = _decide(pair, P)
-    sep = [s for s in doc["next_experiments"] if "friction_drift" in s["separates"]]
-    grouped = any("friction_drift" in g["effects"] for g in doc["ambiguous"])
-    if "friction_drift" in X.named(doc):
+    sep = [s for s in doc.advice["next_experiments"] if "friction_drift" in s["separates"]]
+    grouped = any("friction_drift" in g["effects"] for g in doc.advice["ambiguous"])
+    if "friction_drift" in doc.named:
         # separated: the fitted alpha is the simulator's within 25 % (the mismatch world's figures
         # are 13 % high, the eq. (3) gains absorb part of the level change)
         assert abs(_alpha(doc) - ALPHA) < 0.25 * abs(ALPHA), _alpha(doc)
-        assert not grouped, doc["ambiguous"]
+        assert not grouped, doc.advice["ambiguous"]
     else:
-        assert grouped and sep, (doc["ambiguous"], doc["next_experiments"])
+        assert grouped and sep, doc.advice
         assert sep[0]["procedure"] == "preload-id" and sep[0]["params"]["order"] == "random"
     # the separating experiment on its own: the random order names the drift with its alpha
     proc, _, quick = X.EXPERIMENTS["friction_drift"]
     kw = {k: _value(v) for k, v in quick.items()}
     rnd = _decide([sim_log(proc, rig="sim-direct", **kw, seed=5, sets=DRIFT)], P)
-    assert "friction_drift" in X.named(rnd), [(r["name"], r["why_not"]) for r in rnd["effects"][:2]]
+    assert "friction_drift" in rnd.named, [(r["name"], r["why_not"]) for r in rnd.diagnosis.effects[:2]]
     assert abs(_alpha(rnd) - ALPHA) < 0.25 * abs(ALPHA), _alpha(rnd)
 
 

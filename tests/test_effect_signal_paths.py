@@ -41,7 +41,7 @@ def effect_run(sim_run, tmp_path_factory):
     params = d / "fx.toml"
     params.write_text((config_path("eps.toml")).read_text() + EFFECTS)
     res = sim_run("sine-sweep", rig="sim-direct", sets=WARM, params=str(params), **SWEEP)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     return res.path, params
 
 
@@ -110,7 +110,7 @@ def test_online_and_offline_agree_with_a_strong_load_term(sim_run, tmp_path, cap
     res = sim_run("preload-id", rig="sim-direct", params=str(params),
                   sets=["rig.sim.effects.load_quadratic.enabled=true", "rig.sim.effects.load_quadratic.dT_ref=0.15"],
                   **PRELOAD)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     s = LogReader(res.path).signals(["F_r", "F_r_hat"])
     e = s["F_r_hat"] - s["F_r"]
     ok = np.isfinite(e)

@@ -37,7 +37,7 @@ RIG_OF = {"freq-response": "sim-direct"}
 @pytest.mark.parametrize("name", list(SHORT))
 def test_completed_run_log(sim_run, name):
     res = sim_run(name, rig=RIG_OF.get(name, "sim"), **SHORT[name])
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     r = LogReader(res.path)
     assert not r.truncated and r.exit_reason == "completed"
     md = r.metadata
@@ -107,7 +107,7 @@ def test_online_estimator_is_logged_as_computed(sim_run):
 
 def test_torque_injection_result(sim_run):
     res = sim_run("torque-injection", **SHORT["torque-injection"])
-    assert res.code == 0
+    assert res.completed
     out = res.results
     assert out["n_k0_pos"] >= 1 and out["n_k0_neg"] >= 1
     # the simulated EPS has the reference friction (Table 2): the adaptation finds its offsets
@@ -166,7 +166,7 @@ def test_live_view_writes_rrd(tmp_path):
 
     res = run_procedure("step", sets=["levels=[500]", "t_hold=0.5", "t_pre=0.2", "t_post=0.2"],
                         path=tmp_path / "live.mcap", live=None, spawn=False, progress=False)
-    assert res.code == 0
+    assert res.completed
     rrd = tmp_path / "live.rrd"
     assert rrd.exists() and rrd.stat().st_size > 10_000
     assert res.stats["live"] == str(rrd) and res.stats["live_dropped"] == 0

@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from epsrig.log import LogReader
+from procedures.engine import RunStatus
 
 REPO = Path(__file__).resolve().parent.parent
 FAULT_KINDS = ["ecu_silent", "ecu_bad_crc", "drive_fault", "loadcell_dropout", "loadcell_garbage", "estop",
@@ -39,7 +40,7 @@ SWEEP = {"T_sweep": 4.0, "t_fade": 0.5, "t_pre": 0.5, "t_post": 0.5}
 @pytest.mark.parametrize("kind", FAULT_KINDS)
 def test_fault_reaches_safe_state(sim_run, kind):
     res = sim_run("sine-sweep", faults=[(kind, T_FAULT)], **SWEEP)
-    assert res.code == 3, res.reason
+    assert res.status is RunStatus.FAULT, res.reason
     assert "\n" not in res.reason and res.reason.startswith("fault: ")
     assert res.fault is not None
     # detected after the injection, at the latest when a watchdog runs out (stale streams) ...
@@ -166,7 +167,7 @@ def test_random_laws_never_exceed_limits_at_send(segments, nan_law):
         assert check.within_limits(d, prev), (d, prev)
         prev = d
     if nan_law:
-        assert res.code == 3
+        assert res.status is RunStatus.FAULT
 
 
 def test_override_frames_on_the_bus_within_limits(tmp_path):
@@ -204,7 +205,7 @@ def test_override_frames_on_the_bus_within_limits(tmp_path):
     msg = db.get_message_by_name(prep.rig_cfg.ecu.msg_override)
     f = LogReader(path).can_frames("ecu")
     tx = f[(f["id"] == msg.frame_id) & ~f["is_rx"]]
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     assert len(tx) >= 300
     dec = [msg.decode(bytes(d[:8]), decode_choices=False) for d in tx["data"]]
     T = np.array([m["T_override"] for m in dec])

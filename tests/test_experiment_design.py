@@ -183,7 +183,7 @@ def test_centre_reversal_names_backlash_by_the_lash_test(pair, sim_log):
     lt = adv["lash_test"]
     assert lt["significant"] and abs(lt["lash"] - 3e-4) < 2e-5, lt     # the configured 0.3 mm
     assert "backlash" not in {u["effect"] for u in adv["unexcited"]}
-    assert X.named({**doc, **adv}) == ["backlash"]
+    assert X.named(doc, adv) == ["backlash"]
     without = prepare_log(sim_log("centre-reversal", rig="sim-direct", **cr), P)
     lt0 = X.advise(doc, logs + [without], P)["lash_test"]
     assert not lt0["significant"] and abs(lt0["lash"]) < 2e-5, lt0

@@ -5,6 +5,7 @@ packages and must break the contract it names."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -34,7 +35,11 @@ def test_tree_keeps_the_contracts():
     ("rig/sim/x.py", "import estimator.core\n", "rig.sim knows neither"),
     ("estimator/x.py", "from procedures import engine\n", "Layers"),
     ("rig/x.py", "import epsrig.log\nimport identification.frf\n", "Layers"),
-    ("procedures/x.py", "import rig.sim.plant\n", "Only the session imports rig.sim"),
+    ("procedures/x.py", "import rig.sim.plant\n", "Only rig.backends imports rig.sim"),
+    ("procedures/session.py", "from rig.sim.faults import parse_fault\n", "Only rig.backends imports rig.sim"),
+    # the backend table may read the sim's config and fault specs, not load its world statically
+    ("rig/backends.py", "from rig.sim.config import SimRigConfig\nfrom rig.sim.faults import parse_fault\n"
+                        "from rig.sim import world\n", "The rig's drivers do not import rig.sim"),
     ("identification/x.py", "from epsrig.commands import fit\n", "Nothing below the CLI"),
     ("procedures/x.py", "from epsrig.app import fit_friction\n", "Only the CLI imports the application layer"),
     ("epsrig/app/x.py", "from epsrig.commands import fit\n", "Layers"),
@@ -47,7 +52,8 @@ def test_wrong_import_breaks_the_contract(tmp_path, module, source, contract):
     (tmp_path / module).write_text(f'"""A module against the layer contract."""\n\n{source}')
     p = _lint(tmp_path)
     assert p.returncode != 0
-    broken = [ln for ln in p.stdout.splitlines() if ln.rstrip().endswith("BROKEN")]
+    # "NAME BROKEN", or "NAME BROKEN (2 ignored imports)" for a contract that ignores some
+    broken = [ln for ln in p.stdout.splitlines() if re.search(r" BROKEN( \(.*\))?$", ln.rstrip())]
     assert any(contract in ln for ln in broken), p.stdout
     name = module.removesuffix(".py").replace("/", ".")
     assert name in p.stdout

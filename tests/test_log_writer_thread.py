@@ -12,6 +12,7 @@ import pytest
 
 import epsrig.log.writer as writer_mod
 from epsrig.log import LogReader, LogWriter
+from procedures.engine import RunStatus
 
 
 def _write_run(path, threaded: bool, hold: threading.Event | None = None, max_jobs: int = 256):
@@ -110,7 +111,7 @@ def test_a_log_writer_that_falls_behind_is_a_log_backlog_fault(tmp_path):
         hold.set()
         rig.close()
         w.close(res.reason if res is not None else "error")
-    assert res.code == 3 and res.fault.kind == "log_backlog", res.reason
+    assert res.status is RunStatus.FAULT and res.fault.kind == "log_backlog", res.reason
     assert res.t_safe >= res.t_fault
     r = LogReader(path)
     assert not r.truncated

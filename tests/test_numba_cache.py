@@ -21,10 +21,10 @@ def _stamp(folder: str, names) -> tuple:
 
 def test_estimator_step_cache_follows_the_friction_kernels():
     here = os.path.dirname(core.__file__)
-    assert core._step._cache._cache_file._source_stamp == _stamp(here, ("core.py", "friction.py"))
+    assert core._step._cache._cache_file._source_stamp == _stamp(here, ("core.py", "friction.py", "layout.py"))
 
 
 def test_plant_cache_follows_every_inlined_file():
     here = os.path.dirname(plant.__file__)
-    files = ("plant.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py")
+    files = ("plant.py", "plant_layout.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py")
     assert plant._advance._cache._cache_file._source_stamp == _stamp(here, files)

@@ -87,7 +87,7 @@ def test_a_faulted_sweep_is_left_out_of_compare_with_a_note(sine_sweep_log, faul
 
 
 def test_a_faulted_sweep_is_left_out_of_diagnose_with_a_note(preload_log, faulted_sweep, monkeypatch, capsys):
-    import identification.diagnose as D
+    import epsrig.app._diagnose as D
     import identification.experiment_design as X
 
     seen = []
@@ -96,7 +96,7 @@ def test_a_faulted_sweep_is_left_out_of_diagnose_with_a_note(preload_log, faulte
         seen.extend(lg.name for lg in logs)
         raise EpsrigError("stop here")
 
-    monkeypatch.setattr(D, "diagnose", fake_diagnose)
+    monkeypatch.setattr(D, "diagnose_logs", fake_diagnose)
     monkeypatch.setattr(X, "advise", lambda *a, **k: {})
     code, out, err = run_cli(capsys, "diagnose", preload_log, faulted_sweep, "--params", "eps")
     assert code == 2 and err.endswith("epsrig: error: stop here\n")

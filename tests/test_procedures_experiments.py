@@ -197,7 +197,7 @@ def test_low_speed_grid_holds_speed_without_stick_slip(sim_run):
     loop leaves a 20 ms mean scatter of 0.02-0.04 rad/s: 5 sigma) and never of the other sign.
     `fit friction` accepts every window."""
     res = sim_run("low-speed-grid", rig="sim-direct", sets=STRIBECK, **GRID)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     errs = _speed_errors(res.path)
     assert len(errs) == 8
     for tgt, e_mean, e_max, flip in errs:
@@ -218,7 +218,7 @@ def test_low_speed_grid_too_soft_loop_sticks_and_slips(sim_run):
     controller, not a lenient tolerance."""
     res = sim_run("low-speed-grid", rig="sim-direct", sets=STRIBECK, preloads=[0.0], omega_rot=[1.5], t_measure=0.6,
                   bandwidth=15.0)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     assert max(e_max for _, _, e_max, _ in _speed_errors(res.path)) > 0.5
 
 
@@ -232,14 +232,14 @@ def test_low_speed_grid_stops_when_its_speed_loop_oscillates(sim_run):
     late = ['rig.sim.mismatch.preset="all"', "rig.sim.effects.signal_delay.enabled=true"]
     kw = {"preloads": [3000.0], "omega_rot": [0.6, 2.0]}
     res = sim_run("low-speed-grid", rig="sim-direct", sets=late, **kw)
-    assert res.code != 0 and "bandwidth" in res.reason, res.reason
+    assert not res.completed and "bandwidth" in res.reason, res.reason
     faults = [e for e in LogReader(res.path).events if e["kind"] == "fault"]
     assert [f["params"]["fault_kind"] for f in faults] == ["procedure"], faults
     # the bandwidth `diagnose` suggests once it names the late speed (4 ms: 21 Hz) holds the loop
     from identification.experiments import lsg_bandwidth
 
     bw = lsg_bandwidth([{"name": "signal_delay", "named": True, "params": {"d_omega_rot": 0.004}}])
-    assert sim_run("low-speed-grid", rig="sim-direct", sets=late, bandwidth=bw, **kw).code == 0
+    assert sim_run("low-speed-grid", rig="sim-direct", sets=late, bandwidth=bw, **kw).completed
 
 
 CR = {"n_cycles": 1, "t_hold": 0.5, "t_reverse": 1.5, "t_pre": 0.5}
@@ -254,7 +254,7 @@ def test_centre_reversal_shows_lash(sim_run):
     belt twist under the EPS spring torque (< 0.1 um)."""
     bl = load_sim_config().effects.backlash
     res = sim_run("centre-reversal", rig="sim-direct", sets=["rig.sim.effects.backlash.enabled=true"], **CR)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     r = res.results
     x_far = max(abs(r["x_r_min"]), abs(r["x_r_max"]))
     assert x_far < 3e-3
@@ -269,7 +269,7 @@ def test_centre_reversal_without_lash_is_compliance_only(sim_run):
     spring adds 0.3 %, the delay of the fitted samples < 1 %)."""
     pl = load_sim_config().plant
     res = sim_run("centre-reversal", rig="sim-direct", **CR)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     r = res.results
     assert abs(r["lash"]) < 3e-6
     assert r["compliance"] == pytest.approx(1 / pl.c_ti + 1 / pl.c_sc, rel=0.02)
@@ -282,7 +282,7 @@ def test_preload_id_negative_preloads_random_order_on_sim(sim_run):
     sign (force loop: F_r = -F_lm, within 2 %)."""
     res = sim_run("preload-id", rig="sim-direct", preloads=[-1500.0, 0.0, 1500.0], omega_rot=[5.0], reps=1, t_settle=0.2,
                   t_measure=0.4, t_return=1.0, order="random", seed=3)
-    assert res.code == 0, res.reason
+    assert res.completed, res.reason
     assert res.stats["clamped"]["F_lm"] == 0 and res.stats["clamped"]["T_override"] == 0
     r, wins = _measure_windows(res.path)
     assert {w[0]["F_preload"] for w in wins} == {-1500.0, 0.0, 1500.0}

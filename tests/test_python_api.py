@@ -80,3 +80,28 @@ def test_to_json_is_what_the_command_prints(loop_logs, tmp_path):
     assert [ln.split()[0] for ln in shown[1:]] == list(api.doc["params"])
     lug = fit_lugre([sweep], tmp_path / "a.toml")
     assert json.loads(json.dumps(lug.to_json())) == _cli_json("fit", "lugre", sweep, "--params", tmp_path / "a.toml")
+
+
+def test_the_lazy_names_are_the_ones_type_checkers_see():
+    """epsrig.app loads its names on first use; its TYPE_CHECKING imports (what editors and type
+    checkers see) must name the same modules, and every name must resolve."""
+    import ast
+    import importlib
+
+    import epsrig.app as app_pkg
+
+    tree = ast.parse((ROOT / "epsrig" / "app" / "__init__.py").read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    seen = {a.name: node.module for node in block.body if isinstance(node, ast.ImportFrom) for a in node.names}
+    assert seen == app_pkg._HOME
+    for name in app_pkg.__all__:
+        assert getattr(app_pkg, name) is getattr(importlib.import_module(f"epsrig.app.{seen[name]}"), name)
+
+
+def test_the_command_line_starts_without_the_numerical_stack():
+    """`epsrig --help` builds every command's parser: none of them may pull numpy, scipy or the
+    simulated rig in (the application layer loads them when a command runs)."""
+    code = ("import sys, epsrig.cli; epsrig.cli.build_parser(); "
+            "print(sorted(m for m in ('numpy', 'scipy', 'rig.sim', 'identification') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert p.stdout.strip() == "[]", p.stdout

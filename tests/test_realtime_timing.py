@@ -26,7 +26,7 @@ SWEEP = ["T_sweep=2.0", "t_pre=0.2", "t_post=0.2", "t_fade=0.2"]
 def _run(path, rt_priority: int):
     res = run_procedure("sine-sweep", sets=SWEEP, path=path, live=False, progress=False, realtime=True,
                         rt_priority=rt_priority)
-    assert res.code == 0, res.reason  # no watchdog trip, no fault
+    assert res.completed, res.reason  # no watchdog trip, no fault
     with LogReader(path) as r:
         return r.run_end["timing"]
 
@@ -83,6 +83,6 @@ def test_a_virtual_clock_run_records_no_timing(tmp_path):
     """Wall-clock figures of a lockstep simulated run say nothing about the rig: not recorded."""
     res = run_procedure("step", sets=["levels=[500.0]", "t_hold=0.2", "t_pre=0.1", "t_post=0.1"],
                         path=tmp_path / "v.mcap", live=False, progress=False)
-    assert res.code == 0
+    assert res.completed
     with LogReader(res.path) as r:
         assert "timing" not in r.run_end

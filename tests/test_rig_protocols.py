@@ -11,14 +11,17 @@ import canopen
 import cantools
 import pytest
 from canopen.profiles.p402 import State402
+from cantools.database.can import Message, Signal
+from cantools.database.conversion import BaseConversion
 from crccheck.crc import Crc8Autosar
 
 from epsrig.config import config_path
-from procedures.session import load_rig
+from epsrig.errors import EpsrigError
 from rig import cia402_states as cs
 from rig import loadcell_protocol as P
+from rig.backends import load_rig
 from rig.config import config_file
-from rig.e2e import CounterCheck, codecs_from_dbc, crc8_autosar, e2e_check, e2e_crc, e2e_protect
+from rig.e2e import CounterCheck, FrameCodec, codecs_from_dbc, crc8_autosar, e2e_check, e2e_crc, e2e_protect
 from rig.sim.bus import LockstepBus
 from rig.sim.drives.linear_motor import LinearMotorEmulator
 
@@ -80,6 +83,53 @@ def test_dbc_is_cantools_readable_and_codec_matches_cantools():
             ref_dec = m.decode(ref, decode_choices=False)
             for k, v in ref_dec.items():
                 assert dec[k] == pytest.approx(v, abs=1e-9), (m.name, k)
+
+
+def _random_message(rng: random.Random) -> Message:
+    """An 8-byte frame cut into random little-endian integer signals: whole bytes and words, bit
+    fields within a byte and across bytes (some across a whole signal's bytes once their field
+    widens to 2, 4 or 8 bytes), signed or not, scaled (also negatively) with and without offset."""
+    sigs, bit = [], 0
+    while True:
+        bit += rng.choice((0, 0, 0, 1, 3))
+        if rng.random() < 0.4:
+            bit = (bit + 7) // 8 * 8
+            length = rng.choice((8, 16, 32))
+        else:
+            length = rng.choice((1, 2, 3, 4, 5, 7, 9, 12, 13, 20, 24))
+        if bit + length > 64:
+            break
+        scale, offset = (1, 0) if rng.random() < 0.5 else (rng.choice((0.001, 0.02, 0.5, -0.25, 3.0)),
+                                                           rng.choice((0.0, -40.0, 2.5)))
+        sigs.append(Signal(f"s{len(sigs)}", bit, length, is_signed=rng.random() < 0.5,
+                           conversion=BaseConversion.factory(scale=scale, offset=offset)))
+        bit += length
+    return Message(0x100, "Random", 8, sigs)
+
+
+def test_codec_matches_cantools_on_any_little_endian_layout():
+    rng = random.Random(7)
+    for _ in range(150):
+        m = _random_message(rng)
+        c = FrameCodec(m)
+        for _ in range(8):
+            data = bytes(rng.randrange(256) for _ in range(8))  # reserved bits set too
+            ref = m.decode(data, decode_choices=False)
+            assert c.decode_dict(data) == pytest.approx(ref, abs=1e-9), [(s.name, s.start, s.length) for s in m.signals]
+            raw = {s.name: rng.randint(*((-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed
+                                         else (0, (1 << s.length) - 1))) for s in m.signals}
+            vals = {s.name: raw[s.name] * s.scale + s.offset if (s.scale, s.offset) != (1, 0) else raw[s.name]
+                    for s in m.signals}
+            assert bytes(c.encode_dict(vals)) == m.encode(vals, strict=False), [(s.name, s.start, s.length)
+                                                                                 for s in m.signals]
+
+
+def test_codec_refuses_a_layout_no_struct_field_holds():
+    m = Message(0x101, "Odd", 3, [Signal("wide", 4, 16)])  # bytes 0..2 of a 3-byte frame
+    with pytest.raises(EpsrigError, match=r"DBC Odd: signals wide span 3 bytes"):
+        FrameCodec(m)
+    with pytest.raises(EpsrigError, match=r"DBC Short.beyond: bits 8..23 lie beyond the 2-byte frame"):
+        FrameCodec(Message(0x102, "Short", 2, [Signal("beyond", 8, 16)], strict=False))
 
 
 def test_codec_saturates_out_of_range():

@@ -7,7 +7,7 @@ import math
 import can
 import pytest
 
-from procedures.session import load_rig, open_rig
+from rig.backends import load_rig, open_rig
 from rig.command import (
     LM_FORCE,
     LM_OFF,
@@ -247,18 +247,18 @@ def test_loadcell_rate_stop_and_refused_rate():
     rig = make_rig()
     try:
         lc = rig.loadcell
-        lc.command(P.SET_RATE, (500).to_bytes(2, "little"), rig._wait_until)
+        lc.command(P.SET_RATE, (500).to_bytes(2, "little"), rig.wait_until)
         f0 = lc.stats["frames"]
         rds = run(rig, Command(), 100)
         assert abs(lc.stats["frames"] - f0 - 50) <= 1 and lc.stats["lost_samples"] == 0
         assert max(r.age["loadcell"] for r in rds) == pytest.approx(0.002)  # 500 Hz + one tick of link
-        lc.command(P.STOP, b"", rig._wait_until)
+        lc.command(P.STOP, b"", rig.wait_until)
         rds = run(rig, Command(), 20)
         assert rds[-1].age["loadcell"] > 0.015
         with pytest.raises(Exception, match="refused"):
-            lc.command(P.SET_RATE, (3000).to_bytes(2, "little"), rig._wait_until)  # > 2 kHz
-        lc.command(P.START, b"", rig._wait_until)
-        lc.tare(rig._wait_until)
+            lc.command(P.SET_RATE, (3000).to_bytes(2, "little"), rig.wait_until)  # > 2 kHz
+        lc.command(P.START, b"", rig.wait_until)
+        lc.tare(rig.wait_until)
         assert rig.backend.world.lc.tared
     finally:
         rig.close()

@@ -13,6 +13,7 @@ import pytest
 
 from epsrig.cli import main
 from epsrig.log import LogReader
+from procedures.engine import RunStatus
 
 #: 1.4 s of rig time: a short sweep that still moves the rack
 SWEEP = {"T_sweep": 1.0, "t_fade": 0.2, "t_pre": 0.2, "t_post": 0.2}
@@ -38,7 +39,7 @@ def _cli(capsys, *args: str) -> tuple[int, str, str]:
 def test_a_fault_line_names_the_device_and_when_the_safe_state_was_reached(sim_run, target, who):
     kind = f"drive_fault:{target}" if target else "drive_fault"
     res = sim_run("sine-sweep", faults=[(kind, 0.5)], **SWEEP)
-    assert res.code == 3
+    assert res.status is RunStatus.FAULT
     m = FAULT_LINE.match(res.reason)
     assert m, res.reason
     assert m["who"] == who
@@ -67,7 +68,7 @@ def test_a_requested_fault_that_never_fired_is_a_warning(capsys, tmp_path):
                           "--fault", "estop@999", "--fault", "estop@0.9", *SETS)
     doc = json.loads(out)
     # the estop at 0.9 s fired and ended the run; the one at 999 s was never reached
-    assert code == 3 and doc["t_fault"] == pytest.approx(0.9, abs=0.02)
+    assert code == 3 and doc["code"] == 3 and doc["t_fault"] == pytest.approx(0.9, abs=0.02)
     never = [w for w in doc["warnings"] if "never fired" in w]
     assert len(never) == 1 and never[0].startswith("--fault estop@999 never fired: the run ended at t = 0.9")
     assert f"epsrig: warning: {never[0]}" in err.splitlines()
@@ -143,7 +144,7 @@ def test_a_recording_that_was_not_written_is_a_warning_not_an_announcement(tmp_p
     from procedures.engine import RunResult
     from procedures.session import _live_outcome
 
-    res = RunResult(None, 0, "completed")
+    res = RunResult(None, RunStatus.COMPLETED, "completed")
     viewer = SimpleNamespace(target=str(tmp_path / "none.rrd"), proc=SimpleNamespace(returncode=1), batches=3,
                              dropped=0)
     _live_outcome(viewer, res)

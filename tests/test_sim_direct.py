@@ -8,7 +8,9 @@ import pytest
 
 from epsrig.errors import EpsrigError
 from epsrig.log import LogReader
-from procedures.session import load_rig, open_rig, run_procedure
+from procedures.engine import RunStatus
+from procedures.session import run_procedure
+from rig.backends import load_rig, open_rig
 from rig.config import config_file
 from rig.e2e import codecs_from_dbc
 
@@ -31,7 +33,7 @@ def both_logs(tmp_path_factory):
     out = {}
     for rig in ("sim", "sim-direct"):
         res = run_procedure("sine-sweep", sets=SWEEP, rig=rig, path=d / f"{rig}.mcap", live=False, progress=False)
-        assert res.code == 0, res.reason
+        assert res.completed, res.reason
         out[rig] = LogReader(res.path)
     return out
 
@@ -78,7 +80,7 @@ def test_device_faults_as_on_the_protocol_rig(tmp_path, kind):
     for rig in ("sim", "sim-direct"):
         res = run_procedure("sine-sweep", sets=SWEEP, rig=rig, path=tmp_path / f"{rig}.mcap", live=False,
                             progress=False, faults=[(kind, 0.8)])
-        assert res.code == 3, res.reason
+        assert res.status is RunStatus.FAULT, res.reason
         got[rig] = (res.reason, res.t_fault, res.t_safe)
     assert got["sim-direct"] == got["sim"]
     kinds = [e["kind"] for e in LogReader(tmp_path / "sim-direct.mcap").events]

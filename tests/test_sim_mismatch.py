@@ -11,8 +11,9 @@ import pytest
 
 from epsrig.errors import EpsrigError
 from rig.sim.config import SimConfig, load_sim_config
+from rig.sim.linear import frequency_response, linearise
 from rig.sim.mismatch_config import MISMATCH_NAMES
-from rig.sim.plant import Plant, frequency_response, linearise, simulate
+from rig.sim.plant import Plant, simulate
 from rig.sim.sensors import MEAS_NAMES, N_MEAS, sensor_run
 
 DT = 1e-3

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from rig.sim.config import SimConfig, load_sim_config
+from rig.sim.linear import frequency_response
 from rig.sim.lugre import lugre_run
-from rig.sim.plant import Plant, frequency_response, simulate
+from rig.sim.plant import Plant, simulate
 
 DT = 1e-3
 

@@ -14,6 +14,7 @@ import pytest
 
 from epsrig.cli import main
 from epsrig.log import LogReader
+from procedures.engine import RunStatus
 from procedures.session import load_rig, open_rig, run_procedure
 from rig.rig import Command
 
@@ -26,7 +27,7 @@ CAN_LABEL = "CAN bus 'drives' (interface virtual, channel rig_canopen)"
 def _check_run(res, label: str) -> LogReader:
     """A transport fault: detected in the tick after it, named in one line (`label`: a regular
     expression of the interface), the safe state reached, the log complete with its events."""
-    assert res.code == 3, res.reason
+    assert res.status is RunStatus.FAULT, res.reason
     assert "\n" not in res.reason, res.reason
     m = re.match(rf"fault: ({label}) failed on (send|receive|read|write): ", res.reason)
     assert m, res.reason

@@ -3,9 +3,9 @@ are in the model. One implementation, for the command, for `investigate` and for
 
 1. eq. (3) refitted jointly with the effects on the gross-sliding samples of all logs
    (`identification.effect_fit.fit_with_effects`);
-2. for `backlash`, its tie-rod mass on the rack-force estimate of the dynamic logs, where the term
-   acts (`identification.backlash_fit`): the block fit of step 1 does not resolve the ~8 ms gap
-   crossings;
+2. each added effect's own refit step (`Effect.refit_step`) on the dynamic logs, where a term the
+   block fit of step 1 does not resolve acts (backlash: its tie-rod mass on the rack-force estimate,
+   the ~8 ms gap crossings);
 3. the LuGre parameters and the rig's estimator settings fitted again with the effects, on the logs
    `[fit.lugre]` records, unless `keep_lugre` (`_lugre.refit_with_effects`).
 """
@@ -13,12 +13,12 @@ are in the model. One implementation, for the command, for `investigate` and for
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from epsrig.jsonable import json_values
+from estimator.effects import entries_of
 from estimator.params import EpsParams
-from identification.backlash_fit import fit_tie_rod_mass, with_tie_rod_mass
 from identification.effect_fit import fit_with_effects
+from identification.segments import DYNAMIC_PROCEDURES
 
 from ._lugre import refit_with_effects
 
@@ -46,8 +46,7 @@ def refit_with(start: EpsParams, params_doc: dict, paths: list[str], effects: li
     `params_doc`: the params-file table of the windows fit."""
     newp, _, doc, logs = fit_with_effects(params_doc, paths, effects, effect_files)
     notes = [doc.pop("note")]
-    if "backlash" in effects:
-        newp = _tie_rod_mass(newp, logs, doc, notes)
+    newp = _own_steps(newp, logs, effects, doc, notes)
     out = newp.model_dump()
     if keep_lugre:
         return EffectsRefit(doc, out, notes)
@@ -61,19 +60,14 @@ def refit_with(start: EpsParams, params_doc: dict, paths: list[str], effects: li
     return EffectsRefit(doc, out, notes)
 
 
-def _tie_rod_mass(newp, logs, doc: dict, notes: list[str]):
-    """The backlash term's tie-rod mass m_t from the rack-force estimate of the dynamic `logs` (the
-    joint fit's, prepared once; JSON `backlash_mass`, [fit.backlash_mass]); unchanged when no log
-    crosses the gap dynamically."""
-    tm = fit_tie_rod_mass(logs, newp)
-    if tm is None:
-        notes.append("backlash: no dynamic log with x_r among these, so its tie-rod mass m_t stays at its "
-                     "start value (a sine sweep crosses the gap)")
-        return newp
-    doc["backlash_mass"] = tm
-    notes.append(f"backlash: m_t = {tm['m_t']:.2f} kg from the rack-force estimate on "
-                 f"{', '.join(Path(n).name for n in tm['logs'])} (RMS {tm['rack_force_rmse_without']:.1f} -> "
-                 f"{tm['rack_force_rmse_with']:.1f} N there)")
-    fit = dict(newp.fit or {})
-    fit["backlash_mass"] = dict(tm)
-    return with_tie_rod_mass(newp, tm["m_t"]).model_copy(update={"fit": fit})
+def _own_steps(newp: EpsParams, logs, effects: list[str], doc: dict, notes: list[str]) -> EpsParams:
+    """The refit steps of the added `effects` (in the order of the params' entries), on the dynamic
+    ones of the joint fit's prepared `logs`: each may change the params and add JSON entries and notes."""
+    dynamic = [lg for lg in logs if lg.procedure in DYNAMIC_PROCEDURES]
+    for eff in [e for e, _ in entries_of(newp) if e.name in effects]:
+        step = eff.refit_step(newp, dynamic)
+        if step is not None:
+            newp = step.params
+            doc.update(step.doc)
+            notes += step.notes
+    return newp

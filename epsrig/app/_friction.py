@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from epsrig.console import stderr
 from epsrig.errors import EpsrigError
 from epsrig.jsonable import json_values
 from estimator.effects import library
@@ -34,7 +35,7 @@ from identification.static_map import (
 from identification.torque_gain import corrected, fit_torque_gain, text_lines
 
 from ._effects import refit_with
-from ._params import ParamsFile, as_params_file, stderr, write_params
+from ._params import ParamsFile, as_params_file, write_params
 
 Say = Callable[[str], None]
 

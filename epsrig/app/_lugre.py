@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from epsrig.console import stderr
 from epsrig.errors import EpsrigError
 from epsrig.jsonable import json_values
 from estimator.params import EpsParams
@@ -28,7 +29,7 @@ from identification.report import lugre_report
 from identification.segments import REQUIRED
 from identification.sensor_noise import fit_sensor_noise, sigma_omega_from_sweep
 
-from ._params import ParamsFile, as_params_file, stderr, write_params
+from ._params import ParamsFile, as_params_file, write_params
 
 
 @dataclass

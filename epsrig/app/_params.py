@@ -9,7 +9,6 @@ valid `--params` file.
 from __future__ import annotations
 
 import copy
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,11 +18,6 @@ import tomli_w
 from epsrig.config import read_toml, resolve, validate
 from epsrig.errors import EpsrigError
 from estimator.params import EpsParams, load_params
-
-
-def stderr(msg: str) -> None:
-    """The default sink of the notes and warnings a fit says while it runs (stdout stays for data)."""
-    print(msg, file=sys.stderr, flush=True)
 
 
 @dataclass(frozen=True)

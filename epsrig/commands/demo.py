@@ -7,7 +7,10 @@ diagnose of all logs, the refit with the named effects and a fresh sweep with th
 
 from __future__ import annotations
 
-import random
+import time
+
+from epsrig import app
+from epsrig.console import say
 
 #: effects the quick investigation reveals: the standard pair, or the experiment it suggests
 #: (position_friction needs long strokes, which a quick run does not make)
@@ -31,31 +34,19 @@ def add_parser(sub) -> None:
 
 
 def handler(args) -> int:
-    import time
-    from pathlib import Path
-
-    from epsrig.cli import say
-    from epsrig.commands.investigate import investigate
-    from epsrig.config import logs_dir
-
     t_start = time.monotonic()
-    seed = args.seed if args.seed is not None else random.SystemRandom().randrange(1000)
-    rng = random.Random(seed)
-    hidden = args.effect or rng.choice(DEMO_EFFECTS)
-    out = Path(args.out) if args.out else logs_dir() / time.strftime("demo-%Y%m%d-%H%M%S")
-    out.mkdir(parents=True, exist_ok=True)
-    say(f"epsrig demo: simulated rig with one hidden effect (seed {seed}); output in {out}")
+    demo = app.demo_setup(DEMO_EFFECTS, args.seed, args.effect, args.out)
+    say(f"epsrig demo: simulated rig with one hidden effect (seed {demo.seed}); output in {demo.out}")
     if args.rig == "sim-direct":
         say("rig: sim-direct, the signal-level simulated rig (the same plant and decoded signals, no CAN "
             "frames or serial bytes: protocols do not matter here); --rig sim runs the full protocol stack")
     else:
         say("rig: sim, the simulated rig through the drivers over CAN, CANopen and serial")
-    inv = investigate(args.rig, sets=[f"rig.sim.effects.{hidden}.enabled=true"], out=out, seed=seed, quick=True,
-                      yes=True, live=not args.no_live)
-    verdict = ", ".join(inv.named) or "none"
-    say(f"\nthe hidden effect was: {hidden}; investigate named: {verdict} "
-        f"({'right' if hidden in inv.named else 'wrong'})")
-    say(f"logs: {out}/*.mcap\nreport: {inv.report}")
+    inv = app.investigate(args.rig, sets=demo.sets, out=demo.out, seed=demo.seed, quick=True, yes=True,
+                          live=not args.no_live)
+    right = demo.hidden in inv.named
+    say(f"\nthe hidden effect was: {demo.hidden}; investigate named: {', '.join(inv.named) or 'none'} "
+        f"({'right' if right else 'wrong'})")
+    say(f"logs: {demo.out}/*.mcap\nreport: {inv.report}")
     say(f"demo took {time.monotonic() - t_start:.0f} s")
-    return 0 if hidden in inv.named else 1
-
+    return 0 if right else 1

@@ -3,6 +3,10 @@ precision, one file per log."""
 
 from __future__ import annotations
 
+from epsrig import app
+from epsrig.console import emit_json, say
+from epsrig.errors import EpsrigError
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -25,34 +29,13 @@ def add_parser(sub) -> None:
 
 
 def handler(args) -> int:
-    import sys
-
-    from epsrig.cli import emit_json, say
-    from epsrig.commands._outputs import per_log_outputs
-    from epsrig.errors import EpsrigError
-    from epsrig.log.importers import export_csv
-    from epsrig.notes import tell_once
-
-    names = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
-    if args.signals is not None and not names:
-        raise EpsrigError("--signals: no signal names given")
-    if args.out == "-":
-        if args.json:
-            raise EpsrigError("--json and --out - both want stdout")
-        if len(args.logs) > 1:
-            raise EpsrigError(f"--out -: {len(args.logs)} logs do not fit one CSV stream (give a folder or a "
-                              "pattern with {stem})")
-        outs = ["-"]
-    else:
-        outs = [str(p) for p in per_log_outputs(args.logs, args.out, ".csv", "csv/{stem}.csv")]
-    docs = []
-    for log, out in zip(args.logs, outs, strict=True):
-        rows, cols, notes = export_csv(log, out, names, units=args.units, stream=sys.stdout)
-        for n in notes:
-            tell_once(n)  # the reader said its own (truncation) when it opened the log
-        docs.append({"log": str(log), "csv": out, "rows": rows, "signals": ["t", *cols], "notes": notes})
-        if not args.json and out != "-":
-            say(f"wrote {rows} rows x {len(cols) + 1} columns to {out}")
+    names = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals is not None else None
+    if args.out == "-" and args.json:
+        raise EpsrigError("--json and --out - both want stdout")
+    done = app.export_logs(args.logs, args.out, names, units=args.units)
     if args.json:
-        emit_json(docs[0] if len(docs) == 1 else docs)
+        emit_json(done[0].to_json() if len(done) == 1 else [d.to_json() for d in done])
+    elif args.out != "-":
+        for d in done:
+            say(d.line())
     return 0

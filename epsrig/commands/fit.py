@@ -15,6 +15,11 @@ from __future__ import annotations
 
 import sys
 
+from epsrig import app
+from epsrig.console import emit_json, say
+from epsrig.errors import EpsrigError
+from epsrig.progress import bar
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("fit", help="fit the friction model, LuGre parameters or plant response from logs",
@@ -100,12 +105,7 @@ def _common(p, params_required: bool = False) -> None:
     p.add_argument("--json", action="store_true", help="the result as one JSON document on stdout")
 
 
-# epsrig.app is imported when a fit runs, not with the parser, so that `epsrig --help` stays fast
 def _friction(args) -> int:
-    from epsrig import app
-    from epsrig.cli import say
-    from epsrig.errors import EpsrigError
-
     if args.scheduler and not args.per_log:
         raise EpsrigError("--scheduler runs the fits of --per-log on a cluster: add --per-log")
     if args.jobs < 0:
@@ -127,10 +127,6 @@ def _friction(args) -> int:
 
 
 def _lugre(args) -> int:
-    from epsrig import app
-    from epsrig.cli import say
-    from epsrig.progress import bar
-
     names = [n.strip() for n in args.fit.split(",") if n.strip()]
     with bar("fit lugre", unit="simulation") as tick:
         res = app.fit_lugre(args.logs, app.load_params_file(args.params), names, force=args.force, out=args.out,
@@ -139,8 +135,6 @@ def _lugre(args) -> int:
 
 
 def _frf(args) -> int:
-    from epsrig import app
-
     res = app.fit_frf(args.logs, app.load_params_file(args.params), coh_min=args.coh_min, out=args.out,
                       report=args.report)
     return _show(res, args.json)
@@ -148,8 +142,6 @@ def _frf(args) -> int:
 
 def _show(res, as_json: bool) -> int:
     """The result as the one JSON document on stdout, or its text on stderr."""
-    from epsrig.cli import emit_json, say
-
     if as_json:
         emit_json(res.to_json())
     else:

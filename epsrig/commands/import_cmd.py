@@ -3,6 +3,9 @@ into a log."""
 
 from __future__ import annotations
 
+from epsrig import app
+from epsrig.console import emit_json, say
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -34,11 +37,8 @@ def add_parser(sub) -> None:
 
 
 def handler(args) -> int:
-    from epsrig.cli import emit_json, say
-    from epsrig.log.importers import import_file
-
-    res = import_file(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force,
-                      decimal=args.decimal, unit=args.unit)
+    res = app.import_log(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force,
+                         decimal=args.decimal, unit=args.unit)
     for w in res.warnings:
         say(f"epsrig: warning: {w}")
     if args.json:

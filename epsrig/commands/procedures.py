@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from epsrig import app
+from epsrig.console import emit_json
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("procedures", help="list procedures with their parameters, defaults and units",
@@ -11,27 +14,8 @@ def add_parser(sub) -> None:
     p.set_defaults(func=handler)
 
 
-def describe() -> list[dict]:
-    from epsrig.config import unit_of_field
-    from procedures import PROCEDURES, load_params, params_file
-
-    out = []
-    for name, cls in PROCEDURES.items():
-        p = load_params(name)
-        params = []
-        for key, f in cls.Params.model_fields.items():
-            ann = f.annotation
-            params.append({"name": key, "default": getattr(p, key), "unit": unit_of_field(cls.Params, key),
-                           "type": getattr(ann, "__name__", str(ann))})
-        out.append({"name": name, "title": cls.title, "paper": cls.paper,
-                    "file": str(f) if (f := params_file(name)) else None, "params": params})
-    return out
-
-
 def handler(args) -> int:
-    from epsrig.cli import emit_json
-
-    doc = describe()
+    doc = app.describe_procedures()
     if args.json:
         emit_json({"procedures": doc})
         return 0

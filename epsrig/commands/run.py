@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from epsrig.errors import EpsrigError
-
-TIMING_EXIT = 4  # --strict-timing: the run completed, but its realtime ticks were late
+from epsrig import app
+from epsrig.cli import exit_code
+from epsrig.console import emit_json, say
 
 HELP = """\
 Runs a procedure (see `epsrig procedures`) through the engine: read sensors, online estimator,
@@ -61,57 +61,32 @@ def add_parser(sub) -> None:
 
 
 def handler(args) -> int:
-    from epsrig.cli import emit_json, say
-    from procedures.engine import describe_plan, plan_duration
-    from procedures.session import prepare, run_procedure
-
     if args.dry_run:
-        prep = prepare(args.procedure, sets=args.sets, rig=args.rig, params_path=args.params,
-                       faults=args.faults)
-        total = plan_duration(prep.steps)
-        worst = plan_duration(prep.steps, worst=True)
+        plan = app.plan(args.procedure, sets=args.sets, rig=args.rig, params=args.params, faults=args.faults)
         if args.json:
-            emit_json({"procedure": args.procedure, "params": prep.params.model_dump(),
-                       "duration": total, "duration_max": worst, "n_steps": len(prep.steps), "fs": prep.fs,
-                       "problems": prep.problems, "limits": prep.safety_limits(),
-                       "steps": describe_plan(prep.steps)})
+            emit_json(plan.to_json())
         else:
-            import sys
-
-            out = sys.stdout
-            more = f" (at most {worst:.1f} s: some steps end on a condition)" if worst > total else ""
-            print(f"{args.procedure}: {len(prep.steps)} steps, {total:.1f} s of rig time at "
-                  f"{prep.fs:.0f} Hz{more}", file=out)
-            for s in describe_plan(prep.steps):
-                cond = f" (ends on condition, at most {s['max_duration']:.3f} s)" if s["ends_on_condition"] else ""
-                print(f"  {s['t_start']:9.3f} s  {s['duration']:7.3f} s  {s['phase']:<8} {s['name']}{cond}",
-                      file=out)
-            for pr in prep.problems:
-                say(f"problem: {pr}")
-        if prep.problems:
-            raise EpsrigError(f"{args.procedure}: {prep.problems[0]}" + (
-                f" [+{len(prep.problems) - 1} more]" if len(prep.problems) > 1 else ""))
+            print("\n".join(plan.lines()), flush=True)
+        for pr in plan.problems:
+            say(f"problem: {pr}")
+        error = plan.error
+        if error is not None:
+            raise error
         return 0
-    live = False if args.no_live else None
-    res = run_procedure(args.procedure, sets=args.sets, rig=args.rig, out=args.out, path=args.log,
-                        params_path=args.params, realtime=args.realtime, live=live,
-                        spawn=True if args.viewer else None, faults=args.faults, rt_priority=args.rt_priority)
-    strict = args.strict_timing and res.late and res.code == 0  # a fault or abort says more
-    code = TIMING_EXIT if strict else res.code
+    res = app.run(args.procedure, sets=args.sets, rig=args.rig, params=args.params, out=args.out, log=args.log,
+                  realtime=args.realtime, rt_priority=args.rt_priority, live=not args.no_live, viewer=args.viewer,
+                  strict_timing=args.strict_timing, faults=args.faults)
+    error = res.error(args.procedure)
     if args.json:
-        emit_json({"path": str(res.path), "code": code, "exit_reason": res.reason,
-                   "t_fault": res.t_fault, "t_safe": res.t_safe, "results": res.results,
-                   "stats": {k: v for k, v in res.stats.items() if k != "exception"}, "warnings": res.warnings})
+        doc = res.to_json()
+        emit_json({"path": doc["path"], "code": exit_code(error), **doc})  # the exit code second, after the path
     else:
         print(res.path, flush=True)
-    for w in res.warnings:
-        if not (strict and w == res.late):  # with --strict-timing the lateness is the error line
-            say(f"epsrig: warning: {w}")
+    for w in res.warning_lines():
+        say(f"epsrig: warning: {w}")
     saved = res.stats.get("live")
     if saved and saved != "viewer":
         say(f"epsrig: live view saved to {saved} (open it with: rerun {saved})")
-    if res.code != 0:
-        raise EpsrigError(f"{args.procedure}: {res.reason} (log: {res.path})", exit_code=res.code)
-    if strict:
-        raise EpsrigError(f"{args.procedure}: --strict-timing: {res.late} (log: {res.path})", exit_code=TIMING_EXIT)
+    if error is not None:
+        raise error
     return 0

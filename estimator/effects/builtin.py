@@ -4,13 +4,33 @@ paper eq. (1d) with the LuGre/eq. (3) friction; see `core.py` for the interface 
 
 `u` below is the friction direction (normalised LuGre bristle state, = sign(omega_rot) in gross
 sliding, eq. 2a), `u+ = max(u, 0)`, `u- = min(u, 0)`; `r = i_pi / i_APA`.
+
+With each effect: its excitation check (the figure `diagnose` reports when the logs barely move its
+regressor, thresholds as named constants beside it), the run that excites it, and what it does to
+other suggestions and the refit. Backlash lives in `backlash.py` with its refit step. `TORQUE_GAIN`
+is not in the library: `fit friction` fits a motor torque-gain error from window means
+(identification.torque_gain), but diagnose advises on it as on an effect (`ADVISED`).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .core import Effect, Param
+from .backlash import BACKLASH
+from .core import Effect, Experiment, Param
+from .core import excitation_record as _excitation
+
+#: the quick variant of the sine sweep (simulated rig) that still excites the dynamic effects
+QUICK_SWEEP = {"T_sweep": "8.0", "t_fade": "0.5", "t_pre": "0.5", "t_post": "0.5"}
+#: Nm RMS: the torque a plausible error of a dynamic effect would leave in sliding must exceed
+#: diagnose's minimum RMS removed (0.5 mNm) for the logs to tell it
+MIN_ABS = 0.5e-3
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x * x))) if len(x) else 0.0
 
 # ---------------------------------------------------------------------------------------------------
 # stribeck
@@ -23,6 +43,10 @@ from .core import Effect, Param
 #: (s: travel), |u|^8 is 0.43 at 3 and 0.9 at 5 presliding angles: the same gross-sliding criterion as
 #: the fit's sliding samples (effect_fit.TRAVEL_ZSS = 5), where the gate is 1.
 STRIBECK_GATE = 8
+#: rad/s  steady sliding below this speed excites the rise (omega_s = 2 rad/s: exp(-(1.5/2)^2) = 57 %
+#:        of it; a 2 rad/s window with its speed noise does not count)
+LOW_SPEED = 1.5
+MIN_LOW_BLOCKS = 100          # blocks (0.8 s at 8 ms) of steady sliding below LOW_SPEED
 
 
 class Stribeck(Effect):
@@ -52,16 +76,28 @@ class Stribeck(Effect):
     hint = ("the residual is largest at low speed and has the sign of the speed in both directions: "
             "static friction rises above the Coulomb level at low speed")
     friction_level = True
+    experiment = Experiment("low-speed-grid", {}, {"preloads": "[0.0, 1500.0, 3000.0]",
+                                                   "omega_rot": "[0.4, 0.8, 1.5, 3.0]",
+                                                   "t_measure": "0.5", "t_return": "1.0"})
+    breaks_confound = True
 
     def columns_of(self, sig, nl):
         e = np.exp(-(sig["abs_omega_slow"] / max(nl["omega_s"], 1e-6)) ** 2) * np.abs(sig["u"]) ** STRIBECK_GATE
         return {"dTs_pos": sig["u_pos"] * e, "dTs_neg": sig["u_neg"] * e}
+
+    def excitation_of(self, data):
+        low = int((np.abs(data.sliding("omega_rot")) < LOW_SPEED).sum())
+        return _excitation(low, MIN_LOW_BLOCKS, f"{low} blocks ({low * data.block_s:.1f} s) of steady sliding "
+                                                f"below {LOW_SPEED} rad/s (needs {MIN_LOW_BLOCKS})")
 
 
 STRIBECK = Stribeck()
 
 # ---------------------------------------------------------------------------------------------------
 # position_friction
+
+
+MIN_X_SPAN = 0.5     # share of x_r_max the sliding rack must cover
 
 
 class PositionFriction(Effect):
@@ -82,16 +118,29 @@ class PositionFriction(Effect):
     hint = ("the residual follows the rack position and has the sign of the speed: the friction level "
             "changes along the rack travel")
     friction_level = True
+    # long strokes cannot be made short: no quick variant (a quick investigation lists it, runs none)
+    experiment = Experiment("preload-id", {"omega_rot": "[5.0, 40.0]", "t_measure": "1.5"}, None)
 
     def columns_of(self, sig, nl):
         x = sig["x_n"]
         return {"c1": sig["u"] * x, "c2": sig["u"] * x * x, "c3": sig["u"] * x * x * x}
+
+    def excitation_of(self, data):
+        x = data.sliding("x_r")
+        if x is None:
+            return None
+        cover = float(np.nanmax(np.abs(x)) / data.constant("x_r_max")) if len(x) else 0.0
+        return _excitation(cover, MIN_X_SPAN, f"sliding rack reaches {100 * cover:.0f} % of x_r_max "
+                                              f"(needs {100 * MIN_X_SPAN:.0f} %)")
 
 
 POSITION_FRICTION = PositionFriction()
 
 # ---------------------------------------------------------------------------------------------------
 # rotor_angle_ripple
+
+
+MIN_REVS = 2.0       # rotor revolutions in sliding
 
 
 class RotorAngleRipple(Effect):
@@ -111,16 +160,44 @@ class RotorAngleRipple(Effect):
     ]
     uses = ("phi_rot",)
     hint = "the residual is periodic in the rotor angle: cogging / torque ripple of the motor"
+    experiment = Experiment("preload-id", {"omega_rot": "[2.0, 5.0, 20.0]"},
+                            {"preloads": "[0.0, 1500.0]", "omega_rot": "[2.0, 5.0, 20.0]", "reps": "1",
+                             "t_measure": "0.4", "t_return": "1.0"})
 
     def columns_of(self, sig, nl):
         ph = float(round(nl["order"])) * sig["phi_rot"]
         return {"a_cos": np.cos(ph), "a_sin": np.sin(ph)}
+
+    def excitation_of(self, data):
+        revs = float(np.abs(data.sliding("omega_rot")).sum() * data.block_s / (2 * math.pi))
+        return _excitation(revs, MIN_REVS, f"{revs:.1f} rotor revolutions in sliding (needs {MIN_REVS:.0f})")
 
 
 RIPPLE = RotorAngleRipple()
 
 # ---------------------------------------------------------------------------------------------------
 # signal_delay
+
+
+#: The low-speed grid holds its speed in closed loop on `omega_rot`; its default bandwidth is set for
+#: the rig's usual loop delay (procedures/low_speed_grid.py: ECU speed filter 2 ms, one tick, motor
+#: delay 0.5 ms and lag 1.5 ms). With `omega_rot` late by d the loop has d more delay, and at 40 Hz it
+#: oscillates (measured with 4 ms on the simulated mismatch world: 31 rad/s RMS speed error; 20 Hz
+#: held). A suggested grid then gets the bandwidth that keeps the crossover's phase lag,
+#: f_c = LSG_BANDWIDTH * LSG_LOOP_DELAY / (LSG_LOOP_DELAY + d), 21 Hz for 4 ms.
+LSG_BANDWIDTH = 40.0      # Hz
+LSG_LOOP_DELAY = 4.5e-3   # s
+LATE_MIN = 1e-3           # s    a named late omega_rot below this leaves the bandwidth as it is
+
+
+def lsg_bandwidth(rows: list[dict]) -> float | None:
+    """The low-speed grid's bandwidth for a named `signal_delay` among diagnose's candidate `rows`
+    with `omega_rot` its late signal (see LSG_BANDWIDTH); None: the default holds."""
+    row = next((r for r in rows if r["name"] == SignalDelay.name and r.get("named")), None)
+    d = float((row or {}).get("params", {}).get("d_omega_rot", 0.0))
+    if row is None or d < LATE_MIN or d < max(row["params"].values()):
+        return None
+    return round(LSG_BANDWIDTH * LSG_LOOP_DELAY / (LSG_LOOP_DELAY + d))
 
 
 class SignalDelay(Effect):
@@ -144,6 +221,7 @@ class SignalDelay(Effect):
     hint = ("the residual follows the rate of change of a torque signal, i.e. it leads or lags the "
             "torque: one signal is late against the others")
     corrects_signals = True
+    experiment = Experiment("sine-sweep", {}, QUICK_SWEEP)
 
     def columns_of(self, sig, nl):
         # a signal s that arrives d late: s_true(t) = s(t + d) ~ s(t) + d ds/dt (first order prediction,
@@ -163,11 +241,43 @@ class SignalDelay(Effect):
             return {}
         return {"omega_rot": sig["omega_rot"] + p["d_omega_rot"] * sig["domega"] * (sig["abs_omega"] > 0.5)}
 
+    def excitation_of(self, data):
+        """What a 2 ms delay of T_em (the ECU filter's order) would leave in sliding."""
+        dte = data.sliding("dT_em")
+        if dte is None:
+            return None
+        td = 2e-3 * _rms(dte)
+        return _excitation(td, MIN_ABS, f"a 2 ms delay of T_em leaves {1e3 * td:.2f} mNm RMS in sliding "
+                                        f"(needs {1e3 * MIN_ABS} mNm)")
+
+    def experiment_changes_of(self, procedure, row):
+        bw = lsg_bandwidth([row]) if procedure == "low-speed-grid" else None
+        if bw is None:
+            return None
+        return {"bandwidth": f"{bw:g}"}, (f"omega_rot is late (signal_delay): the speed loop at {bw:g} Hz keeps "
+                                          "the default's phase lag at its crossover")
+
+    def cautions_of(self, params, row, named):
+        """A late omega_rot reaches the rack-force estimate only through a speed the estimator's
+        friction may not use."""
+        delay = row["params"]
+        late = max(delay, key=delay.get) if delay else ""
+        if self.name not in named or late != "d_omega_rot" or params.estimator.friction_speed == "measured":
+            return []
+        return [f"signal_delay: omega_rot is late ({1e3 * delay[late]:.1f} ms), but the estimator's friction "
+                f"speed follows its observer (estimator.friction_speed = "
+                f"\"{params.estimator.friction_speed}\"), which leans on phi_rot: the refit can lower the "
+                "rack-force error only as far as the late speed reaches it (measured on the simulated "
+                "mismatch world, 4 and 12 ms: 6 % and 4 %); with friction_speed = \"measured\" it matters"]
+
 
 DELAY = SignalDelay()
 
 # ---------------------------------------------------------------------------------------------------
 # friction_drift
+
+
+MIN_TEMP_SPAN = 5.0  # degC in sliding
 
 
 class FrictionDrift(Effect):
@@ -188,6 +298,15 @@ class FrictionDrift(Effect):
     hint = ("the residual drifts with temperature (or time) and has the sign of the speed: the "
             "friction level changes as the gear warms up or cools down")
     friction_level = True
+    # no procedure heats the gear, so a small temperature span needs a longer or warmer session; a
+    # random schedule still separates the drift from the preload order, and from any regressor that
+    # follows the schedule (the load of load_quadratic as much as kr's)
+    experiment = Experiment("preload-id", {"order": "random"},
+                            {"preloads": "[0.0, 1500.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
+                             "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"})
+    breaks_confound = True
+    breaks_any = True
+    no_procedure_excites = True
 
     def columns_of(self, sig, nl):
         return {"alpha": sig["u"] * sig["T_fs_ref"] * (sig["theta"] - nl.get("theta_ref", 0.0))}
@@ -196,11 +315,23 @@ class FrictionDrift(Effect):
         th = np.asarray(sig["theta"], float)
         return {"theta_ref": float(np.mean(th)) if th.size else 0.0}
 
+    def excitation_of(self, data):
+        temp = data.sliding("temp")
+        if temp is None or not np.isfinite(temp).any():
+            return None   # no temperature logged: the time stands in, which every run spans
+        span = float(np.nanmax(temp) - np.nanmin(temp))
+        return _excitation(span, MIN_TEMP_SPAN, f"temperature span {span:.1f} degC in sliding "
+                                                f"(needs {MIN_TEMP_SPAN} degC)")
+
 
 DRIFT = FrictionDrift()
 
 # ---------------------------------------------------------------------------------------------------
 # load_quadratic
+
+
+MIN_LOAD_LEVELS = 3  # distinct |F_r| levels in sliding
+LOAD_BIN = 250.0     # N   the width of a load level
 
 
 class LoadQuadratic(Effect):
@@ -219,10 +350,19 @@ class LoadQuadratic(Effect):
     hint = ("the residual grows with the square of the rack load and has the sign of the speed: "
             "friction rises faster than linearly with load")
     friction_level = True
+    experiment = Experiment("preload-id", {}, {"preloads": "[0.0, 750.0, 1500.0, 2250.0, 3000.0]",
+                                               "omega_rot": "[5.0, 20.0]", "reps": "1", "t_measure": "0.4",
+                                               "t_return": "1.0"})
 
     def columns_of(self, sig, nl):
         F2 = sig["abs_F"] ** 2
         return {"kq_pos": sig["u_pos"] * F2, "kq_neg": sig["u_neg"] * F2}
+
+    def excitation_of(self, data):
+        F = data.sliding("F_r")
+        lev = len(np.unique(np.round(np.abs(F) / LOAD_BIN))) if len(F) else 0
+        return _excitation(lev, MIN_LOAD_LEVELS, f"{lev} load levels |F_r| ({LOAD_BIN:.0f} N bins) in sliding "
+                                                 f"(needs {MIN_LOAD_LEVELS})")
 
 
 LOAD_QUADRATIC = LoadQuadratic()
@@ -244,6 +384,7 @@ class InertiaError(Effect):
     uses = ("omega_rot",)
     hint = "the residual is proportional to the rotor acceleration: the inertia J_1m is off"
     changes_params = True
+    experiment = Experiment("sine-sweep", {}, QUICK_SWEEP)
 
     def columns_of(self, sig, nl):
         return {"dJ": sig["domega"]}
@@ -257,45 +398,14 @@ class InertiaError(Effect):
             return eps
         return eps.model_copy(update={"mechanics": eps.mechanics.model_copy(update={"J_1m": J})})
 
+    def excitation_of(self, data):
+        """What a 10 % inertia error would leave in sliding."""
+        tin = 0.1 * data.constant("J_1m") * _rms(data.sliding("domega"))
+        return _excitation(tin, MIN_ABS, f"a 10 % inertia error leaves {1e3 * tin:.2f} mNm RMS in sliding "
+                                         f"(needs {1e3 * MIN_ABS} mNm)")
+
 
 INERTIA = InertiaError()
-
-# ---------------------------------------------------------------------------------------------------
-# backlash
-
-
-class Backlash(Effect):
-    name = "backlash"
-    summary = "lash (and compliance) between rack and tie rods: the tie rods move against the rack"
-    doc = ("Around the centre position there is a small lash between the rack and the tie rods (the "
-           "paper's torque-injection section relies on it: the rack moves before the tyre force acts). "
-           "Whenever the tie-rod force reverses the joint crosses the gap: for that moment the rack "
-           "carries no tie-rod force and the tie rods (mass m_t, between the joint and the load cell) "
-           "move on their own, pushed by the load cell's force alone, then hit the other flank. Eq. (1d) "
-           "with the full J_1m assumes they move with the rotor. The term replaces their share "
-           "of the inertia, m_t a_r with a_r = domega/i_APA, by m_t a_t with their own acceleration a_t, "
-           "measured as the second derivative of the rack position x_r (the linear-motor encoder at the "
-           "tie-rod end): a_t - a_r = -d2g/dt2 with the gap g = phi_rot/i_APA - x_r that the "
-           "centre-reversal's lash test reads. No gate, no lash width: the measured gap says when and "
-           "how far the joint moves, and outside the gap (and without lash) the term is zero up to the "
-           "joint's compliance. The derivative is fast (TAU_GAP = 0.5 ms): the gap is crossed in "
-           "~sqrt(2 lash m_t / F_r) ~ 8 ms, which a 4 ms filter would smear out.")
-    equation = "T_extra = -(m_t / i_APA) d2g/dt2,  g = phi_rot / i_APA - x_r   [= m_t (a_t - a_r) / i_APA]"
-    params = [
-        Param("m_t", "kg", 0.0, "2..20", bounds=(0.0, 200.0),
-              doc="mass between the tie-rod joint and the load cell (tie rods, clevis)"),
-    ]
-    uses = ("x_r", "phi_rot")
-    hint = ("the residual appears where the rack force reverses near the centre: the tie rods move "
-            "against the rack (lash between rack and tie rods)")
-
-    def columns_of(self, sig, nl):
-        # the tie rods m_t move with x_r (a_t), not with the rotor (a_r): eq. (1d) with the full
-        # J_1m is then short by m_t (a_t - a_r) / i_APA, and a_t - a_r = -d2g/dt2
-        return {"m_t": -sig["ddgap"] / sig["i_APA"]}
-
-
-BACKLASH = Backlash()
 
 # ---------------------------------------------------------------------------------------------------
 # torque_offset
@@ -318,6 +428,10 @@ class TorqueOffset(Effect):
     uses = ("T_sen", "T_em")
     hint = "the residual is a constant torque in both directions: a torque-sensor offset"
     shows_at_rest = True
+    experiment = Experiment("preload-id", {"t_zero": "1.0"},
+                            {"preloads": "[0.0, 3000.0]", "omega_rot": "[5.0]", "t_zero": "1.0", "reps": "1",
+                             "t_measure": "0.4", "t_return": "1.0"})
+    breaks_confound = True
 
     def columns_of(self, sig, nl):
         return {"T_sen_offset": np.full(len(sig["t"]), sig["r"])}
@@ -326,8 +440,48 @@ class TorqueOffset(Effect):
         """Zero check: the reading r * T_sen at rest with the wheel free is r * T_sen_offset."""
         return self.columns_of(sig, nl)
 
+    def excitation_of(self, data):
+        z = data.zero_blocks
+        return _excitation(z, 1, f"{z} zero-check blocks (at rest, wheel free, no force): without them "
+                                 "a sensor offset is a shift of k0+ against k0-")
+
 
 OFFSET = TorqueOffset()
 
+# ---------------------------------------------------------------------------------------------------
+# torque_gain (advised on, not in the library)
+
+NEG_F = 100.0          # N     a preload counts as negative below -NEG_F
+MIN_NEG_SHARE = 0.05   #       share of sliding blocks with F_r < -NEG_F
+
+
+class TorqueGain(Effect):
+    """Not a model term of the library: the torque-gain error is fitted from the constant-speed
+    windows by `fit friction` (identification.torque_gain), which needs both load signs."""
+
+    name = "torque_gain"
+    summary = "the motor applies (1 + e) T_em where the ECU reports T_em"
+    equation = "T_extra = e T_em"
+    uses = ("T_em", "F_r")
+    experiment = Experiment("preload-id", {"preloads": "[-3000.0, -1500.0, 0.0, 1500.0, 3000.0]", "order": "random"},
+                            {"preloads": "[-3000.0, 0.0, 3000.0]", "omega_rot": "[5.0, 20.0]", "order": "random",
+                             "reps": "1", "t_settle": "0.2", "t_measure": "0.4", "t_return": "1.0"})
+    breaks_confound = True
+
+    def excitation_of(self, data):
+        F = data.sliding("F_r")
+        sh = float((F < -NEG_F).mean()) if len(F) else 0.0
+        return _excitation(sh, MIN_NEG_SHARE,
+                           f"{100 * sh:.1f} % of the sliding blocks under a negative load F_r < -{NEG_F:.0f} N "
+                           f"(needs {100 * MIN_NEG_SHARE:.0f} %): with one load sign a torque-gain error "
+                           "scales like kr+ against kr-")
+
+
+TORQUE_GAIN = TorqueGain()
+
 BUILTIN: list[Effect] = [STRIBECK, POSITION_FRICTION, RIPPLE, DELAY, DRIFT, LOAD_QUADRATIC, INERTIA,
                          BACKLASH, OFFSET]
+#: the built-in effects and the torque-gain error in the order diagnose reports what the logs do not
+#: excite (its text and JSON keep this order); a user's effects follow them
+ADVISED: list[Effect] = [STRIBECK, BACKLASH, TORQUE_GAIN, DRIFT, OFFSET, POSITION_FRICTION, RIPPLE,
+                         LOAD_QUADRATIC, INERTIA, DELAY]

@@ -23,21 +23,41 @@ subclass overrides where its physics differs:
   * `fixed_values_of(sig)`: the `fixed` params from the data (default: their initial values);
   * `rest_columns_of(sig, nl)`: what it adds to the zero check at rest (default: nothing).
 
+What `diagnose` advises on the effect and what `fit friction --with` does besides the joint fit
+are hooks of the same kind, with defaults that do nothing, so that an effect file carries them too:
+
+  * `excitation_of(data)`: whether the logs move the effect's regressor enough to tell it, as the
+    record `{"excited", "value", "threshold", "figure"}` (None: no requirement); `data` is an
+    `ExcitationData`;
+  * `experiment`: the run that excites it (an `Experiment`), with the flags `breaks_confound`,
+    `breaks_any` and `no_procedure_excites` that say what that run separates;
+  * `experiment_changes_of(procedure, row)`: once the diagnosis names the effect (its candidate
+    `row`), the parameters a suggested run of `procedure` needs changed, and why;
+  * `cautions_of(params, row, named)`: what the user should know about a refit with it;
+  * `refit_step_of(params, logs)`: a fit of its own after the joint one (a `RefitStep`), on the
+    dynamic logs (`RecordedLog`).
+
 The public methods (`columns`, `term`, ...) call these and turn an exception in a user file's code
 into one line naming the file. A user effect file may instead pass the functions as keywords,
 `Effect(..., columns_fn=f)` (see `FUNCTION_HOOKS`), which is the form docs/how-to/add-an-effect.md
 documents. `sig` is the dict of derived signals built by `derived.derive()`.
+
+The hooks take plain arrays and small protocols defined here (`ExcitationData`, `RecordedLog`)
+rather than identification's prepared logs: `estimator` sits below `identification` in the layers,
+so identification adapts its logs to these seams and the effects stay importable on their own.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import json
 import math
 import traceback
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -76,11 +96,86 @@ class Param:
     doc: str = ""
 
 
+class ExcitationData(Protocol):
+    """The logs of a diagnosis as an excitation check reads them (identification implements it)."""
+
+    #: s, the duration of one sliding block
+    block_s: float
+    #: blocks of the preload-id zero check (at rest, steering wheel released, no force)
+    zero_blocks: int
+
+    def sliding(self, name: str) -> np.ndarray | None:
+        """Block means of signal `name` over the gross-sliding blocks of all logs; None when a log
+        lacks it."""
+
+    def constant(self, name: str) -> float:
+        """A constant of the derived signals: the mechanics (`J_1m`, `i_APA`, `x_r_max`, `r`) or `dt`."""
+
+    def full_rate(self) -> list[tuple[dict, np.ndarray]]:
+        """Per log, sliding or not: the derived signals at full rate and the mask of usable samples."""
+
+
+class RecordedLog(Protocol):
+    """A log as a refit step reads it: its `name` (path) and `raw`, the signals as read (what the
+    rack-force estimator sees, and the load cell's F_r), and the offline estimator's rack-force
+    error on it for given EpsParams (the caller runs the estimator: the effect library sits below it)."""
+
+    name: str
+    raw: dict
+
+    def rack_force_error(self, params) -> np.ndarray:
+        """F_r - F_r_hat (N) per sample of the estimator (paper Fig. 8) run with `params`."""
+        ...
+
+
+def _set_value(v: Any) -> str:
+    """A `--set` value as the command line takes it: text as it is, numbers and lists as JSON."""
+    return v if isinstance(v, str) else json.dumps(list(v) if isinstance(v, tuple) else v)
+
+
+@dataclass
+class Experiment:
+    """The run that excites an effect: `procedure` (`epsrig procedures`), its `params` (the `--set`
+    values; numbers and lists are written as the command line takes them) and `quick`, a short
+    variant for `investigate --quick` on the simulated rig (None: none that still excites it)."""
+
+    procedure: str
+    params: dict[str, str] = field(default_factory=dict)
+    quick: dict[str, str] | None = None
+
+    def __post_init__(self):
+        self.params = {str(k): _set_value(v) for k, v in dict(self.params).items()}
+        if self.quick is not None:
+            self.quick = {str(k): _set_value(v) for k, v in dict(self.quick).items()}
+
+
+@dataclass
+class RefitStep:
+    """What an effect's own refit step gives: the `params` (EpsParams) with its result, the entries
+    it adds to `fit friction`'s JSON document and the notes for the user."""
+
+    params: Any
+    doc: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
 #: the keyword functions of `Effect(...)` (a user file's form) -> the method each one provides
 FUNCTION_HOOKS = {"columns_fn": "columns_of", "term_fn": "term_of", "estimator_term_fn": "estimator_term_of",
                   "signals_fn": "corrections_of", "update_params_fn": "updated_params_of",
-                  "init_fixed_fn": "fixed_values_of", "rest_columns_fn": "rest_columns_of"}
-_DESCRIPTION = ("name", "summary", "doc", "equation", "params", "uses", "hint", "friction_level", "source")
+                  "init_fixed_fn": "fixed_values_of", "rest_columns_fn": "rest_columns_of",
+                  "excitation_fn": "excitation_of", "experiment_changes_fn": "experiment_changes_of",
+                  "cautions_fn": "cautions_of", "refit_step_fn": "refit_step_of"}
+#: the hooks that describe what diagnose and the refit do with an effect, not its model
+_ADVICE_HOOKS = {"excitation_fn", "experiment_changes_fn", "cautions_fn", "refit_step_fn"}
+_ATTRIBUTES = ("name", "summary", "doc", "equation", "params", "uses", "hint", "friction_level", "source",
+               "experiment", "breaks_confound", "breaks_any", "no_procedure_excites")
+#: the keys of the record an excitation check returns (`Effect.excitation`)
+EXCITATION_KEYS = ("excited", "value", "threshold", "figure")
+
+
+def excitation_record(value: float, threshold: float, figure: str) -> dict:
+    """The record of an excitation check whose figure must reach `threshold`."""
+    return {"excited": value >= threshold, "value": value, "threshold": threshold, "figure": figure}
 
 
 def _column(v, n: int) -> np.ndarray:
@@ -119,14 +214,29 @@ class Effect:
     corrects_signals: bool = False
     #: "built-in", or the path of the user file that defines it
     source: str = "built-in"
+    #: the run that excites the effect when the logs do not (None: no procedure does)
+    experiment: Experiment | None = None
+    #: its experiment breaks its confound with the eq. (3) gains by design (a second load sign, a
+    #: random schedule, the zero check, low speeds, force reversals at rest); otherwise (e.g.
+    #: load_quadratic against kr: F^2 against |F| stay collinear on any load grid) only more data helps
+    breaks_confound: bool = False
+    #: its experiment breaks its confound with any other effect (a random schedule makes the time
+    #: independent of every regressor that follows the schedule)
+    breaks_any: bool = False
+    #: unexcited, no procedure excites it (no procedure heats the gear): no suggestion for that,
+    #: though its experiment may still separate it from others
+    no_procedure_excites: bool = False
 
     def __init__(self, name: str | None = None, summary: str | None = None, doc: str | None = None,
                  equation: str | None = None, params: list[Param] | None = None,
                  uses: tuple[str, ...] | None = None, hint: str | None = None,
                  friction_level: bool | None = None, source: str | None = None,
-                 extra: dict | None = None, **functions):
-        given = dict(zip(_DESCRIPTION, (name, summary, doc, equation, params, uses, hint, friction_level,
-                                        source), strict=True))
+                 extra: dict | None = None, experiment: Experiment | None = None,
+                 breaks_confound: bool | None = None, breaks_any: bool | None = None,
+                 no_procedure_excites: bool | None = None, **functions):
+        given = dict(zip(_ATTRIBUTES, (name, summary, doc, equation, params, uses, hint, friction_level,
+                                       source, experiment, breaks_confound, breaks_any, no_procedure_excites),
+                         strict=True))
         for k, v in given.items():
             if v is not None:
                 setattr(self, k, v)
@@ -139,12 +249,15 @@ class Effect:
         functions = {k: f for k, f in functions.items() if f is not None}
         for key, f in functions.items():
             setattr(self, FUNCTION_HOOKS[key], f)  # the function stands in for the method
-        if functions:
-            self.has_columns = "columns_fn" in functions
-            self.shows_at_rest = "rest_columns_fn" in functions
-            self.changes_params = "update_params_fn" in functions
-            self.corrects_signals = "signals_fn" in functions
-        self.has_model = bool(functions.keys() & {"columns_fn", "term_fn"}) or not functions
+        model = functions.keys() - _ADVICE_HOOKS
+        if model:
+            self.has_columns = "columns_fn" in model
+            self.shows_at_rest = "rest_columns_fn" in model
+            self.changes_params = "update_params_fn" in model
+            self.corrects_signals = "signals_fn" in model
+        # a subclass has its model in its methods; `Effect(...)` given functions needs one of them
+        self.has_model = bool(model & {"columns_fn", "term_fn"}) or not model and (
+            type(self) is not Effect or not functions)
 
     def __repr__(self) -> str:
         return f"Effect({self.name!r}, source={self.source!r})"
@@ -173,6 +286,19 @@ class Effect:
 
     def rest_columns_of(self, sig: dict, nl: dict[str, float]) -> dict:
         return {}
+
+    # -- what diagnose advises and what the refit adds (override where the effect needs it) ----------
+    def excitation_of(self, data: ExcitationData) -> dict | None:
+        return None
+
+    def experiment_changes_of(self, procedure: str, row: dict) -> tuple[dict, str] | None:
+        return None
+
+    def cautions_of(self, params, row: dict, named: list[str]) -> list[str]:
+        return []
+
+    def refit_step_of(self, params, logs: Sequence[RecordedLog]) -> RefitStep | None:
+        return None
 
     # -- what the fit, the comparison and the estimator call -----------------------------------------
     def _user_code(self, fn: str) -> contextlib.AbstractContextManager:
@@ -244,6 +370,52 @@ class Effect:
         """EpsParams with this effect's parameter changes applied (a copy)."""
         with self._user_code("update_params_fn"):
             return self.updated_params_of(eps, self._with_defaults(p))
+
+    def excitation(self, data: ExcitationData) -> dict | None:
+        """How well the logs excite the effect's regressor: `{"excited", "value", "threshold",
+        "figure"}` (the figure one line for the user, with what is needed), or None when the effect
+        has no requirement the logs could miss."""
+        with self._user_code("excitation_fn"):
+            rec = self.excitation_of(data)
+        if rec is None:
+            return None
+        missing = [k for k in EXCITATION_KEYS if k not in rec] if isinstance(rec, dict) else list(EXCITATION_KEYS)
+        if missing:
+            raise self._returns_error("excitation_fn", f"a dict with {', '.join(EXCITATION_KEYS)}, or None", rec)
+        return {**rec, "excited": bool(rec["excited"]), "figure": str(rec["figure"])}
+
+    def experiment_changes(self, procedure: str, row: dict) -> tuple[dict[str, str], str] | None:
+        """For a suggested run of `procedure`, once the diagnosis named this effect (its candidate
+        record `row`): the parameters to change and why; None: the run stays as it is."""
+        with self._user_code("experiment_changes_fn"):
+            out = self.experiment_changes_of(procedure, row)
+        if out is None:
+            return None
+        if not (isinstance(out, tuple) and len(out) == 2 and isinstance(out[0], dict)):
+            raise self._returns_error("experiment_changes_fn", "a tuple (parameters dict, why), or None", out)
+        return {str(k): _set_value(v) for k, v in out[0].items()}, str(out[1])
+
+    def cautions(self, params, row: dict, named: list[str]) -> list[str]:
+        """Lines the user should read before relying on a refit with the effect, given the params the
+        diagnosis used, the effect's candidate record `row` and the effects it named."""
+        with self._user_code("cautions_fn"):
+            out = self.cautions_of(params, row, named)
+        if not isinstance(out, list | tuple) or not all(isinstance(c, str) for c in out):
+            raise self._returns_error("cautions_fn", "a list of lines (str)", out)
+        return list(out)
+
+    def refit_step(self, params, logs: Sequence[RecordedLog]) -> RefitStep | None:
+        """After the joint refit: a fit of the effect's own on the dynamic `logs` of the refit (where
+        the block fit cannot resolve its term), given the refitted EpsParams; None: nothing to add."""
+        with self._user_code("refit_step_fn"):
+            out = self.refit_step_of(params, logs)
+        if out is not None and not isinstance(out, RefitStep):
+            raise self._returns_error("refit_step_fn", "an estimator.effects.RefitStep, or None", out)
+        return out
+
+    def _returns_error(self, fn: str, expected: str, got) -> EpsrigError:
+        where = "built-in effect" if self.source == "built-in" else f"effect file {self.source}"
+        return EpsrigError(f"{where}: {self.name}.{fn} must return {expected} (got {type(got).__name__})")
 
     def describe(self) -> dict:
         return {

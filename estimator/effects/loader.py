@@ -15,7 +15,7 @@ from pathlib import Path
 from epsrig.errors import EpsrigError
 
 from .builtin import BUILTIN
-from .core import Effect, user_code_error
+from .core import Effect, Experiment, user_code_error
 
 _FILE_CACHE: dict[str, list[Effect]] = {}
 
@@ -58,6 +58,9 @@ def _check_effect(e: Effect, path) -> None:
         raise EpsrigError(f"effect file {path}: effect name {e.name!r} must be letters, digits and _")
     if not e.has_model:
         raise EpsrigError(f"effect file {path}: effect {e.name!r} needs columns_fn or term_fn")
+    if e.experiment is not None and not isinstance(e.experiment, Experiment):
+        raise EpsrigError(f"effect file {path}: effect {e.name!r}: experiment must be an "
+                          f"estimator.effects.Experiment (got {type(e.experiment).__name__})")
     if not e.has_columns:
         for p in e.params:  # an effect without columns (a term_fn) is fitted non-linearly in all its params
             if not p.fixed:

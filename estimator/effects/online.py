@@ -1,6 +1,6 @@
-"""The params' effects in the online estimator of a run: the derived signals of `derived.derive`
-computed one tick at a time (causal filter states kept here), and `EffectEstimator`, the
-estimator the engine ticks.
+"""The params' effects in the online estimator of a run: the derived signals of `derive`, one tick
+at a time through the same kernel (`derived.derived_step`), and `EffectEstimator`, the estimator
+the engine ticks.
 """
 
 from __future__ import annotations
@@ -10,108 +10,65 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .derived import TAU_DERIV, TAU_GAP, TAU_SLOW, presliding_angle
+from .derived import DERIVED_NAMES, N_DERIVED, derived_config, derived_state, derived_step
 from .loader import entries_of
 from .offline import apply_effect_params
 from .signals import EFFECT_INPUTS, TickSignals, tick_signals
 
+#: the rows of the tick's input buffer: the time, then the logged signals
+INPUT_ROWS = ("t", *EFFECT_INPUTS)
+_ROW = {k: i for i, k in enumerate(INPUT_ROWS)}
+R_T_SEN, R_T_EM, R_OMEGA, R_PHI, R_F, R_X_R, R_TEMP = (_ROW[k] for k in (
+    "T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "temp"))
+
 
 class OnlineEffects:
-    """Per-sample T_extra for the online estimator (procedure engine): the same formulas as
-    `derive()` + the effects' `estimator_term`, with the causal filter states kept here.
+    """Per-sample T_extra for the online estimator (procedure engine): the effects' `estimator_term`
+    on the signals `derive()` gives a log, computed one tick at a time by the same kernel.
 
         fx = OnlineEffects(params)          # None-cost when params.effects is empty (fx.active False)
         T_extra = fx.step(t, tick_signals(rd), F_r=F_r_hat_prev)
         F_r_hat, T_f_hat = est.step(T_sen, T_em, omega_rot, phi_rot, T_extra=T_extra)
-    `signals`: the tick's values by name (the EFFECT_INPUTS ones are read; others are ignored, as offline);
-    the measured F_r among them is not used: load-dependent terms see `F_r` (the estimate).
-    Use `apply_effect_params(params)` for the Estimator itself (inertia_error changes J_1m).
-    After `step`, `fx.corrections` holds corrected inputs (e.g. {"omega_rot": ...} for a late speed)
-    to pass to `est.step` instead of the raw ones."""
+    `signals`: the tick's values by name (the EFFECT_INPUTS ones are read, a missing one is NaN;
+    others are ignored, as offline); the measured F_r among them is not used: load-dependent terms
+    see `F_r` (the estimate). Use `apply_effect_params(params)` for the Estimator itself
+    (inertia_error changes J_1m). After `step`, `fx.signals` holds the tick's signals by name as
+    `derive` has them (1-element arrays; the mechanics as numbers) and `fx.corrections` the corrected
+    inputs (e.g. {"omega_rot": ...} for a late speed) to pass to `est.step` instead of the raw ones."""
 
     def __init__(self, params, fs: float = 1000.0):
         self.entries = entries_of(params)
         self.active = bool(self.entries)
-        self.mech = params.mechanics
-        self.params = params
+        m = params.mechanics
         self.dt = 1.0 / fs
-        self.a = math.exp(-self.dt / TAU_DERIV)
-        self.a_gap = math.exp(-self.dt / TAU_GAP)
-        self.a_slow = math.exp(-self.dt / TAU_SLOW)
-        self._init = False
-        self.u = 0.0
+        self._cfg = derived_config(m, self.dt, params)
+        self._st = derived_state()
+        # the buffers the effects' array code reads, one row per signal, reused every tick (an
+        # array per signal and tick would cost ~1 us each)
+        self._in = np.full((len(INPUT_ROWS), 1), np.nan)
+        self._out = np.zeros((N_DERIVED, 1))
+        self.signals: dict = {"dt": self.dt, "i_APA": m.i_APA, "i_pi": m.i_pi, "J_1m": m.J_1m,
+                              "x_r_max": m.x_r_max, "r": m.i_pi / m.i_APA,
+                              **{k: self._in[i] for i, k in enumerate(INPUT_ROWS)},
+                              **{k: self._out[i] for i, k in enumerate(DERIVED_NAMES)}}
         self.corrections: dict[str, float] = {}
-        self._bufs: dict[str, np.ndarray] = {}
-
-    def _lowpass(self, name: str, x: float, a: float) -> tuple[float | None, float]:
-        """One tick of the first-order low-pass `name` (derived._lowpass1): (previous, new) value;
-        the first tick starts it at x (previous None)."""
-        prev = self._xf.get(name)
-        xn = x if prev is None else a * prev + (1.0 - a) * x
-        self._xf[name] = xn
-        return prev, xn
-
-    def _deriv(self, name: str, x: float, a: float | None = None) -> float:
-        """One tick of derived._filt_deriv: the rate of the low-pass `name`."""
-        prev, xn = self._lowpass(name, x, self.a if a is None else a)
-        return 0.0 if prev is None else (xn - prev) / self.dt
 
     def step(self, t: float, signals: Mapping[str, float], F_r: float = 0.0) -> float:
         if not self.active:
             return 0.0
-        def val(k):
-            x = signals.get(k)
-            return math.nan if x is None else float(x)
-        phi_rot = val("phi_rot")
-        if not self._init:
-            self._xf: dict[str, float] = {}
-            self._domega_prev = 0.0
-            self._phi0 = phi_rot if math.isfinite(phi_rot) else 0.0
-            self._init = True
-        m = self.mech
-        w = 0.0 if not math.isfinite(val("omega_rot")) else val("omega_rot")
-        F = 0.0 if not math.isfinite(F_r) else float(F_r)
-        zs = max(float(presliding_angle(np.array([w]), np.array([F]), self.params)[0]), 1e-6)
-        if w > 0:
-            self.u = 1.0 + (self.u - 1.0) * math.exp(-w * self.dt / zs)
-        elif w < 0:
-            self.u = -1.0 + (self.u + 1.0) * math.exp(w * self.dt / zs)
-        w_slow = self._lowpass("omega_slow", w, self.a_slow)[1]
-        dom = self._deriv("omega", w)
-        ddom = (dom - self._domega_prev) / self.dt
-        self._domega_prev = dom
-        Ts = 0.0 if not math.isfinite(val("T_sen")) else val("T_sen")
-        Te = 0.0 if not math.isfinite(val("T_em")) else val("T_em")
-        x_r, temp = val("x_r"), val("temp")
-        x = x_r if math.isfinite(x_r) else (phi_rot - self._phi0) / m.i_APA
-        u = self.u
-        r = m.i_pi / m.i_APA
-        gap = phi_rot / m.i_APA - x_r
-        ddgap = (self._deriv("dgap", self._deriv("gap", gap, self.a_gap), self.a_gap)
-                 if math.isfinite(gap) else 0.0)
-        now = {"t": t, "T_sen": Ts, "T_em": Te, "omega_rot": w, "phi_rot": phi_rot, "F_r": F, "x_r": x,
-               "temp": temp, "T_1m": Te + r * Ts, "u": u, "u_pos": max(u, 0.0), "u_neg": min(u, 0.0),
-               "abs_omega": abs(w), "abs_omega_slow": abs(w_slow), "abs_F": abs(F), "domega": dom, "ddomega": ddom,
-               "ddgap": ddgap, "dT_sen": self._deriv("T_sen", Ts), "dT_em": self._deriv("T_em", Te),
-               "x_n": x / m.x_r_max, "T_fs_ref": zs * self.params.lugre.sigma0,
-               "theta": temp if math.isfinite(temp) else t}
-        # the other inputs an effect may use, as the tick has them (delta_sw, omega_sw)
-        now.update({k: float(signals[k]) for k in EFFECT_INPUTS if k not in now and signals.get(k) is not None})
-        # the effects' formulas are array code: each signal as a 1-element array, one buffer per name
-        # reused every tick (an allocation per signal and tick cost ~1 us each)
-        sig: dict = {"dt": self.dt, "i_APA": m.i_APA, "i_pi": m.i_pi, "J_1m": m.J_1m, "x_r_max": m.x_r_max, "r": r}
-        for k, x1 in now.items():
-            b = self._bufs.get(k)
-            if b is None:
-                b = self._bufs[k] = np.empty(1)
-            b[0] = x1
-            sig[k] = b
+        g = signals.get
+        v = [float(t), *(math.nan if (x := g(k)) is None else float(x) for k in EFFECT_INPUTS)]
+        v[R_F] = float(F_r)
+        self._in[:, 0] = v
+        derived_step(self._st, self._cfg, v[0], v[R_T_SEN], v[R_T_EM], v[R_OMEGA], v[R_PHI], v[R_F], v[R_X_R],
+                     v[R_TEMP], self._out, 0)
+        sig = self.signals
         total = 0.0
         self.corrections = {}
         for eff, vals in self.entries:
-            v = float(np.asarray(eff.estimator_term(sig, vals), float).reshape(-1)[0])
-            if math.isfinite(v):
-                total += v
+            x = float(np.asarray(eff.estimator_term(sig, vals), float).reshape(-1)[0])
+            if math.isfinite(x):
+                total += x
             if eff.corrects_signals:
                 for k, arr in eff.correct_signals(sig, vals).items():
                     self.corrections[k] = float(np.asarray(arr).reshape(-1)[0])

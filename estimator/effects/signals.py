@@ -12,8 +12,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from epsrig.signals import SIGNAL_COLUMNS
+
 #: the decoded rig signals (the /signals channel of a run log, the signal contract of an import)
-EFFECT_INPUTS = ("T_sen", "T_em", "omega_rot", "phi_rot", "F_r", "x_r", "delta_sw", "omega_sw", "temp")
+EFFECT_INPUTS = SIGNAL_COLUMNS
 
 
 class TickSignals(Protocol):

@@ -1,5 +1,5 @@
-"""The simulated rig as a backend of `rig.rig.Rig`: its config (the rig config plus the [sim] plant
-physics) and the world behind the rig's buses and load-cell port.
+"""The simulated rig as a backend of `rig.rig.Rig`: the world behind the rig's buses and load-cell
+port (its config, the rig config plus the [sim] plant physics, is `rig.sim.config.SimRigConfig`).
 
 The rig's drivers are the same as on the lab rig; they see the emulated devices through in-process
 CAN buses (`LockstepBus`, or python-can's VirtualBus with ``sim_bus="python-can"``) and the load-cell
@@ -14,28 +14,17 @@ from __future__ import annotations
 import itertools
 import os
 from collections.abc import Callable
-from typing import Literal
 
 import can
-from pydantic import Field
 
 from rig.backend import used_buses
-from rig.config import RigConfig
+from rig.rig import Rig
 from rig.sim.bus import LockstepBus
-from rig.sim.config import SimConfig
+from rig.sim.config import SimRigConfig
+from rig.sim.faults import FaultSpec
 from rig.sim.world import World
 
 _uid = itertools.count(1)
-
-
-class SimRigConfig(RigConfig):
-    """The simulated rig (``kind = "sim"``): the rig config and the plant physics ([sim],
-    :class:`rig.sim.config.SimConfig`)."""
-
-    kind: Literal["sim"] = "sim"
-    transport: Literal["protocol", "direct"] = "protocol"  # "protocol": the drivers over CAN, CANopen
-    #                                                        and serial; "direct": decoded signals, no frames
-    sim: SimConfig = Field(default_factory=SimConfig)
 
 
 class SimBackend:
@@ -49,7 +38,7 @@ class SimBackend:
         uid = f"{os.getpid()}.{next(_uid)}"  # channels of this rig only (several rigs in one process)
         channels = {n: f"{cfg.buses[n].channel}#{uid}" for n in used}
         self.lockstep = sim_bus == "lockstep"
-        self.realtime = bool(getattr(clock, "realtime", False))
+        self.realtime = bool(clock.realtime)
         if self.lockstep:
             def mk(ch):
                 return LockstepBus(ch, clock=clock)
@@ -83,3 +72,10 @@ class SimBackend:
 
     def close(self) -> None:
         self.world.close()
+
+
+def open_sim_rig(cfg: SimRigConfig, clock, *, seed: int, faults: list[FaultSpec], sim_bus: str,
+                 loadcell_link: str) -> Rig:
+    """The protocol-level simulated rig (`rig.backends.BACKENDS` entry "sim"): the rig's drivers on
+    the simulated world's buses and load-cell line."""
+    return Rig(cfg, SimBackend(cfg, clock, seed, faults, sim_bus, loadcell_link), clock)

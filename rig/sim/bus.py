@@ -6,7 +6,7 @@ The simulated rig's buses are configured as python-can interface ``virtual``.  p
 ~10 frames per tick.  ``LockstepBus`` has the same semantics for a single-threaded lockstep world
 - every frame sent on a channel is queued, in send order, on every *other* endpoint of that
 channel - but shares the (never mutated) ``can.Message`` and uses plain deques (<1 us per frame).
-``rig.sim_bus = "python-can"`` (see ``procedures.session.open_rig``) switches back to python-can's
+``rig.sim_bus = "python-can"`` (see ``rig.backends.open_rig``) switches back to python-can's
 VirtualBus to cross-check the drivers against the stock interface.
 
 Bus-level faults (``rig/sim/faults.py``): ``set_bus_off()`` puts one endpoint (the rig PC's

@@ -36,6 +36,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from epsrig.config import Q, Section, apply_overrides, read_toml, validate
+from rig.config import RigConfig
 from rig.sim.mismatch_config import MismatchSection
 
 
@@ -287,6 +288,16 @@ class SimConfig(Section):
             raise ValueError("mismatch.two_mass has no tie-rod joint for effects.backlash: set "
                              "mismatch.two_mass.enabled = false or effects.backlash.enabled = false")
         return self
+
+
+class SimRigConfig(RigConfig):
+    """The simulated rig (``kind = "sim"``): the rig config and the plant physics ([sim],
+    :class:`SimConfig`)."""
+
+    kind: Literal["sim"] = "sim"
+    transport: Literal["protocol", "direct"] = "protocol"  # "protocol": the drivers over CAN, CANopen
+    #                                                        and serial; "direct": decoded signals, no frames
+    sim: SimConfig = Field(default_factory=SimConfig)
 
 
 def load_sim_config(path: Path | str | None = None, overrides: list[str] | None = None) -> SimConfig:

@@ -2,11 +2,12 @@
 sensors, hidden effects, mismatch options and device behaviour as the protocol-level rig, without
 CAN frames, CANopen services or serial bytes in between.
 
-`DirectRig` is a `rig.rig.Rig` whose device clients (``rig.sim.direct_devices``) hand decoded values
-and commands straight to the emulated devices; the tick, the safe-state sequence and the `Reading`
-are the rig's own code. Values are rounded as the protocols round them (DBC scales, drive increments,
-the load cell's mN), so a seeded run gives the protocol rig's decoded signals within that rounding.
-`drain_raw` is always empty: the log of a direct run has no raw channels.
+`DirectRig`'s device clients (``rig.sim.direct_devices``) hand decoded values and commands straight
+to the emulated devices; the command, the safe-state sequence and the `Reading` are the protocol
+rig's code (`rig.control.RigControl`, which both rigs compose). Values are rounded as the protocols
+round them (DBC scales, drive increments, the load cell's mN), so a seeded run gives the protocol
+rig's decoded signals within that rounding. `drain_raw` is always empty: the log of a direct run
+has no raw channels.
 
 It is for long procedures, seed studies and analysis tests; protocol and driver work needs the
 protocol rig. Faults that exist only on the wire (a bad E2E CRC, garbage bytes, a bus-off
@@ -18,10 +19,12 @@ from __future__ import annotations
 import math
 
 from epsrig.errors import EpsrigError
-from rig.clock import MonotonicClock
+from rig.command import Command, Reading
 from rig.config import config_file
-from rig.rig import Rig
+from rig.control import RigControl
+from rig.ecu import RigFault
 from rig.sim.bus import LockstepBus
+from rig.sim.config import SimRigConfig
 from rig.sim.direct_devices import (
     DirectDrive,
     DirectEcu,
@@ -30,7 +33,7 @@ from rig.sim.direct_devices import (
     DirectSteeringRobot,
 )
 from rig.sim.ecu_emulator import EcuEmulator
-from rig.sim.faults import FaultSchedule, parse_fault
+from rig.sim.faults import FaultSchedule, FaultSpec
 from rig.sim.plant import Plant
 from rig.sim.world import physics_step
 
@@ -79,25 +82,24 @@ def check_faults(specs) -> None:
                               f"(transport = 'direct'); use --rig sim")
 
 
-class DirectRig(Rig):
-    """`rig.rig.Rig` on the signal-level world (module docstring)."""
+class DirectRig:
+    """The rig on the signal-level world (module docstring): the clients of
+    ``rig.sim.direct_devices`` driven by a `rig.control.RigControl`, as `rig.rig.Rig` drives its
+    protocol clients; the engine sees both through the same rig interface."""
 
-    def __init__(self, cfg, seed: int, faults, clock):
-        specs = [parse_fault(f) for f in faults or []]
-        check_faults(specs)
+    def __init__(self, cfg: SimRigConfig, seed: int, faults: list[FaultSpec], clock):
+        check_faults(faults)
         self.cfg = cfg
-        self.dt = 1.0 / float(cfg.fs)
         self.clock = clock
-        self.faults = []
-        self._n_read_faults = 0
+        self.faults: list[RigFault] = []
+        self.stats = {"send_ignored": 0}
         self._closed = False
-        self._raw_can = None
-        dt = self.dt
+        dt = 1.0 / float(cfg.fs)
         p = cfg.sim.plant
         self._dead_bus = LockstepBus(f"direct#{id(self)}")  # the emulators' CANopen stack needs one; unused
-        ecu_emu = EcuEmulator(None, config_file(cfg.ecu.dbc, "ecu.dbc"), cfg.ecu, cfg.emulation, p.i_pi,
-                              p.i_APA, p.T_em_max)
-        self.ecu = DirectEcu(ecu_emu, cfg.ecu, config_file(cfg.ecu.dbc, "ecu.dbc"), clock, self.faults)
+        dbc = config_file(cfg.ecu.dbc, "ecu.dbc")
+        ecu_emu = EcuEmulator(None, dbc, cfg.ecu, cfg.emulation, p.i_pi, p.i_APA, p.T_em_max)
+        self.ecu = DirectEcu(ecu_emu, cfg.ecu, dbc, clock, self.faults)
         self.ecu.T_limit = cfg.limits.T_override_max
         drives = []
         for name, dcfg, emu_cls in (("linear_motor", cfg.linear_motor, DirectLinearMotor),
@@ -107,57 +109,74 @@ class DirectRig(Rig):
             drives.append(DirectDrive(name, name, emu, dcfg, eds, clock, self.faults))
         self.lm, self.robot = drives
         self.loadcell = DirectLoadcell(cfg.loadcell, cfg.emulation.loadcell_overload, clock, self.faults)
-        self.world = DirectWorld(cfg, seed, specs, clock, self.ecu, self.lm, self.robot, self.loadcell)
-        self._init_run_state()
+        self.world = DirectWorld(cfg, seed, faults, clock, self.ecu, self.lm, self.robot, self.loadcell)
+        self.control = RigControl(cfg, clock, self.ecu, self.lm, self.robot, self.loadcell, self.faults,
+                                  self.stats)
 
-    # the lockstep start-up of Rig._wait_until: nothing to service, the load cell is "polled"
-    def _service_now(self) -> None:
-        """The devices answer at once (no requests in flight)."""
+    def _poll(self) -> None:
+        self.loadcell.poll(self.clock.now())
 
-    def _poll_serial(self, t: float) -> None:
-        self.loadcell.poll(t)
+    def wait_until(self, pred, timeout: float, what: str) -> None:
+        """Whole ticks of rig time until pred() holds (the devices answer at once: no requests in
+        flight), or EpsrigError(what)."""
+        self.control.wait_ticks(pred, timeout, what, self._poll, self._cycle)
 
     def start(self) -> None:
         """Drives to OPERATION ENABLED, load-cell stream on (tared), ECU alive."""
-        if self.started:
+        if self.control.started:
             return
-        self.lm.configure(self._wait_until)
-        self.robot.configure(self._wait_until)
-        self.loadcell.start(self._wait_until)
-        self._wait_until(lambda: self.ecu.t_sensors > -math.inf, 0.1 + self.cfg.ecu.status_timeout,
-                         "ECU: no sensor values")
-        self.t0 = self.clock.now()
-        self.world.t_run0 = self.t0
-        if isinstance(self.clock, MonotonicClock):
-            self.clock.lateness.clear()
-        self.started = True
+        self.control.configure_devices(self.wait_until, "values")
+        self.world.t_run0 = self.control.begin_run()
 
     def _cycle(self) -> None:
         t = self.clock.now()
         self.loadcell.poll(t)
-        if self.started:
-            self._apply(t)
-        self.ecu.transmit(t)
-        self.lm.transmit(t)
-        self.robot.transmit(t)
+        self.control.outputs(t)
         self.world.step(t)
         self.clock.tick()
         t1 = self.clock.now()
         self.ecu.receive(t1, self.world.meas)
         self.lm.receive(t1)
         self.robot.receive(t1)
-        hb = self.cfg.watchdogs.heartbeat
-        self.lm.check_heartbeat(t1, hb)
-        self.robot.check_heartbeat(t1, hb)
+        self.control.supervise(t1)
 
-    def idle_tick(self) -> None:
-        self.world.step(self.clock.now())
-        self.clock.tick()
-        self.loadcell.poll(self.clock.now())
+    def send(self, cmd: Command) -> None:
+        """The command for the next tick (`RigControl.send`)."""
+        self.control.send(cmd)
+
+    def advance(self) -> None:
+        """One engine tick."""
+        self.control.advance(self._cycle)
+
+    def read(self) -> Reading:
+        """Latest values, ages and new faults (`RigControl.read`)."""
+        return self.control.read()
+
+    def safe_state(self, timeout: float = 0.05) -> float:
+        """The safe-state sequence, ticking until confirmed (`RigControl.safe_state`)."""
+        return self.control.safe_state(self._cycle, timeout)
 
     def drain_raw(self) -> tuple[list, list]:
         """Nothing on a wire: always empty."""
         return [], []
 
-    def _release(self) -> None:
+    def close(self) -> None:
+        """The safe state (when the run has not reached it); nothing else is held."""
+        if self._closed:
+            return
+        self._closed = True
+        self.control.settle(self._cycle)
         self._dead_bus.shutdown()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def open_direct_rig(cfg: SimRigConfig, clock, *, seed: int, faults: list[FaultSpec], sim_bus: str,
+                    loadcell_link: str) -> DirectRig:
+    """The signal-level rig (`rig.backends.BACKENDS` entry "sim-direct"); it has no buses or serial
+    line, so `sim_bus` and `loadcell_link` do not apply."""
+    return DirectRig(cfg, seed, faults, clock)

@@ -152,11 +152,9 @@ class DirectDrive(Cia402Drive):
         self._last: tuple | None = None
         self._n_sync = 0
         self._hb_period = float(cfg.heartbeat_period)
-        # increments -> SI, the protocol driver's factors (the same products, the same rounding)
-        d = cfg.direction
-        self._k = (d * cfg.position_unit, cfg.position_offset,
-                   d * cfg.rated_torque * 1e-3 if self.is_lm else 10.0 * d * cfg.velocity_unit,
-                   d * cfg.velocity_unit)
+        # increments -> SI: the protocol driver's factors
+        k = self.si_factors()
+        self._k = (k.position, k.position_offset, k.torque if self.is_lm else k.velocity16, k.velocity)
 
     def _emcy(self, code: int, register: int) -> None:
         self._on_emcy(EmcyError(code, register, b"", self.clock.now()))

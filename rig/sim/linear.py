@@ -1,6 +1,5 @@
 """Linear model of the simulated plant's ODE (friction off, motor delay T_l = 0, end stops not touched),
-read off the compiled kernel of rig/sim/plant.py by finite differences; `rig.sim.plant` re-exports it.
-The plant module is imported inside the functions: it imports this one."""
+read off the compiled kernel of rig/sim/plant.py by finite differences."""
 
 from __future__ import annotations
 
@@ -8,25 +7,26 @@ import math
 
 import numpy as np
 
+from rig.sim.plant import NBUF, _advance, _truth
+from rig.sim.plant_layout import N_TRUTH, STATE_NAMES, TRUTH_NAMES, Param, State, initial_state, plant_params
+
 LIN_OUTPUTS: tuple[str, ...] = ("phi_rot", "omega_rot", "T_1m", "F_r", "T_sen", "x_r")
 _H_LIN = 1e-8  # s: sub-step used to read the ODE right-hand side off the compiled kernel
 
 
-def _dyn_states(P, two_mass: bool) -> list[int]:
-    """The dynamic states of the plant ODE; mismatch.two_mass: wheel, rotor, motor lag, force loop,
-    robot integrator (the rigid chain follows the rotor)."""
-    if two_mass:
-        return [P.S_PHI_SW, P.S_W_SW, P.S_PHI_ROT, P.S_W_ROT, P.S_T_EM, P.S_F_LC, P.S_I_ROB]
-    return [P.S_PHI_SW, P.S_W_SW, P.S_X_R, P.S_V_R, P.S_PHI_BA, P.S_W_BA, P.S_PHI_ROT, P.S_W_ROT, P.S_X_T,
-            P.S_V_T, P.S_T_EM, P.S_F_LC, P.S_I_ROB]
+#: the dynamic states of the plant ODE, each with its finite-difference perturbation (small enough
+#: that neither the end stops nor the robot torque limit are reached)
+_DYNAMIC_STATES: dict[str, float] = {
+    "phi_sw": 1e-3, "omega_sw": 1e-2, "x_r": 1e-6, "v_r": 1e-4, "phi_ba": 1e-3, "omega_ba": 1e-2,
+    "phi_rot": 1e-3, "omega_rot": 1e-2, "x_t": 1e-6, "v_t": 1e-4, "T_em": 1e-3, "F_lc": 1.0, "I_rob": 1e-3}
+#: mismatch.two_mass: wheel, rotor, motor lag, force loop, robot integrator (the rigid chain follows
+#: the rotor)
+_TWO_MASS_STATES = ("phi_sw", "omega_sw", "phi_rot", "omega_rot", "T_em", "F_lc", "I_rob")
 
 
-def _lin_scale(P) -> dict[int, float]:
-    """Finite-difference perturbation of each state, small enough that neither the end stops nor the
-    robot torque limit are reached."""
-    return {P.S_PHI_SW: 1e-3, P.S_W_SW: 1e-2, P.S_X_R: 1e-6, P.S_V_R: 1e-4, P.S_PHI_BA: 1e-3, P.S_W_BA: 1e-2,
-            P.S_PHI_ROT: 1e-3, P.S_W_ROT: 1e-2, P.S_X_T: 1e-6, P.S_V_T: 1e-4, P.S_T_EM: 1e-3, P.S_F_LC: 1.0,
-            P.S_I_ROB: 1e-3}
+def _dyn_states(two_mass: bool) -> list[int]:
+    """The state vector indices of the dynamic states."""
+    return [State[n] for n in (_TWO_MASS_STATES if two_mass else _DYNAMIC_STATES)]
 
 
 def linearise(cfg, robot_mode: int = 0):
@@ -38,41 +38,40 @@ def linearise(cfg, robot_mode: int = 0):
     the T_1m -> phi_rot relation), the end stops and the robot torque limit are not reached and
     backlash is off. x = the 13 dynamic states (7 with mismatch.two_mass: wheel, rotor, motor lag,
     force loop, robot integrator), u = (T_em_demand, F_lm), y = LIN_OUTPUTS."""
-    from rig.sim import plant as P
-
     cfg = cfg.model_copy(deep=True)
     cfg.friction.enabled = False
     cfg.plant.T_l = 0.0
     cfg.effects.backlash.enabled = False
     cfg.effects.rotor_angle_ripple.enabled = False
-    p = P.plant_params(cfg)
+    p = plant_params(cfg)
     h = _H_LIN
-    p[P.P_A_EM] = -math.expm1(-h / cfg.plant.tau_em)
-    p[P.P_A_LM] = -math.expm1(-h / cfg.linear_motor.tau_lm)
+    p[Param.a_em] = -math.expm1(-h / cfg.plant.tau_em)
+    p[Param.a_lm] = -math.expm1(-h / cfg.linear_motor.tau_lm)
     two_mass = cfg.mismatch.two_mass.enabled
-    dyn = _dyn_states(P, two_mass)
+    dyn = _dyn_states(two_mass)
     nx = len(dyn)
+    S = State
 
     def state(x):
-        s = P.initial_state(cfg)
+        s = initial_state(cfg)
         s[dyn] = x
         if two_mass:  # the rigid chain follows the rotor
-            s[P.S_X_R] = s[P.S_X_T] = s[P.S_PHI_ROT] / p[P.P_I_APA]
-            s[P.S_V_R] = s[P.S_V_T] = s[P.S_W_ROT] / p[P.P_I_APA]
-            s[P.S_PHI_BA], s[P.S_W_BA] = s[P.S_PHI_ROT] / p[P.P_I_BE], s[P.S_W_ROT] / p[P.P_I_BE]
+            s[S.x_r] = s[S.x_t] = s[S.phi_rot] / p[Param.i_APA]
+            s[S.v_r] = s[S.v_t] = s[S.omega_rot] / p[Param.i_APA]
+            s[S.phi_ba], s[S.omega_ba] = s[S.phi_rot] / p[Param.i_be], s[S.omega_rot] / p[Param.i_be]
         return s
 
     def rhs(x, u):
         s = state(x)
-        P._advance(s, np.zeros(P.NBUF), p, 1, h, u[0], u[1], robot_mode, 0.0)
+        _advance(s, np.zeros(NBUF), p, 1, h, u[0], u[1], robot_mode, 0.0)
         return (s[dyn] - x) / h
 
     def out(x):
-        y = np.zeros(P.N_TRUTH)
-        P._truth(state(x), p, y)
-        return np.array([y[P.TRUTH_NAMES.index(n)] for n in LIN_OUTPUTS])
+        y = np.zeros(N_TRUTH)
+        _truth(state(x), p, y)
+        return np.array([y[TRUTH_NAMES.index(n)] for n in LIN_OUTPUTS])
 
-    scale = np.array([_lin_scale(P)[k] for k in dyn])
+    scale = np.array([_DYNAMIC_STATES[STATE_NAMES[k]] for k in dyn])
     x0 = np.zeros(nx)
     f0 = rhs(x0, (0.0, 0.0))
     y0 = out(x0)

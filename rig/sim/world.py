@@ -22,19 +22,16 @@ The world never imports ``estimator`` or ``identification``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 from rig.config import config_file
 from rig.sim.bus import LockstepBus, interface_down
+from rig.sim.config import SimRigConfig
 from rig.sim.drives.linear_motor import LinearMotorEmulator
 from rig.sim.drives.steering_robot import SteeringRobotEmulator
 from rig.sim.ecu_emulator import EcuEmulator
 from rig.sim.faults import FaultSchedule
 from rig.sim.loadcell_emulator import LoadcellEmulator
 from rig.sim.plant import Plant
-
-if TYPE_CHECKING:
-    from rig.sim.backend import SimRigConfig
 
 
 def physics_step(plant: Plant, ecu, lm, robot, meas: dict, t: float, dt: float) -> dict:
@@ -80,7 +77,7 @@ class World:
 
     def set_bus_off(self, bus_name: str) -> None:
         b = self.driver_buses.get(bus_name)
-        if b is not None and hasattr(b, "set_bus_off"):
+        if isinstance(b, LockstepBus):  # python-can's VirtualBus has no bus-off state
             b.set_bus_off()
 
     def set_bus_down(self, bus_name: str) -> None:

@@ -1,7 +1,5 @@
 """Where a command that takes several logs writes one output per log (`estimate --out`, `export --out`).
 
-Not a command: the leading underscore keeps the CLI's discovery from loading it.
-
 With one log, OUT is the output file itself (a folder or a ``{stem}`` pattern work too). With
 several logs, OUT is a folder (one that exists, or a name ending in ``/``) that gets
 ``<stem><suffix>`` for each log, or a pattern with ``{stem}`` (the log's file name without its
