@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench install clean
+.PHONY: demo test test-unit bench install clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,7 +23,11 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -n 2 --dist worksteal  # two workers (pytest-xdist); simulated logs are shared
+	$(BIN)/python -m pytest -n 2 --dist worksteal  # both tiers, two workers (pytest-xdist); simulated logs are shared
+
+# The fast tier alone: no procedure on the simulated rig (tests/unit; the rest is tests/sim).
+test-unit: $(STAMP)
+	$(BIN)/python -m pytest -n 2 --dist worksteal tests/unit
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks --write-docs

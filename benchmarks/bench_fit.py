@@ -35,7 +35,7 @@ def _make_log(path: Path, quick: bool) -> str:
     from rig.sim.config import load_sim_config
     from rig.sim.plant import simulate
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "sim"))
     from test_ident_plant import DEFAULT_GRID, preload_profile
 
     grid = dict(preloads=(0.0, 1500.0, 3000.0), speeds=(5.0, 20.0), reps=1) if quick else DEFAULT_GRID

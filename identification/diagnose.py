@@ -49,6 +49,7 @@ from .effect_fit import Problem
 from .load_direction import LOAD_DIRECTION, both_load_signs
 from .load_direction import NAME as LOAD_DIR
 from .pointer import cell_cv, pointer
+from .rack_gain import RackForceCV, rack_figures
 from .report import Report, pyplot
 
 KINDS = ("sliding", "zero check")
@@ -350,10 +351,11 @@ def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alph
 
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
              k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3,
-             progress=None) -> Diagnosis:
+             progress=None, rack_force: bool = True) -> Diagnosis:
     """Forward selection (module docstring): name the best candidate that passes, refit with it, test
     the rest; `verdict` is the first named effect or "none", `effects_named` all in order.
-    `progress(what)`: called before each candidate model is cross-validated."""
+    `progress(what)`: called before each candidate model is cross-validated; `rack_force`: score the
+    named effects and the best candidates on the held-out rack-force estimate too (`rack_gain`)."""
     keep = [e.name for e, _ in entries_of(params)]
     files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
     lib = library(files)
@@ -374,6 +376,8 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     e_params = cv(keep)[0]
     sel = _select(prob, base, cands, cv, alpha, margin, tau, lib, max_effects, progress)
     named, steps, M, pairs, rows, e0 = sel["named"], sel["steps"], sel["M"], sel["pairs"], sel["rows"], sel["e0"]
+    if rack_force:  # what the named effects and the best candidates do for the estimate (reported, not a test of names)
+        rack_figures(RackForceCV(prob, cv.folds, cv.train, k, params), rows, base, named, alpha)
     verdict = named[0] if named else "none"
     f = cv.folds
     y = prob.y[:ns]

@@ -23,7 +23,7 @@ One batch length for all logs, the one the most correlated log needs: a length s
 row-weighted correlation time let a long, weakly correlated log make the batches of a short,
 strongly correlated one too short, their means correlated and the variance too small (on the
 boundary of H0 with 20 000 rows at 5 rows' correlation and 2000 at 150: 9-10 % rejections at a
-nominal 5 %, against 5.1-5.5 % with this length; tests/test_diagnose_stats.py). A test stratified by
+nominal 5 %, against 5.1-5.5 % with this length; tests/unit/test_diagnose_stats.py). A test stratified by
 log (each log's own batch length, Welch-Satterthwaite degrees of freedom) was tried: its size was
 no better on the same boundary (18-36 rejections of 400 over three seeds, against 22-33), and a
 short log's few batches cost so many degrees of freedom that the project's own hidden drift,

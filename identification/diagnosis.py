@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import html
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -73,6 +74,7 @@ class Diagnosis:
             out.append(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} "
                        f"{'yes' if r['named'] else 'no ':5s}  {'; '.join(r['why_not'])}")
         out += self._pair_lines()
+        out += self._rack_lines()
         out.append("signals: " + ", ".join(f"{s['name']} {100 * s['explained']:.0f}%" for s in self.signals[:6]))
         out.append(f"verdict: {self.verdict}" + (f" (named in order: {', '.join(self.effects_named)})"
                                                  if len(self.effects_named) > 1 else ""))
@@ -84,6 +86,24 @@ class Diagnosis:
             for s in pt["ranking"][:8]:
                 out.append(f"  {s['signal']:34s} {100 * s['explained']:8.1f}% {100 * s['no_effect_level']:10.1f}%  "
                            f"{s['sign']:>5s}")
+        return out
+
+    def _rack_lines(self) -> list[str]:
+        """What the named effects do for the estimate, and a candidate not named that would lower the
+        held-out rack-force error beyond its band (identification.rack_gain)."""
+        out = []
+        for r in self.effects:
+            rf = r.get("rack_force")
+            if not rf:
+                continue
+            fig = (f"held-out RMS {rf['rmse_base']:.1f} -> {rf['rmse']:.1f} N on {Path(rf['log']).name} "
+                   f"(band {rf['band']:.1f} N, p = {rf['p_value']:.2g})")
+            if r["named"]:
+                out.append(f"rack force with {r['name']}: {fig}"
+                           + ("" if rf["passes_test"] else ": within the band, immaterial to the estimate here"))
+            elif rf["passes_test"]:
+                out.append(f"rack force with {r['name']} (not named): {fig}; its friction-balance "
+                           "evidence falls short, and an unmodelled lag or mode of the rig lowers this error too")
         return out
 
     def _pair_lines(self) -> list[str]:

@@ -81,7 +81,10 @@ class LogData:
     def rack_force_error(self, params) -> np.ndarray:
         """F_r - F_r_hat (N) of the offline estimator with `params` on the signals as read (what the
         online estimator sees; `estimator.effects.RecordedLog`)."""
-        F_hat = np.asarray(estimate_with_effects(params, self.raw)["F_r_hat"], float)
+        try:
+            F_hat = np.asarray(estimate_with_effects(params, self.raw)["F_r_hat"], float)
+        except EpsrigError as e:  # the estimator names the signal, the user needs the file too
+            raise EpsrigError(f"{self.name}: {e}") from None
         return np.asarray(self.raw["F_r"], float) - F_hat
 
     def agg_rest(self, x: np.ndarray) -> np.ndarray:

@@ -3,7 +3,8 @@ online estimator, as `typing.Protocol`s.
 
 The engine relies on these methods only; `rig.rig.Rig`, `rig.clock.VirtualClock` /
 `MonotonicClock`, `epsrig.log.LogWriter`, `procedures.live.LiveView` and
-`estimator.effects.EffectEstimator` implement them, and a test double implements them too.
+`estimator.effects.EffectEstimator` implement them, and so do the test doubles of
+`procedures.testing` (`FakeRig`, `MemoryLog`).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
     python scripts/gen_reference.py --check    # exit 1 (naming the page) when a page is stale
 
 The output depends only on the code and the shipped TOML files (fixed line width, no terminal
-size, no dates), so ``tests/test_docs.py`` can compare the committed pages with a fresh run.
+size, no dates), so ``tests/unit/test_docs.py`` can compare the committed pages with a fresh run.
 Field descriptions come from ``Field(description=...)`` when given, else from the comment on the
 field's line in the model's source (continued on comment-only lines aligned with it).
 """

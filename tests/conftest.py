@@ -1,4 +1,6 @@
-"""Session fixtures that produce simulated rig logs for the tests.
+"""Session fixtures that produce simulated rig logs for the tests of tests/sim (tests/unit runs no
+procedure on the simulated rig: a test there that asks for one of these fixtures stops the
+collection with its name).
 
     def test_something(sim_log):
         path = sim_log("sine-sweep", T_sweep=6.0, seed=2)      # MCAP path, made once per session
@@ -153,5 +155,17 @@ def torque_injection_log(sim_log) -> Path:
 LONG_FIRST = ("test_tutorials.py::test_page_runs_as_written",)
 
 
+#: the fixtures that run procedures on the simulated rig
+SIM_FIXTURES = frozenset({"_sim_logs", "sim_run", "sim_log", "preload_log", "sine_sweep_log", "step_log",
+                          "freq_response_log", "torque_injection_log"})
+UNIT = Path(__file__).resolve().parent / "unit"
+
+
 def pytest_collection_modifyitems(session, config, items):
+    for it in items:
+        uses = SIM_FIXTURES.intersection(it.fixturenames) if isinstance(it, pytest.Function) else ()
+        if uses and it.path.is_relative_to(UNIT):
+            name = min(uses, key=lambda n: (n.startswith("_"), n))  # the one the test asked for
+            raise pytest.UsageError(f"{it.nodeid} runs a procedure on the simulated rig (fixture {name}): "
+                                    "it belongs in tests/sim")
     items.sort(key=lambda it: not any(s in it.nodeid for s in LONG_FIRST))  # stable: the rest keep their order

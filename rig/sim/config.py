@@ -25,7 +25,7 @@ On the rig the linear motor pushes the tie rod through the load cell; there are 
 mass between load cell and rack is only tie rod + clevis (m_t = i_ti^2 J_wh = 5.76 kg, tie-rod mode
 sqrt(c_ti/m_t)/2pi = 148 Hz, far above the 10 Hz band of the 1-mass model).
     J_1m                 =                             1.32e-4 kg m^2
-(`PlantSection.J_1m()` computes it; `tests/test_sim_plant.py` checks it.)
+(`PlantSection.J_1m()` computes it; `tests/sim/test_sim_plant.py` checks it.)
 """
 
 from __future__ import annotations

@@ -127,15 +127,23 @@ class MismatchSection(Section):
     quadrant_friction: QuadrantFriction = QuadrantFriction()
     friction_truth: FrictionTruth = FrictionTruth()
 
-    @model_validator(mode="after")
-    def _apply_preset(self):
-        if self.preset == "all":
-            for name in MISMATCH_NAMES:
-                sec = getattr(self, name)
-                if "enabled" not in sec.model_fields_set and not sec.enabled:
-                    # a copy: the section may be the shared default instance
-                    object.__setattr__(self, name, sec.model_copy(update={"enabled": True}))
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data):
+        """preset = "all": every mismatch section whose `enabled` the config does not set is on (set
+        in the input, before validation, so the model is never written to once built)."""
+        if not (isinstance(data, dict) and data.get("preset") == "all"):
+            return data
+        data = dict(data)
+        for name in MISMATCH_NAMES:
+            sec = data.get(name)
+            if sec is None:
+                data[name] = {"enabled": True}
+            elif isinstance(sec, dict) and "enabled" not in sec:
+                data[name] = {**sec, "enabled": True}
+            elif isinstance(sec, Section) and "enabled" not in sec.model_fields_set:
+                data[name] = sec.model_copy(update={"enabled": True})
+        return data
 
     def enabled(self) -> list[str]:
         return [n for n in MISMATCH_NAMES if getattr(self, n).enabled]

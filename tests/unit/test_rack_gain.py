@@ -1,0 +1,66 @@
+"""The rack-force objective's test (identification.rack_gain.score) on synthetic held-out errors with
+the autocorrelation of an estimator's error: its size under H0 and its power on a real gain.
+
+The estimator's rack-force error is a low-passed process (the observer and output filter): AR(1)
+with a correlation time of ~100 samples at 1 kHz is what the sweeps show. The test's H0 is "the
+candidate lowers the RMS by no more than the RMS's standard error", so with errors of equal RMS
+(no gain at all) it must reject at most at the nominal rate; a gain of several bands must be found.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+from identification.rack_gain import best_log, score
+
+N, TAU, ALPHA, DRAWS = 8000, 100.0, 0.05, 200
+
+
+def _ar1(rng: np.random.Generator, n: int, tau: float, rms: float) -> np.ndarray:
+    a = np.exp(-1.0 / tau)
+    w = rng.normal(0.0, rms * np.sqrt(1 - a * a), n)
+    x = np.empty(n)
+    x[0] = rng.normal(0.0, rms)
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + w[i]
+    return x
+
+
+def test_no_gain_is_rejected_at_most_at_the_nominal_rate():
+    """Two independent errors of equal RMS: the candidate gains nothing. Rejections at ALPHA over
+    DRAWS independent draws stay within the binomial 99.9 % bound of the nominal rate (the margin
+    of one standard error makes the test conservative, so far fewer is expected)."""
+    rng = np.random.default_rng(7)
+    g = np.zeros(N, int)
+    rejected = sum(score(_ar1(rng, N, TAU, 40.0), _ar1(rng, N, TAU, 40.0), g)["p_value"] < ALPHA
+                   for _ in range(DRAWS))
+    assert rejected <= stats.binom.ppf(0.999, DRAWS, ALPHA), rejected
+
+
+def test_a_gain_of_a_quarter_is_found_and_its_band_is_the_rms_uncertainty():
+    rng = np.random.default_rng(3)
+    g = np.zeros(N, int)
+    e0 = _ar1(rng, N, TAU, 40.0)
+    sc = score(e0, 0.75 * e0, g)
+    assert sc["p_value"] < 1e-6 and abs(sc["gain"] - 0.25) < 1e-9
+    # the band is the standard error of the RMS: for a Gaussian AR(1) error, Var(e^2) = 2 sigma^4 and
+    # e^2 has the autocorrelation a^(2|k|), integrated time T = (1 + a^2) / (1 - a^2); the delta method
+    # gives se(RMS) = sigma / 2 * sqrt(2 T / N). Batch means estimate it within a factor of two.
+    a2 = np.exp(-2.0 / TAU)
+    expected = 40.0 / 2 * np.sqrt(2 * (1 + a2) / (1 - a2) / N)
+    assert expected / 2 < sc["band"] < 2 * expected, (sc["band"], expected)
+
+
+def test_each_log_is_its_own_test_and_the_best_is_reported():
+    """A long log where nothing changes does not drown a short one where the candidate gains."""
+    rng = np.random.default_rng(11)
+    long0 = _ar1(rng, 6 * N, TAU, 80.0)
+    short0 = _ar1(rng, N, TAU, 40.0)
+    e0 = np.concatenate([long0, short0])
+    e1 = np.concatenate([long0, 0.7 * short0])
+    g = np.concatenate([np.zeros(6 * N, int), np.ones(N, int)])
+    pooled = score(e0, e1, g)
+    best = best_log(e0, e1, g, {0: "preload.mcap", 1: "sweep.mcap"})
+    assert best["log"] == "sweep.mcap" and best["logs"] == 2 and best["p_value"] < 1e-6
+    assert best["gain"] > 5 * pooled["gain"]
