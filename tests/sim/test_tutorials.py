@@ -23,6 +23,9 @@ sys.modules["run_docs"] = run_docs  # dataclasses look their module up while the
 _spec.loader.exec_module(run_docs)
 
 
+# a page is a whole workflow (the README's loop: six runs, four fits, two diagnoses): on a loaded
+# 2-core machine it takes longer than the suite's 300 s per test
+@pytest.mark.timeout(900)
 @pytest.mark.parametrize("page", [p.relative_to(ROOT).as_posix() for p in run_docs.PAGES])
 def test_page_runs_as_written_and_prints_what_it_shows(page, tmp_path):
     problems = run_docs.check(ROOT / page, tmp_path)
