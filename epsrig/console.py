@@ -1,8 +1,8 @@
 """What a command writes: one JSON document on stdout, human text on stderr.
 
 Below the CLI and the application layer, so that both (and a command module) write the same way
-without importing each other; `stderr` is the default sink of the notes an application call says
-while it runs, so a notebook shows them as the command line does.
+without importing each other; `say` is also the default sink of the notes an application call
+says while it runs, so a notebook shows them as the command line does.
 """
 
 from __future__ import annotations
@@ -29,7 +29,3 @@ def say(*parts: Any) -> None:
     """Human-readable text for the user: always stderr, so that stdout stays machine-readable."""
     print(*parts, file=sys.stderr, flush=True)
 
-
-def stderr(msg: str) -> None:
-    """The default sink of the notes and warnings an application call says while it runs."""
-    say(msg)

@@ -162,16 +162,11 @@ def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float)
     # mean, a long, weakly correlated log set the length and the batches of a short, strongly
     # correlated one were correlated with each other (a variance too small, a test too bold)
     tau = max(_tau_int(x) for x in parts)
-
-    def batch_means(b: int) -> np.ndarray:  # consecutive batches of b rows within each group
-        kept = [x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b]
-        return np.concatenate(kept) if kept else np.empty(0)  # every group shorter than a batch: none
-
-    b = max(1, int(math.ceil(BATCH_TAU * tau)))
-    means = batch_means(b)
+    b = batch_rows(tau)
+    means = batch_means(parts, b)
     if len(means) < MIN_BATCHES:  # too few batches for a variance: fall back to MIN_BATCHES shorter ones
         b = max(1, n // MIN_BATCHES)
-        means = batch_means(b)
+        means = batch_means(parts, b)
     nb = len(means)
     if nb < 2:
         return {"t": 0.0, "p_value": 1.0, "batches": nb, "batch_rows": b, "tau_rows": tau}
@@ -179,7 +174,19 @@ def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float)
     diff = (R0 - R1) - margin
     t = diff / se if se > 0 else (math.inf if diff > 0 else -math.inf)
     return {"t": float(t), "p_value": float(stats.t.sf(t, nb - 1)), "batches": int(nb), "batch_rows": int(b),
-            "tau_rows": tau}
+            "tau_rows": tau, "se": se}
+
+
+def batch_rows(tau: float) -> int:
+    """The batch length (rows) for an integrated autocorrelation time `tau`: BATCH_TAU times it."""
+    return max(1, int(math.ceil(BATCH_TAU * tau)))
+
+
+def batch_means(parts: list[np.ndarray], b: int) -> np.ndarray:
+    """Means of consecutive batches of `b` rows within each part (a log and kind); a part shorter
+    than a batch gives none."""
+    kept = [x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in parts if len(x) >= b]
+    return np.concatenate(kept) if kept else np.empty(0)
 
 
 def score(sse0: np.ndarray, sse1: np.ndarray, cnt: np.ndarray, n_train: float, margin: float = MARGIN,

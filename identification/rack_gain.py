@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import stats
 
 from . import diagnose_stats as st
 from .effect_data import LogData
@@ -97,10 +98,7 @@ def rms_se(e: np.ndarray, group: np.ndarray, tau: float) -> float:
     if e.size < 4:
         return math.inf
     R = math.sqrt(float(e @ e) / e.size)
-    b = max(1, int(math.ceil(st.BATCH_TAU * tau)))
-    means = [x[: len(x) // b * b].reshape(-1, b).mean(axis=1) for x in (e[group == i] ** 2 for i in np.unique(group))
-             if len(x) >= b]
-    m = np.concatenate(means) if means else np.zeros(0)
+    m = st.batch_means([e[group == i] ** 2 for i in np.unique(group)], st.batch_rows(tau))
     if m.size < 2 or R <= 0:
         return math.inf
     return math.sqrt(float(np.var(m, ddof=1)) / m.size) / (2 * R)
@@ -112,12 +110,17 @@ def score(e0: np.ndarray, e1: np.ndarray, group: np.ndarray) -> dict:
     ok = np.isfinite(e0) & np.isfinite(e1)
     if ok.sum() < 4:
         return {"rmse_base": math.nan, "rmse": math.nan, "band": math.nan, "p_value": 1.0, "gain": 0.0}
-    bt = st.batch_test(e0, e1, group, 0.0)
+    bt = st.batch_test(e0, e1, group, 0.0)  # the batching and its standard error; the margin below
     band = rms_se(e0[ok], group[ok], bt["tau_rows"])
-    bt = st.batch_test(e0, e1, group, band) if math.isfinite(band) else {**bt, "p_value": 1.0}
     R0 = math.sqrt(float(np.mean(e0[ok] ** 2)))
     R1 = math.sqrt(float(np.mean(e1[ok] ** 2)))
-    return {"rmse_base": R0, "rmse": R1, "band": band, "p_value": bt["p_value"], "t": bt["t"],
+    t, p = 0.0, 1.0
+    if "se" in bt and math.isfinite(band):  # batch_test's t-test of R0 - R1 against the band as margin
+        diff = (R0 - R1) - band
+        se = bt["se"]
+        t = diff / se if se > 0 else (math.inf if diff > 0 else -math.inf)
+        p = float(stats.t.sf(t, bt["batches"] - 1))
+    return {"rmse_base": R0, "rmse": R1, "band": band, "p_value": p, "t": float(t),
             "gain": (R0 - R1) / R0 if R0 > 0 else 0.0, "samples": int(ok.sum()), "batches": bt["batches"]}
 
 

@@ -8,8 +8,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from epsrig import console
 from epsrig.config import resolve
-from epsrig.console import stderr
 from estimator.params import load_params
 from identification import compare as C
 from identification.pooling import check_pool
@@ -70,7 +70,7 @@ def _where_it_fails(L: dict) -> list[str]:
 
 
 def compare(logs: Sequence[str], params: Sequence[str], *, ecu_delay: float | None = None, force: bool = False,
-            report: str | Path | None = None, progress=None, say: Say = stderr) -> Comparison:
+            report: str | Path | None = None, progress=None, say: Say = console.say) -> Comparison:
     """`epsrig compare LOG... --params P [--params P2]`: `params` one params file or config name per
     model; the logs of one unit are pooled (`force`: warn instead of stop on another unit);
     `progress(what)` is called after each (log, params) comparison."""

@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from epsrig.console import stderr
+from epsrig import console
 from identification import experiment_design
 from identification.diagnose import diagnose as diagnose_logs
 from identification.diagnose import write_report
@@ -67,7 +67,7 @@ class DiagnoseResult:
 
 def diagnose(logs: Sequence[str], params, *, effect_files: Sequence[str] = (), rig: str | None = None,
              ecu_delay: float | None = None, force: bool = False, report: str | Path | None = None,
-             progress=None, say: Say = stderr) -> DiagnoseResult:
+             progress=None, say: Say = console.say) -> DiagnoseResult:
     """`epsrig diagnose LOG... --params P`: the logs of one unit pooled (`force`: warn instead of stop
     on another unit), each candidate effect (built-in and of `effect_files`) tested on held-out data;
     `rig` names the rig of the suggested runs (default: the rig that recorded the logs, else "lab");

@@ -11,15 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
+from epsrig import console
 from epsrig.config import resolve
-from epsrig.console import stderr
 from epsrig.errors import EpsrigError
 from epsrig.log import LogReader, LogWriter
 from estimator.effects import estimate_with_effects, log_effect_signals
 from estimator.params import EpsParams, load_params
 
 from ._outputs import per_log_outputs
-from ._params import ParamsFile
+from ._params import ParamsFile, as_params_file
 
 Say = Callable[[str], None]
 #: what the estimator reads from every log (the params' effects may read more: x_r, temp, ...)
@@ -78,21 +78,22 @@ def errors(F_hat: np.ndarray, F_r: np.ndarray) -> dict | None:
     return {"rmse": rmse, "rmse_rel_rms": rmse / ref if ref > 0 else None, "max_abs": float(np.max(np.abs(e)))}
 
 
-def _params_of(params, sets) -> tuple[EpsParams, str]:
-    if isinstance(params, ParamsFile):
-        return params.params, str(params.path or "")
-    if isinstance(params, EpsParams):
-        return params, ""
-    path = resolve(params)
-    return load_params(path, list(sets) or None), str(path)
+def _params_of(params, sets: Sequence[str]) -> ParamsFile:
+    """`params` as a ParamsFile, a file's with the KEY=VALUE overrides `sets` applied (read once for
+    every log of `estimate_logs`)."""
+    if isinstance(params, str | Path):
+        path = resolve(params)
+        return ParamsFile(load_params(path, list(sets) or None), path=Path(path))
+    return as_params_file(params)
 
 
 def estimate(log: str | Path, params, *, fc: bool = True, smoother: bool = False, out: str | Path | None = None,
-             sets: Sequence[str] = (), say: Say = stderr) -> Estimate:
+             sets: Sequence[str] = (), say: Say = console.say) -> Estimate:
     """`epsrig estimate LOG --params P`: the estimate over one log; `params` a params file or config
     name, a `ParamsFile` or `EpsParams`; `sets` KEY=VALUE overrides of a params file; `out` writes
     the estimate (/signals inputs, /estimator outputs) as a log."""
-    P, params_path = _params_of(params, sets)
+    pf = _params_of(params, sets)
+    P, params_path = pf.params, str(pf.path or "")
     r = LogReader(log)
     names = set(r.signal_names())
     missing = [n for n in NEED if n not in names]
@@ -134,14 +135,12 @@ def _figures(res: dict, F_r: np.ndarray, smoother: bool) -> dict:
 
 
 def estimate_logs(logs: Sequence[str], params, *, fc: bool = True, smoother: bool = False, out: str | None = None,
-                  sets: Sequence[str] = (), say: Say = stderr,
+                  sets: Sequence[str] = (), say: Say = console.say,
                   each: Callable[[Estimate], None] | None = None) -> list[Estimate]:
     """`estimate` over each of `logs` with one params; `out` with several logs is a folder (DIR/ gets
     LOG-estimate.mcap) or a pattern with {stem}; `each(result)` is called as each log is done (a
     later log's error leaves the earlier results said)."""
-    if not isinstance(params, (ParamsFile, EpsParams)):
-        path = resolve(params)
-        params = ParamsFile(load_params(path, list(sets) or None), path=Path(path))
+    params = _params_of(params, sets)
     outs = per_log_outputs(logs, out, "-estimate.mcap", "est/{stem}.mcap")
     results = []
     for log, o in zip(logs, outs, strict=True):

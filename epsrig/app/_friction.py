@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from epsrig.console import stderr
+from epsrig import console
 from epsrig.errors import EpsrigError
 from epsrig.jsonable import json_values
 from estimator.effects import library
@@ -98,7 +98,7 @@ def check_effects(names: Sequence[str], effect_files: Sequence[str] = ()) -> Non
 def fit_friction(logs: Sequence[str], params: ParamsFile | EpsParams | str | None = None, *,
                  with_effects: Sequence[str] = (), effect_files: Sequence[str] = (), keep_lugre: bool = False,
                  torque_gain: bool = True, map_kind: str = "auto", force: bool = False, out=None, report=None,
-                 quiet: bool = False, say: Say = stderr) -> FrictionFit:
+                 quiet: bool = False, say: Say = console.say) -> FrictionFit:
     """`epsrig fit friction LOG...`: the pooled windows fit, then with `with_effects` the joint refit
     (LuGre again with the effects unless `keep_lugre`); writes the params file `out` and the report
     folder `report` when given. `map_kind` "auto" (4Q with preloads of both signs) or "2q";
@@ -136,7 +136,7 @@ def _with_effects(res: FrictionFit, start: EpsParams, paths: list[str], effects:
     return replace(res, doc=doc, params_doc=r.params_doc)
 
 
-def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = False, say: Say = stderr):
+def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = False, say: Say = console.say):
     """Measuring windows of every static log; dynamic logs are returned apart (for effect fits).
 
     Returns (windows, per_log_info, dynamic_paths)."""
@@ -161,7 +161,7 @@ def collect_windows(paths: list[str], mech, notes: list[str], quiet: bool = Fals
 
 
 def fit_friction_logs(paths: list[str], params: ParamsFile | EpsParams, quiet: bool = False, torque_gain: bool = True,
-                      four_quadrant: bool = True, pool_check: str | None = None, say: Say = stderr) -> FrictionFit:
+                      four_quadrant: bool = True, pool_check: str | None = None, say: Say = console.say) -> FrictionFit:
     """The pooled friction fit: windows, torque-gain error, eq. (3) fit, static map (4Q with both load
     signs). `torque_gain` false: g is reported, not written (nor corrected for); `four_quadrant`
     false: the 2Q map whatever the load signs. `pool_check` "stop" or "warn": the logs are checked to

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from epsrig.console import stderr
+from epsrig import console
 from epsrig.errors import EpsrigError
 from epsrig.jsonable import json_values
 from estimator.params import EpsParams
@@ -81,7 +81,7 @@ class LugreResult:
 
 
 def fit_lugre(logs: Sequence[str], params: ParamsFile | EpsParams | str, names: Sequence[str] = LUGRE_NAMES, *,
-              force: bool = False, out=None, report=None, say=stderr, progress=None) -> LugreResult:
+              force: bool = False, out=None, report=None, say=console.say, progress=None) -> LugreResult:
     """`epsrig fit lugre LOG... --params P`: the logs of one unit, sliding, without a fault (`force`:
     other units pooled with a warning), the fit, then the params file `out` and the report folder
     `report` when given. The static friction comes from `params`; `progress()` is called once per
