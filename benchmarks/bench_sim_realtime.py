@@ -110,7 +110,10 @@ def _factor(r) -> float:
 
 
 def run(quick: bool = False) -> dict:
+    import os
+
     T = 10.0 if quick else 60.0
+    load = os.getloadavg()[0]  # a busy machine (the shared cores) slows every run alike
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         _sweep(tmp, 2.0, False, "warmup")
@@ -135,11 +138,12 @@ def run(quick: bool = False) -> dict:
                                   "peer": f"{peer}; pty link {max(f_pty):.2f} x; target 8",
                                   "ratio": round(max(f_url) / plant, 4), "target": 8.0,
                                   "completed": all(r.completed for r in url), "runs": [round(f, 2) for f in f_url],
-                                  "pty_value": round(max(f_pty), 2), "pty_runs": [round(f, 2) for f in f_pty]}
+                                  "pty_value": round(max(f_pty), 2), "pty_runs": [round(f, 2) for f in f_pty],
+                                  "loadavg": round(load, 2)}
     out["sim_direct_realtime_factor"] = {"value": round(max(f_dir), 2), "unit": "x", "peer": f"{peer}; target 50",
                                          "ratio": round(max(f_dir) / plant, 4), "target": 50.0,
                                          "completed": all(r.completed for r in direct),
-                                         "runs": [round(f, 2) for f in f_dir]}
+                                         "runs": [round(f, 2) for f in f_dir], "loadavg": round(load, 2)}
     return out
 
 

@@ -438,10 +438,10 @@ class Estimator:
     def step(self, T_sen: float, T_em: float, omega_rot: float, phi_rot: float, T_extra: float = 0.0,
              F_r: float = math.nan) -> tuple[float, float]:
         """One sample: returns (F_r_hat (N), T_f_hat (Nm)); see the class docstring."""
-        out = self.last
+        out = self._out  # (N_OUT, 1), C order: item(0) and item(1) are the first two outputs
         _step(self.st, self.cfg, float(T_sen), float(T_em), float(omega_rot), float(phi_rot),
-              float(T_extra), float(F_r), self._out, 0)
-        return float(out[0]), float(out[1])  # F_r_hat, T_f_hat: the first two outputs
+              float(T_extra), float(F_r), out, 0)
+        return out.item(0), out.item(1)  # F_r_hat, T_f_hat
 
     def output(self, name: str) -> float:
         """A named kernel output of the last step (see OUT_NAMES)."""

@@ -7,8 +7,12 @@ Per tick (rig time advances only through `rig.advance()`):
     step.law(tick)                        the procedure's control law fills a Demand
     cmd = safety.filter(rd, demand)       limits, slew rates, watchdogs, e-stop (procedures/safety.py)
     rig.send(cmd)                         the only call that reaches an actuator
-    log /signals, /commands, /status, /estimator, raw CAN and serial, live view
+    log /signals, /commands, /status, /estimator (every RAW_TICKS ticks the raw CAN and serial
+        traffic since the last block), live view
     rig.advance()
+
+Logging stores the tick's values (epsrig/log/writer.py: a preallocated block per channel); the
+records are encoded, chunked and written by the log's own thread.
 
 A fault (input limit, stale stream, drive fault, e-stop, a CAN interface or serial port that failed,
 an exception in a driver or a law) or an abort (Ctrl-C = SIGINT, SIGTERM) ends the plan in the tick
@@ -58,6 +62,10 @@ STATUS_UNITS = {"age_ecu": "s", "age_loadcell": "s", "age_linear_motor": "s", "a
                 "override_active": "1", "ecu_fault_bits": "1", "estop": "1", "step_index": "1"}
 EST_NAMES = ("F_r_hat", "T_f_hat")
 
+#: ticks of raw CAN frames and serial chunks drained from the rig and handed to the log at a time
+#: (the frames carry their own times): one call per block instead of per tick, and a block small
+#: enough that the log's thread encodes it within the sleep of a realtime tick
+RAW_TICKS = 8
 SAFE_TAIL_S = 0.2  # s of rig time logged after the safe state is reached
 SAFE_TIMEOUT_S = 0.1  # s the engine waits for the rig to confirm the safe state
 WATCHDOG_GRACE_S = 0.5  # s after the first reading: streams not heard from by then are stale
@@ -192,6 +200,7 @@ class Engine:
         self.shared: dict = {"params": params, "eps": eps_params}
         self.t_now = 0.0  # rig time of the current tick (for events from outside the loop)
         self.stats: dict = {}
+        self._raw_left = RAW_TICKS  # logged ticks until the raw traffic is drained
 
     # ---- logging helpers -------------------------------------------------------------------------
     def event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:
@@ -216,9 +225,14 @@ class Engine:
         if self.est is not None:
             w.add_signals("/estimator", list(EST_NAMES))
 
-    def _drain_raw(self) -> None:
+    def _drain_raw(self, now: bool = False) -> None:
         """Raw CAN frames (bus, t, id, is_extended, data, is_rx) and serial chunks (device, t, data)
-        of the tick into /can/<bus> and /serial/<device>."""
+        into /can/<bus> and /serial/<device>: called every logged tick, drained every RAW_TICKS
+        ticks and at the end of the run (`now`)."""
+        self._raw_left -= 1
+        if self._raw_left > 0 and not now:
+            return
+        self._raw_left = RAW_TICKS
         frames, chunks = self.rig.drain_raw()
         w = self.w
         if w is None:
@@ -279,7 +293,11 @@ class Engine:
                 st.fault = Fault(st.t if math.isfinite(st.t) else 0.0, "exception", f"{type(e).__name__}: {e}")
             finally:
                 st.progress.close()
-            result = self._finish(st.fault, st.stop_reason, st.t, st.si, st.err)
+            try:
+                result = self._finish(st.fault, st.stop_reason, st.t, st.si, st.err)
+            finally:
+                if self.w is not None:
+                    self._drain_raw(now=True)  # the last ticks' raw traffic, before the log closes
             sys.setswitchinterval(switch)
         self._record_stats(st)
         result.stats = self.stats

@@ -1,13 +1,14 @@
 """Live view of a running procedure with rerun.
 
-The engine calls `add(t, values)` once per tick: values go into a preallocated numpy buffer (a few
-hundred nanoseconds). Every `batch_s` of rig time (default 0.1 s) the batch is handed, as raw bytes
-through a non-blocking pipe, to a separate *live-view process* (this file run as a script) that
-does the rerun work (`send_columns`, one call per plotted signal; ~0.1 ms each). So the rerun SDK
-costs the tick loop nothing but a memcpy and one `os.write` per batch, and a slow viewer can never
-stall a realtime run: when the pipe is full, whole batches are dropped (counted in `dropped`; the
-MCAP log is the record, the live view is best effort); a lockstep run (`lossless=True`) waits instead. Step and fault markers are `TextLog` entries on
-`events` plus scalar marker series (`markers/step`, `markers/fault`).
+The engine calls `add(t, values)` once per tick: the row (t, values) is packed into a preallocated
+buffer as float64 (one `struct.pack_into`). Every `batch_s` of rig time (default 0.1 s) the batch
+is handed, as raw bytes through a non-blocking pipe, to a separate *live-view process* (this file
+run as a script) that does the rerun work (`send_columns`, one call per plotted signal; ~0.1 ms
+each). So the rerun SDK costs the tick loop nothing but a memcpy and one `os.write` per batch, and
+a slow viewer can never stall a realtime run: when the pipe is full, whole batches are dropped
+(counted in `dropped`; the MCAP log is the record, the live view is best effort); a lockstep run
+(`lossless=True`) waits instead. Step and fault markers are `TextLog` entries on `events` plus
+scalar marker series (`markers/step`, `markers/fault`).
 
 Entities (timeline `t`, seconds of rig time):
   rack_force/F_r, rack_force/F_r_hat            measured and estimated rack force (N)
@@ -36,8 +37,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
-
 #: plotted signal → rerun entity path
 ENTITIES: dict[str, str] = {
     "F_r": "rack_force/F_r",
@@ -57,6 +56,7 @@ NAMES = tuple(ENTITIES)
 RESIDUAL = "residual/F_r_minus_F_r_hat"
 _I_FR, _I_FR_HAT = NAMES.index("F_r"), NAMES.index("F_r_hat")
 _HDR = struct.Struct("<cI")  # kind (b"D" data / b"E" event / b"Q" quit), payload length
+_ROW = struct.Struct(f"<{1 + len(NAMES)}d")  # one tick of a data batch: t, then NAMES
 _MAX_PENDING = 512 * 1024  # bytes queued for the live-view process before batches are dropped
 _MAX_PENDING_LOSSLESS = 64 << 20  # bytes queued before a lockstep run waits for the live view
 
@@ -100,8 +100,8 @@ class LiveView:
         self.fd = self.proc.stdin.fileno()
         os.set_blocking(self.fd, False)
         self.n_batch = max(1, int(round(batch_s * fs)))
-        self.t = np.empty(self.n_batch)
-        self.buf = np.empty((self.n_batch, len(NAMES)))
+        self._row = _ROW.pack_into
+        self.buf = bytearray(_ROW.size * self.n_batch)  # the batch's rows: t, then NAMES
         self.i = 0
         self.batches = 0
         self.dropped = 0
@@ -113,10 +113,9 @@ class LiveView:
     def add(self, t: float, values) -> None:
         """One tick: `values` in the order of NAMES (NaN where a signal has no value)."""
         i = self.i
-        self.t[i] = t
-        self.buf[i] = values
-        self.i = i + 1
-        if self.i >= self.n_batch:
+        self._row(self.buf, i * _ROW.size, t, *values)
+        self.i = i = i + 1
+        if i >= self.n_batch:
             self.flush()
 
     def _queue(self, kind: bytes, payload: bytes, droppable: bool) -> None:
@@ -157,7 +156,7 @@ class LiveView:
         if n == 0:
             self._push()
             return
-        payload = struct.pack("<I", n) + self.t[:n].tobytes() + self.buf[:n].tobytes()
+        payload = struct.pack("<I", n) + self.buf[:n * _ROW.size]
         self.i = 0
         self.batches += 1
         self._queue(b"D", payload, droppable=True)
@@ -189,6 +188,11 @@ class LiveView:
 # ---------------------------------------------------------------------------------------------------
 # the live-view process: reads batches from stdin, does the rerun work
 def _serve(name: str, rrd: str | None, spawn: bool) -> None:
+    if not spawn and sys.platform != "win32":
+        # a saved recording is not watched while it is written: on a busy machine the run's tick
+        # gets the core first, this process (its start-up included) the time left over
+        os.nice(10)
+    import numpy as np
     import rerun as rr
 
     if __package__:
@@ -221,8 +225,8 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
             break
         if kind == b"D":
             (n,) = struct.unpack_from("<I", payload)
-            t = np.frombuffer(payload, dtype=np.float64, count=n, offset=4)
-            vals = np.frombuffer(payload, dtype=np.float64, count=n * k, offset=4 + 8 * n).reshape(n, k)
+            rows = np.frombuffer(payload, dtype=np.float64, count=n * (k + 1), offset=4).reshape(n, k + 1)
+            t, vals = rows[:, 0], rows[:, 1:]
             for j, path in enumerate(paths):
                 series.add(path, t, vals[:, j])
             # "watch the error fall": the residual of the model this run estimates with

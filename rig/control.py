@@ -120,6 +120,13 @@ class RigControl:
         self._safe_t0 = NAN
         self._safe_F0 = 0.0
         self._F_sent = 0.0
+        # the one Reading `read` fills, with its dicts' keys in their order
+        drives = ("linear_motor", "steering_robot")
+        self._rd = Reading(
+            t=NAN, T_sen=NAN, T_em=NAN, omega_rot=NAN, phi_rot=NAN, temp=NAN, F_r=NAN, x_r=NAN, delta_sw=NAN,
+            omega_sw=NAN, age=dict.fromkeys(("ecu", "loadcell", *drives, "ecu_status"), NAN),
+            override_active=False, ecu_fault_bits=0, drive_state=dict.fromkeys(drives, ""), estop=False,
+            faults=[], heartbeat_age=dict.fromkeys(drives, NAN))
 
     # ---- start-up -------------------------------------------------------------------------------
     def configure_devices(self, wait_until: WaitUntil, what_sensors: str) -> None:
@@ -209,20 +216,40 @@ class RigControl:
         self.robot.check_heartbeat(t, hb)
 
     def read(self) -> Reading:
+        """The latest values, ages and new faults. The same `Reading` every call, filled in place
+        (a tick builds no objects for it): a caller that keeps one copies it (`copy.deepcopy`)."""
         now = self.clock.now()
         ecu, lm, robot, lc = self.ecu, self.lm, self.robot, self.loadcell
-        new = self.faults[self._n_read_faults:]
-        self._n_read_faults = len(self.faults)
-        return Reading(
-            t=now - self.t0, T_sen=ecu.T_sen, T_em=ecu.T_em, omega_rot=ecu.omega_rot, phi_rot=ecu.phi_rot,
-            temp=ecu.temp, F_r=lc.F_r, x_r=lm.position, delta_sw=robot.position, omega_sw=robot.velocity,
-            age={"ecu": now - ecu.t_sensors, "loadcell": now - lc.t_update, "linear_motor": now - lm.t_update,
-                 "steering_robot": now - robot.t_update, "ecu_status": now - ecu.t_status},
-            override_active=ecu.override_state == 1, ecu_fault_bits=ecu.fault_bits,
-            drive_state={"linear_motor": lm.state, "steering_robot": robot.state},
-            estop=lm.interlock or robot.interlock, faults=new,
-            heartbeat_age={"linear_motor": now - lm.t_heartbeat, "steering_robot": now - robot.t_heartbeat},
-            override_state=ecu.override_state, F_lm_actual=lm.torque, safe=self._safe and self.is_safe())
+        rd = self._rd
+        faults = self.faults
+        if len(faults) != self._n_read_faults:
+            rd.faults = faults[self._n_read_faults:]
+            self._n_read_faults = len(faults)
+        elif rd.faults:
+            rd.faults = []
+        rd.t = now - self.t0
+        rd.T_sen, rd.T_em, rd.omega_rot, rd.phi_rot = ecu.T_sen, ecu.T_em, ecu.omega_rot, ecu.phi_rot
+        rd.temp = ecu.temp
+        rd.F_r, rd.x_r, rd.delta_sw, rd.omega_sw = lc.F_r, lm.position, robot.position, robot.velocity
+        age = rd.age
+        age["ecu"] = now - ecu.t_sensors
+        age["loadcell"] = now - lc.t_update
+        age["linear_motor"] = now - lm.t_update
+        age["steering_robot"] = now - robot.t_update
+        age["ecu_status"] = now - ecu.t_status
+        state = rd.drive_state
+        state["linear_motor"] = lm.state
+        state["steering_robot"] = robot.state
+        hb = rd.heartbeat_age
+        hb["linear_motor"] = now - lm.t_heartbeat
+        hb["steering_robot"] = now - robot.t_heartbeat
+        rd.override_state = ecu.override_state
+        rd.override_active = ecu.override_state == 1
+        rd.ecu_fault_bits = ecu.fault_bits
+        rd.estop = lm.interlock or robot.interlock
+        rd.F_lm_actual = lm.torque
+        rd.safe = self._safe and self.is_safe()
+        return rd
 
     # ---- safe state -----------------------------------------------------------------------------
     def is_safe(self) -> bool:

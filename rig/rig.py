@@ -337,7 +337,8 @@ class Rig:
         self._poll_serial(self.clock.now())
 
     def read(self) -> Reading:
-        """Latest decoded values, ages and new faults (`RigControl.read`)."""
+        """Latest decoded values, ages and new faults: the rig's one Reading, filled in place
+        (`RigControl.read`)."""
         return self.control.read()
 
     def safe_state(self, timeout: float = 0.05) -> float:

@@ -4,11 +4,14 @@ layer, log writes), printed as microseconds per tick, inclusive.
 
     python scripts/profile_tick.py                     # 20 s sweep on the signal-level rig
     python scripts/profile_tick.py --rig sim --T 10    # the protocol rig
+    python scripts/profile_tick.py --live              # with the live view on (saved to a .rrd)
     python scripts/profile_tick.py --cprofile          # cProfile instead (sorted by own time)
 
 Every timed call pays the timer itself (printed as `timer overhead`); a part's figure includes the
 overhead of the timers nested inside it. `tick (engine)` is the engine's own per-tick cost (read to
-just before advance); `tick (wall)` is the run's wall time per tick, world step included.
+just before advance); `tick (wall)` is the run's wall time per tick, world step included. The log's
+jobs (`log job: ...`: encoding, chunks, the file) run on its writer thread, beside the tick: their
+figures are that thread's time per tick.
 """
 
 from __future__ import annotations
@@ -18,6 +21,9 @@ import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
+
+from rig.rig import Rig
+from rig.sim.direct import DirectRig
 
 ACC: dict[str, list] = defaultdict(lambda: [0.0, 0])
 
@@ -45,38 +51,46 @@ def instrument(eng) -> None:
     rig = eng.rig
     for a in ("read", "send", "advance"):
         _wrap(rig, a, f"rig.{a}")
-    world = getattr(rig, "world", None)
-    if world is not None:
+    if isinstance(rig, DirectRig):
+        world = rig.world
         _wrap(world, "step", "rig.advance > world.step")
         for dev in ("ecu", "lm", "robot"):
             d = getattr(rig, dev)
             for a in ("transmit", "receive"):
                 _wrap(d, a, f"rig.advance > {dev}.{a}")
-        _wrap(rig.control, "apply", "rig.advance > control.apply")
         _wrap(rig.loadcell, "poll", "rig.advance > loadcell.poll")
         _instrument_world(world)
-    backend = getattr(rig, "backend", None)
-    if backend is not None:
-        _wrap(backend, "step", "rig.advance > backend.step")
+    elif isinstance(rig, Rig):
+        _wrap(rig.backend, "step", "rig.advance > backend.step")
         _wrap(rig, "_pump", "rig.advance > _pump")
         _wrap(rig, "_poll_serial", "rig.advance > _poll_serial")
-        _wrap(rig.control, "apply", "rig.advance > control.apply")
+    _wrap(rig.control, "apply", "rig.advance > control.apply")
     if eng.est is not None:
         _wrap(eng.est, "step_tick", "estimator.step_tick")
         _wrap(eng.est.est, "step", "estimator.step_tick > Estimator.step")
     _wrap(eng.safety, "filter", "safety.filter")
     _wrap(eng.safety, "check_inputs", "safety.filter > check_inputs")
     if eng.w is not None:
-        _wrap(eng.w, "write", "log.write (all topics)")
-        _wrap(eng.w, "write_can_batch", "log.write_can_batch")
-        _wrap(eng.w, "write_serial", "log.write_serial")
-        _wrap(eng, "_log_command", "_log_command (commands+status+raw)")
-        _wrap(eng, "_log_status", "_log_command > _log_status")
-        _wrap(eng, "_drain_raw", "_log_command > _drain_raw")
+        _instrument_log(eng)
+    if eng.live is not None:
+        _wrap(eng.live, "add", "live.add")
+        _wrap(eng.live, "flush", "live.add > flush (per batch)")
     for s in eng.steps:
         s.law = timed("step.law", s.law)
         if s.until is not None:
             s.until = timed("step.until", s.until)
+
+
+def _instrument_log(eng) -> None:
+    """The log's calls on the tick, and its jobs on the writer thread."""
+    w = eng.w
+    for a in ("write", "write_can_batch", "write_serial", "write_event"):
+        _wrap(w, a, f"log.{a}")
+    _wrap(eng, "_log_command", "_log_command (commands+status+raw)")
+    _wrap(eng, "_log_status", "_log_command > _log_status")
+    _wrap(eng, "_drain_raw", "_log_command > _drain_raw")
+    for a in ("_put_rows", "_put_can", "_put_serial", "_put_event", "_emit_chunk"):
+        _wrap(w, a, f"log job: {a.lstrip('_')}")
 
 
 def _instrument_world(world) -> None:
@@ -117,8 +131,11 @@ def main() -> int:
     ap.add_argument("--rig", default="sim-direct")
     ap.add_argument("--T", type=float, default=20.0, help="s of sweep")
     ap.add_argument("--cprofile", action="store_true")
+    ap.add_argument("--live", action="store_true", help="with the live view on (saved to a .rrd)")
     a = ap.parse_args()
     import procedures.session as session
+
+    live = None if a.live else False
 
     tmp = Path(tempfile.mkdtemp())
     sets = [f"T_sweep={a.T}", "t_pre=0.5", "t_post=0.5", "t_fade=0.25"]
@@ -130,7 +147,8 @@ def main() -> int:
 
         pr = cProfile.Profile()
         pr.enable()
-        session.run_procedure("sine-sweep", sets=sets, rig=a.rig, path=tmp / "p.mcap", live=False, progress=False)
+        session.run_procedure("sine-sweep", sets=sets, rig=a.rig, path=tmp / "p.mcap", live=live, spawn=False,
+                              progress=False)
         pr.disable()
         pstats.Stats(pr).sort_stats("tottime").print_stats(40)
         return 0
@@ -143,8 +161,8 @@ def main() -> int:
 
     session.Engine = TimedEngine
     try:
-        res = session.run_procedure("sine-sweep", sets=sets, rig=a.rig, path=tmp / "p.mcap", live=False,
-                                    progress=False)
+        res = session.run_procedure("sine-sweep", sets=sets, rig=a.rig, path=tmp / "p.mcap", live=live,
+                                    spawn=False, progress=False)
     finally:
         session.Engine = Engine
     n = res.stats["ticks"]

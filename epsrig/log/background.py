@@ -1,12 +1,13 @@
-"""The thread that writes a log's chunks, so that a realtime tick never compresses, checksums or
-waits for the disk.
+"""The thread that writes a log, so that a realtime tick never encodes a record, compresses,
+checksums or waits for the disk.
 
-The tick thread hands over jobs (a cut chunk, a metadata record, a file flush) in the order it
-would have written them; the thread runs them in that order, so the file is byte for byte the
-one a synchronous writer makes. The queue is bounded. When it is full, a lossless writer (lockstep
-runs: nothing waits on the wall clock) waits for room; otherwise the job is kept in memory behind
-the queue, in order, and `backlog` says so: the engine turns that into a `log_backlog` fault, the
-run goes to its safe state, and `close` still writes everything. A stall is never the answer.
+The tick thread hands over jobs (a block of samples to encode, raw frames, an event, a metadata
+record, a flush) in the order a synchronous writer would have run them; the thread runs them in
+that order, so the file is byte for byte the one a synchronous writer makes. The queue is
+bounded. When it is full, a lossless writer (lockstep runs: nothing waits on the wall clock) waits
+for room; otherwise the job is kept in memory behind the queue, in order, and `backlog` says so:
+the engine turns that into a `log_backlog` fault, the run goes to its safe state, and `close`
+still writes everything. A stall is never the answer.
 
 The thread takes the scheduling of the thread that starts it, one SCHED_FIFO priority step lower
 (or the normal scheduler when that one runs at the lowest FIFO priority): a tick loop with a
@@ -25,7 +26,15 @@ from collections.abc import Callable
 from typing import Any
 
 Job = tuple[Callable[..., Any], tuple]
-MAX_JOBS = 256  # a run cuts ~10 chunks per 0.5 s flush: this is ~10 s of log behind the disk
+#: queued hand-overs; a 1 kHz run hands over one per flush (0.5 s) and, on the protocol rig, one per
+#: ~16 ticks of raw traffic: this is seconds of log behind the disk
+MAX_JOBS = 256
+
+
+def run_jobs(jobs: list[Job]) -> None:
+    """Several jobs handed over as one, in their order."""
+    for fn, args in jobs:
+        fn(*args)
 
 
 def _one_step_below_starter() -> None:
@@ -87,6 +96,14 @@ class BackgroundWriter:
                 return
             ov.popleft()
 
+    def wait_idle(self) -> None:
+        """Every job submitted so far done (waiting as long as that takes); re-raises a job's error."""
+        while self._overflow:
+            self._q.put(self._overflow.popleft())
+        self._q.join()
+        if self.error is not None:
+            raise self.error
+
     def close(self) -> None:
         """Every job written (waiting as long as that takes), the thread ended; re-raises a job's error."""
         while self._overflow:
@@ -99,14 +116,16 @@ class BackgroundWriter:
     def _loop(self) -> None:
         _one_step_below_starter()
         get = self._q.get
+        done = self._q.task_done
         while True:
             job = get()
             if job is None:
+                done()
                 return
-            if self.error is not None:  # a file position is wrong after a failed write: drop the rest
-                continue
-            fn, args = job
-            try:
-                fn(*args)
-            except BaseException as e:  # noqa: BLE001 - handed to the tick thread at its next submit
-                self.error = e
+            if self.error is None:  # after a failed write a file position is wrong: the rest is dropped
+                fn, args = job
+                try:
+                    fn(*args)
+                except BaseException as e:  # noqa: BLE001 - handed to the tick thread at its next submit
+                    self.error = e
+            done()

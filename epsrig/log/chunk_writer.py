@@ -7,9 +7,12 @@ time, so a killed writer loses at most that much.  A chunk is followed by its me
 ``_finish`` writes the summary section (schemas, channels, statistics, chunk indexes, metadata
 indexes, summary offsets) and the footer, so standard readers use the index.
 
-``start_thread`` moves the chunk writes (compression, checksum, the file) onto a thread of their
-own (``epsrig.log.background``) with the same bytes in the same order: a run's tick then only cuts
-the chunk.
+The writer has two sides. The calling side (the public methods) checks its arguments, decides
+when the chunks are flushed and hands everything else over as jobs: encoding the records, the
+chunk buffers and their cuts, compression, checksums, the file. The jobs run at once, or, after
+``start_thread``, on a thread of their own (``epsrig.log.background``) in the order they were
+handed over; the calling side never reads what the jobs change, so the file is byte for byte the
+same either way, and a realtime tick that logs only stores its values.
 
 Time: MCAP ``log_time``/``publish_time`` are ``round((t - log_time_origin) * 1e9)`` ns (clamped at
 0), where ``t`` is the float64 time in s that the payload carries.
@@ -30,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from epsrig.errors import EpsrigError
-from epsrig.log.background import MAX_JOBS, BackgroundWriter
+from epsrig.log.background import MAX_JOBS, BackgroundWriter, run_jobs
 from epsrig.log.metadata import dumps
 from epsrig.log.records import (
     MAGIC,
@@ -59,7 +62,11 @@ from epsrig.log.schema import (
     RAW_KINDS,
 )
 
-SETTLE_N = 64  # deferred online records moved into a channel's chunk buffer at a time
+SETTLE_N = 64  # variable-size records moved into a channel's chunk buffer at a time
+#: jobs collected on the calling side before they go to the writer thread as one (and at every
+#: flush): a queue hand-over (lock, wake-up) per tick would cost the tick more than the values it
+#: logs, and a small hand-over is done within the sleep of a realtime tick
+JOBS_PER_HANDOVER = 16
 
 
 @dataclass
@@ -79,9 +86,8 @@ class _WChan:
     idx_sorted: bool = True
     seq: int = 0
     count: int = 0
-    # online writes are deferred: records and their log times are collected in lists and moved
-    # into buf/idx SETTLE_N at a time (_settle), so neither a tick nor a flush pays much for it;
-    # pend_bytes counts their bytes
+    # records of variable size (serial chunks, events) are collected in lists with their log times
+    # and moved into buf/idx SETTLE_N at a time (_settle); pend_bytes counts their bytes
     pend: list = field(default_factory=list)
     pend_lt: list = field(default_factory=list)
     pend_bytes: int = 0
@@ -126,11 +132,12 @@ class ChunkWriter:
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
         self._metadata_count = 0
-        self._last_flush_lt: int | None = None
+        self._flush_t = math.inf  # log time (s) of the last flush; +inf: none yet
         self._lt_range: list[int] | None = None
         self._n_chunks = 0
         self._closed = False
         self._bg: BackgroundWriter | None = None
+        self._jobs: list = []  # handed over, not yet given to the writer thread (in order)
         self._emit(MAGIC)
         self._emit(record(OP_HEADER, pstr(PROFILE) + pstr(LIBRARY)))
 
@@ -162,7 +169,7 @@ class ChunkWriter:
         meta = {"epsrig.kind": kind, **meta}
         chan = record(OP_CHANNEL, struct.pack("<HH", cid, cid) + pstr(topic) + pstr(message_encoding)
                        + pmap(meta))
-        self._later(self._emit, schema + chan)
+        self._emit(schema + chan)
         self._schemas.append(schema)
         self._channel_recs.append(chan)
         ch = _WChan(cid, topic, kind)
@@ -179,7 +186,20 @@ class ChunkWriter:
             self._write_chunk(ch)
         elif len(ch.pend_lt) >= SETTLE_N:
             self._settle(ch)
-        self._maybe_flush(lt)
+
+    def _append_fixed(self, ch: _WChan, data: bytes, lts: list[int], size: int) -> None:
+        """Records of `size` bytes each (`data`, one after the other) with their log times `lts` into
+        the chunks of `ch`, cut at the chunk size: the chunks appending them one by one makes (the
+        record that fills a chunk is its last)."""
+        self._settle(ch)
+        n, i = len(lts), 0
+        while i < n:
+            j = min(n, i + max(1, -(-(self._chunk_size - len(ch.buf)) // size)))
+            start = len(ch.buf)
+            self._add(ch, [data[i * size:j * size]], lts[i:j], range(start, start + (j - i) * size, size))
+            i = j
+            if len(ch.buf) >= self._chunk_size:
+                self._write_chunk(ch)
 
     def _settle(self, ch: _WChan) -> None:
         """Move the deferred records of ``ch`` into its chunk buffer and message index (the same
@@ -188,6 +208,14 @@ class ChunkWriter:
         if not lts:
             return
         recs = ch.pend
+        self._add(ch, recs, lts, itertools.accumulate(map(len, recs[:-1]), initial=len(ch.buf)))
+        ch.pend = []
+        ch.pend_lt = []
+        ch.pend_bytes = 0
+
+    def _add(self, ch: _WChan, recs: list[bytes], lts: list[int], offsets) -> None:
+        """Records `recs` with their log times `lts` and their byte `offsets` in the chunk buffer
+        into the chunk buffer and message index of `ch` (the caller cuts the chunk)."""
         n = len(lts)
         lo, hi = min(lts), max(lts)
         if ch.n_buf == 0:
@@ -199,31 +227,31 @@ class ChunkWriter:
         ch.lt_last = lts[-1]
         pairs = [0] * (2 * n)  # (log_time, offset) pairs of the message index, built in C loops
         pairs[0::2] = lts
-        pairs[1::2] = itertools.accumulate(map(len, recs[:-1]), initial=len(ch.buf))
+        pairs[1::2] = offsets
         ch.idx += struct.pack(f"<{2 * n}Q", *pairs)
         ch.buf += b"".join(recs)
         ch.n_buf += n
-        ch.pend = []
-        ch.pend_lt = []
-        ch.pend_bytes = 0
 
-    def _maybe_flush(self, lt: int) -> None:
-        if self._last_flush_lt is None or lt < self._last_flush_lt:
-            self._last_flush_lt = lt
-        elif lt - self._last_flush_lt >= self._flush_interval * 1e9:
+    def _check_flush(self, t: float) -> None:
+        """Calling side, after a write at log time `t` (s): every pending chunk is written when
+        `flush_interval` has passed since the last flush (a time before it restarts the clock)."""
+        d = t - self._flush_t
+        if d >= self._flush_interval:
             self.flush()
-            self._last_flush_lt = lt
+            self._flush_t = t
+        elif d < 0:
+            self._flush_t = t
 
     def _write_chunk(self, ch: _WChan) -> None:
-        """Cut the pending chunk of `ch` and write it (now, or on the writer thread in order)."""
+        """Cut the pending chunk of `ch` and write it."""
         if ch.pend_lt:
             self._settle(ch)
         if ch.n_buf == 0:
             return
         method = self._raw_compression if ch.kind in RAW_KINDS else self._compression
-        self._later(self._emit_chunk, ch.id, ch.buf, ch.idx, ch.idx_sorted, ch.lt_min, ch.lt_max, method)
+        self._emit_chunk(ch.id, ch.buf, ch.idx, ch.idx_sorted, ch.lt_min, ch.lt_max, method)
         self._stats_chunk(ch)
-        ch.buf = bytearray()  # the cut buffers now belong to the job
+        ch.buf = bytearray()
         ch.idx = bytearray()
         ch.n_buf = 0
         ch.idx_sorted = True
@@ -261,18 +289,42 @@ class ChunkWriter:
             self._lt_range[1] = max(self._lt_range[1], ch.lt_max)
         self._n_chunks += 1
 
-    def _later(self, fn, *args) -> None:
-        """`fn(*args)` now, or on the writer thread after everything handed to it before."""
+    def _flush_chunks(self) -> None:
+        """Job: every pending chunk written, in channel order, and the file flushed."""
+        for ch in list(self._chans.values()):
+            self._write_chunk(ch)
+        self._f.flush()
+
+    # -- the calling side's hand-over ------------------------------------------------------------------
+    def _job(self, fn, *args) -> None:
+        """`fn(*args)` now, or on the writer thread after every job handed over before it."""
         if self._bg is None:
             fn(*args)
-        else:
-            self._bg.submit(fn, *args)
+            return
+        jobs = self._jobs
+        jobs.append((fn, args))
+        if len(jobs) >= JOBS_PER_HANDOVER:
+            self._submit()
+
+    def _submit(self) -> None:
+        """The collected jobs to the writer thread, as one."""
+        jobs = self._jobs
+        if jobs and self._bg is not None:
+            self._jobs = []
+            self._bg.submit(run_jobs, jobs)
+
+    def _idle(self) -> None:
+        """Every job handed over so far done (the calling side may then read and change what jobs
+        change: declaring a channel)."""
+        if self._bg is not None:
+            self._submit()
+            self._bg.wait_idle()
 
     # -- public API ----------------------------------------------------------------------------------
     def start_thread(self, wait_when_full: bool = True, max_jobs: int = MAX_JOBS) -> None:
-        """From now on chunks and records are written by a thread (epsrig.log.background), in the
-        same order and bytes. `wait_when_full`: a full queue makes the caller wait (lockstep), else
-        the jobs are kept in memory and `backlog` says so (realtime). Started once; `close` ends it."""
+        """From now on the jobs run on a thread (epsrig.log.background), in the same order, with the
+        same bytes. `wait_when_full`: a full queue makes the caller wait (lockstep), else the jobs
+        are kept in memory and `backlog` says so (realtime). Started once; `close` ends it."""
         if self._bg is None and not self._closed:
             self._bg = BackgroundWriter(f"log-writer {self.path.name}", max_jobs, wait_when_full)
 
@@ -286,19 +338,18 @@ class ChunkWriter:
         """A Metadata record (values stored as JSON strings).  Several ``run`` records are merged by
         the reader in order, so a writer may add keys later."""
         rec = record(OP_METADATA, pstr(name) + pmap({str(k): dumps(v) for k, v in metadata.items()}))
-        self._later(self._emit_metadata, rec, name)
-        self._metadata_count += 1
+        self._job(self._emit_metadata, rec, name)
 
     def _emit_metadata(self, rec: bytes, name: str) -> None:
+        self._metadata_count += 1
         off = self._emit(rec)
         self._metadata_indexes.append(record(OP_METADATA_INDEX, struct.pack("<QQ", off, len(rec))
                                               + pstr(name)))
 
     def flush(self) -> None:
         """Write every pending chunk and flush the file (no fsync)."""
-        for ch in self._chans.values():
-            self._write_chunk(ch)
-        self._later(self._f.flush)
+        self._job(self._flush_chunks)
+        self._submit()
 
     def _finish(self) -> None:
         """DataEnd, the summary section and the footer; closes the file (pending chunks first)."""

@@ -1,9 +1,12 @@
 """The realtime log writer: the epsrig channels (signals, raw CAN, raw serial, events) on top of the
 chunked MCAP writer.
 
-The per-sample paths (``write``, ``write_can_batch``) pack a record with one precompiled
-``struct.Struct`` and defer the chunk bookkeeping (see ChunkWriter._settle): they run several times
-per engine tick, so their call overhead is part of the realtime budget (benchmarks/bench_engine.py).
+A sample written with ``write`` is packed into its channel's preallocated block of float64 rows
+(``struct.pack_into``: the record payload as it will be stored) and nothing else happens on the
+calling side until the block is handed over, at the latest with the next flush; raw frames, serial
+chunks and events are handed over as they come. Encoding the records (a block at a time with
+numpy), the chunks and the file are the jobs of ``epsrig.log.chunk_writer``: on a run's writer
+thread, a tick only stores its values (benchmarks/bench_engine.py).
 """
 
 from __future__ import annotations
@@ -13,12 +16,13 @@ import math
 import os
 import struct
 from collections.abc import Iterable, Mapping, Sequence
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
 
 from epsrig.errors import EpsrigError
-from epsrig.log.chunk_writer import SETTLE_N, ChunkWriter, _WChan
+from epsrig.log.chunk_writer import ChunkWriter, _WChan
 from epsrig.log.metadata import dumps, git_commit, utc_now, version
 from epsrig.log.records import CDR_LE, OP_MESSAGE
 from epsrig.log.ros2msg import payload_dtype, record_dtype, ros2_field_names
@@ -36,6 +40,24 @@ from epsrig.log.schema import (
 from epsrig.signals import unit_of
 
 _SERIAL_HEAD = struct.Struct("<BQHIQQ4sdI")  # message record header + CDR header + t + data length
+_DATA = itemgetter(4)  # the data of a raw CAN frame tuple
+#: rows of a signal channel's block: more than a 0.5 s flush holds at 1 kHz, so a run hands each
+#: channel's samples over once per flush
+BLOCK_ROWS = 512
+
+
+class _Rows:
+    """The samples of one signal channel not yet handed over: float64 rows (t, then the values in
+    the channel's name order) packed into a preallocated block."""
+
+    __slots__ = ("ch", "pack_into", "size", "buf", "off", "end")
+
+    def __init__(self, ch: _WChan, n_values: int):
+        st = struct.Struct(f"<{n_values + 1}d")
+        self.ch, self.pack_into, self.size = ch, st.pack_into, st.size
+        self.end = st.size * BLOCK_ROWS
+        self.buf = bytearray(self.end)
+        self.off = 0  # byte offset of the next row
 
 
 class LogWriter(ChunkWriter):
@@ -56,6 +78,7 @@ class LogWriter(ChunkWriter):
                  compression: str = DEFAULT_COMPRESSION, chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_interval: float = FLUSH_INTERVAL, zstd_level: int = 1,
                  log_time_origin: float = 0.0, raw_compression: str = DEFAULT_RAW_COMPRESSION):
+        self._rows: dict[str, _Rows] = {}
         super().__init__(path, compression=compression, chunk_size=chunk_size,
                          flush_interval=flush_interval, zstd_level=zstd_level,
                          log_time_origin=log_time_origin, raw_compression=raw_compression)
@@ -69,7 +92,7 @@ class LogWriter(ChunkWriter):
 
     def add_signals(self, topic: str, names: Sequence[str], units: Mapping[str, str] | None = None) -> None:
         """A channel of fixed-layout float64 samples: fields ``t`` then ``names`` (units default to
-        the contract's, epsrig.signals)."""
+        the contract's, epsrig.signals). With the writer thread running, waits until it is idle."""
         names = [str(n) for n in names]
         if "t" in names:
             names.remove("t")
@@ -79,6 +102,7 @@ class LogWriter(ChunkWriter):
         if len(set(names)) != len(names):
             dup = next(n for n in names if names.count(n) > 1)
             raise EpsrigError(f"{self.path}: signal {dup!r} given twice for {topic}")
+        self._idle()  # the channels are the jobs' (raw channels appear as their first frame comes)
         for other in self._chans.values():
             clash = set(other.fields) & set(names)
             if clash:
@@ -90,7 +114,7 @@ class LogWriter(ChunkWriter):
                             text.encode(), "cdr", {"signals": json.dumps(names), "units": json.dumps(u)})
         ch.fields = names
         ch.rec = record_dtype(payload_dtype(text, ["t", *names]))
-        ch.st = struct.Struct(f"<BQHIQQ4s{len(names) + 1}d")
+        self._rows[topic] = _Rows(ch, len(names))
 
     def _can_chan(self, bus: str) -> _WChan:
         topic = f"/can/{bus}"
@@ -117,73 +141,50 @@ class LogWriter(ChunkWriter):
                                 json.dumps(EVENT_SCHEMA).encode(), "json", {})
         return ch
 
-
+    # -- signals ---------------------------------------------------------------------------------------
     def write(self, topic: str, t: float, values: Sequence[float]) -> None:
         """One sample on a channel made with add_signals (values in the order of its names)."""
-        ch = self._chans.get(topic)
-        if ch is None or ch.kind != "signals":
+        rows = self._rows.get(topic)
+        if rows is None:
             raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        x = (t - self._origin) * 1e9  # self._ns(t), inline: this runs several times per tick
-        lt = int(round(x)) if x > 0 and math.isfinite(x) else 0
-        st = ch.st
+        off = rows.off
         try:
-            rec = st.pack(OP_MESSAGE, st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, t, *values)
-        except struct.error:
-            try:
-                vals = [float("nan") if v is None else float(v) for v in values]
-            except (TypeError, ValueError) as e:
-                raise EpsrigError(f"{self.path}: {topic}: a value is not a number ({e})") from None
-            if len(vals) != len(ch.fields):
-                raise EpsrigError(f"{self.path}: {topic} has {len(ch.fields)} signals "
-                                  f"{ch.fields}, got {len(vals)} values") from None
-            rec = st.pack(OP_MESSAGE, st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, float(t), *vals)
-        # self._append(ch, lt, rec), inline
-        ch.pend.append(rec)
-        ch.pend_lt.append(lt)
-        ch.pend_bytes += st.size
-        ch.seq = (ch.seq + 1) & 0xFFFFFFFF
-        ch.count += 1
-        if len(ch.buf) + ch.pend_bytes >= self._chunk_size:
-            self._write_chunk(ch)
-        elif len(ch.pend_lt) >= SETTLE_N:
-            self._settle(ch)
-        last = self._last_flush_lt
-        if last is None or lt < last:
-            self._last_flush_lt = lt
-        elif lt - last >= self._flush_interval * 1e9:
-            self.flush()
-            self._last_flush_lt = lt
+            rows.pack_into(rows.buf, off, t, *values)
+        except (struct.error, TypeError):
+            rows.pack_into(rows.buf, off, float(t), *self._numbers(topic, rows.ch, values))
+        rows.off = off = off + rows.size
+        if off == rows.end:
+            self._hand_over(rows)
+        d = t - self._flush_t  # self._check_flush(t), its common case inline: this runs every tick
+        if d >= self._flush_interval or d < 0:
+            self._check_flush(t)
 
-    def write_block(self, topic: str, t: Any, values: Any) -> None:
-        """Many samples at once: ``t`` (n,), ``values`` a (n, k) array in the channel's name order, a
-        sequence of k arrays of length n, or a mapping name → array (n,)."""
-        ch = self._chans.get(topic)
-        if ch is None or ch.kind != "signals":
-            raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
-        t = np.ascontiguousarray(t, dtype=np.float64).ravel()
-        n, k = len(t), len(ch.fields)
-        if n == 0:
-            return
-        if isinstance(values, Mapping):
-            missing = [f for f in ch.fields if f not in values]
-            if missing:
-                raise EpsrigError(f"{self.path}: write_block {topic}: no values for {missing[0]!r}")
-            cols = [np.asarray(values[f], dtype=np.float64).ravel() for f in ch.fields]
-        else:
-            arr = np.asarray(values, dtype=np.float64)
-            if arr.ndim == 1 and k == 1:
-                arr = arr[:, None]
-            if arr.ndim != 2:
-                raise EpsrigError(f"{self.path}: write_block {topic}: values must be 2-D")
-            if arr.shape == (k, n) and n != k:
-                arr = arr.T
-            if arr.shape != (n, k):
-                raise EpsrigError(f"{self.path}: write_block {topic}: values shape {arr.shape}, "
-                                  f"expected ({n}, {k})")
-            cols = [arr[:, j] for j in range(k)]
-        if any(len(c) != n for c in cols):
-            raise EpsrigError(f"{self.path}: write_block {topic}: values and t differ in length")
-        self._settle(ch)
+    def _numbers(self, topic: str, ch: _WChan, values: Iterable) -> list[float]:
+        """The values of a sample that did not pack as they are: None as NaN, or the error."""
+        try:
+            vals = [math.nan if v is None else float(v) for v in values]
+        except (TypeError, ValueError) as e:
+            raise EpsrigError(f"{self.path}: {topic}: a value is not a number ({e})") from None
+        if len(vals) != len(ch.fields):
+            raise EpsrigError(f"{self.path}: {topic} has {len(ch.fields)} signals "
+                              f"{ch.fields}, got {len(vals)} values") from None
+        return vals
+
+    def _hand_over(self, rows: _Rows) -> None:
+        """The block of `rows` to the jobs (which own it from now on); a new block for the next rows."""
+        if rows.off:
+            self._job(self._put_rows, rows.ch, rows.buf, rows.off // rows.size)
+            rows.buf = bytearray(rows.end)
+            rows.off = 0
+
+    def _put_rows(self, ch: _WChan, buf: bytearray, n: int) -> None:
+        """Job: `n` packed rows of `ch` into its records."""
+        a = np.frombuffer(buf, dtype="<f8", count=n * (len(ch.fields) + 1)).reshape(n, -1)
+        self._put_signals(ch, a[:, 0], a[:, 1:])
+
+    def _put_signals(self, ch: _WChan, t: np.ndarray, vals: np.ndarray) -> None:
+        """Job: samples at `t` (n,) with `vals` (n, k) in the name order of `ch` into its records."""
+        n = len(t)
         rec = np.empty(n, dtype=ch.rec)
         rec["op"] = OP_MESSAGE
         rec["len"] = ch.rec.itemsize - 9
@@ -194,100 +195,123 @@ class LogWriter(ChunkWriter):
         rec["pt"] = lt
         rec["enc"] = np.frombuffer(CDR_LE, dtype="u1")
         rec["t"] = t
-        for name, c in zip(ch.fields, cols, strict=True):
-            rec[name] = c
+        for j, name in enumerate(ch.fields):
+            rec[name] = vals[:, j]
         ch.seq = int((ch.seq + n) & 0xFFFFFFFF)
         ch.count += n
-        size = ch.rec.itemsize
-        i = 0
-        while i < n:
-            room = max(1, (self._chunk_size - len(ch.buf)) // size)
-            j = min(n, i + room)
-            part_lt = lt[i:j]
-            offs = len(ch.buf) + size * np.arange(j - i, dtype=np.uint64)
-            lo, hi = int(part_lt.min()), int(part_lt.max())
-            if ch.n_buf == 0:
-                ch.lt_min, ch.lt_max = lo, hi
-            else:
-                ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
-            if int(part_lt[0]) < ch.lt_last or (j - i > 1 and bool(np.any(np.diff(part_lt.astype(np.int64)) < 0))):
-                ch.idx_sorted = False
-            ch.lt_last = int(part_lt[-1])
-            ch.idx += np.column_stack([part_lt, offs]).astype("<u8").tobytes()
-            ch.buf += rec[i:j].tobytes()
-            ch.n_buf += j - i
-            if len(ch.buf) >= self._chunk_size:
-                self._write_chunk(ch)
-            i = j
-        self._maybe_flush(int(lt[-1]))
+        self._append_fixed(ch, rec.tobytes(), lt.tolist(), ch.rec.itemsize)
 
+    def write_block(self, topic: str, t: Any, values: Any) -> None:
+        """Many samples at once: ``t`` (n,), ``values`` a (n, k) array in the channel's name order, a
+        sequence of k arrays of length n, or a mapping name → array (n,)."""
+        rows = self._rows.get(topic)
+        if rows is None:
+            raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
+        fields = rows.ch.fields
+        t = np.array(t, dtype=np.float64).ravel()  # copies: the job may run after the caller moved on
+        n, k = len(t), len(fields)
+        if n == 0:
+            return
+        if isinstance(values, Mapping):
+            missing = [f for f in fields if f not in values]
+            if missing:
+                raise EpsrigError(f"{self.path}: write_block {topic}: no values for {missing[0]!r}")
+            cols = [np.asarray(values[f], dtype=np.float64).ravel() for f in fields]
+            if any(len(c) != n for c in cols):
+                raise EpsrigError(f"{self.path}: write_block {topic}: values and t differ in length")
+            arr = np.column_stack(cols) if cols else np.empty((n, 0))
+        else:
+            arr = np.array(values, dtype=np.float64)
+            if arr.ndim == 1 and k == 1:
+                arr = arr[:, None]
+            if arr.ndim != 2:
+                raise EpsrigError(f"{self.path}: write_block {topic}: values must be 2-D")
+            if arr.shape == (k, n) and n != k:
+                arr = arr.T
+            if arr.shape != (n, k):
+                raise EpsrigError(f"{self.path}: write_block {topic}: values shape {arr.shape}, "
+                                  f"expected ({n}, {k})")
+        self._hand_over(rows)  # the samples written before these
+        self._job(self._put_signals, rows.ch, t, arr)
+        self._check_flush(float(t[-1]))
+
+    def flush(self) -> None:
+        """Write every pending chunk (the signal blocks first) and flush the file (no fsync)."""
+        for rows in self._rows.values():
+            self._hand_over(rows)
+        super().flush()
+
+    # -- raw traffic and events ------------------------------------------------------------------------
     def write_can(self, bus: str, t: float, arbitration_id: int, is_extended: bool, data: bytes,
                   is_rx: bool = True) -> None:
         """One raw CAN frame on ``/can/<bus>`` (``is_rx`` False for frames the PC sent)."""
-        ch = self._can_chan(bus)
         data = bytes(data)
         if len(data) > CAN_DATA_MAX:
             raise EpsrigError(f"{self.path}: CAN frame 0x{arbitration_id:x} on {bus}: {len(data)} data bytes")
-        lt = self._ns(t)
-        rec = ch.st.pack(OP_MESSAGE, ch.st.size - 9, ch.id, ch.seq, lt, lt, CDR_LE, float(t),
-                         int(arbitration_id), bool(is_extended), bool(is_rx), len(data), data)
-        self._append(ch, lt, rec)
+        self.write_can_batch([(bus, t, arbitration_id, is_extended, data, is_rx)])
 
     def write_can_batch(self, frames: Iterable[tuple]) -> None:
         """Many raw CAN frames ``(bus, t, arbitration_id, is_extended, data, is_rx)`` at once: the
-        same records as calling write_can for each in order, with less per-frame work (the engine
-        logs each tick's frames this way).  A frame with more than 64 data bytes is not logged and
-        raises after the others of the batch are."""
-        chans = self._chans
-        origin = self._origin
-        chunk_size = self._chunk_size
-        flush_ns = self._flush_interval * 1e9
-        isfinite = math.isfinite
-        t_prev = lt = None
-        bus_prev = ch = None
+        same records as calling write_can for each in order (the engine logs its raw traffic this
+        way; the frames' data must not change afterwards). A frame with more than 64 data bytes is
+        not logged and raises after the others of the batch are."""
+        frames = list(frames)
+        if not frames:
+            return
         bad = None
-        for bus, t, aid, ext, data, rx in frames:
-            if bus != bus_prev:
-                ch = chans.get(f"/can/{bus}")
-                if ch is None:
-                    ch = self._can_chan(bus)
-                bus_prev = bus
-                pack, size, cid = ch.st.pack, ch.st.size, ch.id
-            if type(data) is not bytes and type(data) is not bytearray:  # struct packs both as is
-                data = bytes(data)
-            n = len(data)
-            if n > CAN_DATA_MAX:  # logged: the other frames of the batch; reported: the first bad one
-                if bad is None:
-                    bad = f"{self.path}: CAN frame 0x{aid:x} on {bus}: {n} data bytes"
-                continue
-            if t != t_prev:
-                x = (t - origin) * 1e9
-                lt = int(round(x)) if x > 0 and isfinite(x) else 0
-                t_prev = t
-            # '?' packs the truth value, like bool(); ints and floats need no conversion
-            ch.pend.append(pack(OP_MESSAGE, size - 9, cid, ch.seq, lt, lt, CDR_LE, float(t),
-                                aid if type(aid) is int else int(aid), ext, rx, n, data))
-            ch.pend_lt.append(lt)
-            ch.pend_bytes += size
-            ch.seq = (ch.seq + 1) & 0xFFFFFFFF
-            ch.count += 1
-            if len(ch.buf) + ch.pend_bytes >= chunk_size:
-                self._write_chunk(ch)
-            elif len(ch.pend_lt) >= SETTLE_N:
-                self._settle(ch)
-            last = self._last_flush_lt
-            if last is None or lt < last:
-                self._last_flush_lt = lt
-            elif lt - last >= flush_ns:
-                self.flush()
-                self._last_flush_lt = lt
+        if max(map(len, map(_DATA, frames))) > CAN_DATA_MAX:  # logged: the others; reported: the first
+            bus, _t, aid, _ext, data, _rx = next(f for f in frames if len(f[4]) > CAN_DATA_MAX)
+            bad = f"{self.path}: CAN frame 0x{aid:x} on {bus}: {len(data)} data bytes"
+            frames = [f for f in frames if len(f[4]) <= CAN_DATA_MAX]
+        if frames:
+            self._job(self._put_can, frames)
+            self._check_flush(frames[-1][1])
         if bad is not None:
             raise EpsrigError(bad)
 
+    def _put_can(self, frames: list[tuple]) -> None:
+        """Job: the records of `frames` (at most 64 data bytes each), bus by bus in their order."""
+        by_bus: dict[str, list[tuple]] = {}
+        for f in frames:
+            fs = by_bus.get(f[0])
+            if fs is None:
+                by_bus[f[0]] = fs = []
+            fs.append(f)
+        for bus, fs in by_bus.items():
+            ch = self._chans.get(f"/can/{bus}") or self._can_chan(bus)
+            recs, lts = self._can_records(ch, fs)
+            ch.count += len(fs)
+            self._append_fixed(ch, b"".join(recs), lts, ch.st.size)
+
+    def _can_records(self, ch: _WChan, frames: list[tuple]) -> tuple[list[bytes], list[int]]:
+        """The records of `frames` on `ch` (one struct pack each) and their log times."""
+        st = ch.st
+        pack, head, cid, seq = st.pack, st.size - 9, ch.id, ch.seq
+        origin, isfinite = self._origin, math.isfinite
+        recs: list[bytes] = []
+        lts: list[int] = []
+        rec, add_lt = recs.append, lts.append
+        t_prev = lt = None
+        for _bus, t, aid, ext, data, rx in frames:
+            if t != t_prev:  # self._ns(t), once per time: a tick's frames share a few
+                x = (t - origin) * 1e9
+                lt = int(round(x)) if x > 0 and isfinite(x) else 0
+                t_prev = t
+            add_lt(lt)
+            # '?' packs the truth value like bool(); ints, floats, bytes and bytearray as they are
+            rec(pack(OP_MESSAGE, head, cid, seq, lt, lt, CDR_LE, t, aid if type(aid) is int else int(aid), ext, rx,
+                     len(data), data if type(data) is bytes or type(data) is bytearray else bytes(data)))
+            seq = (seq + 1) & 0xFFFFFFFF
+        ch.seq = seq
+        return recs, lts
+
     def write_serial(self, device: str, t: float, data: bytes) -> None:
         """One raw chunk of bytes received from (or sent to) a serial device, ``/serial/<device>``."""
+        self._job(self._put_serial, device, t, bytes(data))
+        self._check_flush(t)
+
+    def _put_serial(self, device: str, t: float, data: bytes) -> None:
         ch = self._chans.get(f"/serial/{device}") or self._serial_chan(device)
-        data = bytes(data)
         lt = self._ns(t)
         n = len(data)
         rec = _SERIAL_HEAD.pack(OP_MESSAGE, 38 + n, ch.id, ch.seq, lt, lt, CDR_LE, float(t), n) + data
@@ -295,9 +319,13 @@ class LogWriter(ChunkWriter):
 
     def write_event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:
         """A procedure event on ``/events`` (kinds: step, fault, abort, safe_state, ...)."""
+        payload = dumps({"t": float(t), "kind": str(kind), "detail": str(detail), "params": params}).encode()
+        self._job(self._put_event, t, payload)
+        self._check_flush(t)
+
+    def _put_event(self, t: float, payload: bytes) -> None:
         ch = self._event_chan()
         lt = self._ns(t)
-        payload = dumps({"t": float(t), "kind": str(kind), "detail": str(detail), "params": params}).encode()
         rec = struct.pack("<BQHIQQ", OP_MESSAGE, 22 + len(payload), ch.id, ch.seq, lt, lt) + payload
         self._append(ch, lt, rec)
 

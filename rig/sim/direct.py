@@ -53,6 +53,7 @@ class DirectWorld:
         # what rig.sim.faults acts on
         self.ecu, self.lm, self.robot, self.lc = ecu.emu, lm.emu, robot.emu, lc
         self.faults = FaultSchedule(faults)
+        self._scheduled = bool(faults)  # without faults no tick needs the schedule
         self.meas = self.plant.measure()
         self.t_run0 = math.inf
         self.ticks = 0
@@ -61,16 +62,17 @@ class DirectWorld:
         raise EpsrigError("bus_off: there is no bus on the signal-level rig")
 
     def step(self, t: float) -> None:
-        if t >= self.t_run0:
+        if self._scheduled and t >= self.t_run0:
             self.faults.apply(t - self.t_run0, self)
         self.ecu_client.take_over(t)
         self.lm_client.take_over()
         self.robot_client.take_over()
         dt = self.dt
-        self.meas = meas = physics_step(self.plant, self.ecu, self.lm, self.robot, self.meas, t, dt)
+        lm, robot = self.lm, self.robot
+        self.meas = meas = physics_step(self.plant, self.ecu, lm, robot, self.meas, t, dt)
         t1 = t + dt
-        self.lm.after_step(t1, meas["x_r"], None)
-        self.robot.after_step(t1, meas["delta_sw"], meas["omega_sw"])
+        lm.after_step(t1, meas["x_r"], None)
+        robot.after_step(t1, meas["delta_sw"], meas["omega_sw"])
         self.lc.transmit(t1, meas["F_r"], dt)
         self.ticks += 1
 
@@ -129,16 +131,16 @@ class DirectRig:
         self.world.t_run0 = self.control.begin_run()
 
     def _cycle(self) -> None:
-        t = self.clock.now()
+        clock, world, control = self.clock, self.world, self.control
+        t = clock.now()
         self.loadcell.poll(t)
-        self.control.outputs(t)
-        self.world.step(t)
-        self.clock.tick()
-        t1 = self.clock.now()
-        self.ecu.receive(t1, self.world.meas)
+        control.outputs(t)
+        world.step(t)
+        t1 = clock.tick()
+        self.ecu.receive(t1, world.meas)
         self.lm.receive(t1)
         self.robot.receive(t1)
-        self.control.supervise(t1)
+        control.supervise(t1)
 
     def send(self, cmd: Command) -> None:
         """The command for the next tick (`RigControl.send`)."""
@@ -149,7 +151,8 @@ class DirectRig:
         self.control.advance(self._cycle)
 
     def read(self) -> Reading:
-        """Latest values, ages and new faults (`RigControl.read`)."""
+        """Latest values, ages and new faults: the rig's one Reading, filled in place
+        (`RigControl.read`)."""
         return self.control.read()
 
     def safe_state(self, timeout: float = 0.05) -> float:

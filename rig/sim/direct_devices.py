@@ -97,11 +97,12 @@ class DirectEcu(EcuClient):
         emu = self.emu
         if emu.silent:
             return
-        q = self._q
+        q_T_sen, q_T_em, q_omega, q_wrapped, q_turns, q_temp = self._q
         wrapped, turns = wrap_phi(meas["phi_rot"])
-        self.T_sen, self.T_em, self.omega_rot = q[0](meas["T_sen"]), q[1](meas["T_em"]), q[2](meas["omega_rot"])
-        self.phi_rot = _TWO_PI * q[4](turns) + q[3](wrapped)
-        self.temp = q[5](meas["temp"])
+        self.T_sen, self.T_em = q_T_sen(meas["T_sen"]), q_T_em(meas["T_em"])
+        self.omega_rot = q_omega(meas["omega_rot"])
+        self.phi_rot = _TWO_PI * q_turns(turns) + q_wrapped(wrapped)
+        self.temp = q_temp(meas["temp"])
         self.t_s1 = self.t_s2 = t
         if t >= emu.t_next_status - 1e-9:
             emu.t_next_status = t + emu.status_period
@@ -214,10 +215,15 @@ class DirectDrive(Cia402Drive):
             self._pending = vals
 
     def take_over(self) -> None:
-        p, self._pending = self._pending, None
+        """The drive takes over the set-points sent this tick, in the RPDO's order."""
+        p = self._pending
         if p is not None:
-            for setter, v in zip(self._set, p, strict=True):
-                setter(v)
+            self._pending = None
+            position, controlword, mode, cyclic = self._set
+            position(p[0])
+            controlword(p[1])
+            mode(p[2])
+            cyclic(p[3])
 
     def receive(self, t: float) -> None:
         """The actual values the drive's TPDOs carry after the tick (TPDO1 every tick, TPDO2 every
@@ -288,7 +294,10 @@ class DirectLoadcell(LoadcellAmplifier):
 
     def poll(self, t: float) -> int:
         """The samples sent during the previous tick arrive now."""
-        due, self._sent = self._sent, []
+        due = self._sent
+        n = len(due)
+        if not n:
+            return 0
         for _seq, F, status in due:
             mN = int(round(F * 1000.0))
             mN = -0x80000000 if mN < -0x80000000 else (0x7FFFFFFF if mN > 0x7FFFFFFF else mN)
@@ -298,5 +307,6 @@ class DirectLoadcell(LoadcellAmplifier):
                 self.faults.append(RigFault(self.clock.now(), "loadcell", "overload", "amplifier reports overload"))
             self.status = status
             self.t_update = t
-            self.stats["frames"] += 1
-        return len(due)
+        self.stats["frames"] += n
+        due.clear()
+        return n
