@@ -59,13 +59,16 @@ class Stribeck(Effect):
            "rise dTs (per direction) that decays with the Stribeck speed omega_s. As in LuGre (eq. 2a) "
            "the raised level acts only once the bristles have deflected to saturation after a "
            "reversal (gate |u|^8), not in presliding, where the friction is the bristle spring. The "
-           "level follows the speed low-passed at 10 Hz (the band of the 1-mass model): above it the "
-           "rotor speed is not the sliding speed at the nut, and a level that followed it sample by "
-           "sample added noise to the estimate (measured at 0.5-4 rad/s on the mismatch world: "
-           "10-50 Hz error 13 -> 24 N, rack-force RMS 50.7 N instead of 40.8 N).")
+           "level follows the speed's magnitude low-passed at 10 Hz (the band of the 1-mass model): "
+           "above it the rotor speed is not the sliding speed at the nut, and a level that followed "
+           "it sample by sample added noise to the estimate (measured at 0.5-4 rad/s on the mismatch "
+           "world: 10-50 Hz error 13 -> 24 N, rack-force RMS 50.7 N instead of 40.8 N). The magnitude, "
+           "not the signed speed: low-passed, a fast oscillation's signed speed looks slow and lags, "
+           "and the raised level then acted while the rotor slid fast (an independent rig's held-out "
+           "sweep: 16.4 N after the refit against 11.6 N before it; with the magnitude 12.2 N).")
     equation = ("T_extra = (u+ dTs_pos + u- dTs_neg) * exp(-(omega_slow / omega_s)^2) * |u|^8   [eq. 2b: T_s - T_c; "
                 "|u|^8: the raised level acts once the bristles saturate, not in presliding; omega_slow: "
-                "omega_rot low-passed at 10 Hz]")
+                "|omega_rot| low-passed at 10 Hz]")
     params = [
         Param("dTs_pos", "Nm", 0.0, "0.01..0.1", doc="static-minus-Coulomb level, omega_rot >= 0"),
         Param("dTs_neg", "Nm", 0.0, "0.01..0.1", doc="static-minus-Coulomb level, omega_rot < 0"),

@@ -21,10 +21,13 @@ TAU_DERIV = 0.004     # s     time constant of the causal filtered derivative
 #: s  the gap's second derivative (backlash): the gap is crossed in ~8 ms, faster than TAU_DERIV
 TAU_GAP = 0.0005
 Z_SS = 0.02           # rad   presliding angle of the friction direction (about T_fs / sigma0, eq. 2)
-#: s  first-order low-pass of the speed that speed-dependent friction levels see (`abs_omega_slow`,
-#: corner 10 Hz): the 1-mass model of eq. (1) holds below ~10 Hz (paper Fig. 5); above it the rotor
-#: speed the ECU reports is not the sliding speed at the ball nut (belt and screw compliance, the
-#: ECU and resolver filters between), so a level that follows it sample by sample adds noise there
+#: s  first-order low-pass of the speed magnitude that speed-dependent friction levels see
+#: (`abs_omega_slow`, corner 10 Hz): the 1-mass model of eq. (1) holds below ~10 Hz (paper Fig. 5);
+#: above it the rotor speed the ECU reports is not the sliding speed at the ball nut (belt and screw
+#: compliance, the ECU and resolver filters between), so a level that follows it sample by sample
+#: adds noise there. The magnitude is filtered, not the signed speed: a fast oscillation slides at
+#: speed, and the signed speed low-passed would call it slow (at 20 Hz its amplitude falls to 45 %
+#: and its zero crossings come 63 degrees late, when the rotor is near its peak speed)
 TAU_SLOW = 1.0 / (2.0 * math.pi * 10.0)
 
 
@@ -123,7 +126,7 @@ def derived_step(st, cfg, t, T_sen, T_em, omega_rot, phi_rot, F_r, x_r, temp, ou
         st[S.init] = 1.0
         st[S.phi0] = _finite_or_zero(phi_rot)
         st[S.u] = 0.0
-        st[S.omega_slow] = w
+        st[S.omega_slow] = abs(w)
         st[S.omega_lp] = w
         st[S.domega] = 0.0
         st[S.T_sen_lp] = Ts
@@ -147,7 +150,7 @@ def derived_step(st, cfg, t, T_sen, T_em, omega_rot, phi_rot, F_r, x_r, temp, ou
     st[S.domega] = domega
     dT_sen = _filtered_rate(st, S.T_sen_lp, Ts, a, dt)
     dT_em = _filtered_rate(st, S.T_em_lp, Te, a, dt)
-    st[S.omega_slow] = _lp(st[S.omega_slow], w, cfg[C.a_slow])
+    st[S.omega_slow] = _lp(st[S.omega_slow], abs(w), cfg[C.a_slow])
     # the gap's second derivative, two filtered derivatives (TAU_GAP) in a row
     i_APA = cfg[C.i_APA]
     gap = phi_rot / i_APA - x_r
@@ -279,8 +282,8 @@ def derive(signals: dict, mech, causal: bool = True, params=None) -> dict:
     sig["theta_unit"] = "degC" if whole["temp"] else "s"
     if not causal:
         w = np.nan_to_num(sig["omega_rot"])
-        w_slow = _lowpass1(w, dt, TAU_SLOW)
-        sig["abs_omega_slow"] = np.abs(_lowpass1(w_slow[::-1].copy(), dt, TAU_SLOW)[::-1])
+        w_slow = _lowpass1(np.abs(w), dt, TAU_SLOW)
+        sig["abs_omega_slow"] = _lowpass1(w_slow[::-1].copy(), dt, TAU_SLOW)[::-1]
         sig["domega"] = zero_phase_deriv(w, dt)
         sig["dT_sen"] = zero_phase_deriv(np.nan_to_num(sig["T_sen"]), dt)
         sig["dT_em"] = zero_phase_deriv(np.nan_to_num(sig["T_em"]), dt)
