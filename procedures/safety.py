@@ -81,10 +81,7 @@ class SafetyLayer:
         msgs = rd.faults
         if msgs:
             m = msgs[0]
-            text = m if isinstance(m, str) else getattr(m, "detail", None) or str(m)
-            kind = getattr(m, "kind", None) or "rig_fault"
-            source = getattr(m, "source", None)
-            return Fault(t, str(kind), str(text), {"device": str(source)} if source else {})
+            return Fault(t, m.kind or "rig_fault", m.detail or str(m), {"device": m.source} if m.source else {})
         bits = rd.ecu_fault_bits or 0
         if bits:
             return Fault(t, "ecu_fault", f"EPS ECU reports fault bits 0x{int(bits):X}")

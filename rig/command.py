@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rig.ecu import RigFault
 
 #: Command.lm_mode
 LM_OFF, LM_FORCE, LM_POSITION = 0, 1, 2
@@ -68,7 +72,7 @@ class Reading:
     ecu_fault_bits: int
     drive_state: dict
     estop: bool
-    faults: list
+    faults: list[RigFault]
     heartbeat_age: dict = field(default_factory=dict)
     override_state: int = 0
     F_lm_actual: float = NAN

@@ -20,6 +20,7 @@ from procedures.safety import (
     SafetyLayer,
 )
 from rig.config import Limits
+from rig.ecu import RigFault
 
 DT = 1e-3
 REPO = Path(__file__).resolve().parents[2]
@@ -68,7 +69,7 @@ def test_clamps_and_slew():
     ({"omega_sw": -13.0}, "omega_sw_limit"),
     ({"ecu_fault_bits": 4}, "ecu_fault"),
     ({"drive_state": {"linear_motor": "FAULT"}}, "drive_fault"),
-    ({"faults": ["bus off on can0"]}, "rig_fault"),
+    ({"faults": [RigFault(0.0, "can0", "rig_fault", "bus off on can0")]}, "rig_fault"),
     ({"age": {"ecu": 0.05, "loadcell": 0.0, "linear_motor": 0.0, "steering_robot": 0.0}}, "watchdog"),
     ({"age": {"ecu": 0.0, "loadcell": math.inf, "linear_motor": 0.0, "steering_robot": 0.0}}, "watchdog"),
     ({"age": {"ecu": 0.0, "loadcell": 0.0, "linear_motor": 0.0}}, "watchdog"),  # heartbeat missing
