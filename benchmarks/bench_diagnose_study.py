@@ -137,6 +137,15 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
     return out
 
 
+def without_times(res: dict) -> dict:
+    """`res` (a `study` result) with each run's `seconds` taken out (in place): the time a decision
+    took is not one of its figures, so two runs of a study compare equal on what they decided."""
+    for r in res.values():
+        for row in r["runs"]:
+            row.pop("seconds", None)
+    return res
+
+
 def run(quick: bool = False, scheduler: str | None = None, workers: int = 0) -> dict:
     root = Path(os.environ.get("EPSRIG_STUDY_LOGS", Path(tempfile.gettempdir()) / "epsrig-diagnose-study"))
     root.mkdir(parents=True, exist_ok=True)

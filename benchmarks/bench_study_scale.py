@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.bench_diagnose_study import study
+from benchmarks.bench_diagnose_study import study, without_times
 
 WORLD = "variant:all"
 
@@ -26,10 +26,7 @@ def _timed(seeds: int, workers: int) -> tuple[dict, float, float]:
         t0 = time.perf_counter()
         res = study(Path(root), seeds, WORLD, workers=workers)
         wall = time.perf_counter() - t0
-    for r in res.values():
-        for row in r["runs"]:
-            row.pop("seconds", None)  # the time a decision took, not one of its figures
-    return res, wall, load
+    return without_times(res), wall, load
 
 
 def run(quick: bool = False) -> dict:

@@ -55,22 +55,19 @@ def one_line(e: BaseException) -> str:
     return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
 
 
-def _reachable(scheduler: str, timeout: float) -> None:
-    """A TCP scheduler address that does not parse or does not accept a connection is an
-    EpsrigError before a Client starts its event-loop thread for it (an unreachable address then
-    fails at once and leaves no loop behind)."""
+def _probe(scheduler: str, timeout: float) -> None:
+    """Raise (OSError, ValueError) when a TCP scheduler address does not parse or does not accept a
+    connection, before a Client starts its event-loop thread for it: an unreachable address then
+    fails at once and leaves no loop behind."""
     import socket
 
     from distributed.comm.addressing import parse_address, parse_host_port
 
-    try:
-        proto, loc = parse_address(scheduler)
-        if proto not in ("tcp", "tls"):
-            return  # another transport (inproc, ucx): the Client judges it
-        host, port = parse_host_port(loc)
-        socket.create_connection((host, int(port)), timeout=timeout).close()
-    except (OSError, ValueError, TypeError) as e:
-        raise EpsrigError(f"--scheduler {scheduler}: cannot connect ({one_line(e)})") from None
+    proto, loc = parse_address(scheduler)
+    if proto not in ("tcp", "tls"):
+        return  # another transport (inproc, ucx): the Client judges it
+    host, port = parse_host_port(loc)
+    socket.create_connection((host, int(port)), timeout=timeout).close()
 
 
 @contextmanager
@@ -82,8 +79,8 @@ def client(scheduler: str | None = None, workers: int = 0,
     from distributed import Client
 
     if scheduler:
-        _reachable(scheduler, timeout)
         try:
+            _probe(scheduler, timeout)
             c = Client(scheduler, timeout=timeout)
         except (OSError, ValueError, TypeError) as e:
             raise EpsrigError(f"--scheduler {scheduler}: cannot connect ({one_line(e)})") from None

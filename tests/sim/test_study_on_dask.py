@@ -4,22 +4,15 @@ what they find."""
 
 from __future__ import annotations
 
-from benchmarks.bench_diagnose_study import study
+from benchmarks.bench_diagnose_study import study, without_times
 from epsrig.scale import local_cluster
 
 WORLD = "variant:friction_truth"
 
 
-def _figures(res: dict) -> dict:
-    for r in res.values():
-        for row in r["runs"]:
-            row.pop("seconds", None)  # the time a decision took, not one of its figures
-    return res
-
-
 def test_a_small_study_on_two_workers_equals_the_serial_one(tmp_path):
-    serial = _figures(study(tmp_path, 2, WORLD, workers=1))
+    serial = without_times(study(tmp_path, 2, WORLD, workers=1))
     with local_cluster(2) as cluster:  # the logs the serial run made: the workers only decide
-        dask = _figures(study(tmp_path, 2, WORLD, existing=True, scheduler=cluster.scheduler_address))
+        dask = without_times(study(tmp_path, 2, WORLD, existing=True, scheduler=cluster.scheduler_address))
     assert [len(r["runs"]) for r in serial.values()] == [2], serial
     assert dask == serial
