@@ -5,7 +5,7 @@ benchmarks/bench_realtime.py).
   plant, estimator, safety, MCAP logging; live view off) on the virtual clock in lockstep, the load
   cell on its in-memory pyserial URL line (the default): seconds of rig time per second of wall time,
   the better of two runs. The same sweep with the load cell on a pty (``pty_runs``) is measured in the
-  same run, alternating, as the before/after pair. Target >= 6.
+  same run, alternating with it, so that the two links are compared on one machine state. Target >= 6.
 * `sim_direct_realtime_factor`: the same sweep on the signal-level rig (``--rig sim-direct``: same
   plant, engine, estimator and logging, no frames or bytes), better of two runs. Target >= 20.
 * `loadcell_link_pty_us`, `loadcell_link_url_us`: the lockstep load-cell link per tick - one 12-byte
