@@ -44,6 +44,7 @@ from .effect_data import (
     base_columns,
     prepare_log,
 )
+from .gram import AtomGrams
 from .load_direction import LOAD_DIRECTION, both_load_signs, quadrant_map
 from .load_direction import NAME as LOAD_DIR
 
@@ -85,6 +86,10 @@ class Problem:
                                                  + [np.zeros(n_rest)])
                                   for k in BASE_NAMES])
         self._cache: dict = {}
+        self._grams = AtomGrams(len(self.y))
+        self._active: dict[tuple[str, ...], np.ndarray] = {}   # last active set per parameter list
+        self._fits: dict[tuple, FitResult] = {}                # grid-only fits by (effects, row set)
+        self._y_col = self.y[:, None]
         self.fixed: dict[str, dict[str, float]] = {}
         for name, eff in lib.items():
             if eff.fixed_params:
@@ -125,24 +130,31 @@ class Problem:
                               + [np.zeros(len(self.y) - self.n_slide)])
 
     # -- one linear solve ----------------------------------------------------------------------------
-    def design(self, effects: list[str], nl: dict[str, dict[str, float]]):
+    def _layout(self, effects: list[str], nl: dict[str, dict[str, float]]):
+        """Parameter names, the effects' column blocks (key, columns) and the parameter bounds."""
         names = list(BASE_NAMES)
-        mats = [self.B]
-        offset = np.zeros(len(self.y))
+        blocks = []
         lo = [0.0] * len(BASE_NAMES)
         hi = [np.inf] * len(BASE_NAMES)
         for e in effects:
             eff = self.lib[e]
             lin, M = self.eff_cols(e, nl.get(e, {}))
-            if not eff.has_columns:
-                offset = offset + self.eff_offset(e, nl.get(e, {}))
             names += [f"{e}.{k}" for k in lin]
-            mats.append(M)
+            if lin:
+                blocks.append(((e, tuple(sorted(nl.get(e, {}).items()))), M))
             for k in lin:
                 b = next(p.bounds for p in eff.params if p.name == k)
                 lo.append(b[0])
                 hi.append(b[1])
-        return names, np.column_stack(mats), offset, np.array(lo), np.array(hi)
+        return names, blocks, np.array(lo), np.array(hi)
+
+    def design(self, effects: list[str], nl: dict[str, dict[str, float]]):
+        names, blocks, lo, hi = self._layout(effects, nl)
+        offset = np.zeros(len(self.y))
+        for e in effects:
+            if not self.lib[e].has_columns:
+                offset = offset + self.eff_offset(e, nl.get(e, {}))
+        return names, np.column_stack([self.B] + [M for _, M in blocks]), offset, lo, hi
 
     def solve(self, effects, nl, rows=None):
         """Bounded linear least squares on scaled columns: an active-set solve on the normal
@@ -150,24 +162,51 @@ class Problem:
         names, A, off, lo, hi = self.design(effects, nl)
         rows = np.ones(len(self.y), bool) if rows is None else rows
         Ar, yr = A[rows], self.y[rows] - off[rows]
-        sc = np.sqrt(np.mean(Ar * Ar, axis=0))
-        sc[~(sc > 0)] = 1.0
-        As = Ar / sc
-        G = As.T @ As
         # a small ridge on the effect parameters (columns scaled to unit RMS): directions the data
         # cannot determine (e.g. a torque offset against k0+/k0- in pure sliding) stay at zero
         # instead of taking arbitrary values; identifiable parameters shrink by ~RIDGE
-        ie = np.arange(len(BASE_NAMES), G.shape[0])
-        G[ie, ie] += RIDGE * len(yr)
-        th = _box_lsq(G, As.T @ yr, lo * sc, hi * sc)
+        G, b, sc = self._scaled_normal(Ar.T @ Ar, Ar.T @ yr, len(yr))
+        th = self._bounded(names, G, b, lo * sc, hi * sc)
         if th is None:
-            th = lsq_linear(As, yr, bounds=(lo * sc, hi * sc), method="bvls", lsmr_tol="auto").x
+            th = lsq_linear(Ar / sc, yr, bounds=(lo * sc, hi * sc), method="bvls", lsmr_tol="auto").x
         return names, th / sc, A, off
 
-    def sse(self, effects, nl, rows=None, eval_rows=None):
+    def _scaled_normal(self, Hx: np.ndarray, hy: np.ndarray, n: int):
+        """The normal equations of `solve` on columns scaled to unit RMS, with its ridge."""
+        sc = np.sqrt(np.diag(Hx) / max(n, 1))
+        sc[~(sc > 0)] = 1.0
+        G = Hx / np.outer(sc, sc)
+        ie = np.arange(len(BASE_NAMES), G.shape[0])
+        G[ie, ie] += RIDGE * n
+        return G, hy / sc, sc
+
+    def _bounded(self, names: list[str], G, b, lo, hi):
+        """`_box_lsq` started from the active set of the last solve of the same parameters."""
+        key = tuple(names)
+        th = _box_lsq(G, b, lo, hi, self._active.get(key))
+        if th is not None:
+            self._active[key] = np.where(th <= lo, -1, np.where(th >= hi, 1, 0))
+        return th
+
+    def sse(self, effects, nl, rows=None):
+        """(SSE, names, theta) of the linear solve on `rows` (all rows: None), measured on those same
+        rows: a search inside a training set must not look at the rows it is tested on. From the
+        per-atom cross-products (`gram.AtomGrams`) when every effect has columns, the same normal
+        equations as `solve` without forming the design matrix."""
+        idx = self._grams.set_index(rows)
+        if idx is not None and all(self.lib[e].has_columns for e in effects):
+            names, blocks, lo, hi = self._layout(effects, nl)
+            H = self._grams.gram(idx, [("base", self.B), *blocks, ("y", self._y_col)])
+            p = H.shape[0] - 1
+            Hx, hy = H[:p, :p], H[:p, p]
+            G, b, sc = self._scaled_normal(Hx, hy, self._grams.count(idx))
+            th = self._bounded(names, G, b, lo * sc, hi * sc)
+            if th is not None:
+                theta = th / sc
+                return max(float(H[p, p] - 2 * theta @ hy + theta @ Hx @ theta), 0.0), names, theta
         names, theta, A, off = self.solve(effects, nl, rows)
-        er = np.ones(len(self.y), bool) if eval_rows is None else eval_rows
-        r = self.y[er] - off[er] - A[er] @ theta
+        rr = slice(None) if rows is None else rows
+        r = self.y[rr] - off[rr] - A[rr] @ theta
         return float(r @ r), names, theta
 
     # -- full fit with the non-linear search -------------------------------------------------------
@@ -203,7 +242,19 @@ class Problem:
 
     def fit(self, effects: list[str], rows=None, refine: bool = True) -> FitResult:
         """Joint fit; `refine=False` searches the non-linear parameters on their grids only (cheap:
-        the grid columns are cached, used inside cross-validation)."""
+        the grid columns are cached, used inside cross-validation, and the result is kept: the
+        friction balance's and the rack force's cross-validation fit the same models on the same
+        training sets). The result is shared: callers read it."""
+        idx = self._grams.set_index(rows) if not refine else None
+        key = (tuple(effects), idx)
+        if idx is not None and key in self._fits:
+            return self._fits[key]
+        fr = self._fit(effects, rows, refine)
+        if idx is not None:
+            self._fits[key] = fr
+        return fr
+
+    def _fit(self, effects: list[str], rows, refine: bool) -> FitResult:
         nl = self.fit_nl(effects, rows, refine)
         names, theta, A, off = self.solve(effects, nl, rows)
         rr = np.ones(len(self.y), bool) if rows is None else rows
@@ -236,13 +287,22 @@ class Problem:
         return self.y - off - A @ theta
 
 
-def _box_lsq(G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, iters: int = 60):
+def _box_lsq(G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, warm: np.ndarray | None = None,
+             iters: int = 60):
     """min 0.5 x'Gx - b'x subject to lo <= x <= hi by an active-set method (Lawson-Hanson style:
-    step back to the first bound that is hit, release bounds whose gradient points inwards)."""
+    step back to the first bound that is hit, release bounds whose gradient points inwards).
+    `warm` (-1 at the lower bound, +1 at the upper, 0 free per parameter) starts from the active
+    set of a similar problem: a grid search solves the same parameters one grid point after the
+    other, and their bounds that bind stay the same, so the method needs one or two steps instead of
+    one per bound. The problem is strictly convex, so the start changes the path, not the solution."""
     p = len(b)
     ridge = 1e-12 * (np.trace(G) / max(p, 1) + 1e-300)
     x = np.clip(np.zeros(p), lo, hi)
     act = np.zeros(p, bool)
+    if warm is not None and len(warm) == p:
+        at_lo, at_hi = (warm < 0) & np.isfinite(lo), (warm > 0) & np.isfinite(hi)
+        x[at_lo], x[at_hi] = lo[at_lo], hi[at_hi]
+        act = at_lo | at_hi
     for _ in range(iters):
         F = ~act
         z = x.copy()
