@@ -1,6 +1,7 @@
 """Diagnosis study: hits out of seeds per mismatch variant (verdict none), per hidden effect with the
-mismatch world on (named right), for the direction-dependent friction (none, pointer at F_r) and for
-the three pairs (both named).
+mismatch world on (named right), for the direction-dependent friction (none, pointer at F_r), for
+the three pairs (both named) and per off-form truth (its closest library term named, of
+`OFFFORM_SEEDS` seeds, no more than `--seeds`).
 
 Logs come from `benchmarks.study_worlds` (signal-level simulated rig, fixed seeds), cached under
 $EPSRIG_STUDY_LOGS (default: a folder in the system temp dir), so a second run only diagnoses.
@@ -15,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.study_worlds import Case, case_logs, case_tag, cases, run_cli
+from benchmarks.study_worlds import OFFFORM_SEEDS, Case, case_logs, case_tag, cases, run_cli
 
 SEEDS_FULL = 20
 SEEDS_QUICK = 2
@@ -110,7 +111,8 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
     for key, case in cases(size).items():
         if only and not key.startswith(only):
             continue
-        n = seeds_variant if key.startswith("variant") or key == "matched:none" else 1
+        n = (seeds_variant if key.startswith("variant") or key == "matched:none"
+             else min(seeds_variant, OFFFORM_SEEDS) if key.startswith("offform:") else 1)
         for s in range(n):
             if existing and not (Path(root) / f"{case_tag(key, both_signs=both, size=case.size)}-s{s}-sine-sweep.mcap").exists():
                 continue
@@ -160,6 +162,10 @@ def run(quick: bool = False, scheduler: str | None = None, workers: int = 0) -> 
     eff = [r for k, r in res.items() if k.startswith("effect:")]
     out["diagnose_study.effects_named_right"] = {"value": sum(r["hits"] for r in eff), "unit": f"of {len(eff)}",
                                                  "peer": ">= 7 of 9", "ratio": sum(r["hits"] for r in eff) / max(len(eff), 1)}
+    off = [r for k, r in res.items() if k.startswith("offform:")]
+    out["diagnose_study.offform_closest_named"] = {"value": sum(r["hits"] for r in off),
+                                                   "unit": f"of {sum(r['of'] for r in off)}", "peer": "report",
+                                                   "ratio": sum(r["hits"] for r in off) / max(sum(r["of"] for r in off), 1)}
     return out
 
 
@@ -170,6 +176,10 @@ if __name__ == "__main__":
     import sys
 
     argv = sys.argv[1:]
+    if not [x for x in argv if not x.startswith("--")] or "--help" in argv or "-h" in argv:
+        print(__doc__ + "\nusage: python -m benchmarks.bench_diagnose_study ROOT [PREFIX] [--fitted [--one-sign]] "
+              "[--size K] [--loop] [--make] [--seeds N] [--workers N | --scheduler ADDRESS]")
+        sys.exit(0)
 
     def opt(name: str, default):
         return type(default)(argv.pop(argv.index(name) + 1)) if name in argv else default

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rig.sim.mismatch_config import MISMATCH_NAMES
+from rig.sim.offform_config import OFFFORM_NAMES
 
 #: what a lab engineer runs first: the preload-id grid at three preloads of one sign and the paper's
 #: five speeds (one repetition, ~1.3 min of rig time) and the default 30 s sweep. Shorter runs
@@ -38,6 +39,7 @@ LOW_SPEED = {"preloads": [0.0, 2000.0], "omega_rot": [0.5, 1.0, 2.0, 4.0], "t_me
 
 E = "rig.sim.effects"
 M = "rig.sim.mismatch"
+O = "rig.sim.offform"
 ALL = f'{M}.preset="all"'
 
 
@@ -54,8 +56,9 @@ class Case:
     size: float = 1.0
 
     def without_effects(self) -> Case:
-        """The same world, grid and runs with the hidden effects off: the no-effect floor of a case."""
-        keep = tuple(s for s in self.sets if not s.startswith(f"{E}."))
+        """The same world, grid and runs with the hidden effects (and off-form truths) off: the
+        no-effect floor of a case."""
+        keep = tuple(s for s in self.sets if not s.startswith((f"{E}.", f"{O}.")))
         return Case(keep, (), self.pre, self.extra)
 
 
@@ -82,6 +85,31 @@ SIZE_KEY = {"stribeck": "rise", "position_friction": "dT_end", "rotor_angle_ripp
             "inertia_error": "ratio", "backlash": "lash", "torque_offset": "offset"}
 PAIRS = (("inertia_error", "rotor_angle_ripple"), ("signal_delay", "friction_drift"),
          ("position_friction", "load_quadratic"))
+
+
+#: off-form truth (rig/sim/offform_config.py) -> the library term a right diagnosis names ("": none);
+#: the physics of each choice is argued in docs/explanation/off-form-truths.md
+CLOSEST_TERM: dict[str, str] = {
+    "stribeck_stretched": "stribeck", "ripple_fractional": "rotor_angle_ripple", "torque_lowpass": "signal_delay",
+    "load_sublinear": "load_quadratic", "viscous_temperature": "friction_drift", "hysteretic_joint": "backlash",
+    "mesh_friction": "position_friction"}
+#: what a truth needs besides `enabled` to show: a temperature that changes during every run (the
+#: friction_drift case's thermal time constant R_th C_th = 30 s, warming from 25 towards 60 degC where
+#: that case cools), and the 5-mass chain's tie-rod joint for the joint law
+OFFFORM_SETS: dict[str, tuple[str, ...]] = {
+    "viscous_temperature": ("rig.sim.temperature.C_th=60", "rig.sim.temperature.temp_ambient=60"),
+    "hysteretic_joint": (f"{M}.two_mass.enabled=false",)}
+#: seeds per off-form case in the study (the variants' way: one world, the noise varied)
+OFFFORM_SEEDS = 10
+
+
+def offform_case(name: str) -> Case:
+    """The mismatch world with the off-form truth `name` on, the runs that excite its closest library
+    term (that term's preload-id changes and separating experiment), that term expected."""
+    term = CLOSEST_TERM[name]
+    _, pre, extra = EFFECT_SETS[term] if term else ((), {}, ())
+    return Case((ALL, f"{O}.{name}.enabled=true", *OFFFORM_SETS.get(name, ())), (term,) if term else (), dict(pre),
+                tuple(extra))
 
 
 def variant_case(name: str) -> Case:
@@ -116,6 +144,8 @@ def cases(size: float = 1.0) -> dict[str, Case]:
     out["variant:all"] = Case((ALL,))
     out.update({f"effect:{e}": effect_case((e,), size=size) for e in EFFECT_SETS})
     out.update({f"pair:{a}+{b}": effect_case((a, b), size=size) for a, b in PAIRS})
+    # truths next to the library's shapes: does the diagnosis name the closest term (or none)?
+    out.update({f"offform:{n}": offform_case(n) for n in OFFFORM_NAMES})
     # the matched plant (no mismatch): the upper bound of what the diagnosis can do
     out["matched:none"] = Case(())
     out.update({f"matched:{e}": effect_case((e,), mismatch=False) for e in EFFECT_SETS})
@@ -191,6 +221,6 @@ if __name__ == "__main__":  # make the logs in the background: python -m benchma
     order = [k for k in cs if not k.startswith("variant")] + [k for k in cs if k.startswith("variant")]
     for s in seeds:
         for k in order:
-            if s > 0 and not k.startswith("variant"):
+            if s > 0 and not k.startswith("variant") and not (k.startswith("offform:") and s < OFFFORM_SEEDS):
                 continue
             print(k, s, [p.name for p in case_logs(k, cs[k], s, root)], flush=True)

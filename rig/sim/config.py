@@ -14,6 +14,7 @@ Sections (all SI; a string with a unit such as "75 mm" is accepted, see `epsrig.
 - `temperature`  lumped thermal model of the steering gear (gives the `temp` signal).
 - `effects.<name>` hidden effects, each `enabled = false` by default.
 - `mismatch.<name>` structural variants no model here knows (rig/sim/mismatch_config.py), all off.
+- `offform.<name>` truths next to the library's shapes but not in them (rig/sim/offform_config.py), all off.
 
 J_1m reduction (paper eq. 1b): J_1m = m_r/i_APA^2 + (i_ti/i_APA)^2 J_wh + J_rot + J_ba/i_be^2.
 The defaults are picked so that every term is an exact decimal:
@@ -38,6 +39,7 @@ from pydantic import Field, model_validator
 from epsrig.config import Q, Section, apply_overrides, read_toml, validate
 from rig.config import RigConfig
 from rig.sim.mismatch_config import MismatchSection
+from rig.sim.offform_config import OffformSection
 
 
 class PlantSection(Section):
@@ -279,6 +281,7 @@ class SimConfig(Section):
     temperature: TemperatureSection = TemperatureSection()
     effects: EffectsSection = EffectsSection()
     mismatch: MismatchSection = MismatchSection()
+    offform: OffformSection = OffformSection()
 
     @model_validator(mode="after")
     def _check(self):
@@ -287,6 +290,11 @@ class SimConfig(Section):
         if self.mismatch.two_mass.enabled and self.effects.backlash.enabled:
             raise ValueError("mismatch.two_mass has no tie-rod joint for effects.backlash: set "
                              "mismatch.two_mass.enabled = false or effects.backlash.enabled = false")
+        if self.offform.hysteretic_joint.enabled and (self.mismatch.two_mass.enabled or self.effects.backlash.enabled):
+            other = "mismatch.two_mass" if self.mismatch.two_mass.enabled else "effects.backlash"
+            raise ValueError(f"offform.hysteretic_joint is a law of the tie-rod joint, and {other} "
+                             f"{'has no such joint' if other == 'mismatch.two_mass' else 'is another one'}: "
+                             f"set {other}.enabled = false or offform.hysteretic_joint.enabled = false")
         return self
 
 

@@ -43,6 +43,9 @@ def linearise(cfg, robot_mode: int = 0):
     cfg.plant.T_l = 0.0
     cfg.effects.backlash.enabled = False
     cfg.effects.rotor_angle_ripple.enabled = False
+    cfg.offform.ripple_fractional.enabled = False
+    # the Dahl element's small-signal stiffness is c_ti: the linear joint is its linearisation
+    cfg.offform.hysteretic_joint.enabled = False
     p = plant_params(cfg)
     h = _H_LIN
     p[Param.a_em] = -math.expm1(-h / cfg.plant.tau_em)

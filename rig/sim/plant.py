@@ -39,6 +39,13 @@ Mismatch variants (`[sim.mismatch]`, rig/sim/mismatch_config.py; all off by defa
     torque_constant:   the rotor gets kt T_em, kt = 1 + error; the ECU reports T_em (truth T_em_ecu)
     quadrant_friction, friction_truth: other static maps (rig/sim/mismatch.py)
 
+Off-form truths (`[sim.offform]`, rig/sim/offform_config.py; all off by default):
+    stribeck_stretched, load_sublinear, mesh_friction: added to the static level T_fs
+    viscous_temperature: the viscous part of T_fs (and sigma2) times 1 - c (temp - temp_ref)
+    ripple_fractional: added to T_rip (non-integer order, 2nd harmonic, part ~ the applied T_em)
+    hysteretic_joint:  F_ti = (1 - share) c_ti (x_r - x_t) + F_h + b_ti (v_r - v_t), F_h a Dahl element
+    (torque_lowpass acts in the sensor path, rig/sim/sensors.py)
+
 Integration: fixed sub-steps h = 1/substep_hz (10 kHz default; the stiffest mode, the rack on the ball
 gear, tie rods and end stop, is ~800 Hz, omega*h ~ 0.5 < 2), semi-implicit (symplectic) Euler for the
 mechanics, exact exponential updates for the bristle state (eq. 2a), the motor and force lags.
@@ -65,6 +72,7 @@ from rig.sim.effects import (
 )
 from rig.sim.lugre import bristle_update, friction_torque, static_map
 from rig.sim.mismatch import alt_static_map, quadrant_load_extra
+from rig.sim.offform import dahl_force, fractional_ripple, offform_level, viscous_factor
 from rig.sim.plant_layout import N_TRUTH, TRUTH_NAMES, Param, State, Truth, initial_state, plant_params
 from rig.sim.sensors import (
     HIST,
@@ -148,6 +156,16 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
     temp = s[State.temp]
     drift = (drift_factor(temp, p[Param.drift_alpha], p[Param.drift_temp_ref]) if p[Param.drift_on] != 0.0
              else 1.0)
+    of_level = (p[Param.of_stribeck_on] != 0.0 or p[Param.of_load_on] != 0.0 or p[Param.of_mesh_on] != 0.0
+                or p[Param.of_visc_on] != 0.0)
+    visc = (viscous_factor(temp, p[Param.of_visc_coefficient], p[Param.of_visc_temp_ref])
+            if p[Param.of_visc_on] != 0.0 else 1.0)
+    n_visc = p[Param.truth_viscous_exponent] if ft_on else 1.0
+    sigma2 = p[Param.sigma2] * visc
+    rip_on = p[Param.ripple_on] != 0.0
+    of_rip_on = p[Param.of_ripple_on] != 0.0
+    hj_on = p[Param.of_joint_on] != 0.0
+    F_h = s[State.F_hyst]
 
     P_f_sum = 0.0
     T_f = 0.0
@@ -173,6 +191,10 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
         elif bl_on:
             half = 0.5 * lash_width(x_r, p[Param.backlash_lash], p[Param.backlash_x_width])
             F_ti = dead_band_force(x_r - x_t, v_r - v_t, half, c_ti, b_ti)
+        elif hj_on:
+            # semi-implicit Euler moved x_r - x_t by exactly (v_r - v_t) h in the last sub-step
+            F_h = dahl_force(F_h, (v_r - v_t) * h, p[Param.of_joint_c_h], p[Param.of_joint_F_slip])
+            F_ti = p[Param.of_joint_c_el] * (x_r - x_t) + F_h + b_ti * (v_r - v_t)
         else:
             F_ti = c_ti * (x_r - x_t) + b_ti * (v_r - v_t)
         F_es = 0.0
@@ -218,21 +240,28 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
                                           p[Param.position_x_0], x_max)
             if p[Param.stribeck_on] != 0.0:
                 T_fs = stribeck_level(T_fs, w_f, p[Param.stribeck_rise], p[Param.stribeck_omega_s])
+            if of_level:
+                T_fs += offform_level(w_f, F_ti, x_r, visc, n_visc, p)
             T_fs *= drift
             z_new = bristle_update(z, w_f, T_fs, p[Param.sigma0], h)
             T_f = friction_torque(z, z_new, w_f, h, p[Param.sigma0], p[Param.sigma1_0], p[Param.omega_sigma1],
-                                  p[Param.sigma2])
+                                  sigma2)
             z = z_new
         else:
             T_f = 0.0
         P_f_sum += abs(T_f * w_f)
 
-        if p[Param.ripple_on] != 0.0:
-            T_rip = ripple_torque(phi_rot, p[Param.ripple_amplitude], p[Param.ripple_order],
-                                  p[Param.ripple_phase])
-
         # the torque the motor applies (the ECU's T_em uses the nominal torque constant)
         T_act = T_em * p[Param.kt_ratio] if kt_on else T_em
+
+        if rip_on:
+            T_rip = ripple_torque(phi_rot, p[Param.ripple_amplitude], p[Param.ripple_order],
+                                  p[Param.ripple_phase])
+        if of_rip_on:
+            T_rip = ((T_rip if rip_on else 0.0)
+                     + fractional_ripple(phi_rot, T_act, p[Param.of_ripple_order], p[Param.of_ripple_amplitude],
+                                         p[Param.of_ripple_per_torque], p[Param.of_ripple_phase],
+                                         p[Param.of_ripple_amplitude_2], p[Param.of_ripple_phase_2]))
 
         # accelerations, then semi-implicit Euler
         a_sw = (T_rob - T_tb - b_sw * w_sw) * inv_J_sw
@@ -295,6 +324,7 @@ def _advance(s, dbuf, p, n_sub, h, T_dem, F_lm, mode, w_cmd):
     s[State.F_ti] = F_ti
     s[State.end_stop] = 1.0 if abs(x_r) > x_max else 0.0
     s[State.T_rip] = T_rip
+    s[State.F_hyst] = F_h
     s[State.tick] += 1.0
 
 
@@ -444,5 +474,6 @@ def simulate(cfg, T_em_demand, F_lm=0.0, robot_mode=0, omega_sw_cmd=0.0, seed: i
 # ---------------------------------------------------------------------------------------------------
 # the plant kernels inline the kernels of these files: their cache must follow every one of them
 bind_cache_to_sources((_advance, _truth, _tick, _run, _sense_run),
-                      ("plant.py", "plant_layout.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py"),
+                      ("plant.py", "plant_layout.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py",
+                       "offform.py"),
                       os.path.dirname(os.path.abspath(__file__)))

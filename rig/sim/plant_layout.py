@@ -33,6 +33,12 @@ PARAM_NAMES: tuple[str, ...] = (
     "two_mass_on", "J_lump", "friction_at_rotor_on", "kt_ratio", "quadrant_on", "q1", "q2", "q3", "q4",
     "truth_on", "truth_viscous_exponent", "truth_stribeck_rise", "truth_stribeck_omega",
     "truth_stribeck_delta",
+    # off-form truths ([sim.offform], rig/sim/offform_config.py)
+    "of_stribeck_on", "of_stribeck_rise", "of_stribeck_omega_s", "of_stribeck_delta", "of_ripple_on",
+    "of_ripple_order", "of_ripple_amplitude", "of_ripple_per_torque", "of_ripple_phase", "of_ripple_amplitude_2",
+    "of_ripple_phase_2", "of_load_on", "of_load_dT_ref", "of_load_F_ref", "of_load_exponent", "of_visc_on",
+    "of_visc_coefficient", "of_visc_temp_ref", "of_joint_on", "of_joint_c_el", "of_joint_c_h", "of_joint_F_slip",
+    "of_mesh_on", "of_mesh_amplitude", "of_mesh_k", "of_mesh_phase",
 )
 Param = IntEnum("Param", PARAM_NAMES, start=0)
 N_P = len(PARAM_NAMES)
@@ -44,6 +50,8 @@ STATE_NAMES: tuple[str, ...] = (
     "F_lc", "I_rob", "temp",
     # bookkeeping and the last sub-step's internals
     "time", "delay_index", "T_f", "T_robot", "F_ti", "end_stop", "T_rip", "tick",
+    # the Dahl element's force of the off-form hysteretic joint
+    "F_hyst",
 )
 State = IntEnum("State", STATE_NAMES, start=0)
 N_S = len(STATE_NAMES)
@@ -96,8 +104,26 @@ def plant_params(cfg) -> np.ndarray:
         "truth_on": float(ft.enabled), "truth_viscous_exponent": ft.viscous_exponent,
         "truth_stribeck_rise": ft.stribeck_rise, "truth_stribeck_omega": ft.stribeck_omega,
         "truth_stribeck_delta": ft.stribeck_delta,
-    }
+    } | _offform_params(cfg)
     return np.array([vals[n] for n in PARAM_NAMES], dtype=np.float64)
+
+
+def _offform_params(cfg) -> dict[str, float]:
+    """The `[sim.offform]` part of the parameter vector (the joint's two stiffnesses split c_ti)."""
+    o, c_ti = cfg.offform, cfg.plant.c_ti
+    st, rp, ld, vt, hj, mf = (o.stribeck_stretched, o.ripple_fractional, o.load_sublinear, o.viscous_temperature,
+                              o.hysteretic_joint, o.mesh_friction)
+    return {
+        "of_stribeck_on": float(st.enabled), "of_stribeck_rise": st.rise, "of_stribeck_omega_s": st.omega_s,
+        "of_stribeck_delta": st.delta, "of_ripple_on": float(rp.enabled), "of_ripple_order": rp.order,
+        "of_ripple_amplitude": rp.amplitude, "of_ripple_per_torque": rp.per_torque, "of_ripple_phase": rp.phase,
+        "of_ripple_amplitude_2": rp.amplitude_2, "of_ripple_phase_2": rp.phase_2, "of_load_on": float(ld.enabled),
+        "of_load_dT_ref": ld.dT_ref, "of_load_F_ref": ld.F_ref, "of_load_exponent": ld.exponent,
+        "of_visc_on": float(vt.enabled), "of_visc_coefficient": vt.coefficient, "of_visc_temp_ref": vt.temp_ref,
+        "of_joint_on": float(hj.enabled), "of_joint_c_el": (1.0 - hj.share) * c_ti, "of_joint_c_h": hj.share * c_ti,
+        "of_joint_F_slip": hj.F_slip, "of_mesh_on": float(mf.enabled), "of_mesh_amplitude": mf.amplitude,
+        "of_mesh_k": cfg.plant.i_pi * mf.teeth, "of_mesh_phase": mf.phase,
+    }
 
 
 def initial_state(cfg) -> np.ndarray:

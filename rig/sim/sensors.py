@@ -20,6 +20,9 @@ Mismatch variants (`[sim.mismatch]`, off by default):
         resolver angle (true angle + noise_phi_rot, quantised to the resolver LSB), instead of the
         true speed + white noise; it then passes the ECU delay (or low-pass) like the other signals.
 
+Off-form truth `torque_lowpass` (`[sim.offform]`, off by default): T_sen and T_em pass a first-order
+    low-pass (rig/sim/offform.py), the sensors' own bandwidth, before the ECU delay (or low-pass).
+
 Noise is drawn from `numpy.random.Generator(PCG64(seed))` in blocks of `NOISE_BLOCK` ticks, so
 the same seed and inputs give bit-identical values whether the plant is stepped online or run offline
 (`rig.sim.plant.simulate`), and a different seed changes only the noise.
@@ -33,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from rig.sim.mismatch import lowpass2_coeffs, lowpass2_hold, lowpass2_step
+from rig.sim.offform import lowpass1_coeffs, lowpass1_step
 
 MEAS_NAMES: tuple[str, ...] = ("T_sen", "T_em", "omega_rot", "phi_rot", "temp", "F_r", "x_r", "delta_sw",
                                "omega_sw")
@@ -50,14 +54,16 @@ SP_INV_LSB = 2 * N_MEAS
 SP_DELAY = 3 * N_MEAS
 SP_OFFSET = 3 * N_MEAS + N_ECU
 (SP_LP_ON, SP_LP_B0, SP_LP_B1, SP_LP_B2, SP_LP_A1, SP_LP_A2, SP_RES_ON, SP_RES_A, SP_RES_INV_DT,
- N_SP) = range(SP_OFFSET + 1, SP_OFFSET + 11)
+ SP_TLP_ON, SP_TLP_B0, SP_TLP_B1, SP_TLP_P, N_SP) = range(SP_OFFSET + 1, SP_OFFSET + 15)
 K_OMEGA_ROT = MEAS_NAMES.index("omega_rot")
 K_PHI_ROT = MEAS_NAMES.index("phi_rot")
-# sensor filter state: previous resolver angle, speed low-pass output, two biquad states per ECU signal
+# sensor filter state: previous resolver angle, speed low-pass output, two biquad states per ECU signal,
+# output and previous input of the off-form torque low-pass for T_sen and T_em
 SS_PHI_PREV = 0
 SS_OMEGA_LP = 1
 SS_LP = 2
-N_SS = SS_LP + 2 * N_ECU
+SS_TLP = SS_LP + 2 * N_ECU
+N_SS = SS_TLP + 4
 
 
 def sensor_params(cfg, dt: float) -> np.ndarray:
@@ -91,6 +97,9 @@ def sensor_params(cfg, dt: float) -> np.ndarray:
         sp[SP_RES_A] = -math.expm1(-2 * math.pi * m.resolver_speed.cutoff * dt)
         sp[SP_RES_INV_DT] = 1.0 / dt
         sp[SP_NOISE + K_OMEGA_ROT] = 0.0
+    if cfg.offform.torque_lowpass.enabled:
+        sp[SP_TLP_ON] = 1.0
+        sp[SP_TLP_B0:SP_TLP_P + 1] = lowpass1_coeffs(cfg.offform.torque_lowpass.tau, dt)
     return sp
 
 
@@ -159,6 +168,12 @@ def sense_tick(raw, n, hist, ss, sp, noise, out):
     w = n & HMASK
     for k in range(N_ECU):
         hist[w, k] = raw[k]
+    if sp[SP_TLP_ON] != 0.0:  # the torque sensors' own bandwidth, before the ECU's filter
+        for k in range(2):  # T_sen, T_em
+            j = SS_TLP + 2 * k
+            if n == 0:  # steady state for the first value
+                ss[j] = ss[j + 1] = raw[k]
+            hist[w, k] = lowpass1_step(raw[k], ss, j, sp[SP_TLP_B0], sp[SP_TLP_B1], sp[SP_TLP_P])
     hist[w, 0] += sp[SP_OFFSET]
     if sp[SP_RES_ON] != 0.0:
         hist[w, K_OMEGA_ROT] = _resolver_speed(raw[K_PHI_ROT], n, ss, sp, noise[K_OMEGA_ROT])
