@@ -218,10 +218,11 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: Cross
         ev = max(by, key=lambda g: (by[g]["passes_test"], by[g]["error_reduction"])) if by else KINDS[0]
         best = by.get(ev) or st.score(sse0[0], sse0[0], cnt[0], n_train, margin)
         full = prob.fit(keep + [c])
+        profiles = profile_sets(prob, full, c, tau)
         why_not = [] if best.get("passes_test") else [
             f"held-out RMS removed {1e3 * best['rms_removed']:.2f} mNm is not significantly above the "
             f"margin {1e3 * margin:.2f} mNm (p = {best['p_value']:.2g} >= {alpha / M:.2g})"]
-        why_not += st.identifiability(full, lib[c], tau)
+        why_not += st.identifiability(full, lib[c], tau, profiles)
         flex = _flexibility(prob, keep, c, cv, sse1, ev, lib) if not why_not else None
         if flex and not flex["beats_basis"]:
             why_not.append(f"a physics-free basis with the same {flex['free_params']} free parameters on "
@@ -232,9 +233,20 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: Cross
                      "rms_removed": best["rms_removed"], "significant": not why_not, "why_not": why_not,
                      "flexibility": flex, "params": full.effect_params.get(c, {}),
                      "rmse_heldout": best["rmse_heldout"], "evidence": ev, "by_kind": by,
-                     "summary": lib[c].summary})
+                     "profile": profiles, "summary": lib[c].summary})
     rows.sort(key=lambda r: (-int(r["significant"]), -r["error_reduction"]))
     return rows, e0, M
+
+
+def profile_sets(prob: Problem, full, c: str, tau: float) -> dict:
+    """The profile-likelihood set (`diagnose_stats.profile_gate`) of each searched parameter of `c`
+    in the fit `full` on all rows."""
+    out = {}
+    sse_fit = full.rmse ** 2 * full.n
+    for p in prob.lib[c].nonlinear_params:
+        grid, sse = prob.profile(full, c, p.name)
+        out[p.name] = st.profile_gate(grid, sse, min(sse_fit, float(sse.min())), full.n, len(full.values), tau)
+    return out
 
 
 def _flexibility(prob: Problem, keep, c, cv: CrossVal, sse1, ev, lib) -> dict:

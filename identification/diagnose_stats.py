@@ -45,10 +45,15 @@ reading at all (0.5 mNm = 1.2 N of rack force through i_APA).
 
 Gates (`gates`), each must pass besides the test:
 - identifiable: no searched parameter sits on the first or last point of its grid (or at a bound),
-  and not every linear parameter's 95 % interval covers zero (a term of a multi-term effect may be
+  or has a 95 % profile-likelihood set that reaches both ends of its grid (the grid points v with
+  SSE(v) - SSE_min <= chi2_1(0.95) s^2 tau, the linear parameters solved again at each v and any
+  other searched parameter held at its fitted value: the likelihood-ratio test of Wilks on n / tau
+  effective rows; the best of 60 ripple orders on data without a ripple removes some residual, but
+  so do the orders at both ends, and the set spans the grid), and not every linear parameter's 95 % interval covers zero (a term of a multi-term effect may be
   absent, e.g. a delay on one signal only; the effect as a whole must differ from zero). The interval is the least-squares one inflated
   by sqrt(tau), tau the integrated autocorrelation time of the residual in rows (the effective
-  sample count is n / tau).
+  sample count is n / tau), and for an effect with searched parameters widened to Bonferroni's
+  over the G grid points searched (the intervals are those of the best of G fits).
 - flexibility: the effect's held-out SSE is below that of a physics-free basis with as many free
   parameters (linear + searched) on the effect's own input signals (`uses`; omega_rot as |omega|):
   p + 1 quantile bins per signal, the first dropped (the baseline has the constant), as columns u*bin
@@ -230,17 +235,42 @@ def at_search_edge(eff: Effect, values: dict[str, float]) -> list[str]:
     return why
 
 
-def identifiability(fr, eff: Effect, tau: float) -> list[str]:
-    """Reasons the fitted effect is not identified (empty: identified); see module docstring."""
+def profile_gate(grid: np.ndarray, sse: np.ndarray, sse_min: float, n: int, k: int, tau: float,
+                 level: float = 0.95) -> dict:
+    """The profile-likelihood confidence set of a searched parameter (module docstring): the grid
+    points whose profile SSE lies within chi2_1(level) * s^2 * tau of the minimum, s^2 = SSE_min /
+    (n - k), tau the residual's integrated autocorrelation time (n / tau effective rows). `spans`: the
+    set reaches both ends of the grid, so the data do not locate the parameter."""
+    s2 = sse_min / max(n - k, 1)
+    inside = sse - sse_min <= float(stats.chi2.ppf(level, 1)) * s2 * max(tau, 1.0)
+    if not inside.any():  # the fitted value lies between grid points, every point is outside
+        inside = sse <= sse.min()
+    return {"lo": float(grid[inside].min()), "hi": float(grid[inside].max()),
+            "points": int(inside.sum()), "of": int(len(grid)), "spans": bool(inside[0] and inside[-1])}
+
+
+def identifiability(fr, eff: Effect, tau: float, profiles: dict | None = None) -> list[str]:
+    """Reasons the fitted effect is not identified (empty: identified); see module docstring.
+    `profiles`: {searched parameter: `profile_gate` result}."""
     name = eff.name
     why = at_search_edge(eff, fr.effect_params[name])
+    for pname, pr in (profiles or {}).items():
+        if pr["spans"]:
+            why.append(f"the 95 % profile-likelihood set of {pname} spans its whole search range "
+                       f"[{pr['lo']:.4g}, {pr['hi']:.4g}] ({pr['points']} of {pr['of']} grid points): "
+                       "the data do not locate it")
     covered = []
+    # the linear parameters are fitted at the best of G searched grid points: their 95 % intervals
+    # are widened to Bonferroni's over those G (z of 1 - 0.025 / G instead of 1.96), else the best
+    # of 60 ripple orders clears zero on data without a ripple
+    G = math.prod(pr["of"] for pr in (profiles or {}).values())
+    widen = float(stats.norm.isf(0.025 / G) / stats.norm.isf(0.025))
     for p in eff.linear_params:
         key = f"{name}.{p.name}"
         v, h = fr.values.get(key), fr.ci95.get(key)
         if v is None or h is None or not math.isfinite(h):
             continue
-        h *= math.sqrt(tau)
+        h *= math.sqrt(tau) * widen
         if abs(v) <= h:
             covered.append(f"{p.name} ({v:.3g} +- {h:.2g})")
     if covered and len(covered) == len(eff.linear_params):

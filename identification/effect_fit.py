@@ -280,6 +280,21 @@ class Problem:
                 values[f"{e}.{pn}"] = pv
         return FitResult(list(effects), values, cis, float(np.sqrt(np.mean(r * r))) if n else math.nan, n, ep)
 
+    def profile(self, fr: FitResult, effect: str, param: str) -> tuple[np.ndarray, np.ndarray]:
+        """(grid, SSE): the fit `fr` (on all rows) with the searched `param` of `effect` set to each
+        point of its search grid and the linear parameters solved again, the other searched
+        parameters held at their fitted values: the profile of the least-squares criterion along
+        `param` (`diagnose_stats.profile_gate`)."""
+        q = next(x for x in self.lib[effect].nonlinear_params if x.name == param)
+        grid = np.asarray(list(q.grid) or list(_default_grid(q)), float)
+        nl = {e: {x.name: fr.effect_params[e][x.name] for x in self.lib[e].nonlinear_params} for e in fr.effects}
+        out = np.empty(len(grid))
+        for i, v in enumerate(grid):
+            trial = {k: dict(d) for k, d in nl.items()}
+            trial[effect][param] = float(round(v)) if q.integer else float(v)
+            out[i] = self.sse(fr.effects, trial)[0]
+        return grid, out
+
     def residual(self, fr: FitResult) -> np.ndarray:
         nl = {e: {p.name: fr.effect_params[e][p.name] for p in self.lib[e].nonlinear_params} for e in fr.effects}
         names, A, off, _, _ = self.design(fr.effects, nl)

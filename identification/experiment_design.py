@@ -24,8 +24,9 @@ procedure (and its parameters) that adds the missing excitation, as an `epsrig r
 Lash test: a centre-reversal (or any log with the rack at rest under low force of both signs) shows
 lash directly as the jump of the gap g = phi_rot / i_APA - x_r between the two contact lines,
 g = g0 + C F_r + (lash/2) sign(F_r) (docs/how-to/experiments.md); the friction balance does not see
-it. The jump term is tested like a diagnose candidate: blocked K-fold CV in time, one-sided paired
-t-test on the fold log ratios, and a minimum error reduction.
+it. The jump term is tested like a diagnose candidate: blocked K-fold CV in time with a gap of the
+residual's correlation length, the one-sided batch-means test on the held-out rows
+(`diagnose_stats.batch_test`), and a minimum error reduction.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from scipy import stats
 from estimator.effects import entries_of, library
 from estimator.effects.backlash import LASH_F_MAX, LASH_F_MIN, MIN_REST_S, rest_near_centre
 
+from . import diagnose_stats as st
 from .diagnosis import Diagnosis
 from .effect_data import LogData
 from .effect_fit import BASE_NAMES, Problem
@@ -239,8 +241,10 @@ def torque_gain(logs: list[LogData], params, prob: Problem, col: np.ndarray | No
 # -- lash from the gap ------------------------------------------------------------------------------
 def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
     """Held-out test of the lash jump in g = phi_rot/i_APA - x_r at rest under low force (module
-    docstring); None when no log has the rack at rest under both force signs."""
-    X, g, fold, lid = [], [], [], []
+    docstring); None when no log has the rack at rest under both force signs. The test is the
+    diagnosis's own (`diagnose_stats.batch_test` on the held-out rows of blocked folds with a gap of
+    the residual's correlation length): H0 "the lash term removes no held-out RMS of the gap"."""
+    X, g, t, lid = [], [], [], []
     for i, lg in enumerate(logs):
         s = lg.sig
         if "x_r" not in s or "phi_rot" not in s:
@@ -251,34 +255,37 @@ def lash_test(logs: list[LogData], k: int = LASH_K) -> dict | None:
         idx = np.flatnonzero(m)
         X.append(np.column_stack([s["F_r"][idx], 0.5 * np.sign(s["F_r"][idx])]))
         g.append(s["phi_rot"][idx] / s["i_APA"] - s["x_r"][idx])
-        fold.append(np.minimum(np.arange(len(idx)) * k // len(idx), k - 1))
+        t.append(np.asarray(s["t"], float)[idx] if "t" in s else idx * s["dt"])
         lid.append(np.full(len(idx), i))
     if not X:
         return None
-    X, g, fold, lid = (np.concatenate(v) for v in (X, g, fold, lid))
+    X, g, t, lid = (np.concatenate(v) for v in (X, g, t, lid))
     D = (lid[:, None] == np.unique(lid)[None, :]).astype(float)   # g0 per log (phi_rot has its own zero)
     A0, A1 = np.column_stack([D, X[:, 0]]), np.column_stack([D, X])
-    sse0, sse1 = np.zeros(k), np.zeros(k)
+    r_in = g - A0 @ np.linalg.lstsq(A0, g, rcond=None)[0]
+    gap, _ = st.correlation_length(r_in, t, lid)
+    fold, train = st.folds(t, lid, np.zeros(len(g), int), k, gap)
+    e0, e1 = np.full(len(g), np.nan), np.full(len(g), np.nan)
     for j in range(k):
         te = fold == j
-        for A, sse in ((A0, sse0), (A1, sse1)):
-            th = np.linalg.lstsq(A[~te], g[~te], rcond=None)[0]
-            r = g[te] - A[te] @ th
-            sse[j] = float(r @ r)
+        for A, e in ((A0, e0), (A1, e1)):
+            th = np.linalg.lstsq(A[train[j]], g[train[j]], rcond=None)[0]
+            e[te] = g[te] - A[te] @ th
+    bt = st.batch_test(e0, e1, lid, 0.0)
+    ok = np.isfinite(e0) & np.isfinite(e1)
+    red = 1.0 - math.sqrt(float(e1[ok] @ e1[ok]) / float(e0[ok] @ e0[ok])) if ok.any() and e0[ok] @ e0[ok] > 0 else 0.0
     th, *_ = np.linalg.lstsq(A1, g, rcond=None)
     r = g - A1 @ th
     cov = float(r @ r) / max(len(g) - A1.shape[1], 1) * np.linalg.pinv(A1.T @ A1)
-    d = np.log(np.maximum(sse0, 1e-300) / np.maximum(sse1, 1e-300))
-    tstat = float(np.mean(d) / (np.std(d, ddof=1) / math.sqrt(k))) if np.std(d, ddof=1) > 0 else math.inf
-    p = float(stats.t.sf(tstat, k - 1))
-    red = 1.0 - math.sqrt(sse1.sum() / sse0.sum()) if sse0.sum() > 0 else 0.0
+    p = bt["p_value"]
     lash = float(th[-1])
     return {"effect": "backlash", "lash": lash, "lash_se": float(math.sqrt(max(cov[-1, -1], 0.0))),
             "compliance": float(th[-2]), "error_reduction": red, "p_value": p, "samples": int(len(g)),
-            "logs": [logs[int(i)].name for i in np.unique(lid)],
+            "batches": bt["batches"], "logs": [logs[int(i)].name for i in np.unique(lid)],
             "significant": bool(p < AMBIG_ALPHA and red >= LASH_MIN_REDUCTION and lash >= LASH_MIN),
             "test": "gap phi_rot/i_APA - x_r = g0 + C F_r (+ lash/2 sign F_r) at rest, |F_r| in "
-                    f"[{LASH_F_MIN:.0f}, {LASH_F_MAX:.0f}] N, blocked {k}-fold CV, one-sided paired t-test"}
+                    f"[{LASH_F_MIN:.0f}, {LASH_F_MAX:.0f}] N, blocked {k}-fold CV with a gap of "
+                    f"{gap:.3g} s, one-sided batch-means test of the held-out RMS removed"}
 
 
 def advise(d: Diagnosis, logs: list[LogData], params, effect_files=(), rig: str = "sim",

@@ -19,7 +19,7 @@ def test_investigate_finds_a_hidden_stribeck_rise(tmp_path, capsys):
     err = capsys.readouterr().err
     # the standard pair: stribeck not named, and not excited (no steady sliding at low speed)
     pair = err.split("== epsrig diagnose (all logs")[0]
-    assert "verdict: none" in pair or "verdict: stribeck" not in pair
+    assert "verdict: none" in pair
     assert "unexcited: stribeck" in pair
     # the low-speed grid was proposed and run, then stribeck named
     assert "== epsrig run low-speed-grid" in err

@@ -9,6 +9,7 @@ from test_compare_arrays import synth
 from estimator.effects import library
 from estimator.params import EpsParams
 from identification import diagnose_stats as st
+from identification.diagnose import profile_sets
 from identification.effect_data import prepare
 from identification.effect_fit import Problem
 from identification.gram import AtomGrams
@@ -73,3 +74,24 @@ def test_the_searched_order_does_not_depend_on_the_held_out_rows():
     fresh.y[held] -= 6 * 0.01 * np.sin(6 * phi[held] + 0.3)
     after = fresh.fit(["rotor_angle_ripple"], rows=rows, refine=False).effect_params["rotor_angle_ripple"]["order"]
     assert after == before
+
+
+def _ripple_gate(extra):
+    prob = Problem([prepare(synth(seed=4, T=30.0, extra=extra), P, "log")], library())
+    full = prob.fit(["rotor_angle_ripple"])
+    r = prob.residual(full)
+    ns = prob.n_slide
+    _, tau = st.correlation_length(r[:ns], prob.t[:ns], prob.log_id[:ns])
+    pr = profile_sets(prob, full, "rotor_angle_ripple", tau)
+    return pr["order"], st.identifiability(full, prob.lib["rotor_angle_ripple"], tau, pr)
+
+
+def test_a_ripple_order_is_located_only_where_there_is_a_ripple():
+    # 10 mNm of cogging at order 6 against ~2 mNm of torque noise: the profile set is that order
+    located, why = _ripple_gate(lambda w, F, phi: 0.01 * np.sin(6 * phi + 0.3))
+    assert (located["lo"], located["hi"], located["spans"]) == (6.0, 6.0, False)
+    assert why == []
+    # no ripple: every order fits the noise about as well, the set reaches both ends of the grid
+    # and the gate says the data do not locate the order
+    flat, why = _ripple_gate(None)
+    assert flat["spans"] and any("profile-likelihood set of order spans" in w for w in why)

@@ -124,12 +124,36 @@ def _gap_log(lash: float, seed: int) -> LogData:
                    np.zeros((0, BLOCK), int), np.zeros(0), np.zeros(0))
 
 
+def _contact_log(lash: float, seed: int) -> LogData:
+    """The gap of a rack whose physics is not the test's line: the contact closes over ~15 N (a
+    tanh, not a sign), the tie-rod compliance stiffens with force, g0 drifts 5 um over the run
+    (warming), and the position noise is coloured (AR(1), 0.2 s, 2 um): rows 0.2 s apart are not
+    independent, so a test that counts them as such is too bold."""
+    lg = _gap_log(0.0, seed)
+    s = lg.sig
+    rng = np.random.default_rng(1000 + seed)
+    a = math.exp(-s["dt"] / 0.2)
+    w = 2e-6 * math.sqrt(1 - a * a) * rng.standard_normal(len(s["t"]))
+    ar = np.zeros_like(w)
+    for i in range(1, len(w)):
+        ar[i] = a * ar[i - 1] + w[i]
+    F = s["F_r"]
+    gap = (1e-4 + 5e-6 * s["t"] / s["t"][-1] + 2.2e-7 * F / (1 + np.abs(F) / 3000)
+           + 0.5 * lash * np.tanh(F / 15.0) + ar)
+    s["phi_rot"] = (gap + s["x_r"]) * s["i_APA"]
+    return lg
+
+
 def test_lash_test_recovers_the_jump_and_names_nothing_without_lash():
+    # the stiffening compliance is odd in F like the jump: over |F| = 50-300 N it lends the jump
+    # column ~3 um, well under the 20 um a lash must have to be named
+    for seed in range(3):
+        res = X.lash_test([_contact_log(3e-4, seed)])
+        assert res["significant"] and abs(res["lash"] - 3e-4) < 8e-6, res
+        none = X.lash_test([_contact_log(0.0, seed)])
+        assert not none["significant"] and abs(none["lash"]) < 8e-6, none
     res = X.lash_test([_gap_log(3e-4, 0)])
-    assert res["significant"] and abs(res["lash"] - 3e-4) < 4 * res["lash_se"] + 1e-7, res
     assert res["compliance"] == pytest.approx(2.2e-7, rel=0.02)
-    none = X.lash_test([_gap_log(0.0, 1)])
-    assert not none["significant"] and abs(none["lash"]) < 4 * none["lash_se"] + 1e-7, none
     # one force sign only: no test (the jump needs both contact lines)
     lg = _gap_log(3e-4, 2)
     lg.sig["F_r"] = np.abs(lg.sig["F_r"])

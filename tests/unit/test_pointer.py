@@ -4,6 +4,8 @@ follows, and a pair no log parts is reported as such."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from identification.pointer import COLLINEAR, collinear_groups, rank
@@ -56,10 +58,12 @@ def test_signals_that_no_log_parts_keep_their_order_and_say_so():
 
 
 def test_signals_that_do_not_move_together_are_not_grouped():
+    # correlated, but below the grouping level: two signals that share much of their motion still
+    # each get their own row (a level applied to the wrong side, or to |corr| of another pair, fails)
     rng = np.random.default_rng(3)
     x = rng.standard_normal(2000)
-    y = rng.standard_normal(2000)
-    assert abs(np.corrcoef(x, y)[0, 1]) < 1 - COLLINEAR
+    y = 0.9 * x + math.sqrt(1 - 0.9 ** 2) * rng.standard_normal(2000)
+    assert 0.85 < abs(np.corrcoef(x, y)[0, 1]) < COLLINEAR
     pooled = [{"signal": "x", "explained": 0.3, "log": "a"}, {"signal": "y", "explained": 0.2, "log": "a"}]
     out = collinear_groups(pooled, {"a": {"x": x, "y": y}}, {"a": {"x": 0.3, "y": 0.2}})
     assert [r["signal"] for r in out] == ["x", "y"] and "collinear_with" not in out[0]
