@@ -89,8 +89,12 @@ def estimate_with_effects(params, signals: dict, fc: bool = True, passes: int | 
     signals = corrected_signals(params, signals)
     F_hat = np.zeros(n)
     out = None
+    T_prev = None
     for k in range(passes or MAX_PASSES):
         T_extra = effect_terms(params, signals, F_r=F_hat)
+        if T_prev is not None and np.array_equal(T_extra, T_prev):
+            break  # no term depends on the estimate: every further pass would repeat the last one
+        T_prev = T_extra
         out = estimate_log_arrays(p2, signals, fc, T_extra=T_extra, **kw)
         F_new = np.nan_to_num(np.asarray(out["F_r_hat"], float))
         moved = float(np.sqrt(np.mean((F_new - F_hat) ** 2))) if n else 0.0
