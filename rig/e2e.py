@@ -74,14 +74,28 @@ def e2e_crc(data: bytes | bytearray, data_id: int) -> int:
 
 def e2e_protect(data: bytearray, counter: int, data_id: int) -> bytearray:
     """Write the alive counter (low nibble of byte 1) and the CRC (byte 0) into `data` in place."""
-    data[1] = (data[1] & 0xF0) | (counter & 0x0F)
-    data[0] = e2e_crc(data, data_id)
+    b1 = (data[1] & 0xF0) | (counter & 0x0F)
+    data[1] = b1
+    if len(data) != 8:
+        data[0] = e2e_crc(data, data_id)
+        return data
+    T2 = _T2  # e2e_crc of an 8-byte frame, written out: every frame of either side passes here
+    reg = T2[(0xFF ^ b1) << 8 | data[2]]
+    reg = T2[(reg ^ data[3]) << 8 | data[4]]
+    reg = T2[(reg ^ data[5]) << 8 | data[6]]
+    data[0] = T2[(reg ^ data[7]) << 8 | (data_id & 0xFF)] ^ 0xFF
     return data
 
 
 def e2e_check(data: bytes | bytearray, data_id: int) -> bool:
     """True when byte 0 is the E2E CRC of the rest of the frame."""
-    return len(data) == 8 and data[0] == e2e_crc(data, data_id)
+    if len(data) != 8:
+        return False
+    T2 = _T2  # e2e_crc of an 8-byte frame, written out (see e2e_protect)
+    reg = T2[(0xFF ^ data[1]) << 8 | data[2]]
+    reg = T2[(reg ^ data[3]) << 8 | data[4]]
+    reg = T2[(reg ^ data[5]) << 8 | data[6]]
+    return data[0] == T2[(reg ^ data[7]) << 8 | (data_id & 0xFF)] ^ 0xFF
 
 
 class CounterCheck:

@@ -6,6 +6,10 @@ The simulated rig's buses are configured as python-can interface ``virtual``.  p
 ~10 frames per tick.  ``LockstepBus`` has the same semantics for a single-threaded lockstep world
 - every frame sent on a channel is queued, in send order, on every *other* endpoint of that
 channel - but shares the (never mutated) ``can.Message`` and uses plain deques (<1 us per frame).
+Which endpoints get a frame depends only on its id and on the channel's endpoints (bus-off,
+acceptance filters), which change a few times a run: each sender keeps the receiving queues per id
+(``_routes``) and any change of the channel drops every endpoint's routes. ``frame()`` builds the
+simulator's own frames without ``can.Message``'s keyword handling (a third of the cost).
 ``rig.sim_bus = "python-can"`` (see ``rig.backends.open_rig``) switches back to python-can's
 VirtualBus to cross-check the drivers against the stock interface.
 
@@ -29,6 +33,7 @@ from collections import deque
 import can
 
 _channels: dict[str, list[LockstepBus]] = {}
+_new_message = can.Message.__new__
 
 CAN_ERR_BUSOFF = 0x040
 ENETDOWN = 100  # errno of socketcan's send / recv once the interface is down
@@ -36,6 +41,34 @@ ENETDOWN = 100  # errno of socketcan's send / recv once the interface is down
 
 def _network_down(what: str) -> can.CanOperationError:
     return can.CanOperationError(f"{what}: Network is down", ENETDOWN)
+
+
+def frame(arbitration_id: int, data: bytearray) -> can.Message:
+    """The `can.Message` of a standard data frame, as ``can.Message(arbitration_id=..., data=data,
+    is_extended_id=False)`` makes it; `data` must be a bytearray (what the constructor would store)."""
+    m = _new_message(can.Message)
+    m.timestamp = 0.0
+    m.arbitration_id = arbitration_id
+    m.is_extended_id = False
+    m.is_remote_frame = False
+    m.is_error_frame = False
+    m.channel = None
+    m.is_fd = False
+    m.is_rx = True
+    m.bitrate_switch = False
+    m.error_state_indicator = False
+    m.data = data
+    m.dlc = len(data)
+    return m
+
+
+def _same_message(a: can.Message, b: can.Message) -> bool:
+    return all(getattr(a, k) == getattr(b, k) for k in can.Message.__slots__ if k != "__weakref__")
+
+
+if not _same_message(frame(0x123, bytearray(b"\x01\x02")),
+                     can.Message(arbitration_id=0x123, data=b"\x01\x02", is_extended_id=False)):  # pragma: no cover
+    raise ImportError("rig.sim.bus.frame: can.Message has fields frame() does not set")
 
 
 def interface_down(bus: can.BusABC) -> None:
@@ -55,6 +88,21 @@ def interface_down(bus: can.BusABC) -> None:
     bus.send, bus.recv = send, recv  # python-can's VirtualBus has no such state of its own
 
 
+class _Routing:
+    """An endpoint setting that decides which frames reach whom: setting it drops the channel's
+    routes (the value is kept as ``_<name>``)."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.attr = "_" + name
+
+    def __get__(self, bus, owner=None):
+        return self if bus is None else getattr(bus, self.attr)
+
+    def __set__(self, bus, value) -> None:
+        setattr(bus, self.attr, value)
+        bus._changed()
+
+
 class LockstepBus(can.BusABC):
     """In-process CAN endpoint; `clock` (optional) stamps frames with rig time."""
 
@@ -62,31 +110,48 @@ class LockstepBus(can.BusABC):
         self.channel_info = f"lockstep:{channel}"
         self._channel = str(channel)
         self.clock = clock
-        self.receive_own_messages = receive_own_messages
+        self._receive_own_messages = receive_own_messages
         self._q: deque[can.Message] = deque()
-        self.is_bus_off = False
+        self._routes: dict[int, tuple[deque, ...]] = {}  # CAN id -> the queues a frame goes to
+        self._is_bus_off = False
         self.is_down = False  # the interface went away (interface_down)
-        self.accept: frozenset | None = None  # hardware acceptance filter (CAN ids), None = all
+        self._accept: frozenset | None = None
         self.after_send = None
         self._peers = _channels.setdefault(self._channel, [])
         self._peers.append(self)
+        self._changed()
         self._is_shutdown = False
         super().__init__(channel=channel, **kwargs)
 
+    def _changed(self) -> None:
+        """Who receives what on this channel changed: every sender routes anew."""
+        for peer in self._peers:
+            peer._routes.clear()
+
+    def _route(self, aid: int) -> tuple[deque, ...]:
+        qs = tuple(peer._q for peer in self._peers
+                   if (peer is not self or self._receive_own_messages) and not peer._is_bus_off
+                   and (peer._accept is None or aid in peer._accept))
+        self._routes[aid] = qs
+        return qs
+
+    receive_own_messages = _Routing()
+    is_bus_off = _Routing()
+    accept = _Routing()  # hardware acceptance filter (frozenset of CAN ids), None = all
+
     # python-can API -------------------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if self.is_bus_off:
+        if self._is_bus_off:
             if self.is_down:
                 raise _network_down("Failed to transmit")
             raise can.CanOperationError("bus-off: CAN controller is in bus-off state", 105)
         if self.clock is not None:
             msg.timestamp = self.clock.now()
-        aid = msg.arbitration_id
-        for peer in self._peers:
-            if peer is self and not self.receive_own_messages:
-                continue
-            if not peer.is_bus_off and (peer.accept is None or aid in peer.accept):
-                peer._q.append(msg)
+        qs = self._routes.get(msg.arbitration_id)
+        if qs is None:
+            qs = self._route(msg.arbitration_id)
+        for q in qs:
+            q.append(msg)
         if self.after_send is not None:
             self.after_send()
 
@@ -123,6 +188,7 @@ class LockstepBus(can.BusABC):
             self._peers.remove(self)
         except ValueError:
             pass
+        self._changed()
         if not self._peers:
             _channels.pop(self._channel, None)
         super().shutdown()

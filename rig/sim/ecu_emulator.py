@@ -30,6 +30,7 @@ import math
 import can
 
 from rig.e2e import CounterCheck, FrameCodec, codecs_from_dbc, e2e_check, e2e_protect
+from rig.sim.bus import frame
 
 ASSIST, OVERRIDE, RAMP_OUT, FAULT = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
@@ -54,7 +55,8 @@ class EcuEmulator:
         self.c_ov: FrameCodec = codecs[ecu_cfg.msg_override]
         self.c_st: FrameCodec = codecs[ecu_cfg.msg_status]
         self.id_ov = self.c_ov.frame_id
-        self._ov = {n: i for i, n in enumerate(self.c_ov.names)}
+        ov = self.c_ov.index
+        self._i_counter, self._i_enable, self._i_T = ov["AliveCounter"], ov["OverrideEnable"], ov["T_override"]
         self.timeout = float(ecu_cfg.override_timeout)
         self.status_period = (self.c_st.message.cycle_time or 10) * 1e-3
         self.ratio = i_pi / i_APA
@@ -85,6 +87,7 @@ class EcuEmulator:
     # --------------------------------------------------------------------------------------------
     def process_rx(self, t: float) -> None:
         recv = self.bus.recv
+        codec = self.c_ov
         while True:
             msg = recv(0)
             if msg is None:
@@ -95,16 +98,16 @@ class EcuEmulator:
                 self.unknown += 1
                 continue
             data = msg.data
-            if len(data) != 8 or not e2e_check(data, self.c_ov.data_id):
+            if len(data) != 8 or not e2e_check(data, codec.data_id):
                 self.rejected += 1
                 self.t_crc_err = t
                 continue
-            v = self.c_ov.decode(data)
-            if not self.counter_rx.accept(v[self._ov["AliveCounter"]]):
+            v = codec.decode(data)
+            if not self.counter_rx.accept(v[self._i_counter]):
                 self.rejected += 1
                 self.t_cnt_err = t
                 continue
-            self.accept(t, bool(v[self._ov["OverrideEnable"]]), float(v[self._ov["T_override"]]))
+            self.accept(t, bool(v[self._i_enable]), float(v[self._i_T]))
 
     def accept(self, t: float, enable: bool, T: float) -> None:
         """A valid override command (enable, T_override in Nm) received at t."""
@@ -177,8 +180,7 @@ class EcuEmulator:
         if self.bad_crc:
             data[0] ^= 0x5A
         try:
-            self.bus.send(can.Message(arbitration_id=codec.frame_id, data=data, is_extended_id=False,
-                                      check=False))
+            self.bus.send(frame(codec.frame_id, data))
         except can.CanError:
             pass
 

@@ -193,7 +193,10 @@ class LoadcellEmulator(LoadcellAmplifier):
         if not due:
             self._garbage(t)
             return
-        out = b"".join(P.encode_data(seq, F, status) for seq, F, status in due)
+        if len(due) == 1:  # the usual tick: one sample at rate = fs
+            out = P.encode_data(*due[0])
+        else:
+            out = b"".join(P.encode_data(seq, F, status) for seq, F, status in due)
         if t < self.garbage_until:
             out = self._corrupt(out)
         self._write(out)

@@ -140,6 +140,8 @@ class Cia402Emulator(CanopenNodeEmulator, ABC):
         self.target_position = v
 
     def _set_mode(self, m: int) -> None:
+        if m == self.mode == self.mode_display:  # the RPDO repeats the mode every cycle: nothing changes
+            return
         bit = supported_bit(m) if m in IMPLEMENTED_MODES else 0
         if m == 0 or self.od_int(0x6502) & bit:
             if m != self.mode:

@@ -22,7 +22,7 @@ import canopen
 from canopen.nmt import NMT_COMMANDS
 
 from rig.cia402_states import NMT_BOOT_UP, NMT_CODE
-from rig.sim.bus import LockstepBus
+from rig.sim.bus import LockstepBus, frame
 from rig.sim.drives.pdo import Pdo, compile_pdos
 
 NMT_RESET_NODE, NMT_RESET_COMMUNICATION = NMT_COMMANDS["RESET"], NMT_COMMANDS["RESET COMMUNICATION"]
@@ -111,8 +111,7 @@ class CanopenNodeEmulator:
         self.error_code = 0
         self.error_register = 0
         self.errors: list[int] = []
-        self.rpdos: dict[int, Pdo] = {}
-        self.tpdos: list[Pdo] = []
+        self._set_pdos({}, [])
         self.pending: dict[int, bytes] = {}
         self.t_sync = None
         self.sync_seen = False
@@ -143,10 +142,16 @@ class CanopenNodeEmulator:
     def _nmt_changed(self) -> None:
         op = self.node.nmt.state == "OPERATIONAL"
         if op and not self.operational:
-            self.rpdos, self.tpdos = compile_pdos(self)
+            self._set_pdos(*compile_pdos(self))
             self._set_filter()
             self.t_sync = None
         self.operational = op
+
+    def _set_pdos(self, rpdos: dict[int, Pdo], tpdos: list[Pdo]) -> None:
+        """The PDOs in use; the TPDOs also by how they are triggered (the end of every cycle looks)."""
+        self.rpdos, self.tpdos = rpdos, tpdos
+        self._sync_tpdos = tuple(p for p in tpdos if 0 < p.trans <= 240)
+        self._event_tpdos = tuple(p for p in tpdos if p.trans >= 254)
 
     def _heartbeat(self) -> bytes:
         return bytes([NMT_CODE[self.node.nmt.state]])
@@ -200,7 +205,7 @@ class CanopenNodeEmulator:
 
     def _send(self, cob: int, data: bytes) -> None:
         try:
-            self.bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False, check=False))
+            self.bus.send(frame(cob, bytearray(data)))
         except can.CanError:
             pass
 
@@ -262,19 +267,22 @@ class CanopenNodeEmulator:
         send = self._send
         if self.sync_seen:
             self.sync_seen = False
-            for p in self.tpdos:
-                if p.trans == 0 or p.trans > 240:
+            bus_send = self.bus.send
+            for p in self._sync_tpdos:  # the frames of every cycle: _send written out
+                n = p.n + 1
+                if n < p.trans:
+                    p.n = n
                     continue
-                p.n += 1
-                if p.n >= p.trans:
-                    p.n = 0
-                    send(p.cob_id, p.encode())
-        for p in self.tpdos:
-            if p.trans >= 254:
-                data = p.encode()
-                if data != p.last:
-                    p.last = data
-                    send(p.cob_id, data)
+                p.n = 0
+                try:
+                    bus_send(frame(p.cob_id, bytearray(p.encode())))
+                except can.CanError:
+                    pass
+        for p in self._event_tpdos:
+            data = p.encode()
+            if data != p.last:
+                p.last = data
+                send(p.cob_id, data)
         if self.hb_period > 0 and t - self.t_hb >= self.hb_period - 1e-9:
             self.t_hb = t
             send(0x700 + self.node_id, self._heartbeat())
