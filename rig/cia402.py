@@ -39,6 +39,7 @@ import can
 from canopen.profiles.p402 import BaseNode402
 
 from epsrig.errors import EpsrigError
+from rig.can_frame import data_frame
 from rig.cia402_states import (
     CST,
     CSV,
@@ -452,7 +453,7 @@ class Cia402Drive:
 
     def _send(self, cob: int, data: bytes, t: float) -> None:
         try:
-            self._tx(can.Message(arbitration_id=cob, data=data, is_extended_id=False, check=False))
+            self._tx(data_frame(cob, data))
             self.stats["tx"] += 1
         except can.CanError as e:
             self.stats["tx_errors"] += 1

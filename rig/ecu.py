@@ -23,6 +23,7 @@ import math
 
 import can
 
+from rig.can_frame import data_frame
 from rig.e2e import CounterCheck, FrameCodec, codecs_from_dbc, e2e_check, e2e_protect
 
 log = logging.getLogger("rig.ecu")
@@ -206,7 +207,7 @@ class EcuClient:
         args[self._i_T] = self.T_override
         data = self.c_ov.encode(*args)
         e2e_protect(data, c, self.c_ov.data_id)
-        msg = can.Message(arbitration_id=self.c_ov.frame_id, data=data, is_extended_id=False, check=False)
+        msg = data_frame(self.c_ov.frame_id, data)
         try:
             self._tx(msg)
             self.stats["tx"] += 1

@@ -51,6 +51,7 @@ import canopen
 
 from epsrig.errors import EpsrigError
 from rig.backend import Backend, HardwareBackend
+from rig.can_frame import data_frame
 from rig.cia402 import Cia402Drive
 from rig.command import (  # noqa: F401 - the rig's data types, re-exported
     LM_FORCE,
@@ -81,8 +82,11 @@ class _RigNetwork(canopen.Network):
         self._tx = tx
 
     def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        self._tx(can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=can_id > 0x7FF,
-                             is_remote_frame=remote, check=False))
+        if remote or can_id > 0x7FF:
+            self._tx(can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=can_id > 0x7FF,
+                                 is_remote_frame=remote, check=False))
+        else:  # SYNC every tick, SDO / NMT requests: a copy of canopen's bytes
+            self._tx(data_frame(can_id, bytearray(data)))
 
 
 class Rig:

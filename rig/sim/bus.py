@@ -8,8 +8,7 @@ The simulated rig's buses are configured as python-can interface ``virtual``.  p
 channel - but shares the (never mutated) ``can.Message`` and uses plain deques (<1 us per frame).
 Which endpoints get a frame depends only on its id and on the channel's endpoints (bus-off,
 acceptance filters), which change a few times a run: each sender keeps the receiving queues per id
-(``_routes``) and any change of the channel drops every endpoint's routes. ``frame()`` builds the
-simulator's own frames without ``can.Message``'s keyword handling (a third of the cost).
+(``_routes``) and any change of the channel drops every endpoint's routes.
 ``rig.sim_bus = "python-can"`` (see ``rig.backends.open_rig``) switches back to python-can's
 VirtualBus to cross-check the drivers against the stock interface.
 
@@ -33,7 +32,6 @@ from collections import deque
 import can
 
 _channels: dict[str, list[LockstepBus]] = {}
-_new_message = can.Message.__new__
 
 CAN_ERR_BUSOFF = 0x040
 ENETDOWN = 100  # errno of socketcan's send / recv once the interface is down
@@ -41,34 +39,6 @@ ENETDOWN = 100  # errno of socketcan's send / recv once the interface is down
 
 def _network_down(what: str) -> can.CanOperationError:
     return can.CanOperationError(f"{what}: Network is down", ENETDOWN)
-
-
-def frame(arbitration_id: int, data: bytearray) -> can.Message:
-    """The `can.Message` of a standard data frame, as ``can.Message(arbitration_id=..., data=data,
-    is_extended_id=False)`` makes it; `data` must be a bytearray (what the constructor would store)."""
-    m = _new_message(can.Message)
-    m.timestamp = 0.0
-    m.arbitration_id = arbitration_id
-    m.is_extended_id = False
-    m.is_remote_frame = False
-    m.is_error_frame = False
-    m.channel = None
-    m.is_fd = False
-    m.is_rx = True
-    m.bitrate_switch = False
-    m.error_state_indicator = False
-    m.data = data
-    m.dlc = len(data)
-    return m
-
-
-def _same_message(a: can.Message, b: can.Message) -> bool:
-    return all(getattr(a, k) == getattr(b, k) for k in can.Message.__slots__ if k != "__weakref__")
-
-
-if not _same_message(frame(0x123, bytearray(b"\x01\x02")),
-                     can.Message(arbitration_id=0x123, data=b"\x01\x02", is_extended_id=False)):  # pragma: no cover
-    raise ImportError("rig.sim.bus.frame: can.Message has fields frame() does not set")
 
 
 def interface_down(bus: can.BusABC) -> None:

@@ -29,8 +29,8 @@ import math
 
 import can
 
+from rig.can_frame import data_frame
 from rig.e2e import CounterCheck, FrameCodec, codecs_from_dbc, e2e_check, e2e_protect
-from rig.sim.bus import frame
 
 ASSIST, OVERRIDE, RAMP_OUT, FAULT = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
@@ -180,7 +180,7 @@ class EcuEmulator:
         if self.bad_crc:
             data[0] ^= 0x5A
         try:
-            self.bus.send(frame(codec.frame_id, data))
+            self.bus.send(data_frame(codec.frame_id, data))
         except can.CanError:
             pass
 

@@ -20,6 +20,7 @@ from epsrig.errors import EpsrigError
 from rig import cia402_states as cs
 from rig import loadcell_protocol as P
 from rig.backends import load_rig
+from rig.can_frame import data_frame
 from rig.config import config_file
 from rig.e2e import CounterCheck, FrameCodec, codecs_from_dbc, crc8_autosar, e2e_check, e2e_crc, e2e_protect
 from rig.sim.bus import LockstepBus
@@ -49,6 +50,45 @@ def test_e2e_protect_and_check():
     g[3] ^= 0x01
     assert not e2e_check(g, 161)
     assert not e2e_check(f[:7], 161)
+
+
+def test_e2e_protect_and_check_agree_with_the_crc_on_any_frame():
+    rng = random.Random(2)
+    for _ in range(200):
+        f = bytearray(rng.randrange(256) for _ in range(8))
+        data_id, counter = rng.randrange(256), rng.randrange(16)
+        e2e_protect(f, counter, data_id)
+        assert f[1] & 0x0F == counter and f[0] == e2e_crc(f, data_id) and e2e_check(f, data_id)
+        assert e2e_check(f, data_id ^ 1) == (f[0] == e2e_crc(f, data_id ^ 1))
+
+
+def test_data_frame_is_the_message_the_constructor_makes():
+    for aid, data in ((0x80, b""), (0x181, b"\x01\x02\x03"), (0x7FF, bytearray(range(8)))):
+        a, b = data_frame(aid, data), can.Message(arbitration_id=aid, data=data, is_extended_id=False)
+        assert type(a) is can.Message and type(a.data) is bytearray
+        assert all(getattr(a, k) == getattr(b, k) for k in can.Message.__slots__ if k != "__weakref__")
+
+
+def test_lockstep_bus_routes_follow_filters_bus_off_and_endpoints():
+    a, b = LockstepBus("test_routes"), LockstepBus("test_routes")
+    try:
+        a.send(data_frame(0x100, b"\x01"))
+        assert b.recv(0).data == b"\x01"
+        b.set_accept({0x200})  # a route taken before the filter changed is not used again
+        a.send(data_frame(0x100, b"\x02"))
+        assert b.recv(0) is None
+        c = LockstepBus("test_routes")
+        a.send(data_frame(0x200, b"\x03"))
+        a.send(data_frame(0x100, b"\x04"))
+        assert b.recv(0).data == b"\x03" and [m.data for m in (c.recv(0), c.recv(0))] == [b"\x03", b"\x04"]
+        c.is_bus_off = True
+        a.receive_own_messages = True
+        a.send(data_frame(0x200, b"\x05"))
+        assert c.recv(0) is None and a.recv(0).data == b"\x05" and b.recv(0).data == b"\x05"
+        c.shutdown()
+    finally:
+        a.shutdown()
+        b.shutdown()
 
 
 def test_counter_check_rejects_repeats_and_counts_gaps():

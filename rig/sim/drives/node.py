@@ -21,8 +21,9 @@ import can
 import canopen
 from canopen.nmt import NMT_COMMANDS
 
+from rig.can_frame import data_frame
 from rig.cia402_states import NMT_BOOT_UP, NMT_CODE
-from rig.sim.bus import LockstepBus, frame
+from rig.sim.bus import LockstepBus
 from rig.sim.drives.pdo import Pdo, compile_pdos
 
 NMT_RESET_NODE, NMT_RESET_COMMUNICATION = NMT_COMMANDS["RESET"], NMT_COMMANDS["RESET COMMUNICATION"]
@@ -205,7 +206,7 @@ class CanopenNodeEmulator:
 
     def _send(self, cob: int, data: bytes) -> None:
         try:
-            self.bus.send(frame(cob, bytearray(data)))
+            self.bus.send(data_frame(cob, data))
         except can.CanError:
             pass
 
@@ -275,7 +276,7 @@ class CanopenNodeEmulator:
                     continue
                 p.n = 0
                 try:
-                    bus_send(frame(p.cob_id, bytearray(p.encode())))
+                    bus_send(data_frame(p.cob_id, p.encode()))
                 except can.CanError:
                     pass
         for p in self._event_tpdos:
