@@ -43,6 +43,7 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
     pt = doc.get("pointer") or {}
     return {"verdict": named[0] if named else "none", "named": named, "seconds": time.perf_counter() - t0,
             "top_signal": (pt.get("ranking") or [{}])[0].get("signal"),
+            "inclusion": (doc.get("support") or {}).get("inclusion", {}),
             "next": [(x["procedure"], x["params"]) for x in doc["next_experiments"]],
             "best": [(r["name"], round(r["error_reduction"], 3), round(r["p_value"], 5), r["why_not"])
                      for r in doc["effects"][:3]]}

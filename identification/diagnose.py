@@ -51,6 +51,7 @@ from .load_direction import NAME as LOAD_DIR
 from .pointer import cell_cv, pointer
 from .rack_gain import RackForceCV, rack_figures
 from .report import Report, pyplot
+from .support import candidate_pool, support
 
 KINDS = ("sliding", "zero check")
 PAIR_TOP = 3  # candidates tried in pairs by the pair stage (3 pairs)
@@ -86,6 +87,9 @@ class CrossVal:
     def __init__(self, prob: Problem, folds: np.ndarray, train: list[np.ndarray], k: int):
         self.prob, self.folds, self.train, self.k = prob, folds, train, k
         self.n_train = float(np.mean([m.sum() for m in train]))
+        #: the sliding rows each fold tests on (the held-out scores of `identification.support`)
+        self.tests = [(folds == j) & (prob.kind == 0) for j in range(k)]
+        prob.register_rows([*train, *self.tests])
         self._memo: dict[tuple[str, ...], tuple] = {}
 
     def __call__(self, effects: list[str]):
@@ -388,6 +392,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     e_params = cv(keep)[0]
     sel = _select(prob, base, cands, cv, alpha, margin, tau, lib, max_effects, progress)
     named, steps, M, pairs, rows, e0 = sel["named"], sel["steps"], sel["M"], sel["pairs"], sel["rows"], sel["e0"]
+    sup = support(prob, cv.folds, cv.train, cv.tests, base, candidate_pool(rows), tau, margin)
     if rack_force:  # what the named effects and the best candidates do for the estimate (reported, not a test of names)
         rack_figures(RackForceCV(prob, cv.folds, cv.train, k, params), rows, base, named, alpha)
     verdict = named[0] if named else "none"
@@ -430,6 +435,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
               "zero_check_blocks": int(len(prob.y) - ns)},
         residual=Residual(prob.t[:ns], prob.log_id[:ns], e0[:ns], y),
         pointer=pointer(prob, e_params[:ns], srank) if verdict == "none" else None,
+        support=sup,
     )
 
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .support import Support
+
 
 @dataclass(frozen=True)
 class Residual:
@@ -44,6 +46,8 @@ class Diagnosis:
     data: dict
     residual: Residual = field(repr=False)
     pointer: dict | None = None
+    #: every subset of up to three candidates on held-out data (identification.support)
+    support: Support | None = None
 
     @property
     def zero_check_blocks(self) -> int:
@@ -62,6 +66,8 @@ class Diagnosis:
                "cautions": self.cautions, "where": self.where, "data": self.data}
         if self.pointer is not None:
             doc["pointer"] = self.pointer
+        if self.support is not None:
+            doc["support"] = self.support.to_json()
         return doc
 
     def lines(self) -> list[str]:
@@ -74,6 +80,8 @@ class Diagnosis:
             out.append(f"{r['name']:22s} {100 * r['error_reduction']:8.1f}% {r['p_value']:9.2g} "
                        f"{'yes' if r['named'] else 'no ':5s}  {'; '.join(r['why_not'])}")
         out += self._pair_lines()
+        if self.support is not None:
+            out.append(self.support.line())
         out += self._rack_lines()
         out.append("signals: " + ", ".join(f"{s['name']} {100 * s['explained']:.0f}%" for s in self.signals[:6]))
         out.append(f"verdict: {self.verdict}" + (f" (named in order: {', '.join(self.effects_named)})"

@@ -188,26 +188,56 @@ class Problem:
             self._active[key] = np.where(th <= lo, -1, np.where(th >= hi, 1, 0))
         return th
 
+    def register_rows(self, sets: list[np.ndarray]) -> None:
+        """The row sets fits and held-out scores will use (training and test sets of the folds), in
+        one go: the atoms are cut once instead of once per new set."""
+        for rows in sets:
+            self._grams.set_index(rows)
+
+    def _gram_solve(self, effects, nl, idx: int | None):
+        """(names, theta, blocks) of the bounded solve on registered row set `idx` from the per-atom
+        cross-products (`gram.AtomGrams`): the normal equations of `solve` without forming the design
+        matrix. None when that does not apply (a term without columns, an unregistered row set, an
+        active set that did not settle)."""
+        if idx is None or not all(self.lib[e].has_columns for e in effects):
+            return None
+        names, blocks, lo, hi = self._layout(effects, nl)
+        blocks = [("base", self.B), *blocks, ("y", self._y_col)]
+        H = self._grams.gram(idx, blocks)
+        p = H.shape[0] - 1
+        G, b, sc = self._scaled_normal(H[:p, :p], H[:p, p], self._grams.count(idx))
+        th = self._bounded(names, G, b, lo * sc, hi * sc)
+        return None if th is None else (names, th / sc, blocks)
+
+    def _sse_on(self, idx: int, blocks, theta: np.ndarray) -> float:
+        """SSE of the linear model `theta` over the registered row set `idx`, from its cross-products."""
+        H = self._grams.gram(idx, blocks)
+        p = H.shape[0] - 1
+        return max(float(H[p, p] - 2 * theta @ H[:p, p] + theta @ H[:p, :p] @ theta), 0.0)
+
     def sse(self, effects, nl, rows=None):
         """(SSE, names, theta) of the linear solve on `rows` (all rows: None), measured on those same
-        rows: a search inside a training set must not look at the rows it is tested on. From the
-        per-atom cross-products (`gram.AtomGrams`) when every effect has columns, the same normal
-        equations as `solve` without forming the design matrix."""
+        rows: a search inside a training set must not look at the rows it is tested on."""
         idx = self._grams.set_index(rows)
-        if idx is not None and all(self.lib[e].has_columns for e in effects):
-            names, blocks, lo, hi = self._layout(effects, nl)
-            H = self._grams.gram(idx, [("base", self.B), *blocks, ("y", self._y_col)])
-            p = H.shape[0] - 1
-            Hx, hy = H[:p, :p], H[:p, p]
-            G, b, sc = self._scaled_normal(Hx, hy, self._grams.count(idx))
-            th = self._bounded(names, G, b, lo * sc, hi * sc)
-            if th is not None:
-                theta = th / sc
-                return max(float(H[p, p] - 2 * theta @ hy + theta @ Hx @ theta), 0.0), names, theta
+        got = self._gram_solve(effects, nl, idx)
+        if got is not None:
+            names, theta, blocks = got
+            return self._sse_on(idx, blocks, theta), names, theta
         names, theta, A, off = self.solve(effects, nl, rows)
         rr = slice(None) if rows is None else rows
         r = self.y[rr] - off[rr] - A[rr] @ theta
         return float(r @ r), names, theta
+
+    def heldout_sse(self, effects, nl, rows, test) -> float:
+        """SSE over the rows `test` of the linear solve on the rows `rows`, the searched parameters
+        given in `nl` (`identification.support`)."""
+        it, ie = self._grams.set_index(rows), self._grams.set_index(test)
+        got = self._gram_solve(effects, nl, it) if ie is not None else None
+        if got is not None:
+            return self._sse_on(ie, got[2], got[1])
+        names, theta, A, off = self.solve(effects, nl, rows)
+        r = self.y[test] - off[test] - A[test] @ theta
+        return float(r @ r)
 
     # -- full fit with the non-linear search -------------------------------------------------------
     def fit_nl(self, effects: list[str], rows=None, refine: bool = True) -> dict[str, dict[str, float]]:

@@ -36,7 +36,8 @@ class AtomGrams:
         self._label = np.zeros(n_rows, int)          # atom of each row
         self._bounds = np.array([0, n_rows])         # rows of atom a: order[bounds[a]:bounds[a + 1]]
         self._order = np.arange(n_rows)
-        self._member = np.ones((1, 1), bool)         # [set, atom]: the atom lies in the set
+        self._weights = np.ones((1, 1))              # [set, atom]: 1 where the atom lies in the set
+        self._steady_sums: dict[tuple, np.ndarray] = {}  # set sums of the products of STEADY blocks
         self._pairs: dict[tuple[Hashable, Hashable], np.ndarray] = {}
         self._sorted: dict[Hashable, np.ndarray] = {}  # blocks with their rows in atom order
 
@@ -62,9 +63,13 @@ class AtomGrams:
         counts = np.bincount(self._label)
         self._bounds = np.concatenate([[0], np.cumsum(counts)])
         first = self._order[self._bounds[:-1]]               # one row of each atom
-        self._member = sig[first].T if self._sets else np.ones((0, len(counts)), bool)
+        member = sig[first].T if self._sets else np.ones((0, len(counts)), bool)
+        # one row per registered set and a last one for all rows (index -1): a set's sum over its
+        # atoms is then one matrix product
+        self._weights = np.vstack([member, np.ones((1, len(counts)), bool)]).astype(float)
         self._pairs.clear()
         self._sorted.clear()
+        self._steady_sums.clear()
 
     def count(self, index: int) -> int:
         """Rows in registered set `index` (-1: all rows)."""
@@ -75,17 +80,29 @@ class AtomGrams:
     def gram(self, index: int, blocks: list[tuple[Hashable, np.ndarray]]) -> np.ndarray:
         """[X_1 .. X_m]'[X_1 .. X_m] over the rows of set `index` for the column blocks (key, X),
         X of shape (n_rows, p_i); a block's key names its columns (equal keys: equal columns)."""
-        w = np.ones(len(self._bounds) - 1, bool) if index == -1 else self._member[index]
+        w = self._weights[index]
         sizes = [X.shape[1] for _, X in blocks]
         at = np.concatenate([[0], np.cumsum(sizes)])
         H = np.empty((at[-1], at[-1]))
         for i, (ki, Xi) in enumerate(blocks):
             for j in range(i, len(blocks)):
                 kj, Xj = blocks[j]
-                g = self._pair(ki, Xi, kj, Xj)[w].sum(axis=0)
+                g = self._set_sum(index, w, ki, Xi, kj, Xj)
                 H[at[i]:at[i + 1], at[j]:at[j + 1]] = g
                 H[at[j]:at[j + 1], at[i]:at[i + 1]] = g.T
         return H
+
+    def _set_sum(self, index: int, w: np.ndarray, ki, Xi, kj, Xj) -> np.ndarray:
+        """Xi'Xj over the set with atom weights `w`; kept for two STEADY blocks (every trial needs it)."""
+        key = (ki, kj, index)
+        steady = ki in STEADY and kj in STEADY
+        if steady and key in self._steady_sums:
+            return self._steady_sums[key]
+        P = self._pair(ki, Xi, kj, Xj)
+        g = (w @ P.reshape(len(w), -1)).reshape(P.shape[1:])
+        if steady:
+            self._steady_sums[key] = g
+        return g
 
     def _pair(self, ki: Hashable, Xi: np.ndarray, kj: Hashable, Xj: np.ndarray) -> np.ndarray:
         key = (ki, kj)

@@ -95,3 +95,16 @@ def test_a_ripple_order_is_located_only_where_there_is_a_ripple():
     # and the gate says the data do not locate the order
     flat, why = _ripple_gate(None)
     assert flat["spans"] and any("profile-likelihood set of order spans" in w for w in why)
+
+
+def test_the_held_out_support_carries_the_effect_that_is_there_and_no_other():
+    from identification.diagnose import diagnose
+
+    ripple = synth(seed=5, T=40.0, extra=lambda w, F, phi: 0.01 * np.sin(6 * phi + 0.3))
+    sup = diagnose([prepare(ripple, P, "ripple")], P, rack_force=False).support
+    assert sup.inclusion["rotor_angle_ripple"] > 0.99
+    # every other candidate removes less than the margin next to it: outside Occam's window
+    assert max(v for k, v in sup.inclusion.items() if k != "rotor_angle_ripple") < 0.01, sup.inclusion
+    assert len(sup.models) == 1 + 9 + 36 + 84   # every subset of up to three of the nine built-in effects
+    none = diagnose([prepare(synth(seed=6, T=40.0), P, "plain")], P, rack_force=False).support
+    assert max(none.inclusion.values()) < 0.01 and none.models[0].effects == ()
