@@ -26,5 +26,5 @@ def test_estimator_step_cache_follows_the_friction_kernels():
 
 def test_plant_cache_follows_every_inlined_file():
     here = os.path.dirname(plant.__file__)
-    files = ("plant.py", "plant_layout.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py")
+    files = ("plant.py", "plant_layout.py", "lugre.py", "effects.py", "sensors.py", "mismatch.py", "offform.py")
     assert plant._advance._cache._cache_file._source_stamp == _stamp(here, files)
