@@ -45,6 +45,8 @@ class UnitResult:
     expected: list[str]
     verdict: str = ""
     named: list[str] = field(default_factory=list)
+    #: the effects with held-out inclusion weight >= 0.5 (identification.support), by weight
+    supported: list[str] = field(default_factory=list)
     pointer: str | None = None
     rmse_before: float | None = None
     rmse_after: float | None = None
@@ -105,6 +107,8 @@ def run_unit(unit: Path, work: Path) -> UnitResult:
         seen = [logs[r] for r in ("preload", "sweep", "lowspeed") if r in logs]
         doc = _cli("diagnose", *seen, "--params", base)
         res.verdict, res.named = doc["verdict"], list(doc.get("effects_named") or [])
+        inc = (doc.get("support") or {}).get("inclusion", {})
+        res.supported = [k for k, v in sorted(inc.items(), key=lambda kv: -kv[1]) if v >= 0.5]
         ptr = doc.get("pointer") or {}
         res.pointer = ptr.get("signal") if ptr.get("structure") else None
         res.rmse_before = _cli("estimate", logs["sweep_b"], "--params", base)["rmse"]
@@ -151,13 +155,13 @@ def excess_removed(r: UnitResult, fl: float | None) -> float | None:
 
 
 def table(rows: list[UnitResult]) -> str:
-    head = ("unit", "expected", "named", "ok", "pointer", "F_r rmse base N", "refit N", "excess removed", "s")
+    head = ("unit", "expected", "named", "ok", "supported", "pointer", "F_r rmse base N", "refit N", "excess removed", "s")
     lines = [head]
     fl = floor(rows)
     for r in rows:
         ex = excess_removed(r, fl)
         lines.append((r.unit, "+".join(r.expected), "+".join(r.named) or "none", "yes" if r.right else "no",
-                      r.pointer or "-", _fmt(r.rmse_before), _fmt(r.rmse_after),
+                      "+".join(r.supported) or "none", r.pointer or "-", _fmt(r.rmse_before), _fmt(r.rmse_after),
                       "-" if ex is None else f"{100 * ex:.0f} %", f"{r.seconds:.0f}"))
     w = [max(len(str(ln[i])) for ln in lines) for i in range(len(head))]
     txt = ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(ln)).rstrip() for ln in lines]
