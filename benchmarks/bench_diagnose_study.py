@@ -123,8 +123,9 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
         if isinstance(res, Failed):  # a fit that refuses these logs, a run that faulted: not measured
             print(res.case, "not measured:", res.error, flush=True)
             return
+        supported = [k for k, v in res.get("inclusion", {}).items() if v >= 0.5]
         print(tasks[i][0], res["seed"], res.get("experiments"), res["verdict"], res["named"], res["top_signal"],
-              res["hit"], res["exact"], res["best"][:2], flush=True)
+              res["hit"], res["exact"], res["best"][:2], "supported:", supported, flush=True)
 
     done = run_cases(measure_case, tasks, names=[f"{t[0]} seed {t[2]}" for t in tasks], scheduler=scheduler,
                      workers=workers, desc="diagnose study", each=show)
@@ -194,5 +195,7 @@ if __name__ == "__main__":
     r = study(Path(a[0]), seeds, a[1] if len(a) > 1 else "", existing="--make" not in argv,
               fitted="--fitted" in argv, both_signs=False if "--one-sign" in argv else None, size=size,
               loop="--loop" in argv, scheduler=scheduler, workers=workers)
+    if os.environ.get("EPSRIG_STUDY_OUT"):
+        Path(os.environ["EPSRIG_STUDY_OUT"]).write_text(json.dumps(r, indent=1, default=str))
     print(json.dumps({k: (v["hits"], v["exact"], v["of"]) for k, v in r.items()}))
     print(f"wall {time.perf_counter() - t0:.1f} s", file=sys.stderr)
