@@ -63,8 +63,8 @@ STATUS_UNITS = {"age_ecu": "s", "age_loadcell": "s", "age_linear_motor": "s", "a
 EST_NAMES = ("F_r_hat", "T_f_hat")
 
 #: ticks of raw CAN frames and serial chunks drained from the rig and handed to the log at a time
-#: (the frames carry their own times): one call per block instead of per tick, and a block small
-#: enough that the log's thread encodes it within the sleep of a realtime tick
+#: (the frames carry their own times): one call per block instead of per tick (the log's thread
+#: keeps them and encodes a flush's worth at once)
 RAW_TICKS = 8
 SAFE_TAIL_S = 0.2  # s of rig time logged after the safe state is reached
 SAFE_TIMEOUT_S = 0.1  # s the engine waits for the rig to confirm the safe state
@@ -240,9 +240,7 @@ class Engine:
         if frames:
             w.write_can_batch(frames)
         if chunks:
-            ws = w.write_serial
-            for dev, t, data in chunks:
-                ws(dev, t, data)
+            w.write_serial_batch(chunks)
 
     def _log_status(self, t: float, rd: Reading, step_index: float) -> None:
         a = rd.age

@@ -214,8 +214,8 @@ class MemoryLog:
     def write_can_batch(self, frames: Iterable[CanFrame]) -> None:
         self.can.extend(frames)
 
-    def write_serial(self, device: str, t: float, data: bytes) -> None:
-        self.serial.append((device, float(t), bytes(data)))
+    def write_serial_batch(self, chunks: Iterable[SerialChunk]) -> None:
+        self.serial.extend((device, float(t), bytes(data)) for device, t, data in chunks)
 
     def write_event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:
         self.events.append({"t": float(t), "kind": str(kind), "detail": str(detail), "params": params})

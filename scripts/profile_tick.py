@@ -84,12 +84,12 @@ def instrument(eng) -> None:
 def _instrument_log(eng) -> None:
     """The log's calls on the tick, and its jobs on the writer thread."""
     w = eng.w
-    for a in ("write", "write_can_batch", "write_serial", "write_event"):
+    for a in ("write", "write_can_batch", "write_serial_batch", "write_event"):
         _wrap(w, a, f"log.{a}")
     _wrap(eng, "_log_command", "_log_command (commands+status+raw)")
     _wrap(eng, "_log_status", "_log_command > _log_status")
     _wrap(eng, "_drain_raw", "_log_command > _drain_raw")
-    for a in ("_put_rows", "_put_can", "_put_serial", "_put_event", "_emit_chunk"):
+    for a in ("_put_rows", "_put_can", "_put_serial_batch", "_put_event", "_encode_raw", "_emit_chunk"):
         _wrap(w, a, f"log job: {a.lstrip('_')}")
 
 

@@ -102,7 +102,7 @@ def instrument(eng) -> None:
         _wrap(eng.est, "step_tick", "estimator.step_tick")
     _wrap(eng.safety, "filter", "safety.filter")
     if eng.w is not None:
-        for a in ("write", "write_can_batch", "write_serial", "write_event", "flush", "_write_chunk"):
+        for a in ("write", "write_can_batch", "write_serial_batch", "write_event", "flush", "_write_chunk"):
             _wrap(eng.w, a, f"log.{a}")
     if eng.live is not None:
         _wrap(eng.live, "add", "live.add")

@@ -76,7 +76,6 @@ class _WChan:
     kind: str  # "signals" | "can" | "serial" | "events"
     fields: list[str] = field(default_factory=list)
     rec: np.dtype | None = None
-    st: struct.Struct | None = None
     buf: bytearray = field(default_factory=bytearray)
     idx: bytearray = field(default_factory=bytearray)  # (log_time u64, offset u64) pairs
     n_buf: int = 0
@@ -187,19 +186,48 @@ class ChunkWriter:
         elif len(ch.pend_lt) >= SETTLE_N:
             self._settle(ch)
 
-    def _append_fixed(self, ch: _WChan, data: bytes, lts: list[int], size: int) -> None:
-        """Records of `size` bytes each (`data`, one after the other) with their log times `lts` into
-        the chunks of `ch`, cut at the chunk size: the chunks appending them one by one makes (the
-        record that fills a chunk is its last)."""
+    def _append_fixed(self, ch: _WChan, data, lts: np.ndarray, size: int) -> None:
+        """Records of `size` bytes each (`data`, one after the other) with their log times `lts`
+        (uint64) into the chunks of `ch` (`_append_records`)."""
+        self._append_records(ch, data, np.arange(1, len(lts) + 1, dtype=np.int64) * size, lts)
+
+    def _append_records(self, ch: _WChan, data, ends: np.ndarray, lts: np.ndarray) -> None:
+        """Records (`data`, one after the other, record k ending at byte `ends[k]`) with their log
+        times `lts` (uint64) into the chunks of `ch`, cut at the chunk size: the chunks appending
+        them one by one makes (the record that fills a chunk is its last)."""
         self._settle(ch)
-        n, i = len(lts), 0
+        data = memoryview(data).cast("B")
+        n, i, base = len(lts), 0, 0
         while i < n:
-            j = min(n, i + max(1, -(-(self._chunk_size - len(ch.buf)) // size)))
+            # the first record that reaches the room left in the chunk is its last (at least one)
+            j = min(n, max(i, int(np.searchsorted(ends, base + self._chunk_size - len(ch.buf)))) + 1)
+            end = int(ends[j - 1])
             start = len(ch.buf)
-            self._add(ch, [data[i * size:j * size]], lts[i:j], range(start, start + (j - i) * size, size))
-            i = j
+            offsets = np.empty(j - i, dtype=np.int64)
+            offsets[0] = start
+            offsets[1:] = ends[i:j - 1] + (start - base)
+            self._add_packed(ch, data[base:end], lts[i:j], offsets)
+            i, base = j, end
             if len(ch.buf) >= self._chunk_size:
                 self._write_chunk(ch)
+
+    def _add_packed(self, ch: _WChan, data, lts: np.ndarray, offsets: np.ndarray) -> None:
+        """`_add` for records already packed one after the other (`data`), with numpy arrays of
+        their log times and offsets."""
+        lo, hi = int(lts.min()), int(lts.max())
+        if ch.n_buf == 0:
+            ch.lt_min, ch.lt_max = lo, hi
+        else:
+            ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
+        if ch.idx_sorted and (int(lts[0]) < ch.lt_last or bool(np.any(lts[1:] < lts[:-1]))):
+            ch.idx_sorted = False
+        ch.lt_last = int(lts[-1])
+        pairs = np.empty((len(lts), 2), dtype="<u8")  # (log_time, offset) pairs of the message index
+        pairs[:, 0] = lts
+        pairs[:, 1] = offsets
+        ch.idx += pairs.data.cast("B")
+        ch.buf += data
+        ch.n_buf += len(lts)
 
     def _settle(self, ch: _WChan) -> None:
         """Move the deferred records of ``ch`` into its chunk buffer and message index (the same

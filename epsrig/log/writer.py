@@ -5,17 +5,19 @@ A sample written with ``write`` is packed into its channel's preallocated block 
 (``struct.pack_into``: the record payload as it will be stored) and nothing else happens on the
 calling side until the block is handed over, at the latest with the next flush; raw frames, serial
 chunks and events are handed over as they come. Encoding the records (a block at a time with
-numpy), the chunks and the file are the jobs of ``epsrig.log.chunk_writer``: on a run's writer
-thread, a tick only stores its values (benchmarks/bench_engine.py).
+numpy; raw frames and serial chunks are kept by the jobs and encoded a flush's worth at a time,
+epsrig/log/raw_records.py), the chunks and the file are the jobs of ``epsrig.log.chunk_writer``:
+on a run's writer thread, a tick only stores its values (benchmarks/bench_engine.py).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
 import struct
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from operator import itemgetter
 from typing import Any
 
@@ -24,6 +26,7 @@ import numpy as np
 from epsrig.errors import EpsrigError
 from epsrig.log.chunk_writer import ChunkWriter, _WChan
 from epsrig.log.metadata import dumps, git_commit, utc_now, version
+from epsrig.log.raw_records import can_records, grouped, on_channel, serial_records
 from epsrig.log.records import CDR_LE, OP_MESSAGE
 from epsrig.log.ros2msg import payload_dtype, record_dtype, ros2_field_names
 from epsrig.log.schema import (
@@ -39,8 +42,12 @@ from epsrig.log.schema import (
 )
 from epsrig.signals import unit_of
 
-_SERIAL_HEAD = struct.Struct("<BQHIQQ4sdI")  # message record header + CDR header + t + data length
+_BUS = itemgetter(0)  # the bus of a raw CAN frame tuple, the device of a serial chunk
 _DATA = itemgetter(4)  # the data of a raw CAN frame tuple
+_CAN_RECORD = record_dtype(payload_dtype(CAN_SCHEMA))
+#: raw CAN frames and serial chunks kept for encoding at most: more than a 0.5 s flush holds at
+#: 1 kHz (about 8 frames and 1 chunk per tick on the protocol rig), so a run encodes at its flushes
+RAW_KEPT = 8192
 #: rows of a signal channel's block: more than a 0.5 s flush holds at 1 kHz, so a run hands each
 #: channel's samples over once per flush
 BLOCK_ROWS = 512
@@ -79,6 +86,12 @@ class LogWriter(ChunkWriter):
                  flush_interval: float = FLUSH_INTERVAL, zstd_level: int = 1,
                  log_time_origin: float = 0.0, raw_compression: str = DEFAULT_RAW_COMPRESSION):
         self._rows: dict[str, _Rows] = {}
+        # raw traffic handed over, not yet encoded (_keep_raw), and the buses / devices with a channel
+        self._raw_can: list[list[tuple]] = []
+        self._raw_serial: list[list[tuple]] = []
+        self._raw_kept = 0
+        self._can_buses: set = set()
+        self._serial_devices: set = set()
         super().__init__(path, compression=compression, chunk_size=chunk_size,
                          flush_interval=flush_interval, zstd_level=zstd_level,
                          log_time_origin=log_time_origin, raw_compression=raw_compression)
@@ -122,8 +135,7 @@ class LogWriter(ChunkWriter):
         if ch is None:
             ch = self._register(topic, "can", "epsrig/msg/CanFrame", "ros2msg", CAN_SCHEMA.encode(),
                                 "cdr", {"bus": str(bus)})
-            ch.rec = record_dtype(payload_dtype(CAN_SCHEMA))
-            ch.st = struct.Struct("<BQHIQQ4sdI??B64s")
+            ch.rec = _CAN_RECORD
         return ch
 
     def _serial_chan(self, device: str) -> _WChan:
@@ -199,7 +211,7 @@ class LogWriter(ChunkWriter):
             rec[name] = vals[:, j]
         ch.seq = int((ch.seq + n) & 0xFFFFFFFF)
         ch.count += n
-        self._append_fixed(ch, rec.tobytes(), lt.tolist(), ch.rec.itemsize)
+        self._append_fixed(ch, rec.view("u1"), lt, ch.rec.itemsize)
 
     def write_block(self, topic: str, t: Any, values: Any) -> None:
         """Many samples at once: ``t`` (n,), ``values`` a (n, k) array in the channel's name order, a
@@ -270,52 +282,81 @@ class LogWriter(ChunkWriter):
             raise EpsrigError(bad)
 
     def _put_can(self, frames: list[tuple]) -> None:
-        """Job: the records of `frames` (at most 64 data bytes each), bus by bus in their order."""
-        by_bus: dict[str, list[tuple]] = {}
-        for f in frames:
-            fs = by_bus.get(f[0])
-            if fs is None:
-                by_bus[f[0]] = fs = []
-            fs.append(f)
-        for bus, fs in by_bus.items():
-            ch = self._chans.get(f"/can/{bus}") or self._can_chan(bus)
-            recs, lts = self._can_records(ch, fs)
-            ch.count += len(fs)
-            self._append_fixed(ch, b"".join(recs), lts, ch.st.size)
-
-    def _can_records(self, ch: _WChan, frames: list[tuple]) -> tuple[list[bytes], list[int]]:
-        """The records of `frames` on `ch` (one struct pack each) and their log times."""
-        st = ch.st
-        pack, head, cid, seq = st.pack, st.size - 9, ch.id, ch.seq
-        origin, isfinite = self._origin, math.isfinite
-        recs: list[bytes] = []
-        lts: list[int] = []
-        rec, add_lt = recs.append, lts.append
-        t_prev = lt = None
-        for _bus, t, aid, ext, data, rx in frames:
-            if t != t_prev:  # self._ns(t), once per time: a tick's frames share a few
-                x = (t - origin) * 1e9
-                lt = int(round(x)) if x > 0 and isfinite(x) else 0
-                t_prev = t
-            add_lt(lt)
-            # '?' packs the truth value like bool(); ints, floats, bytes and bytearray as they are
-            rec(pack(OP_MESSAGE, head, cid, seq, lt, lt, CDR_LE, t, aid if type(aid) is int else int(aid), ext, rx,
-                     len(data), data if type(data) is bytes or type(data) is bytearray else bytes(data)))
-            seq = (seq + 1) & 0xFFFFFFFF
-        ch.seq = seq
-        return recs, lts
+        """Job: `frames` (at most 64 data bytes each) kept for `_encode_raw`."""
+        self._keep_raw(self._raw_can, frames, self._can_buses, self._can_chan)
 
     def write_serial(self, device: str, t: float, data: bytes) -> None:
         """One raw chunk of bytes received from (or sent to) a serial device, ``/serial/<device>``."""
         self._job(self._put_serial, device, t, bytes(data))
         self._check_flush(t)
 
+    def write_serial_batch(self, chunks: Iterable[tuple]) -> None:
+        """Many raw serial chunks ``(device, t, data)`` at once: the same records as calling
+        write_serial for each in order (the chunks' data must not change afterwards)."""
+        chunks = list(chunks)
+        if chunks:
+            self._job(self._put_serial_batch, chunks)
+            self._check_flush(chunks[-1][1])
+
     def _put_serial(self, device: str, t: float, data: bytes) -> None:
-        ch = self._chans.get(f"/serial/{device}") or self._serial_chan(device)
-        lt = self._ns(t)
-        n = len(data)
-        rec = _SERIAL_HEAD.pack(OP_MESSAGE, 38 + n, ch.id, ch.seq, lt, lt, CDR_LE, float(t), n) + data
-        self._append(ch, lt, rec)
+        self._put_serial_batch([(device, t, data)])
+
+    def _put_serial_batch(self, chunks: list[tuple]) -> None:
+        """Job: `chunks` kept for `_encode_raw`."""
+        self._keep_raw(self._raw_serial, chunks, self._serial_devices, self._serial_chan)
+
+    def _keep_raw(self, batches: list[list[tuple]], items: list[tuple], known: set,
+                  declare: Callable[[str], _WChan]) -> None:
+        """Raw frames or chunks are encoded a chunk's worth at a time (epsrig/log/raw_records.py):
+        `items` kept in `batches` until the next flush or until RAW_KEPT of them wait. The channel
+        of a bus or device (the items' first field) not in `known` is declared now, so that
+        channels get their ids in the order they appear."""
+        if not known.issuperset(map(_BUS, items)):
+            for key in dict.fromkeys(map(_BUS, items)):
+                if key not in known:
+                    declare(key)
+                    known.add(key)
+        batches.append(items)
+        self._raw_kept += len(items)
+        if self._raw_kept >= RAW_KEPT:
+            self._encode_raw()
+
+    def _encode_raw(self) -> None:
+        """The kept raw frames and chunks into the records of their channels, in their order."""
+        can, serial = self._raw_can, self._raw_serial
+        self._raw_can, self._raw_serial, self._raw_kept = [], [], 0
+        if can:
+            self._encode_can(can[0] if len(can) == 1 else list(itertools.chain.from_iterable(can)))
+        if serial:
+            self._encode_serial(serial[0] if len(serial) == 1 else list(itertools.chain.from_iterable(serial)))
+
+    def _encode_can(self, frames: list[tuple]) -> None:
+        spans, rec = can_records(frames, _CAN_RECORD, self._ns_array)
+        for bus, start, stop in spans:
+            ch = self._chans[f"/can/{bus}"]
+            part = on_channel(rec[start:stop], ch.id, ch.seq)
+            ch.seq = (ch.seq + len(part)) & 0xFFFFFFFF
+            ch.count += len(part)
+            self._append_fixed(ch, part.view("u1"), part["lt"], part.itemsize)
+
+    def _encode_serial(self, chunks: list[tuple]) -> None:
+        dev, t, datas = zip(*chunks, strict=True)
+        order, spans = grouped(dev)
+        t = np.fromiter(t, dtype=np.float64, count=len(t))
+        if order is not None:
+            t, datas = t[order], [datas[k] for k in order.tolist()]
+        lt = self._ns_array(t)
+        for d, start, stop in spans:
+            ch = self._chans[f"/serial/{d}"]
+            data, ends = serial_records(ch.id, ch.seq, t[start:stop], lt[start:stop], datas[start:stop])
+            ch.seq = (ch.seq + stop - start) & 0xFFFFFFFF
+            ch.count += stop - start
+            self._append_records(ch, data, ends, lt[start:stop])
+
+    def _flush_chunks(self) -> None:
+        """Job: the kept raw traffic encoded, then every pending chunk written (ChunkWriter)."""
+        self._encode_raw()
+        super()._flush_chunks()
 
     def write_event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:
         """A procedure event on ``/events`` (kinds: step, fault, abort, safe_state, ...)."""
