@@ -33,6 +33,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
+from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
@@ -61,11 +62,15 @@ STATUS_NAMES = ("age_ecu", "age_loadcell", "age_linear_motor", "age_steering_rob
 STATUS_UNITS = {"age_ecu": "s", "age_loadcell": "s", "age_linear_motor": "s", "age_steering_robot": "s",
                 "override_active": "1", "ecu_fault_bits": "1", "estop": "1", "step_index": "1"}
 EST_NAMES = ("F_r_hat", "T_f_hat")
+#: the /commands row (COMMAND_NAMES) of the sent command and the law's demand; the modes and the
+#: override flag are logged as the float64 their ints and bools convert to
+_SENT = attrgetter("override_enable", "T_override", "lm_mode", "F_lm", "robot_mode", "omega_sw")
+_DEMANDED = attrgetter("T_override", "F_lm", "omega_sw")
 
 #: ticks of raw CAN frames and serial chunks drained from the rig and handed to the log at a time
-#: (the frames carry their own times): one call per block instead of per tick (the log's thread
-#: keeps them and encodes a flush's worth at once)
-RAW_TICKS = 8
+#: (the frames carry their own times): one call and one log job per block instead of per tick (the
+#: log's thread keeps them and encodes a flush's worth at once)
+RAW_TICKS = 32
 SAFE_TAIL_S = 0.2  # s of rig time logged after the safe state is reached
 SAFE_TIMEOUT_S = 0.1  # s the engine waits for the rig to confirm the safe state
 WATCHDOG_GRACE_S = 0.5  # s after the first reading: streams not heard from by then are stale
@@ -243,11 +248,11 @@ class Engine:
             w.write_serial_batch(chunks)
 
     def _log_status(self, t: float, rd: Reading, step_index: float) -> None:
-        a = rd.age
+        a = rd.age  # (bools and ints are logged as the float64 they convert to)
         self.w.write("/status", t, (a.get("ecu", math.nan), a.get("loadcell", math.nan),
                                     a.get("linear_motor", math.nan), a.get("steering_robot", math.nan),
-                                    float(bool(rd.override_active)), float(rd.ecu_fault_bits or 0),
-                                    float(bool(rd.estop)), step_index))
+                                    bool(rd.override_active), rd.ecu_fault_bits or 0, bool(rd.estop),
+                                    step_index))
 
     def _arm_watchdogs(self, rd: Reading, t_run: float) -> None:
         """Streams that have not delivered yet are not stale: the watchdogs are armed after the
@@ -388,10 +393,8 @@ class Engine:
 
     def _log_command(self, t: float, rd: Reading, cmd: Demand, demand: Demand, si: int) -> None:
         """/commands (sent and demanded), /status, the raw traffic and first-clamp `limit` events."""
-        self.w.write("/commands", t, (float(cmd.override_enable), cmd.T_override, float(cmd.lm_mode), cmd.F_lm,
-                                      float(cmd.robot_mode), cmd.omega_sw, demand.T_override, demand.F_lm,
-                                      demand.omega_sw))
-        self._log_status(t, rd, float(si))
+        self.w.write("/commands", t, _SENT(cmd) + _DEMANDED(demand))
+        self._log_status(t, rd, si)
         self._drain_raw()
         for ch in self.safety.new_clamps:
             self.event(t, "limit", f"{ch} clamped to its limit", channel=ch)

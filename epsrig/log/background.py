@@ -26,8 +26,8 @@ from collections.abc import Callable
 from typing import Any
 
 Job = tuple[Callable[..., Any], tuple]
-#: queued hand-overs; a 1 kHz run hands over one per flush (0.5 s) and, on the protocol rig, one per
-#: ~16 ticks of raw traffic: this is seconds of log behind the disk
+#: queued hand-overs; a 1 kHz run hands over about one per flush (0.5 s): this is minutes of log
+#: behind the disk
 MAX_JOBS = 256
 
 

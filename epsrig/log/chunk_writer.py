@@ -65,8 +65,11 @@ from epsrig.log.schema import (
 SETTLE_N = 64  # variable-size records moved into a channel's chunk buffer at a time
 #: jobs collected on the calling side before they go to the writer thread as one (and at every
 #: flush): a queue hand-over (lock, wake-up) per tick would cost the tick more than the values it
-#: logs, and a small hand-over is done within the sleep of a realtime tick
-JOBS_PER_HANDOVER = 16
+#: logs, and every hand-over wakes the thread, which then takes the interpreter lock from the tick
+#: loop. A 1 kHz run's jobs between two flushes (a block per signal channel, a raw block per
+#: RAW_TICKS ticks: epsrig/log/writer.py only keeps those) fit into one, so it hands over once per
+#: flush; what the jobs do until then is small enough for the sleep of a realtime tick
+JOBS_PER_HANDOVER = 64
 
 
 @dataclass
