@@ -45,6 +45,7 @@ from epsrig.signals import unit_of
 _BUS = itemgetter(0)  # the bus of a raw CAN frame tuple, the device of a serial chunk
 _DATA = itemgetter(4)  # the data of a raw CAN frame tuple
 _CAN_RECORD = record_dtype(payload_dtype(CAN_SCHEMA))
+_CDR = np.frombuffer(CDR_LE, dtype="u1")
 #: raw CAN frames and serial chunks kept for encoding at most: more than a 0.5 s flush holds at
 #: 1 kHz (about 8 frames and 1 chunk per tick on the protocol rig), so a run encodes at its flushes
 RAW_KEPT = 8192
@@ -191,25 +192,23 @@ class LogWriter(ChunkWriter):
 
     def _put_rows(self, ch: _WChan, buf: bytearray, n: int) -> None:
         """Job: `n` packed rows of `ch` into its records."""
-        a = np.frombuffer(buf, dtype="<f8", count=n * (len(ch.fields) + 1)).reshape(n, -1)
-        self._put_signals(ch, a[:, 0], a[:, 1:])
+        self._put_signals(ch, np.frombuffer(buf, dtype="<f8", count=n * (len(ch.fields) + 1)).reshape(n, -1))
 
-    def _put_signals(self, ch: _WChan, t: np.ndarray, vals: np.ndarray) -> None:
-        """Job: samples at `t` (n,) with `vals` (n, k) in the name order of `ch` into its records."""
-        n = len(t)
+    def _put_signals(self, ch: _WChan, rows: np.ndarray) -> None:
+        """Job: samples `rows` (n, 1 + k: t, then the values in the name order of `ch`) into its
+        records. Their payload is the row as it is (CDR float64s, each aligned), copied at once."""
+        n = len(rows)
         rec = np.empty(n, dtype=ch.rec)
         rec["op"] = OP_MESSAGE
         rec["len"] = ch.rec.itemsize - 9
-        rec["ch"] = ch.id
-        rec["seq"] = (ch.seq + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
-        lt = self._ns_array(t)
+        lt = self._ns_array(rows[:, 0])
         rec["lt"] = lt
         rec["pt"] = lt
-        rec["enc"] = np.frombuffer(CDR_LE, dtype="u1")
-        rec["t"] = t
-        for j, name in enumerate(ch.fields):
-            rec[name] = vals[:, j]
-        ch.seq = int((ch.seq + n) & 0xFFFFFFFF)
+        rec["enc"] = _CDR
+        payload = ch.rec.fields["t"][1]
+        rec.view("u1").reshape(n, -1)[:, payload:] = np.ascontiguousarray(rows, dtype="<f8").view("u1")
+        on_channel(rec, ch.id, ch.seq)
+        ch.seq = (ch.seq + n) & 0xFFFFFFFF
         ch.count += n
         self._append_fixed(ch, rec.view("u1"), lt, ch.rec.itemsize)
 
@@ -244,7 +243,7 @@ class LogWriter(ChunkWriter):
                 raise EpsrigError(f"{self.path}: write_block {topic}: values shape {arr.shape}, "
                                   f"expected ({n}, {k})")
         self._hand_over(rows)  # the samples written before these
-        self._job(self._put_signals, rows.ch, t, arr)
+        self._job(self._put_signals, rows.ch, np.column_stack((t, arr)))
         self._check_flush(float(t[-1]))
 
     def flush(self) -> None:
