@@ -26,9 +26,9 @@ from collections.abc import Callable
 from typing import Any
 
 Job = tuple[Callable[..., Any], tuple]
-#: queued hand-overs; a 1 kHz run hands over about one per flush (0.5 s): this is minutes of log
-#: behind the disk
-MAX_JOBS = 256
+#: queued hand-overs; a 1 kHz run hands over about one per flush (0.5 s): this is seconds of log
+#: behind the disk (and the memory they hold) before a realtime run calls it a backlog
+MAX_JOBS = 16
 
 
 def run_jobs(jobs: list[Job]) -> None:
