@@ -392,7 +392,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     e_params = cv(keep)[0]
     sel = _select(prob, base, cands, cv, alpha, margin, tau, lib, max_effects, progress)
     named, steps, M, pairs, rows, e0 = sel["named"], sel["steps"], sel["M"], sel["pairs"], sel["rows"], sel["e0"]
-    sup = support(prob, cv.folds, cv.train, cv.tests, base, candidate_pool(rows), tau, margin)
+    sup = support(prob, cv.train, cv.tests, base, candidate_pool(rows), tau, margin)
     if rack_force:  # what the named effects and the best candidates do for the estimate (reported, not a test of names)
         rack_figures(RackForceCV(prob, cv.folds, cv.train, k, params), rows, base, named, alpha)
     verdict = named[0] if named else "none"

@@ -28,15 +28,15 @@ MAX_PAIRS = 20000
 
 
 class AtomGrams:
-    """Per-atom cross-products of column blocks for the row sets registered with `atoms_of`."""
+    """Per-atom cross-products of column blocks for the row sets registered with `set_index`."""
 
     def __init__(self, n_rows: int):
         self.n_rows = n_rows
         self._sets: list[np.ndarray] = []           # registered boolean row sets, by identity
-        self._label = np.zeros(n_rows, int)          # atom of each row
         self._bounds = np.array([0, n_rows])         # rows of atom a: order[bounds[a]:bounds[a + 1]]
         self._order = np.arange(n_rows)
         self._weights = np.ones((1, 1))              # [set, atom]: 1 where the atom lies in the set
+        self._counts = np.array([n_rows])            # rows per registered set, then all rows
         self._steady_sums: dict[tuple, np.ndarray] = {}  # set sums of the products of STEADY blocks
         self._pairs: dict[tuple[Hashable, Hashable], np.ndarray] = {}
         self._sorted: dict[Hashable, np.ndarray] = {}  # blocks with their rows in atom order
@@ -58,24 +58,23 @@ class AtomGrams:
     def _rebuild(self) -> None:
         sig = np.stack(self._sets, axis=1) if self._sets else np.zeros((self.n_rows, 0), bool)
         _, label = np.unique(sig, axis=0, return_inverse=True)
-        self._label = label.reshape(-1)
-        self._order = np.argsort(self._label, kind="stable")
-        counts = np.bincount(self._label)
+        label = label.reshape(-1)
+        self._order = np.argsort(label, kind="stable")
+        counts = np.bincount(label)
         self._bounds = np.concatenate([[0], np.cumsum(counts)])
         first = self._order[self._bounds[:-1]]               # one row of each atom
         member = sig[first].T if self._sets else np.ones((0, len(counts)), bool)
         # one row per registered set and a last one for all rows (index -1): a set's sum over its
         # atoms is then one matrix product
         self._weights = np.vstack([member, np.ones((1, len(counts)), bool)]).astype(float)
+        self._counts = (self._weights @ counts).astype(int)
         self._pairs.clear()
         self._sorted.clear()
         self._steady_sums.clear()
 
     def count(self, index: int) -> int:
         """Rows in registered set `index` (-1: all rows)."""
-        if index == -1:
-            return self.n_rows
-        return int(self._sets[index].sum())
+        return int(self._counts[index])
 
     def gram(self, index: int, blocks: list[tuple[Hashable, np.ndarray]]) -> np.ndarray:
         """[X_1 .. X_m]'[X_1 .. X_m] over the rows of set `index` for the column blocks (key, X),
@@ -110,7 +109,6 @@ class AtomGrams:
         if out is None:
             if len(self._pairs) > MAX_PAIRS:
                 self._pairs.clear()
-                self._sorted.clear()
             Xo, Yo = self._in_order(ki, Xi), self._in_order(kj, Xj)
             b = self._bounds
             out = np.stack([Xo[b[a]:b[a + 1]].T @ Yo[b[a]:b[a + 1]] for a in range(len(b) - 1)])

@@ -81,7 +81,7 @@ def candidate_pool(rows: list[dict], max_size: int = MAX_SIZE, max_models: int =
     return names
 
 
-def support(prob: Problem, folds: np.ndarray, train: list[np.ndarray], tests: list[np.ndarray],
+def support(prob: Problem, train: list[np.ndarray], tests: list[np.ndarray],
             base: list[str], cands: list[str], tau: float, margin: float,
             max_size: int = MAX_SIZE) -> Support:
     """Held-out RMS of baseline + every subset of `cands` up to `max_size` (module docstring) on the
