@@ -17,7 +17,8 @@ import numpy as np
 
 from epsrig.log.records import CDR_LE, OP_MESSAGE
 
-_CDR = np.frombuffer(CDR_LE, dtype="u1")
+#: the CDR encapsulation header as uint8, for the `enc` field of every record dtype
+CDR_BYTES = np.frombuffer(CDR_LE, dtype="u1")
 _SEQ_MASK = np.uint64(0xFFFFFFFF)
 _FIELD = [itemgetter(k) for k in range(6)]  # the fields of a raw frame tuple
 #: a serial chunk's record up to its data: message header, CDR header, float64 t, uint32 length
@@ -81,7 +82,7 @@ def can_records(frames: Sequence[tuple], dtype: np.dtype,
     lt = log_time(t)
     rec["lt"] = lt
     rec["pt"] = lt
-    rec["enc"] = _CDR
+    rec["enc"] = CDR_BYTES
     rec["t"] = t
     rec["id"] = column(2, np.uint32)
     rec["is_extended"] = column(3, bool)
@@ -120,7 +121,7 @@ def serial_records(cid: int, seq: int, t: np.ndarray, lt: np.ndarray,
     head["seq"] = sequence(seq, n)
     head["lt"] = lt
     head["pt"] = lt
-    head["enc"] = _CDR
+    head["enc"] = CDR_BYTES
     head["t"] = t
     head["n"] = lens
     h = SERIAL_HEAD.itemsize

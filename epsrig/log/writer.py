@@ -26,8 +26,8 @@ import numpy as np
 from epsrig.errors import EpsrigError
 from epsrig.log.chunk_writer import ChunkWriter, _WChan
 from epsrig.log.metadata import dumps, git_commit, utc_now, version
-from epsrig.log.raw_records import can_records, grouped, on_channel, serial_records
-from epsrig.log.records import CDR_LE, OP_MESSAGE
+from epsrig.log.raw_records import CDR_BYTES, can_records, grouped, on_channel, serial_records
+from epsrig.log.records import OP_MESSAGE
 from epsrig.log.ros2msg import payload_dtype, record_dtype, ros2_field_names
 from epsrig.log.schema import (
     CAN_DATA_MAX,
@@ -45,7 +45,6 @@ from epsrig.signals import unit_of
 _BUS = itemgetter(0)  # the bus of a raw CAN frame tuple, the device of a serial chunk
 _DATA = itemgetter(4)  # the data of a raw CAN frame tuple
 _CAN_RECORD = record_dtype(payload_dtype(CAN_SCHEMA))
-_CDR = np.frombuffer(CDR_LE, dtype="u1")
 #: raw CAN frames and serial chunks kept for encoding at most: more than a 0.5 s flush holds at
 #: 1 kHz (about 8 frames and 1 chunk per tick on the protocol rig), so a run encodes at its flushes
 RAW_KEPT = 8192
@@ -204,7 +203,7 @@ class LogWriter(ChunkWriter):
         lt = self._ns_array(rows[:, 0])
         rec["lt"] = lt
         rec["pt"] = lt
-        rec["enc"] = _CDR
+        rec["enc"] = CDR_BYTES
         payload = ch.rec.fields["t"][1]
         rec.view("u1").reshape(n, -1)[:, payload:] = np.ascontiguousarray(rows, dtype="<f8").view("u1")
         on_channel(rec, ch.id, ch.seq)
