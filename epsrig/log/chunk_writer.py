@@ -215,8 +215,9 @@ class ChunkWriter:
                 self._write_chunk(ch)
 
     def _add_packed(self, ch: _WChan, data, lts: np.ndarray, offsets: np.ndarray) -> None:
-        """`_add` for records already packed one after the other (`data`), with numpy arrays of
-        their log times and offsets."""
+        """Records packed one after the other (`data`) with their log times `lts` (uint64) and their
+        byte `offsets` in the chunk buffer into the chunk buffer and message index of `ch` (the
+        caller cuts the chunk)."""
         lo, hi = int(lts.min()), int(lts.max())
         if ch.n_buf == 0:
             ch.lt_min, ch.lt_max = lo, hi
@@ -239,29 +240,12 @@ class ChunkWriter:
         if not lts:
             return
         recs = ch.pend
-        self._add(ch, recs, lts, itertools.accumulate(map(len, recs[:-1]), initial=len(ch.buf)))
+        offsets = np.fromiter(itertools.accumulate(map(len, recs[:-1]), initial=len(ch.buf)), dtype=np.int64,
+                              count=len(recs))
+        self._add_packed(ch, b"".join(recs), np.asarray(lts, dtype=np.uint64), offsets)
         ch.pend = []
         ch.pend_lt = []
         ch.pend_bytes = 0
-
-    def _add(self, ch: _WChan, recs: list[bytes], lts: list[int], offsets) -> None:
-        """Records `recs` with their log times `lts` and their byte `offsets` in the chunk buffer
-        into the chunk buffer and message index of `ch` (the caller cuts the chunk)."""
-        n = len(lts)
-        lo, hi = min(lts), max(lts)
-        if ch.n_buf == 0:
-            ch.lt_min, ch.lt_max = lo, hi
-        else:
-            ch.lt_min, ch.lt_max = min(ch.lt_min, lo), max(ch.lt_max, hi)
-        if ch.idx_sorted and (lts[0] < ch.lt_last or lts != sorted(lts)):
-            ch.idx_sorted = False
-        ch.lt_last = lts[-1]
-        pairs = [0] * (2 * n)  # (log_time, offset) pairs of the message index, built in C loops
-        pairs[0::2] = lts
-        pairs[1::2] = offsets
-        ch.idx += struct.pack(f"<{2 * n}Q", *pairs)
-        ch.buf += b"".join(recs)
-        ch.n_buf += n
 
     def _check_flush(self, t: float) -> None:
         """Calling side, after a write at log time `t` (s): every pending chunk is written when
