@@ -78,14 +78,20 @@ class LogData:
             x = _lowpass(np.nan_to_num(x), self.sig["dt"])
         return x[self.blocks].mean(axis=1)
 
-    def rack_force_error(self, params) -> np.ndarray:
+    def rack_force_error(self, params, stop: int | None = None) -> np.ndarray:
         """F_r - F_r_hat (N) of the offline estimator with `params` on the signals as read (what the
-        online estimator sees; `estimator.effects.RecordedLog`)."""
+        online estimator sees; `estimator.effects.RecordedLog`); `stop`: on the first `stop`
+        samples only (the estimator is causal, so the estimate there is the whole log's, except
+        that the offline passes stop by their convergence on these samples)."""
+        raw = self.raw
+        if stop is not None:
+            n = len(raw["t"])
+            raw = {k: (v[:stop] if isinstance(v, np.ndarray) and v.shape[:1] == (n,) else v) for k, v in raw.items()}
         try:
-            F_hat = np.asarray(estimate_with_effects(params, self.raw)["F_r_hat"], float)
+            F_hat = np.asarray(estimate_with_effects(params, raw)["F_r_hat"], float)
         except EpsrigError as e:  # the estimator names the signal, the user needs the file too
             raise EpsrigError(f"{self.name}: {e}") from None
-        return np.asarray(self.raw["F_r"], float) - F_hat
+        return np.asarray(raw["F_r"], float) - F_hat
 
     def agg_rest(self, x: np.ndarray) -> np.ndarray:
         """Block means of a full-rate series over the zero-check blocks (no filter: a short window)."""

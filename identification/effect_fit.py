@@ -191,8 +191,7 @@ class Problem:
     def register_rows(self, sets: list[np.ndarray]) -> None:
         """The row sets fits and held-out scores will use (training and test sets of the folds), in
         one go: the atoms are cut once instead of once per new set."""
-        for rows in sets:
-            self._grams.set_index(rows)
+        self._grams.register(sets)
 
     def _gram_solve(self, effects, nl, idx: int | None):
         """(names, theta, blocks) of the bounded solve on registered row set `idx` from the per-atom

@@ -49,15 +49,34 @@ class AtomGrams:
         for i, r in enumerate(self._sets):
             if r is rows:
                 return i
-        if len(self._sets) >= MAX_SETS or rows.dtype != bool or rows.shape != (self.n_rows,):
+        if not self._fits(rows):
             return None
         self._sets.append(rows)
         self._rebuild()
         return len(self._sets) - 1
 
+    def register(self, sets: list[np.ndarray]) -> None:
+        """Register the new ones of `sets` (as `set_index` does) and cut the atoms once for all."""
+        new = []
+        for rows in sets:
+            if any(r is rows for r in self._sets + new) or not self._fits(rows):
+                continue
+            if len(self._sets) + len(new) >= MAX_SETS:
+                break
+            new.append(rows)
+        if new:
+            self._sets += new
+            self._rebuild()
+
+    def _fits(self, rows: np.ndarray) -> bool:
+        return len(self._sets) < MAX_SETS and rows.dtype == bool and rows.shape == (self.n_rows,)
+
     def _rebuild(self) -> None:
         sig = np.stack(self._sets, axis=1) if self._sets else np.zeros((self.n_rows, 0), bool)
-        _, label = np.unique(sig, axis=0, return_inverse=True)
+        # each row's membership pattern as one integer, the first set its most significant bit: its
+        # numeric order is the rows' lexicographic order (the labels np.unique(sig, axis=0) gives)
+        code = sig.astype(np.int64) @ (np.int64(1) << np.arange(sig.shape[1] - 1, -1, -1, dtype=np.int64))
+        _, label = np.unique(code, return_inverse=True)
         label = label.reshape(-1)
         self._order = np.argsort(label, kind="stable")
         counts = np.bincount(label)

@@ -134,6 +134,39 @@ def _lags(n: int, min_lag: int, k: int) -> np.ndarray:
     return np.round(lo + (n - 2 * lo) * (np.arange(k) + 0.5) / k).astype(int)
 
 
+#: shifted residuals held at once by `_shifted_shares` (rows x shifts), to bound its memory
+SHIFT_CHUNK = 2_000_000
+
+
+def _shifted(z: np.ndarray, lags: np.ndarray) -> list[np.ndarray]:
+    """z circularly shifted by each of `lags`, as columns, in chunks of at most SHIFT_CHUNK values."""
+    step = max(1, SHIFT_CHUNK // max(len(z), 1))
+    return [np.stack([np.roll(z, int(L)) for L in lags[k:k + step]], axis=1) for k in range(0, len(lags), step)]
+
+
+def _shifted_shares(cell: np.ndarray, nc: int, chunks: list[np.ndarray], folds: np.ndarray) -> np.ndarray:
+    """`_share` of `cell_cv` for every shifted residual of `chunks` (`_shifted`): the cell sums of
+    all shifts in one sparse product (cell-by-row indicator times the shifted residuals)."""
+    from scipy import sparse
+
+    n = len(cell)
+    if not chunks or not n:
+        return np.zeros(sum(Z.shape[1] for Z in chunks))
+    nf = int(folds.max()) + 1
+    idx = folds * nc + cell
+    A = sparse.csr_matrix((np.ones(n), (idx, np.arange(n))), shape=(nf * nc, n))
+    c = np.bincount(idx, minlength=nf * nc).reshape(nf, nc)
+    c_tr = (c.sum(axis=0) - c)[..., None]
+    out = []
+    for Z in chunks:
+        S = np.asarray(A @ Z).reshape(nf, nc, -1)
+        mean = np.where(c_tr > 0, (S.sum(axis=0) - S) / np.maximum(c_tr, 1), 0.0)
+        R = Z - mean[folds, cell]
+        tot = np.einsum("ij,ij->j", Z, Z)
+        out.append(np.where(tot > 0, 1.0 - np.einsum("ij,ij->j", R, R) / np.where(tot > 0, tot, 1.0), 0.0))
+    return np.concatenate(out)
+
+
 def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
     """Signals ranked by the share of the speed-corrected z their (speed-orthogonalised) binned mean
     explains, held out. With `n_shifts`, also each signal's share under that many circular shifts
@@ -141,6 +174,7 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
     cell_w, nc_w = _cells(speed, sgn)
     z1 = _off_speed(z, cell_w, nc_w)   # what speed explains, in sample: the part not to be credited
     lags = _lags(len(z1), min_lag, n_shifts) if n_shifts else np.zeros(0, int)
+    chunks = _shifted(z1, lags) if len(lags) else []
     rows = []
     for name, x in sigs.items():
         cc = _signal_cells(np.asarray(x, float), sgn, cell_w, nc_w)
@@ -148,7 +182,7 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
             continue
         pred = cell_cv(*cc, z1, folds)
         c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 and np.std(x) > 0 else 0.0
-        null = np.array([_share(zs, cell_cv(*cc, zs, folds)) for zs in (np.roll(z1, int(L)) for L in lags)])
+        null = _shifted_shares(*cc, chunks, folds)
         rows.append({"signal": name, "explained": float(_share(z1, pred)), "sign": "+" if c >= 0 else "-",
                      "null": null})
     rows.sort(key=lambda r: -r["explained"])

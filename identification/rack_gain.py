@@ -85,7 +85,8 @@ class RackForceCV:
                 for i in self.logs:
                     te = self.sample_fold[i] == j
                     if te.any():
-                        out[i][te] = self.prob.logs[i].rack_force_error(P)[te]
+                        stop = int(np.flatnonzero(te)[-1]) + 1  # nothing after the test stretch is kept
+                        out[i][:stop][te[:stop]] = self.prob.logs[i].rack_force_error(P, stop)[te[:stop]]
             self._memo[key] = np.concatenate([out[i] for i in self.logs]) if self.logs else np.zeros(0)
         return self._memo[key]
 

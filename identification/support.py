@@ -81,13 +81,19 @@ def candidate_pool(rows: list[dict], max_size: int = MAX_SIZE, max_models: int =
     return names
 
 
+def _searched(prob: Problem, c: str, fr) -> dict[str, float]:
+    got = fr.effect_params.get(c, {})
+    return {p.name: got[p.name] for p in prob.lib[c].nonlinear_params if p.name in got}
+
+
 def support(prob: Problem, train: list[np.ndarray], tests: list[np.ndarray],
             base: list[str], cands: list[str], tau: float, margin: float,
             max_size: int = MAX_SIZE) -> Support:
     """Held-out RMS of baseline + every subset of `cands` up to `max_size` (module docstring) on the
     test sets `tests` (sliding rows of each fold), the window and the weights."""
     k = len(train)
-    own = {c: [prob.fit(base + [c], rows=train[j], refine=False).effect_params.get(c, {}) for j in range(k)]
+    # only the searched values: the linear ones are solved again, and columns are cached by these
+    own = {c: [_searched(prob, c, prob.fit(base + [c], rows=train[j], refine=False)) for j in range(k)]
            for c in cands}
     n = int(sum(int(t.sum()) for t in tests))
 

@@ -31,15 +31,18 @@ def test_atom_products_equal_the_products_of_the_rows():
     log_id = (np.arange(n) >= 1800).astype(int)
     f, train = st.folds(t, log_id, np.zeros(n, int), 10, gap=0.02)
     X, Y = rng.standard_normal((n, 4)), rng.standard_normal((n, 2))
-    g = AtomGrams(n)
-    for rows in [*train, None]:
-        idx = g.set_index(rows)
-        m = slice(None) if rows is None else rows
-        H = g.gram(idx, [("x", X), ("y", Y)])
-        Z = np.column_stack([X[m], Y[m]])
-        # float64 sums of a few thousand products in another order: relative 1e-12 is 1e4 eps
-        np.testing.assert_allclose(H, Z.T @ Z, rtol=1e-12, atol=1e-12 * np.abs(Z.T @ Z).max())
-        assert g.count(idx) == (n if rows is None else int(rows.sum()))
+    one_by_one, at_once = AtomGrams(n), AtomGrams(n)
+    tests = [f == j for j in range(10)]
+    at_once.register([*train, *tests])  # the atoms cut once for all sets
+    for g in (one_by_one, at_once):
+        for rows in [*train, *tests, None]:
+            idx = g.set_index(rows)
+            m = slice(None) if rows is None else rows
+            H = g.gram(idx, [("x", X), ("y", Y)])
+            Z = np.column_stack([X[m], Y[m]])
+            # float64 sums of a few thousand products in another order: relative 1e-12 is 1e4 eps
+            np.testing.assert_allclose(H, Z.T @ Z, rtol=1e-12, atol=1e-12 * np.abs(Z.T @ Z).max())
+            assert g.count(idx) == (n if rows is None else int(rows.sum()))
 
 
 def test_a_trial_is_scored_on_the_training_rows_it_was_fitted_on():

@@ -67,3 +67,24 @@ def test_signals_that_do_not_move_together_are_not_grouped():
     pooled = [{"signal": "x", "explained": 0.3, "log": "a"}, {"signal": "y", "explained": 0.2, "log": "a"}]
     out = collinear_groups(pooled, {"a": {"x": x, "y": y}}, {"a": {"x": 0.3, "y": 0.2}})
     assert [r["signal"] for r in out] == ["x", "y"] and "collinear_with" not in out[0]
+
+
+def test_the_shifted_null_equals_the_held_out_share_of_each_shifted_residual():
+    """All shifts in one sparse product (chunked to bound memory) give what the cell means of each
+    shifted residual give one by one."""
+    import identification.pointer as pt
+
+    rng = np.random.default_rng(3)
+    n, nc = 2000, 12
+    cell = rng.integers(0, nc, n)
+    folds = np.minimum(np.arange(n) * 10 // n, 9)
+    z = np.cumsum(rng.standard_normal(n)) * 1e-3 + 0.01 * np.sin(cell)
+    lags = pt._lags(n, 5, 37)
+    one_by_one = [pt._share(zs, pt.cell_cv(cell, nc, zs, folds)) for zs in (np.roll(z, int(L)) for L in lags)]
+    chunk = pt.SHIFT_CHUNK
+    try:
+        pt.SHIFT_CHUNK = 10 * n  # 4 chunks of 10 shifts and one of 7
+        got = pt._shifted_shares(cell, nc, pt._shifted(z, lags), folds)
+    finally:
+        pt.SHIFT_CHUNK = chunk
+    np.testing.assert_allclose(got, one_by_one, rtol=1e-10, atol=1e-12)
