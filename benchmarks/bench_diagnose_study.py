@@ -42,11 +42,18 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
     doc, named = res.to_json(), res.named
     pt = doc.get("pointer") or {}
     return {"verdict": named[0] if named else "none", "named": named, "seconds": time.perf_counter() - t0,
-            "top_signal": (pt.get("ranking") or [{}])[0].get("signal"),
+            # the pointer's claim (sign(F_r) when the load-direction test comes first), else its best signal
+            "top_signal": pt.get("signal") if pt.get("structure") else (pt.get("ranking") or [{}])[0].get("signal"),
+            "beyond_signal": (pt.get("beyond") or {}).get("signal"),
             "inclusion": (doc.get("support") or {}).get("inclusion", {}),
             "next": [(x["procedure"], x["params"]) for x in doc["next_experiments"]],
             "best": [(r["name"], round(r["error_reduction"], 3), round(r["p_value"], 5), r["why_not"])
-                     for r in doc["effects"][:3]]}
+                     for r in doc["effects"][:3]],
+            # what a naming rule needs to be judged on these runs without running them again
+            "rows": [{"name": r["name"], "rms_removed": r["rms_removed"], "t": r["t"], "p_value": r["p_value"],
+                      "batches": r["by_kind"][r["evidence"]].get("batches"), "evidence": r["evidence"],
+                      "params": r["params"], "rack_force": r.get("rack_force")} for r in doc["effects"][:4]],
+            "load_direction": doc.get("load_direction")}
 
 
 def fitted_params(paths: list[Path]):

@@ -56,12 +56,12 @@ class UnitResult:
     @property
     def right(self) -> bool:
         """All expected effects named and nothing else (`none` expects no name; `signal:NAME` no name
-        and the pointer on NAME)."""
+        and the pointer on NAME or its sign)."""
         if self.failed is not None:
             return False
         sig = [e.split(":", 1)[1] for e in self.expected if e.startswith("signal:")]
         want = [e for e in self.expected if e != "none" and not e.startswith("signal:")]
-        return sorted(self.named) == sorted(want) and all(self.pointer == s for s in sig)
+        return sorted(self.named) == sorted(want) and all(self.pointer in (s, f"sign({s})") for s in sig)
 
 
 def _cli(*args) -> dict:

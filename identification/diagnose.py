@@ -309,6 +309,16 @@ def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, 
             "named": max(best, key=lambda t: t["error_reduction"])["pair"] if best else []}
 
 
+def _pointer(prob: Problem, cv: CrossVal, base: list[str], e_params: np.ndarray, load_dir: dict | None) -> dict:
+    """The pointer on the residual of the params' own model structure; when the load-direction test
+    is significant, that finding first and the residual with its term for the ranking (a load
+    direction the params lack would otherwise be all the ranking shows)."""
+    ns = prob.n_slide
+    if load_dir and load_dir["significant"]:
+        return pointer(prob, cv(base)[0][:ns], load_direction=load_dir)
+    return pointer(prob, e_params[:ns])
+
+
 def _cautions(params, rows: list[dict], named: list[str], lib) -> list[str]:
     """What the user should know about the params the diagnosis rests on and, from each candidate's
     effect (`Effect.cautions`), what a named effect will do for the estimate."""
@@ -434,7 +444,7 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
         data={"logs": [lg.name for lg in prob.logs], "blocks": int(ns),
               "zero_check_blocks": int(len(prob.y) - ns)},
         residual=Residual(prob.t[:ns], prob.log_id[:ns], e0[:ns], y),
-        pointer=pointer(prob, e_params[:ns], srank) if verdict == "none" else None,
+        pointer=_pointer(prob, cv, base, e_params, load_dir) if verdict == "none" else None,
         support=sup,
     )
 

@@ -11,8 +11,9 @@ When the logs hold sliding at both load signs, the diagnosis fits this term with
 kind, which no library effect models, does not hide the effects that are tested against the
 baseline. Whether the term is needed is tested like a candidate (`diagnose` reports it as
 `load_direction`); the fix is a 4-quadrant fit of `fit friction` on a preload-id run with both
-preload signs, not a library effect. Signals and the pointer are ranked on the residual of the
-baseline without it, so the structure is still pointed at (sign(F_r)).
+preload signs, not a library effect. The signals are ranked on the residual of the baseline
+without it; the pointer, when the term is significant, names sign(F_r) first and ranks what is
+left beyond it (the residual with the term), so a second structure is not hidden behind it.
 """
 
 from __future__ import annotations

@@ -11,11 +11,19 @@ explains. Each signal enters itself, as its magnitude and as its sign (F_r, |F_r
 The ranking is made on each log; a signal's figure is that of the log where it explains most (an
 effect may be excited in one run only: the rack force changes sign in a sweep, not in preload-id).
 
-No-effect level: the same statistic with the signal circularly shifted within each log by 1/3, 1/2
-and 2/3 of its length (the signal keeps its own autocorrelation, its relation to the residual is
-broken); the largest of the three is the level a signal reaches by chance (negative where the
-blocked folds' drift makes any cell mean a worse prediction than zero). Signals are ranked by
-`explained`; `beyond` = explained minus the no-effect level.
+No-effect level (`calibrate`): the same statistic with the residual circularly shifted within each
+log, N_SHIFTS shifts spread evenly over the log beyond its correlation length (a shift keeps the
+residual's own autocorrelation and every signal as it is, and breaks only their alignment: under
+"the residual follows no signal" the observed alignment is one draw among the shifts). Each
+signal's share is standardised by its shifted shares, the largest over all signals is taken shift by
+shift (max-T), and a signal's p-value is the share of shifts whose largest beats it: family-wise
+over the signals ranked. Its no-effect level is where that p-value reaches ALPHA; `beyond` =
+explained minus the no-effect level.
+
+Load direction: when diagnose's load-direction test is significant (the friction's load term
+differs between pushing and pulling; `identification.load_direction`), the params' model lacks that
+term, so the pointer names sign(F_r) first with that test's p-value and ranks the residual with the
+term for what is left beyond it; otherwise a load-direction mismatch is all the ranking shows.
 
 Two signals that move together on a log (the load and the motor torque that holds it in preload-id)
 get the same quantile bins there, so that log cannot tell which one the residual follows. Signals
@@ -23,9 +31,10 @@ whose blocks have |Spearman rho| >= COLLINEAR on the log that ranks the first of
 as one group, ordered by what each explains on the log where they are furthest apart (a sweep,
 where inertia and the driver's torque part them); when no log parts them the group says so.
 
-Structure is reported when the residual is not white beyond the low-pass support (Ljung-Box over
-lags LB_LAGS, p < 0.01) or the top signal explains at least STRUCTURE and more than its no-effect
-level.
+Structure is claimed only with a calibrated p-value: a signal whose family-wise p-value is below
+ALPHA (or the load-direction test). The residual's whiteness (Ljung-Box over lags LB_LAGS) is
+reported beside it when nothing is claimed: a residual that is not white but follows no signal
+binned alone.
 """
 
 from __future__ import annotations
@@ -272,9 +281,11 @@ def _rows_lag(z: np.ndarray) -> int:
     return max(1, int(round(correlation_length(z, np.arange(n, dtype=float), np.zeros(n, int))[0])))
 
 
-def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
+def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
     """The "unexplained structure" report for a verdict none (module docstring); `e` the baseline's
-    held-out residual of the sliding rows."""
+    held-out residual of the sliding rows. `load_direction`: the load-direction test's row when it
+    is significant (`e` is then the residual with that term): it comes first, the ranking is of
+    what is left beyond it."""
     from .diagnose_stats import K_FOLDS
 
     ns = prob.n_slide
@@ -325,8 +336,20 @@ def pointer(prob, e: np.ndarray, signal_rank: list[dict]) -> dict:
                    f"p = {b['p_value']:.2g} over {len(pooled)} signals and {N_SHIFTS} shifts)" if b else "")
                 + (f"; the residual is not white (Ljung-Box p = {p_white:.2g}): what is left follows no logged "
                    "signal binned alone" if p_white < ALPHA else ""))
-    return {"structure": top is not None, "signal": top["signal"] if top else None,
+    out = {"structure": top is not None, "signal": top["signal"] if top else None,
             "p_value": top["p_value"] if top else (pooled[0]["p_value"] if pooled else 1.0),
             "whiteness_p": p_white, "ranking": pooled, "per_log": per_log, "text": text, "shifts": N_SHIFTS,
             "how": "binned mean of residual/u per speed sign, both orthogonalised against |omega_rot|; no-effect "
                    "levels from circular shifts of the residual, max-T over the signals"}
+    return _with_load_direction(out, load_direction) if load_direction else out
+
+
+def _with_load_direction(out: dict, ld: dict) -> dict:
+    """The load-direction finding first (structure the params' model lacks, found by its own
+    held-out test), the signal ranking's finding after it as what is left beyond it."""
+    beyond = {k: out[k] for k in ("structure", "signal", "p_value", "text")}
+    text = (f"unexplained structure: the friction depends on the sign of F_r (pushing against pulling; the "
+            f"load-direction term removes {1e3 * ld['rms_removed']:.2f} mNm held out, p = {ld['p_value']:.2g}); "
+            f"beyond it, {out['text'].removeprefix('unexplained structure: ')}")
+    return {**out, "structure": True, "signal": "sign(F_r)", "p_value": ld["p_value"], "text": text,
+            "beyond": beyond, "load_direction": True}

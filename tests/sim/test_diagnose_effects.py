@@ -94,10 +94,9 @@ def test_direction_dependent_friction_points_at_the_rack_force(study_root, param
     doc = diagnose(logs, params)
     assert doc.verdict == "none", _why(doc)
     pt = doc.pointer
-    assert pt["structure"]
-    top = pt["ranking"][0]
-    assert top["signal"] in ("F_r", "sign(F_r)"), pt["ranking"][:4]
-    assert top["explained"] >= 0.10 and top["explained"] > top["no_effect_level"]
+    # the sweep pulls and pushes: the load-direction test finds the dependence and comes first
+    assert pt["structure"] and pt["load_direction"] and pt["signal"] == "sign(F_r)", pt["text"]
+    assert doc.load_direction["significant"] and pt["p_value"] == doc.load_direction["p_value"]
     # the user effect file for that signal loads, fits and lowers the held-out error
     from epsrig.cli import main
 
