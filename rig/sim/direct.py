@@ -31,11 +31,15 @@ from rig.sim.direct_devices import (
     DirectLinearMotor,
     DirectLoadcell,
     DirectSteeringRobot,
+    K_DELTA_SW,
+    K_F_R,
+    K_OMEGA_SW,
+    K_T_SEN,
+    K_X_R,
 )
 from rig.sim.ecu_emulator import EcuEmulator
 from rig.sim.faults import FaultSchedule, FaultSpec
 from rig.sim.plant import Plant
-from rig.sim.world import physics_step
 
 #: fault kinds that only exist at the frame / byte level
 WIRE_FAULTS = ("ecu_bad_crc", "loadcell_garbage", "bus_off", "can_bus_error", "serial_closed")
@@ -43,7 +47,11 @@ WIRE_FAULTS = ("ecu_bad_crc", "loadcell_garbage", "bus_off", "can_bus_error", "s
 
 class DirectWorld:
     """The plant and the device emulators, stepped once per tick (the protocol world's order:
-    faults, commands taken over, actuator outputs, physics, measured values)."""
+    faults, commands taken over, actuator outputs, physics, measured values).
+
+    The measured values of the last tick are kept as the plant's list in ``MEAS_NAMES`` order
+    (`values`, indexed by the ``K_*`` positions): the devices read a few of them every tick, and a
+    dict of them (`meas`) is built only for the rare reader that asks by name (a fault)."""
 
     def __init__(self, cfg, seed: int, faults, clock, ecu: DirectEcu, lm: DirectDrive, robot: DirectDrive,
                  lc: DirectLoadcell):
@@ -54,9 +62,14 @@ class DirectWorld:
         self.ecu, self.lm, self.robot, self.lc = ecu.emu, lm.emu, robot.emu, lc
         self.faults = FaultSchedule(faults)
         self._scheduled = bool(faults)  # without faults no tick needs the schedule
-        self.meas = self.plant.measure()
+        self.values = self.plant.measured()
         self.t_run0 = math.inf
         self.ticks = 0
+
+    @property
+    def meas(self) -> dict[str, float]:
+        """The measured values of the last tick by name (``Plant.measure()``)."""
+        return self.plant.measure()
 
     def set_bus_off(self, bus_name: str) -> None:
         raise EpsrigError("bus_off: there is no bus on the signal-level rig")
@@ -68,12 +81,18 @@ class DirectWorld:
         self.lm_client.take_over()
         self.robot_client.take_over()
         dt = self.dt
-        lm, robot = self.lm, self.robot
-        self.meas = meas = physics_step(self.plant, self.ecu, lm, robot, self.meas, t, dt)
+        lm, robot, plant = self.lm, self.robot, self.plant
+        # the protocol world's physics_step, on the value list
+        m = self.values
+        T_dem = self.ecu.demand(t, m[K_T_SEN], dt)
+        F_lm = lm.output(t, m)[0]
+        _, mode, w_cmd = robot.output(t, m)
+        plant.step(dt, T_dem, F_lm, mode, w_cmd)
+        self.values = m = plant.measured()
         t1 = t + dt
-        lm.after_step(t1, meas["x_r"], None)
-        robot.after_step(t1, meas["delta_sw"], meas["omega_sw"])
-        self.lc.transmit(t1, meas["F_r"], dt)
+        lm.after_step(t1, m[K_X_R], None)
+        robot.after_step(t1, m[K_DELTA_SW], m[K_OMEGA_SW])
+        self.lc.transmit(t1, m[K_F_R], dt)
         self.ticks += 1
 
 
@@ -137,7 +156,7 @@ class DirectRig:
         control.outputs(t)
         world.step(t)
         t1 = clock.tick()
-        self.ecu.receive(t1, world.meas)
+        self.ecu.receive(t1, world.values)
         self.lm.receive(t1)
         self.robot.receive(t1)
         control.supervise(t1)

@@ -39,21 +39,62 @@ from rig.sim.drives.linear_motor import LinearMotorEmulator
 from rig.sim.drives.steering_robot import SteeringRobotEmulator
 from rig.sim.ecu_emulator import wrap_phi
 from rig.sim.loadcell_emulator import LoadcellAmplifier
+from rig.sim.sensors import MEAS_NAMES
 
 _TWO_PI = 2.0 * math.pi
+ST_OVERLOAD = P.ST_OVERLOAD
+#: positions in the plant's measured-value list (`rig.sim.plant.Plant.measured`)
+K_T_SEN, K_T_EM, K_OMEGA_ROT, K_PHI_ROT, K_TEMP, K_F_R, K_X_R, K_DELTA_SW, K_OMEGA_SW = (
+    MEAS_NAMES.index(n) for n in ("T_sen", "T_em", "omega_rot", "phi_rot", "temp", "F_r", "x_r", "delta_sw",
+                                  "omega_sw"))
+
+
+def _limits(signal) -> tuple[float, float, int, int]:
+    """A DBC signal's offset, scale and raw range (lo, hi)."""
+    n = signal.length
+    lo = -(1 << (n - 1)) if signal.is_signed else 0
+    hi = (1 << (n - 1)) - 1 if signal.is_signed else (1 << n) - 1
+    return float(signal.offset), float(signal.scale), lo, hi
 
 
 def quantiser(signal):
     """The physical value a DBC signal carries for a value v: rounded to the scale, saturated to
     the raw range, as `rig.e2e.FrameCodec` encodes and decodes it."""
-    n, scale, offset = signal.length, float(signal.scale), float(signal.offset)
-    lo = -(1 << (n - 1)) if signal.is_signed else 0
-    hi = (1 << (n - 1)) - 1 if signal.is_signed else (1 << n) - 1
+    offset, scale, lo, hi = _limits(signal)
 
     def q(v: float) -> float:
-        r = int(round((v - offset) / scale))
+        r = round((v - offset) / scale)
         r = lo if r < lo else (hi if r > hi else r)
         return r * scale + offset
+    return q
+
+
+def sensor_quantiser(T_sen, T_em, omega_rot, wrapped, turns, temp):
+    """`quantiser` of the ECU's six sensor signals (these DBC signals) in one call, written out:
+    they are quantised every tick. Returns q(T_sen, T_em, omega_rot, phi_rot) -> (T_sen, T_em,
+    omega_rot, phi_rot, temp), phi_rot carried as its wrapped angle and turn count."""
+    o0, s0, l0, h0 = _limits(T_sen)
+    o1, s1, l1, h1 = _limits(T_em)
+    o2, s2, l2, h2 = _limits(omega_rot)
+    o3, s3, l3, h3 = _limits(wrapped)
+    o4, s4, l4, h4 = _limits(turns)
+    o5, s5, l5, h5 = _limits(temp)
+
+    def q(a: float, b: float, c: float, phi: float, e: float) -> tuple[float, float, float, float, float]:
+        w, n = wrap_phi(phi)
+        r = round((a - o0) / s0)
+        a = (l0 if r < l0 else (h0 if r > h0 else r)) * s0 + o0
+        r = round((b - o1) / s1)
+        b = (l1 if r < l1 else (h1 if r > h1 else r)) * s1 + o1
+        r = round((c - o2) / s2)
+        c = (l2 if r < l2 else (h2 if r > h2 else r)) * s2 + o2
+        r = round((w - o3) / s3)
+        w = (l3 if r < l3 else (h3 if r > h3 else r)) * s3 + o3
+        r = round((n - o4) / s4)
+        n = (l4 if r < l4 else (h4 if r > h4 else r)) * s4 + o4
+        r = round((e - o5) / s5)
+        e = (l5 if r < l5 else (h5 if r > h5 else r)) * s5 + o5
+        return a, b, c, _TWO_PI * n + w, e
     return q
 
 
@@ -61,8 +102,8 @@ def _no_frames(msg) -> None:
     raise AssertionError("the signal-level rig sends no frames")
 
 
-def _quantisers(codec) -> dict:
-    return {s.name: quantiser(s) for s in codec.message.signals}
+def _signals(codec) -> dict:
+    return {s.name: s for s in codec.message.signals}
 
 
 class DirectEcu(EcuClient):
@@ -73,10 +114,10 @@ class DirectEcu(EcuClient):
     def __init__(self, emu, cfg, dbc_path, clock, faults: list):
         super().__init__(None, cfg, dbc_path, clock, tx=_no_frames, faults=faults)
         self.emu = emu
-        q_ov, q1, q2 = _quantisers(emu.c_ov), _quantisers(emu.c_s1), _quantisers(emu.c_s2)
-        self._q_T = q_ov["T_override"]
-        self._q = (q1["T_sen"], q1["T_em"], q1["omega_rot"], q2["phi_rot_wrapped"], q2["phi_rot_turns"],
-                   q2["temp"])
+        s1, s2 = _signals(emu.c_s1), _signals(emu.c_s2)
+        self._q_T = quantiser(_signals(emu.c_ov)["T_override"])
+        self._q = sensor_quantiser(s1["T_sen"], s1["T_em"], s1["omega_rot"], s2["phi_rot_wrapped"],
+                                   s2["phi_rot_turns"], s2["temp"])
         self._pending: tuple[bool, float] | None = None
 
     def transmit(self, t: float) -> None:
@@ -92,17 +133,14 @@ class DirectEcu(EcuClient):
         if p is not None and not self.emu.silent:
             self.emu.accept(t, *p)
 
-    def receive(self, t: float, meas: dict) -> None:
-        """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick."""
+    def receive(self, t: float, meas: list[float]) -> None:
+        """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick;
+        `meas` is the plant's value list (``MEAS_NAMES`` order)."""
         emu = self.emu
         if emu.silent:
             return
-        q_T_sen, q_T_em, q_omega, q_wrapped, q_turns, q_temp = self._q
-        wrapped, turns = wrap_phi(meas["phi_rot"])
-        self.T_sen, self.T_em = q_T_sen(meas["T_sen"]), q_T_em(meas["T_em"])
-        self.omega_rot = q_omega(meas["omega_rot"])
-        self.phi_rot = _TWO_PI * q_turns(turns) + q_wrapped(wrapped)
-        self.temp = q_temp(meas["temp"])
+        (self.T_sen, self.T_em, self.omega_rot, self.phi_rot,
+         self.temp) = self._q(meas[K_T_SEN], meas[K_T_EM], meas[K_OMEGA_ROT], meas[K_PHI_ROT], meas[K_TEMP])
         self.t_s1 = self.t_s2 = t
         if t >= emu.t_next_status - 1e-9:
             emu.t_next_status = t + emu.status_period
@@ -151,6 +189,8 @@ class DirectDrive(Cia402Drive):
                      g(0x60FD, 0))
         self._pending: tuple | None = None
         self._last: tuple | None = None
+        self._x_key: float | None = None
+        self._x_inc = 0
         self._n_sync = 0
         self._hb_period = float(cfg.heartbeat_period)
         # increments -> SI: the protocol driver's factors
@@ -206,7 +246,10 @@ class DirectDrive(Cia402Drive):
         if self.mode == PP and self._pp_toggle:
             cw |= CW_NEW_SETPOINT | CW_IMMEDIATE
             self._pp_toggle = False
-        vals = (self._from_pos(self.target_position), cw, self.mode, self.cyclic_target())
+        x = self.target_position
+        if x != self._x_key:  # the position set-point changes rarely: its increments are kept
+            self._x_key, self._x_inc = x, self._from_pos(x)
+        vals = (self._x_inc, cw, self.mode, self.cyclic_target())
         refresh = t >= self._t_refresh
         if refresh:
             self._t_refresh = t + 0.05
@@ -229,22 +272,23 @@ class DirectDrive(Cia402Drive):
         """The actual values the drive's TPDOs carry after the tick (TPDO1 every tick, TPDO2 every
         10th), and its heartbeat."""
         k_x, x0, k_2, k_v = self._k
-        g = self._get
-        sw = g[0]()
+        g_sw, g_x, g_2, g_v, g_di = self._get
+        sw = g_sw()
         if sw != self.statusword:
             self._set_statusword(sw)
-        self.position = g[1]() * k_x + x0
+        self.position = g_x() * k_x + x0
         if self.is_lm:
-            self.torque = g[2]() * k_2
+            self.torque = g_2() * k_2
         else:
-            self.velocity = g[2]() * k_2
+            self.velocity = g_2() * k_2
         self.t_tpdo[1] = t
-        self._n_sync += 1
-        if self._n_sync >= 10:
+        n = self._n_sync + 1
+        self._n_sync = n
+        if n >= 10:
             self._n_sync = 0
             if self.is_lm:
-                self.velocity = g[3]() * k_v
-            di = g[4]()
+                self.velocity = g_v() * k_v
+            di = g_di()
             if di != self.digital_inputs:
                 self._set_inputs(di)
             self.t_tpdo[2] = t
@@ -298,15 +342,16 @@ class DirectLoadcell(LoadcellAmplifier):
         n = len(due)
         if not n:
             return 0
+        scale = self.cfg.scale
         for _seq, F, status in due:
-            mN = int(round(F * 1000.0))
+            mN = round(F * 1000.0)
             mN = -0x80000000 if mN < -0x80000000 else (0x7FFFFFFF if mN > 0x7FFFFFFF else mN)
-            self.F_r = mN * 1e-3 * self.cfg.scale
-            if status & P.ST_OVERLOAD and not self.status & P.ST_OVERLOAD:
+            self.F_r = mN * 1e-3 * scale
+            if status & ST_OVERLOAD and not self.status & ST_OVERLOAD:
                 self.stats["overload"] += 1
                 self.faults.append(RigFault(self.clock.now(), "loadcell", "overload", "amplifier reports overload"))
             self.status = status
-            self.t_update = t
+        self.t_update = t
         self.stats["frames"] += n
         due.clear()
         return n

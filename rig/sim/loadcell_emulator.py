@@ -54,14 +54,20 @@ class LoadcellAmplifier:
                 self.tared = True
         if not self.streaming:
             return []
-        self.n_due += self.rate * dt
+        n_due = self.n_due + self.rate * dt
         out = []
-        while self.n_due >= 1.0 - 1e-9:
-            self.n_due -= 1.0
+        if n_due >= 1.0 - 1e-9:
+            # the status bits and the tared force are those of the tick: the same for its samples
             status = ((P.ST_OVERLOAD if abs(F_meas) > self.overload else 0)
                       | (P.ST_TARED if self.tared else 0) | (P.ST_TARING if self.tare_n else 0))
-            out.append((self.seq, F_meas - self.tare_offset, status))
-            self.seq = (self.seq + 1) & 0xFFFF
+            F = F_meas - self.tare_offset
+            seq = self.seq
+            while n_due >= 1.0 - 1e-9:
+                n_due -= 1.0
+                out.append((seq, F, status))
+                seq = (seq + 1) & 0xFFFF
+            self.seq = seq
+        self.n_due = n_due
         return out
 
 

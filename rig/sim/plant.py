@@ -432,6 +432,11 @@ class Plant:
         T_em_ecu (what the ECU reports as T_em), T_belt)."""
         return dict(zip(TRUTH_NAMES, self._truth.tolist(), strict=True))
 
+    def measured(self) -> list[float]:
+        """The values of `measure()` in ``MEAS_NAMES`` order, without the dict (and without "t"): for
+        a caller that reads a few of them by position every tick."""
+        return self._meas.tolist()
+
     def measure(self, t: float | None = None) -> dict[str, float]:
         """Sensor values of the last tick (noise, quantisation, ECU filter delay). `t` is accepted for
         the world's convenience; the values are those of the latest completed tick."""

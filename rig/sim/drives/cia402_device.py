@@ -237,8 +237,10 @@ class Cia402Emulator(CanopenNodeEmulator, ABC):
             self.t_sync = None
 
     # ---- per tick -------------------------------------------------------------------------------
-    def output(self, t: float, meas: dict) -> tuple[float, int, float]:
-        """The actuator command for this tick: (F_lm N, robot_mode, omega_sw_cmd rad/s)."""
+    def output(self, t: float, meas) -> tuple[float, int, float]:
+        """The actuator command for this tick: (F_lm N, robot_mode, omega_sw_cmd rad/s). `meas`, the
+        world's measured values (a dict or the plant's value list), is not read: a drive acts on
+        its own encoder."""
         out = self._output()
         self.F_out = self.sign * out[0]  # what the power stage really applies (drive frame)
         return out
@@ -274,7 +276,7 @@ class Cia402Emulator(CanopenNodeEmulator, ABC):
         if m == CST:
             lim = self.p_fmax
             goal = 0.0 if halt else self.target_torque * self.p_rated * 1e-3
-            goal = max(-lim, min(lim, goal))
+            goal = -lim if goal < -lim else (lim if goal > lim else goal)
             self.F_cmd = ramp(self.F_cmd, goal, self.p_slope * dt)
             self.target_reached = self.F_cmd == goal
         elif m in (PV, CSV):
@@ -350,7 +352,8 @@ class Cia402Emulator(CanopenNodeEmulator, ABC):
 
     # ---- actual values in drive units -----------------------------------------------------------
     def _pos_inc(self) -> int:
-        return _sat32(round(self.x / self.unit_x))
+        v = round(self.x / self.unit_x)  # _sat32 written out: read every tick
+        return -0x80000000 if v < -0x80000000 else (0x7FFFFFFF if v > 0x7FFFFFFF else v)
 
     def _vel_inc(self) -> int:
         return _sat32(round(self.v / self.unit_v))
@@ -366,7 +369,7 @@ class Cia402Emulator(CanopenNodeEmulator, ABC):
     def _torque_pm(self) -> int:
         r = self.p_rated
         v = round(self._torque_actual() / r * 1000.0) if r else 0
-        return max(-32768, min(32767, v))
+        return -32768 if v < -32768 else (32767 if v > 32767 else v)
 
 
 def ramp(v: float, goal: float, step: float) -> float:
