@@ -156,7 +156,7 @@ class DirectRig:
         control.outputs(t)
         world.step(t)
         t1 = clock.tick()
-        self.ecu.receive(t1, world.values)
+        self.ecu.receive(t1, world.plant.measured_array)
         self.lm.receive(t1)
         self.robot.receive(t1)
         control.supervise(t1)

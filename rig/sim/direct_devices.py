@@ -17,7 +17,9 @@ from __future__ import annotations
 import math
 
 import canopen
+import numpy as np
 from canopen.emcy import EmcyError
+from numba import njit
 
 from epsrig.errors import EpsrigError
 from rig import loadcell_protocol as P
@@ -37,7 +39,6 @@ from rig.cia402_states import (
 from rig.ecu import EcuClient, RigFault
 from rig.sim.drives.linear_motor import LinearMotorEmulator
 from rig.sim.drives.steering_robot import SteeringRobotEmulator
-from rig.sim.ecu_emulator import wrap_phi
 from rig.sim.loadcell_emulator import LoadcellAmplifier
 from rig.sim.sensors import MEAS_NAMES
 
@@ -69,33 +70,25 @@ def quantiser(signal):
     return q
 
 
-def sensor_quantiser(T_sen, T_em, omega_rot, wrapped, turns, temp):
-    """`quantiser` of the ECU's six sensor signals (these DBC signals) in one call, written out:
-    they are quantised every tick. Returns q(T_sen, T_em, omega_rot, phi_rot) -> (T_sen, T_em,
-    omega_rot, phi_rot, temp), phi_rot carried as its wrapped angle and turn count."""
-    o0, s0, l0, h0 = _limits(T_sen)
-    o1, s1, l1, h1 = _limits(T_em)
-    o2, s2, l2, h2 = _limits(omega_rot)
-    o3, s3, l3, h3 = _limits(wrapped)
-    o4, s4, l4, h4 = _limits(turns)
-    o5, s5, l5, h5 = _limits(temp)
-
-    def q(a: float, b: float, c: float, phi: float, e: float) -> tuple[float, float, float, float, float]:
-        w, n = wrap_phi(phi)
-        r = round((a - o0) / s0)
-        a = (l0 if r < l0 else (h0 if r > h0 else r)) * s0 + o0
-        r = round((b - o1) / s1)
-        b = (l1 if r < l1 else (h1 if r > h1 else r)) * s1 + o1
-        r = round((c - o2) / s2)
-        c = (l2 if r < l2 else (h2 if r > h2 else r)) * s2 + o2
-        r = round((w - o3) / s3)
-        w = (l3 if r < l3 else (h3 if r > h3 else r)) * s3 + o3
-        r = round((n - o4) / s4)
-        n = (l4 if r < l4 else (h4 if r > h4 else r)) * s4 + o4
-        r = round((e - o5) / s5)
-        e = (l5 if r < l5 else (h5 if r > h5 else r)) * s5 + o5
-        return a, b, c, _TWO_PI * n + w, e
-    return q
+@njit(cache=True)
+def _quantise_sensors(meas, q, out):
+    """The ECU's sensor values of one tick as its frames carry them (`quantiser` of each signal, the
+    rotor angle as `rig.sim.ecu_emulator.wrap_phi` splits it into angle and turns): meas in
+    ``MEAS_NAMES`` order, q the (offset, scale, lo, hi) rows of T_sen, T_em, omega_rot,
+    phi_rot_wrapped, phi_rot_turns, temp; out = T_sen, T_em, omega_rot, phi_rot, temp."""
+    phi = meas[K_PHI_ROT]
+    turns = math.floor(phi / _TWO_PI)
+    wrapped = phi - turns * _TWO_PI
+    if wrapped >= _TWO_PI - 4.8e-5:  # rounds up to 2*pi: carry into the turn count
+        wrapped, turns = 0.0, turns + 1
+    v = (meas[K_T_SEN], meas[K_T_EM], meas[K_OMEGA_ROT], wrapped, turns - 0.0, meas[K_TEMP])
+    r = np.empty(6)
+    for k in range(6):
+        offset, scale = q[k, 0], q[k, 1]
+        i = round((v[k] - offset) / scale)
+        i = int(q[k, 2]) if i < q[k, 2] else (int(q[k, 3]) if i > q[k, 3] else i)
+        r[k] = i * scale + offset
+    out[0], out[1], out[2], out[3], out[4] = r[0], r[1], r[2], _TWO_PI * r[4] + r[3], r[5]
 
 
 def _no_frames(msg) -> None:
@@ -116,31 +109,36 @@ class DirectEcu(EcuClient):
         self.emu = emu
         s1, s2 = _signals(emu.c_s1), _signals(emu.c_s2)
         self._q_T = quantiser(_signals(emu.c_ov)["T_override"])
-        self._q = sensor_quantiser(s1["T_sen"], s1["T_em"], s1["omega_rot"], s2["phi_rot_wrapped"],
-                                   s2["phi_rot_turns"], s2["temp"])
-        self._pending: tuple[bool, float] | None = None
+        sensors = (s1["T_sen"], s1["T_em"], s1["omega_rot"], s2["phi_rot_wrapped"], s2["phi_rot_turns"], s2["temp"])
+        self._q = np.array([_limits(s) for s in sensors], dtype=np.float64)
+        self._q_out = np.zeros(5)
+        self._period = float(cfg.override_period)
+        self._sent = False  # a command sent this tick: enable, T (T_override as the frame carries it)
+        self._sent_enable, self._sent_T = False, 0.0
 
     def transmit(self, t: float) -> None:
         if t < self._t_next_tx - 1e-9:
             return
-        self._t_next_tx = t + self.cfg.override_period
-        self._pending = (self.enable, self._q_T(self.T_override))
+        self._t_next_tx = t + self._period
+        self._sent, self._sent_enable, self._sent_T = True, self.enable, self._q_T(self.T_override)
         self.stats["tx"] += 1
 
     def take_over(self, t: float) -> None:
         """The ECU acts on the command of this tick (what its receive path does with a valid frame)."""
-        p, self._pending = self._pending, None
-        if p is not None and not self.emu.silent:
-            self.emu.accept(t, *p)
+        if self._sent:
+            self._sent = False
+            if not self.emu.silent:
+                self.emu.accept(t, self._sent_enable, self._sent_T)
 
-    def receive(self, t: float, meas: list[float]) -> None:
+    def receive(self, t: float, meas: np.ndarray) -> None:
         """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick;
-        `meas` is the plant's value list (``MEAS_NAMES`` order)."""
+        `meas` is the plant's measured-value array (``MEAS_NAMES`` order)."""
         emu = self.emu
         if emu.silent:
             return
-        (self.T_sen, self.T_em, self.omega_rot, self.phi_rot,
-         self.temp) = self._q(meas[K_T_SEN], meas[K_T_EM], meas[K_OMEGA_ROT], meas[K_PHI_ROT], meas[K_TEMP])
+        out = self._q_out
+        _quantise_sensors(meas, self._q, out)
+        self.T_sen, self.T_em, self.omega_rot, self.phi_rot, self.temp = out.tolist()
         self.t_s1 = self.t_s2 = t
         if t >= emu.t_next_status - 1e-9:
             emu.t_next_status = t + emu.status_period
@@ -192,7 +190,7 @@ class DirectDrive(Cia402Drive):
         self._x_key: float | None = None
         self._x_inc = 0
         self._n_sync = 0
-        self._hb_period = float(cfg.heartbeat_period)
+        self._hb_due = float(cfg.heartbeat_period) - 1e-9  # a heartbeat is due this much after the last
         # increments -> SI: the protocol driver's factors
         k = self.si_factors()
         self._k = (k.position, k.position_offset, k.torque if self.is_lm else k.velocity16, k.velocity)
@@ -292,7 +290,7 @@ class DirectDrive(Cia402Drive):
             if di != self.digital_inputs:
                 self._set_inputs(di)
             self.t_tpdo[2] = t
-        if t - self.t_heartbeat >= self._hb_period - 1e-9:
+        if t - self.t_heartbeat >= self._hb_due:
             self.t_heartbeat = t
 
 

@@ -432,6 +432,12 @@ class Plant:
         T_em_ecu (what the ECU reports as T_em), T_belt)."""
         return dict(zip(TRUTH_NAMES, self._truth.tolist(), strict=True))
 
+    @property
+    def measured_array(self) -> np.ndarray:
+        """The sensor values of the last tick in ``MEAS_NAMES`` order: the plant's own array, written
+        in place by every `step` (read it, do not keep values from it)."""
+        return self._meas
+
     def measured(self) -> list[float]:
         """The values of `measure()` in ``MEAS_NAMES`` order, without the dict (and without "t"): for
         a caller that reads a few of them by position every tick."""
