@@ -26,16 +26,16 @@ from rig.ecu import RigFault
 from rig.sim.bus import LockstepBus
 from rig.sim.config import SimRigConfig
 from rig.sim.direct_devices import (
-    DirectDrive,
-    DirectEcu,
-    DirectLinearMotor,
-    DirectLoadcell,
-    DirectSteeringRobot,
     K_DELTA_SW,
     K_F_R,
     K_OMEGA_SW,
     K_T_SEN,
     K_X_R,
+    DirectDrive,
+    DirectEcu,
+    DirectLinearMotor,
+    DirectLoadcell,
+    DirectSteeringRobot,
 )
 from rig.sim.ecu_emulator import EcuEmulator
 from rig.sim.faults import FaultSchedule, FaultSpec
@@ -63,6 +63,7 @@ class DirectWorld:
         self.faults = FaultSchedule(faults)
         self._scheduled = bool(faults)  # without faults no tick needs the schedule
         self.values = self.plant.measured()
+        self.meas_array = self.plant.measured_array  # the plant writes it in place: one array for the run
         self.t_run0 = math.inf
         self.ticks = 0
 
@@ -156,7 +157,7 @@ class DirectRig:
         control.outputs(t)
         world.step(t)
         t1 = clock.tick()
-        self.ecu.receive(t1, world.plant.measured_array)
+        self.ecu.receive(t1, world.meas_array)
         self.lm.receive(t1)
         self.robot.receive(t1)
         control.supervise(t1)

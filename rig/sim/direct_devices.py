@@ -73,22 +73,23 @@ def quantiser(signal):
 @njit(cache=True)
 def _quantise_sensors(meas, q, out):
     """The ECU's sensor values of one tick as its frames carry them (`quantiser` of each signal, the
-    rotor angle as `rig.sim.ecu_emulator.wrap_phi` splits it into angle and turns): meas in
+    rotor angle split into angle and turns as `rig.sim.ecu_emulator.wrap_phi` does): meas in
     ``MEAS_NAMES`` order, q the (offset, scale, lo, hi) rows of T_sen, T_em, omega_rot,
-    phi_rot_wrapped, phi_rot_turns, temp; out = T_sen, T_em, omega_rot, phi_rot, temp."""
+    phi_rot_wrapped, phi_rot_turns, temp; out (6) = T_sen, T_em, omega_rot, phi_rot, temp, and the
+    turns as the frame carries them."""
     phi = meas[K_PHI_ROT]
     turns = math.floor(phi / _TWO_PI)
     wrapped = phi - turns * _TWO_PI
     if wrapped >= _TWO_PI - 4.8e-5:  # rounds up to 2*pi: carry into the turn count
         wrapped, turns = 0.0, turns + 1
     v = (meas[K_T_SEN], meas[K_T_EM], meas[K_OMEGA_ROT], wrapped, turns - 0.0, meas[K_TEMP])
-    r = np.empty(6)
     for k in range(6):
         offset, scale = q[k, 0], q[k, 1]
         i = round((v[k] - offset) / scale)
         i = int(q[k, 2]) if i < q[k, 2] else (int(q[k, 3]) if i > q[k, 3] else i)
-        r[k] = i * scale + offset
-    out[0], out[1], out[2], out[3], out[4] = r[0], r[1], r[2], _TWO_PI * r[4] + r[3], r[5]
+        out[k] = i * scale + offset
+    out[3] = _TWO_PI * out[4] + out[3]
+    out[4], out[5] = out[5], out[4]
 
 
 def _no_frames(msg) -> None:
@@ -111,24 +112,24 @@ class DirectEcu(EcuClient):
         self._q_T = quantiser(_signals(emu.c_ov)["T_override"])
         sensors = (s1["T_sen"], s1["T_em"], s1["omega_rot"], s2["phi_rot_wrapped"], s2["phi_rot_turns"], s2["temp"])
         self._q = np.array([_limits(s) for s in sensors], dtype=np.float64)
-        self._q_out = np.zeros(5)
+        self._q_out = np.zeros(6)
         self._period = float(cfg.override_period)
-        self._sent = False  # a command sent this tick: enable, T (T_override as the frame carries it)
-        self._sent_enable, self._sent_T = False, 0.0
+        # the override command sent this tick (enable, T_override as the frame carries it), if any
+        self._cmd_due, self._cmd_enable, self._cmd_T = False, False, 0.0
 
     def transmit(self, t: float) -> None:
         if t < self._t_next_tx - 1e-9:
             return
         self._t_next_tx = t + self._period
-        self._sent, self._sent_enable, self._sent_T = True, self.enable, self._q_T(self.T_override)
+        self._cmd_due, self._cmd_enable, self._cmd_T = True, self.enable, self._q_T(self.T_override)
         self.stats["tx"] += 1
 
     def take_over(self, t: float) -> None:
         """The ECU acts on the command of this tick (what its receive path does with a valid frame)."""
-        if self._sent:
-            self._sent = False
+        if self._cmd_due:
+            self._cmd_due = False
             if not self.emu.silent:
-                self.emu.accept(t, self._sent_enable, self._sent_T)
+                self.emu.accept(t, self._cmd_enable, self._cmd_T)
 
     def receive(self, t: float, meas: np.ndarray) -> None:
         """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick;
@@ -138,7 +139,7 @@ class DirectEcu(EcuClient):
             return
         out = self._q_out
         _quantise_sensors(meas, self._q, out)
-        self.T_sen, self.T_em, self.omega_rot, self.phi_rot, self.temp = out.tolist()
+        self.T_sen, self.T_em, self.omega_rot, self.phi_rot, self.temp, _ = out.tolist()
         self.t_s1 = self.t_s2 = t
         if t >= emu.t_next_status - 1e-9:
             emu.t_next_status = t + emu.status_period

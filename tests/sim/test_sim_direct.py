@@ -98,3 +98,45 @@ def test_check_refuses_the_signal_level_rig():
 
     with pytest.raises(EpsrigError, match="signal-level rig .* no buses or serial port .* --rig sim"):
         check_rig(load_rig("sim-direct"))
+
+
+def test_compiled_sensor_quantisation_is_the_codecs():
+    """The ECU's sensor values quantised in one compiled call per tick are, bit for bit, what the
+    per-signal `quantiser` and `wrap_phi` give: ties, the angle's wrap, saturation included."""
+    import math
+
+    from rig.sim.direct_devices import (
+        K_OMEGA_ROT,
+        K_PHI_ROT,
+        K_T_EM,
+        K_T_SEN,
+        K_TEMP,
+        _quantise_sensors,
+        _signals,
+        quantiser,
+    )
+    from rig.sim.ecu_emulator import wrap_phi
+    from rig.sim.sensors import N_MEAS
+
+    rig = open_rig(load_rig("sim-direct"), seed=1)
+    try:
+        emu = rig.ecu.emu
+        s1, s2 = _signals(emu.c_s1), _signals(emu.c_s2)
+        q = [quantiser(s) for s in (s1["T_sen"], s1["T_em"], s1["omega_rot"], s2["phi_rot_wrapped"],
+                                    s2["phi_rot_turns"], s2["temp"])]
+        rng = np.random.default_rng(3)
+        out = np.zeros(6)
+        for i in range(20000):
+            m = np.zeros(N_MEAS)
+            m[:5] = rng.normal(size=5) * rng.choice([1e-3, 1.0, 100.0, 1e4, 1e7])  # 1e7: saturated
+            if i % 3 == 0:  # at the wrap of the angle
+                m[K_PHI_ROT] = 2 * math.pi * rng.integers(-50, 50) + rng.uniform(-1e-4, 1e-4)
+            if i % 5 == 0:  # ties: half a quantum
+                m[K_T_SEN] = (rng.integers(-1000, 1000) + 0.5) * float(s1["T_sen"].scale)
+            v = m.tolist()
+            w, n = wrap_phi(v[K_PHI_ROT])
+            want = [q[0](v[K_T_SEN]), q[1](v[K_T_EM]), q[2](v[K_OMEGA_ROT]), 2 * math.pi * q[4](n) + q[3](w), q[5](v[K_TEMP])]
+            _quantise_sensors(m, rig.ecu._q, out)
+            assert [x.hex() for x in out.tolist()[:5]] == [float(x).hex() for x in want], v
+    finally:
+        rig.close()
