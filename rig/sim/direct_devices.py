@@ -17,7 +17,9 @@ from __future__ import annotations
 import math
 
 import canopen
+import numpy as np
 from canopen.emcy import EmcyError
+from numba import njit
 
 from epsrig.errors import EpsrigError
 from rig import loadcell_protocol as P
@@ -37,32 +39,65 @@ from rig.cia402_states import (
 from rig.ecu import EcuClient, RigFault
 from rig.sim.drives.linear_motor import LinearMotorEmulator
 from rig.sim.drives.steering_robot import SteeringRobotEmulator
-from rig.sim.ecu_emulator import wrap_phi
 from rig.sim.loadcell_emulator import LoadcellAmplifier
+from rig.sim.sensors import MEAS_NAMES
 
 _TWO_PI = 2.0 * math.pi
+ST_OVERLOAD = P.ST_OVERLOAD
+#: positions in the plant's measured-value list (`rig.sim.plant.Plant.measured`)
+K_T_SEN, K_T_EM, K_OMEGA_ROT, K_PHI_ROT, K_TEMP, K_F_R, K_X_R, K_DELTA_SW, K_OMEGA_SW = (
+    MEAS_NAMES.index(n) for n in ("T_sen", "T_em", "omega_rot", "phi_rot", "temp", "F_r", "x_r", "delta_sw",
+                                  "omega_sw"))
+
+
+def _limits(signal) -> tuple[float, float, int, int]:
+    """A DBC signal's offset, scale and raw range (lo, hi)."""
+    n = signal.length
+    lo = -(1 << (n - 1)) if signal.is_signed else 0
+    hi = (1 << (n - 1)) - 1 if signal.is_signed else (1 << n) - 1
+    return float(signal.offset), float(signal.scale), lo, hi
 
 
 def quantiser(signal):
     """The physical value a DBC signal carries for a value v: rounded to the scale, saturated to
     the raw range, as `rig.e2e.FrameCodec` encodes and decodes it."""
-    n, scale, offset = signal.length, float(signal.scale), float(signal.offset)
-    lo = -(1 << (n - 1)) if signal.is_signed else 0
-    hi = (1 << (n - 1)) - 1 if signal.is_signed else (1 << n) - 1
+    offset, scale, lo, hi = _limits(signal)
 
     def q(v: float) -> float:
-        r = int(round((v - offset) / scale))
+        r = round((v - offset) / scale)
         r = lo if r < lo else (hi if r > hi else r)
         return r * scale + offset
     return q
+
+
+@njit(cache=True)
+def _quantise_sensors(meas, q, out):
+    """The ECU's sensor values of one tick as its frames carry them (`quantiser` of each signal, the
+    rotor angle split into angle and turns as `rig.sim.ecu_emulator.wrap_phi` does): meas in
+    ``MEAS_NAMES`` order, q the (offset, scale, lo, hi) rows of T_sen, T_em, omega_rot,
+    phi_rot_wrapped, phi_rot_turns, temp; out (6) = T_sen, T_em, omega_rot, phi_rot, temp, and the
+    turns as the frame carries them."""
+    phi = meas[K_PHI_ROT]
+    turns = math.floor(phi / _TWO_PI)
+    wrapped = phi - turns * _TWO_PI
+    if wrapped >= _TWO_PI - 4.8e-5:  # rounds up to 2*pi: carry into the turn count
+        wrapped, turns = 0.0, turns + 1
+    v = (meas[K_T_SEN], meas[K_T_EM], meas[K_OMEGA_ROT], wrapped, turns - 0.0, meas[K_TEMP])
+    for k in range(6):
+        offset, scale = q[k, 0], q[k, 1]
+        i = round((v[k] - offset) / scale)
+        i = int(q[k, 2]) if i < q[k, 2] else (int(q[k, 3]) if i > q[k, 3] else i)
+        out[k] = i * scale + offset
+    out[3] = _TWO_PI * out[4] + out[3]
+    out[4], out[5] = out[5], out[4]
 
 
 def _no_frames(msg) -> None:
     raise AssertionError("the signal-level rig sends no frames")
 
 
-def _quantisers(codec) -> dict:
-    return {s.name: quantiser(s) for s in codec.message.signals}
+def _signals(codec) -> dict:
+    return {s.name: s for s in codec.message.signals}
 
 
 class DirectEcu(EcuClient):
@@ -73,36 +108,38 @@ class DirectEcu(EcuClient):
     def __init__(self, emu, cfg, dbc_path, clock, faults: list):
         super().__init__(None, cfg, dbc_path, clock, tx=_no_frames, faults=faults)
         self.emu = emu
-        q_ov, q1, q2 = _quantisers(emu.c_ov), _quantisers(emu.c_s1), _quantisers(emu.c_s2)
-        self._q_T = q_ov["T_override"]
-        self._q = (q1["T_sen"], q1["T_em"], q1["omega_rot"], q2["phi_rot_wrapped"], q2["phi_rot_turns"],
-                   q2["temp"])
-        self._pending: tuple[bool, float] | None = None
+        s1, s2 = _signals(emu.c_s1), _signals(emu.c_s2)
+        self._q_T = quantiser(_signals(emu.c_ov)["T_override"])
+        sensors = (s1["T_sen"], s1["T_em"], s1["omega_rot"], s2["phi_rot_wrapped"], s2["phi_rot_turns"], s2["temp"])
+        self._q = np.array([_limits(s) for s in sensors], dtype=np.float64)
+        self._q_out = np.zeros(6)
+        self._period = float(cfg.override_period)
+        # the override command sent this tick (enable, T_override as the frame carries it), if any
+        self._cmd_due, self._cmd_enable, self._cmd_T = False, False, 0.0
 
     def transmit(self, t: float) -> None:
         if t < self._t_next_tx - 1e-9:
             return
-        self._t_next_tx = t + self.cfg.override_period
-        self._pending = (self.enable, self._q_T(self.T_override))
+        self._t_next_tx = t + self._period
+        self._cmd_due, self._cmd_enable, self._cmd_T = True, self.enable, self._q_T(self.T_override)
         self.stats["tx"] += 1
 
     def take_over(self, t: float) -> None:
         """The ECU acts on the command of this tick (what its receive path does with a valid frame)."""
-        p, self._pending = self._pending, None
-        if p is not None and not self.emu.silent:
-            self.emu.accept(t, *p)
+        if self._cmd_due:
+            self._cmd_due = False
+            if not self.emu.silent:
+                self.emu.accept(t, self._cmd_enable, self._cmd_T)
 
-    def receive(self, t: float, meas: dict) -> None:
-        """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick."""
+    def receive(self, t: float, meas: np.ndarray) -> None:
+        """The values of the sensor frames (and the 10 ms status) the ECU sends at the end of a tick;
+        `meas` is the plant's measured-value array (``MEAS_NAMES`` order)."""
         emu = self.emu
         if emu.silent:
             return
-        q_T_sen, q_T_em, q_omega, q_wrapped, q_turns, q_temp = self._q
-        wrapped, turns = wrap_phi(meas["phi_rot"])
-        self.T_sen, self.T_em = q_T_sen(meas["T_sen"]), q_T_em(meas["T_em"])
-        self.omega_rot = q_omega(meas["omega_rot"])
-        self.phi_rot = _TWO_PI * q_turns(turns) + q_wrapped(wrapped)
-        self.temp = q_temp(meas["temp"])
+        out = self._q_out
+        _quantise_sensors(meas, self._q, out)
+        self.T_sen, self.T_em, self.omega_rot, self.phi_rot, self.temp, _ = out.tolist()
         self.t_s1 = self.t_s2 = t
         if t >= emu.t_next_status - 1e-9:
             emu.t_next_status = t + emu.status_period
@@ -151,8 +188,10 @@ class DirectDrive(Cia402Drive):
                      g(0x60FD, 0))
         self._pending: tuple | None = None
         self._last: tuple | None = None
+        self._x_key: float | None = None
+        self._x_inc = 0
         self._n_sync = 0
-        self._hb_period = float(cfg.heartbeat_period)
+        self._hb_due = float(cfg.heartbeat_period) - 1e-9  # a heartbeat is due this much after the last
         # increments -> SI: the protocol driver's factors
         k = self.si_factors()
         self._k = (k.position, k.position_offset, k.torque if self.is_lm else k.velocity16, k.velocity)
@@ -206,7 +245,10 @@ class DirectDrive(Cia402Drive):
         if self.mode == PP and self._pp_toggle:
             cw |= CW_NEW_SETPOINT | CW_IMMEDIATE
             self._pp_toggle = False
-        vals = (self._from_pos(self.target_position), cw, self.mode, self.cyclic_target())
+        x = self.target_position
+        if x != self._x_key:  # the position set-point changes rarely: its increments are kept
+            self._x_key, self._x_inc = x, self._from_pos(x)
+        vals = (self._x_inc, cw, self.mode, self.cyclic_target())
         refresh = t >= self._t_refresh
         if refresh:
             self._t_refresh = t + 0.05
@@ -229,26 +271,27 @@ class DirectDrive(Cia402Drive):
         """The actual values the drive's TPDOs carry after the tick (TPDO1 every tick, TPDO2 every
         10th), and its heartbeat."""
         k_x, x0, k_2, k_v = self._k
-        g = self._get
-        sw = g[0]()
+        g_sw, g_x, g_2, g_v, g_di = self._get
+        sw = g_sw()
         if sw != self.statusword:
             self._set_statusword(sw)
-        self.position = g[1]() * k_x + x0
+        self.position = g_x() * k_x + x0
         if self.is_lm:
-            self.torque = g[2]() * k_2
+            self.torque = g_2() * k_2
         else:
-            self.velocity = g[2]() * k_2
+            self.velocity = g_2() * k_2
         self.t_tpdo[1] = t
-        self._n_sync += 1
-        if self._n_sync >= 10:
+        n = self._n_sync + 1
+        self._n_sync = n
+        if n >= 10:
             self._n_sync = 0
             if self.is_lm:
-                self.velocity = g[3]() * k_v
-            di = g[4]()
+                self.velocity = g_v() * k_v
+            di = g_di()
             if di != self.digital_inputs:
                 self._set_inputs(di)
             self.t_tpdo[2] = t
-        if t - self.t_heartbeat >= self._hb_period - 1e-9:
+        if t - self.t_heartbeat >= self._hb_due:
             self.t_heartbeat = t
 
 
@@ -298,15 +341,16 @@ class DirectLoadcell(LoadcellAmplifier):
         n = len(due)
         if not n:
             return 0
+        scale = self.cfg.scale
         for _seq, F, status in due:
-            mN = int(round(F * 1000.0))
+            mN = round(F * 1000.0)
             mN = -0x80000000 if mN < -0x80000000 else (0x7FFFFFFF if mN > 0x7FFFFFFF else mN)
-            self.F_r = mN * 1e-3 * self.cfg.scale
-            if status & P.ST_OVERLOAD and not self.status & P.ST_OVERLOAD:
+            self.F_r = mN * 1e-3 * scale
+            if status & ST_OVERLOAD and not self.status & ST_OVERLOAD:
                 self.stats["overload"] += 1
                 self.faults.append(RigFault(self.clock.now(), "loadcell", "overload", "amplifier reports overload"))
             self.status = status
-            self.t_update = t
+        self.t_update = t
         self.stats["frames"] += n
         due.clear()
         return n
