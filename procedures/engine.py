@@ -7,12 +7,14 @@ Per tick (rig time advances only through `rig.advance()`):
     step.law(tick)                        the procedure's control law fills a Demand
     cmd = safety.filter(rd, demand)       limits, slew rates, watchdogs, e-stop (procedures/safety.py)
     rig.send(cmd)                         the only call that reaches an actuator
-    log /signals, /commands, /status, /estimator (every RAW_TICKS ticks the raw CAN and serial
-        traffic since the last block), live view
+    rows.add(...)                         one tick row: /signals, /estimator, /commands, /status
+                                          for the log and the live view (every RAW_TICKS ticks the
+                                          raw CAN and serial traffic since the last block)
     rig.advance()
 
-Logging stores the tick's values (epsrig/log/writer.py: a preallocated block per channel); the
-records are encoded, chunked and written by the log's own thread.
+The tick row is packed into a preallocated batch (procedures/tick_rows.py) that goes to the live
+view and the log every 0.1 s; the log's records are encoded, chunked and written by its own thread,
+the live view's rerun work is its own process's.
 
 A fault (input limit, stale stream, drive fault, e-stop, a CAN interface or serial port that failed,
 an exception in a driver or a law) or an abort (Ctrl-C = SIGINT, SIGTERM) ends the plan in the tick
@@ -33,12 +35,11 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
-from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
 from epsrig.errors import EpsrigError, Interrupted, RigFault, TimingError
-from epsrig.signals import SIGNAL_COLUMNS, signal_row
+from epsrig.signals import signal_row
 from estimator.params import Mechanics
 from rig.command import Reading
 from rig.config import Limits
@@ -47,25 +48,10 @@ from .base import Procedure, ProcedureFault, ProcedureParams, Step, Tick
 from .ports import EngineRig, LiveSink, LogSink, OnlineEstimator
 from .runtime import LoopCollector, Progress, StopSignals, TickTimes
 from .safety import Demand, Fault, SafetyLayer
+from .tick_rows import DEMANDED, NO_COMMAND, NO_STATUS, SENT, TickRows, open_channels, tick_layout
 
-#: /signals: the decoded contract signals of the Reading, one sample per tick
-SIGNAL_NAMES = SIGNAL_COLUMNS
-#: /commands: what the safety layer let through to rig.send (and the law's raw demand)
-COMMAND_NAMES = ("override_enable", "T_override", "lm_mode", "F_lm", "robot_mode", "omega_sw_cmd",
-                 "T_override_demand", "F_lm_demand", "omega_sw_demand")
-COMMAND_UNITS = {"override_enable": "1", "T_override": "Nm", "lm_mode": "1", "F_lm": "N",
-                 "robot_mode": "1", "omega_sw_cmd": "rad/s", "T_override_demand": "Nm",
-                 "F_lm_demand": "N", "omega_sw_demand": "rad/s"}
-#: /status: input health per tick (stream ages in s), override state, e-stop, step index
-STATUS_NAMES = ("age_ecu", "age_loadcell", "age_linear_motor", "age_steering_robot", "override_active",
-                "ecu_fault_bits", "estop", "step_index")
-STATUS_UNITS = {"age_ecu": "s", "age_loadcell": "s", "age_linear_motor": "s", "age_steering_robot": "s",
-                "override_active": "1", "ecu_fault_bits": "1", "estop": "1", "step_index": "1"}
-EST_NAMES = ("F_r_hat", "T_f_hat")
-#: the /commands row (COMMAND_NAMES) of the sent command and the law's demand; the modes and the
-#: override flag are logged as the float64 their ints and bools convert to
-_SENT = attrgetter("override_enable", "T_override", "lm_mode", "F_lm", "robot_mode", "omega_sw")
-_DEMANDED = attrgetter("T_override", "F_lm", "omega_sw")
+_NAN = math.nan
+
 
 #: ticks of raw CAN frames and serial chunks drained from the rig and handed to the log at a time
 #: (the frames carry their own times): one call and one log job per block instead of per tick (the
@@ -206,6 +192,8 @@ class Engine:
         self.t_now = 0.0  # rig time of the current tick (for events from outside the loop)
         self.stats: dict = {}
         self._raw_left = RAW_TICKS  # logged ticks until the raw traffic is drained
+        self.rows: TickRows | None = None  # with a log or a live view (_setup_rows)
+        self._mask_read = self._mask_tail = 0  # tick-row masks: a fault's tick, the safe-state tail
 
     # ---- logging helpers -------------------------------------------------------------------------
     def event(self, t: float, kind: str, detail: str = "", **params: Any) -> None:
@@ -220,23 +208,25 @@ class Engine:
             return
         self.event(self.t_now, "rig_log", message, level=level, logger=logger)
 
-    def _setup_log(self) -> None:
-        w = self.w
-        if w is None:
+    def _setup_rows(self) -> None:
+        """The log's channels and the tick rows that carry them (and the live view's signals);
+        with neither a log nor a live view no row is packed."""
+        w, est = self.w, self.est is not None
+        if w is not None:
+            open_channels(w, est)
+        if w is None and self.live is None:
             return
-        w.add_signals("/signals", list(SIGNAL_NAMES))
-        w.add_signals("/commands", list(COMMAND_NAMES), units=COMMAND_UNITS)
-        w.add_signals("/status", list(STATUS_NAMES), units=STATUS_UNITS)
-        if self.est is not None:
-            w.add_signals("/estimator", list(EST_NAMES))
+        layout = tick_layout(est)
+        self.rows = TickRows(layout, self.fs, w, self.live)
+        self._mask_read = layout.bit("/signals") | (layout.bit("/estimator") if est else 0)
+        self._mask_tail = self._mask_read | layout.bit("/status")
+        if self.live is not None:
+            self.live.start(layout, layout.bit("/commands"))  # the ticks that sent a command
 
-    def _drain_raw(self, now: bool = False) -> None:
+    def _drain_raw(self) -> None:
         """Raw CAN frames (bus, t, id, is_extended, data, is_rx) and serial chunks (device, t, data)
-        into /can/<bus> and /serial/<device>: called every logged tick, drained every RAW_TICKS
-        ticks and at the end of the run (`now`)."""
-        self._raw_left -= 1
-        if self._raw_left > 0 and not now:
-            return
+        into /can/<bus> and /serial/<device>: every RAW_TICKS logged ticks (`_raw_left` counts them
+        down) and at the end of the run."""
         self._raw_left = RAW_TICKS
         frames, chunks = self.rig.drain_raw()
         w = self.w
@@ -246,13 +236,6 @@ class Engine:
             w.write_can_batch(frames)
         if chunks:
             w.write_serial_batch(chunks)
-
-    def _log_status(self, t: float, rd: Reading, step_index: float) -> None:
-        a = rd.age  # (bools and ints are logged as the float64 they convert to)
-        self.w.write("/status", t, (a.get("ecu", math.nan), a.get("loadcell", math.nan),
-                                    a.get("linear_motor", math.nan), a.get("steering_robot", math.nan),
-                                    bool(rd.override_active), rd.ecu_fault_bits or 0, bool(rd.estop),
-                                    step_index))
 
     def _arm_watchdogs(self, rd: Reading, t_run: float) -> None:
         """Streams that have not delivered yet are not stale: the watchdogs are armed after the
@@ -264,7 +247,7 @@ class Engine:
 
     # ---- the loop --------------------------------------------------------------------------------
     def run(self) -> RunResult:
-        self._setup_log()
+        self._setup_rows()
         n_max = int(round(plan_duration(self.steps, worst=True) * self.fs)) + 16
         with StopSignals() as stopper, LoopCollector():
             st = _RunState(Tick(mech=self.mech, dt=self.dt, shared=self.shared), TickTimes(n_max),
@@ -299,8 +282,10 @@ class Engine:
             try:
                 result = self._finish(st.fault, st.stop_reason, st.t, st.si, st.err)
             finally:
+                if self.rows is not None:  # the last ticks, before the log and the live view close
+                    self.rows.hand_over()
                 if self.w is not None:
-                    self._drain_raw(now=True)  # the last ticks' raw traffic, before the log closes
+                    self._drain_raw()  # the last ticks' raw traffic
             sys.setswitchinterval(switch)
         self._record_stats(st)
         result.stats = self.stats
@@ -335,10 +320,10 @@ class Engine:
     def _run_step(self, st: _RunState, si: int, step: Step) -> None:
         """The ticks of one step, until its duration, its end condition, a fault or an abort."""
         rig, safety, tick, demand, stopper = self.rig, self.safety, st.tick, st.demand, st.stopper
-        w, est, live = self.w, self.est, self.live
-        sig_w = w.write if w is not None else None
+        w, est, rows = self.w, self.est, self.rows
         est_step = est.step_tick if est is not None else None
-        live_add = live.add if live is not None else None
+        add_row = rows.add if rows is not None else None
+        mask_tick, mask_read = rows.layout.every_channel if rows is not None else 0, self._mask_read
         times, n_max, t_first, wall0 = st.times, st.times.n_max, st.t_first, st.wall0
         pc = time.perf_counter
         n_ticks = max(1, int(round(step.duration * self.fs)))
@@ -359,28 +344,34 @@ class Engine:
             tick.t, tick.t_step, tick.rd = t, t - t_step0, rd
             if est_step is not None:
                 tick.F_r_hat, tick.T_f_hat = est_step(rd)
-            if sig_w is not None:  # every sample is logged, also the one showing a fault
-                sig_w("/signals", t, signal_row(rd))
-                if est_step is not None:
-                    sig_w("/estimator", t, (tick.F_r_hat, tick.T_f_hat))
-            step.law(tick)
-            done = step.until is not None and bool(step.until(tick))
-            if stopper.reason is not None:
-                st.stop_reason = stopper.reason
-                return
-            cmd = safety.filter(rd, demand)
-            if safety.fault is not None:
-                st.fault = safety.fault
-                return
-            if w is not None and w.backlog is not None:
-                st.fault = Fault(t, "log_backlog", w.backlog)
-                return
-            rig.send(cmd)
-            if sig_w is not None:
-                self._log_command(t, rd, cmd, demand, si)
-            if live_add is not None:
-                live_add(t, (rd.F_r, tick.F_r_hat, tick.T_f_hat, rd.omega_rot, rd.omega_sw, rd.T_sen,
-                             rd.T_em, rd.x_r, cmd.T_override, cmd.F_lm, cmd.omega_sw))
+            F_hat, T_hat = tick.F_r_hat, tick.T_f_hat
+            sig = signal_row(rd) if add_row is not None else ()
+            sent = False
+            try:
+                step.law(tick)
+                done = step.until is not None and bool(step.until(tick))
+                if stopper.reason is not None:
+                    st.stop_reason = stopper.reason
+                    return
+                cmd = safety.filter(rd, demand)
+                if safety.fault is not None:
+                    st.fault = safety.fault
+                    return
+                if w is not None and w.backlog is not None:
+                    st.fault = Fault(t, "log_backlog", w.backlog)
+                    return
+                rig.send(cmd)
+                sent = True
+            finally:
+                if not sent and add_row is not None:  # every reading is logged, the one showing a fault too
+                    add_row((t, *sig, F_hat, T_hat, *NO_COMMAND, *NO_STATUS, mask_read))
+            if add_row is not None:  # (bools and ints are logged as the float64 they convert to)
+                a = rd.age
+                add_row((t, *sig, F_hat, T_hat, *SENT(cmd), *DEMANDED(demand), a.get("ecu", _NAN),
+                         a.get("loadcell", _NAN), a.get("linear_motor", _NAN), a.get("steering_robot", _NAN),
+                         bool(rd.override_active), rd.ecu_fault_bits or 0, bool(rd.estop), si, mask_tick))
+            if w is not None:
+                self._after_logged_tick(t)
             if st.k_tick < n_max:
                 times.cost[st.k_tick] = pc() - c0
                 times.lateness[st.k_tick] = c0 - wall0 - (t - t_first)
@@ -391,11 +382,11 @@ class Engine:
             if done:
                 break
 
-    def _log_command(self, t: float, rd: Reading, cmd: Demand, demand: Demand, si: int) -> None:
-        """/commands (sent and demanded), /status, the raw traffic and first-clamp `limit` events."""
-        self.w.write("/commands", t, _SENT(cmd) + _DEMANDED(demand))
-        self._log_status(t, rd, si)
-        self._drain_raw()
+    def _after_logged_tick(self, t: float) -> None:
+        """The raw traffic every RAW_TICKS ticks, and `limit` events for first clamps."""
+        self._raw_left -= 1
+        if self._raw_left <= 0:
+            self._drain_raw()
         for ch in self.safety.new_clamps:
             self.event(t, "limit", f"{ch} clamped to its limit", channel=ch)
 
@@ -482,13 +473,16 @@ class Engine:
 
     def _log_reading(self, rd: Reading) -> None:
         """One tick of the safe-state tail: /signals, /status (step index -1), /estimator, raw."""
-        w = self.w
-        if w is None:
+        if self.w is None:
             return
         t = float(rd.t)
-        w.write("/signals", t, signal_row(rd))
-        self._log_status(t, rd, -1.0)
+        F_hat = T_hat = math.nan
         if self.est is not None:
             F_hat, T_hat = self.est.step_tick(rd)
-            w.write("/estimator", t, (F_hat, T_hat))
-        self._drain_raw()
+        a = rd.age
+        self.rows.add((t, *signal_row(rd), F_hat, T_hat, *NO_COMMAND, a.get("ecu", _NAN), a.get("loadcell", _NAN),
+                       a.get("linear_motor", _NAN), a.get("steering_robot", _NAN), bool(rd.override_active),
+                       rd.ecu_fault_bits or 0, bool(rd.estop), -1.0, self._mask_tail))
+        self._raw_left -= 1
+        if self._raw_left <= 0:
+            self._drain_raw()

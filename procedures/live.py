@@ -1,11 +1,12 @@
 """Live view of a running procedure with rerun.
 
-The engine calls `add(t, values)` once per tick: the row (t, values) is packed into a preallocated
-buffer as float64 (one `struct.pack_into`). Every `batch_s` of rig time (default 0.1 s) the batch
-is handed, as raw bytes through a non-blocking pipe, to a separate *live-view process* (this file
-run as a script) that does the rerun work (`send_columns`, one call per plotted signal; ~0.1 ms
-each). So the rerun SDK costs the tick loop nothing but a memcpy and one `os.write` per batch, and
-a slow viewer can never stall a realtime run: when the pipe is full, whole batches are dropped
+The engine packs one tick row a tick (procedures/tick_rows.py: the values it logs, the plotted
+ones among them) and hands the view a batch of them every 0.1 s of rig time: `add_rows` passes the
+batch, as raw bytes through a non-blocking pipe, to a separate *live-view process* (this file run
+as a script) that picks the plotted columns (by name, from the layout `start` sent it) and does
+the rerun work (`send_columns`, one call per plotted signal; ~0.1 ms each). So the live view costs
+the tick loop nothing of its own but a memcpy and one `os.write` per batch, and a slow viewer can
+never stall a realtime run: when the pipe is full, whole batches are dropped
 (counted in `dropped`; the MCAP log is the record, the live view is best effort); a lockstep run
 (`lossless=True`) waits instead. Step and fault markers are `TextLog` entries on `events` plus
 scalar marker series (`markers/step`, `markers/fault`).
@@ -35,7 +36,12 @@ import os
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the live-view process, run as a script, imports numpy and rerun only
+    from epsrig.log.tick_rows import RowLayout
 
 #: plotted signal → rerun entity path
 ENTITIES: dict[str, str] = {
@@ -54,9 +60,13 @@ ENTITIES: dict[str, str] = {
 NAMES = tuple(ENTITIES)
 #: derived entity: measured minus estimated rack force with the run's current model
 RESIDUAL = "residual/F_r_minus_F_r_hat"
-_I_FR, _I_FR_HAT = NAMES.index("F_r"), NAMES.index("F_r_hat")
-_HDR = struct.Struct("<cI")  # kind (b"D" data / b"E" event / b"Q" quit), payload length
-_ROW = struct.Struct(f"<{1 + len(NAMES)}d")  # one tick of a data batch: t, then NAMES
+_HDR = struct.Struct("<cI")  # kind (b"L" layout / b"D" data / b"E" event / b"Q" quit), payload length
+_COUNT = struct.Struct("<I")  # the rows of a data batch, before them
+#: s the live-view process sleeps when the pipe is empty (how much later than its batch a row shows)
+POLL_S = 0.05
+#: bytes the pipe holds (Linux: F_SETPIPE_SZ; the default 64 KiB is two batches): what the run writes
+#: while the live-view process sleeps
+PIPE_BYTES = 1 << 20
 _MAX_PENDING = 512 * 1024  # bytes queued for the live-view process before batches are dropped
 _MAX_PENDING_LOSSLESS = 64 << 20  # bytes queued before a lockstep run waits for the live view
 
@@ -82,11 +92,21 @@ def live_target(viewer: bool | None, display: bool | None = None) -> tuple[bool,
     return (display if viewer is None else bool(viewer)), None
 
 
+def _grow_pipe(fd: int) -> None:
+    """The pipe to hold PIPE_BYTES (as far as the system allows; elsewhere it keeps its size)."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+    except (ImportError, AttributeError, OSError):  # not Linux, or above the system's pipe-max-size
+        pass
+
+
 class LiveView:
     """Batched live stream of a run. `add` per tick, `event` for markers, `close` at the end."""
 
     def __init__(self, run_name: str, *, rrd_path: Path | None = None, spawn: bool | None = None,
-                 fs: float = 1000.0, batch_s: float = 0.1, lossless: bool = False):
+                 lossless: bool = False):
         if spawn is None:
             spawn = display_available()
         if not spawn and rrd_path is None:
@@ -99,24 +119,30 @@ class LiveView:
                                      stderr=subprocess.DEVNULL, close_fds=True)
         self.fd = self.proc.stdin.fileno()
         os.set_blocking(self.fd, False)
-        self.n_batch = max(1, int(round(batch_s * fs)))
-        self._row = _ROW.pack_into
-        self.buf = bytearray(_ROW.size * self.n_batch)  # the batch's rows: t, then NAMES
-        self.i = 0
+        _grow_pipe(self.fd)
         self.batches = 0
         self.dropped = 0
         self._pending = bytearray()
+        self._row_size: int | None = None  # bytes of a tick row (`start`)
         self._closed = False
         self.lossless = lossless  # lockstep runs may wait for the viewer; realtime runs drop instead
 
     # ---- tick side -----------------------------------------------------------------------------
-    def add(self, t: float, values) -> None:
-        """One tick: `values` in the order of NAMES (NaN where a signal has no value)."""
-        i = self.i
-        self._row(self.buf, i * _ROW.size, t, *values)
-        self.i = i = i + 1
-        if i >= self.n_batch:
-            self.flush()
+    def start(self, layout: RowLayout, select: int) -> None:
+        """The rows `add_rows` gets are tick rows of `layout` (epsrig/log/tick_rows.py); the ones
+        whose mask has a bit of `select` are plotted, a plotted signal it has no column of is NaN."""
+        self._row_size = layout.row.size
+        spec = {"columns": list(layout.columns), "select": int(select)}
+        self._queue(b"L", json.dumps(spec).encode(), droppable=False)
+
+    def add_rows(self, rows: bytes | bytearray | memoryview, n: int) -> None:
+        """A batch of `n` tick rows (copied before it returns)."""
+        if self._row_size is None:
+            raise RuntimeError("LiveView.add_rows before start: the rows' layout is not known")
+        if n <= 0:
+            return
+        self.batches += 1
+        self._queue(b"D", _COUNT.pack(n) + rows[:n * self._row_size], droppable=True)
 
     def _queue(self, kind: bytes, payload: bytes, droppable: bool) -> None:
         if len(self._pending) > (_MAX_PENDING_LOSSLESS if self.lossless else _MAX_PENDING):
@@ -151,16 +177,6 @@ class LiveView:
             return
         del self._pending[:n]
 
-    def flush(self) -> None:
-        n = self.i
-        if n == 0:
-            self._push()
-            return
-        payload = struct.pack("<I", n) + self.buf[:n * _ROW.size]
-        self.i = 0
-        self.batches += 1
-        self._queue(b"D", payload, droppable=True)
-
     def event(self, t: float, kind: str, detail: str = "") -> None:
         """A marker: step starts, faults, safe state (placed on the `t` timeline)."""
         self._queue(b"E", json.dumps({"t": float(t), "kind": kind, "detail": detail}).encode(), droppable=False)
@@ -169,7 +185,6 @@ class LiveView:
         if self._closed:
             return
         self._closed = True
-        self.flush()
         self._pending += _HDR.pack(b"Q", 0)
         os.set_blocking(self.fd, True)
         try:
@@ -192,7 +207,6 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
         # a saved recording is not watched while it is written: on a busy machine the run's tick
         # gets the core first, this process (its start-up included) the time left over
         os.nice(10)
-    import numpy as np
     import rerun as rr
 
     if __package__:
@@ -212,25 +226,18 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
     rec.log(RESIDUAL, rr.SeriesLines(names="F_r - F_r_hat"), static=True)
     rec.log("markers/step", rr.SeriesPoints(names="step", markers="up", marker_sizes=4), static=True)
     rec.log("markers/fault", rr.SeriesPoints(names="fault", markers="cross", marker_sizes=8), static=True)
-    inp = sys.stdin.buffer
-    k = len(NAMES)
-    paths = list(ENTITIES.values())
+    inp = _Messages(sys.stdin.fileno())
+    plot = None  # (the columns of the plotted signals, their entities; the mask bits plotted)
     while True:
-        hdr = inp.read(_HDR.size)
-        if len(hdr) < _HDR.size:
+        msg = inp.next()
+        if msg is None or msg[0] == b"Q":
             break
-        kind, size = _HDR.unpack(hdr)
-        payload = inp.read(size)
-        if kind == b"Q" or len(payload) < size:
-            break
-        if kind == b"D":
-            (n,) = struct.unpack_from("<I", payload)
-            rows = np.frombuffer(payload, dtype=np.float64, count=n * (k + 1), offset=4).reshape(n, k + 1)
-            t, vals = rows[:, 0], rows[:, 1:]
-            for j, path in enumerate(paths):
-                series.add(path, t, vals[:, j])
-            # "watch the error fall": the residual of the model this run estimates with
-            series.add(RESIDUAL, t, vals[:, _I_FR] - vals[:, _I_FR_HAT])
+        kind, payload = msg
+        if kind == b"L":
+            spec = json.loads(payload)
+            plot = _plotted(spec["columns"]), int(spec["select"])
+        elif kind == b"D" and plot is not None:
+            _plot_rows(series, payload, *plot)
         elif kind == b"E":
             ev = json.loads(payload)
             rec.set_time("t", duration=ev["t"])
@@ -244,6 +251,75 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
     series.flush()
     rec.flush()
     rec.disconnect()
+
+
+class _Messages:
+    """The run's messages, from a pipe read every POLL_S without blocking: a batch the run writes
+    wakes no one (a woken reader would take the core from the tick that wrote it), and what came
+    meanwhile is read at once."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        try:
+            os.set_blocking(fd, False)
+        except OSError:  # a pipe that cannot be non-blocking is read as it comes
+            pass
+        self.buf = bytearray()
+        self.eof = False
+
+    def next(self) -> tuple[bytes, bytes] | None:
+        """(kind, payload) of the next message, or None at the end of the pipe."""
+        while True:
+            msg = self._parse()
+            if msg is not None or self.eof:
+                return msg
+            try:
+                chunk = os.read(self.fd, 1 << 20)
+            except BlockingIOError:
+                time.sleep(POLL_S)
+                continue
+            self.eof = not chunk
+            self.buf += chunk
+
+    def _parse(self) -> tuple[bytes, bytes] | None:
+        buf = self.buf
+        if len(buf) < _HDR.size:
+            return None
+        kind, size = _HDR.unpack_from(buf)
+        end = _HDR.size + size
+        if len(buf) < end:
+            return None
+        payload = bytes(buf[_HDR.size:end])
+        del buf[:end]
+        return kind, payload
+
+
+def _plotted(columns: list[str]) -> list[tuple[int | None, str]]:
+    """Each plotted signal's row position (after t; None: the rows have no such column) and entity."""
+    return [(1 + columns.index(key) if key in columns else None, path) for key, path in ENTITIES.items()]
+
+
+def _plot_rows(series, payload: bytes, plotted: list[tuple[int | None, str]], select: int) -> None:
+    """A batch of tick rows (the count, then the rows) into the plotted series: the rows whose
+    mask (the last column) has a bit of `select`."""
+    import numpy as np
+
+    (n,) = _COUNT.unpack_from(payload)
+    width = (len(payload) - _COUNT.size) // (8 * n) if n else 0
+    if width == 0:
+        return
+    rows = np.frombuffer(payload, dtype=np.float64, count=n * width, offset=_COUNT.size).reshape(n, width)
+    rows = rows[(rows[:, -1].astype(np.int64) & select) != 0]
+    if len(rows) == 0:
+        return
+    t = rows[:, 0]
+    nan = np.full(len(rows), np.nan)
+    cols = {}
+    for (j, path), key in zip(plotted, ENTITIES, strict=True):
+        cols[key] = rows[:, j] if j is not None else nan
+        series.add(path, t, cols[key])
+    # "watch the error fall": the residual of the model this run estimates with
+    series.add(RESIDUAL, t, cols["F_r"] - cols["F_r_hat"])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Protocol
 
+from epsrig.log.tick_rows import RowLayout
 from rig.command import Command, Reading
 
 #: a raw CAN frame of `Rig.drain_raw`: (bus, t, arbitration_id, is_extended, data, is_rx)
@@ -75,7 +76,9 @@ class LogSink(Protocol):
 
     def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None: ...
 
-    def write(self, topic: str, t: float, values: Sequence[float]) -> None: ...
+    def write_rows(self, layout: RowLayout, rows: bytes | bytearray | memoryview, n: int) -> None:
+        """`n` tick rows of `layout` (epsrig.log.tick_rows), the samples of its channels; the buffer
+        is the sink's from then on."""
 
     def write_can_batch(self, frames: Iterable[CanFrame]) -> None: ...
 
@@ -85,9 +88,14 @@ class LogSink(Protocol):
 
 
 class LiveSink(Protocol):
-    """The live view: one row of plotted values per tick, text markers for events."""
+    """The live view: the tick rows in batches, text markers for events."""
 
-    def add(self, t: float, values: Sequence[float]) -> None: ...
+    def start(self, layout: RowLayout, select: int) -> None:
+        """The rows `add_rows` gets are of `layout`; those whose mask has a bit of `select` are
+        plotted (by column name: a plotted signal the layout lacks is NaN)."""
+
+    def add_rows(self, rows: bytes | bytearray | memoryview, n: int) -> None:
+        """`n` rows, copied before it returns (the caller's buffer goes on to the log)."""
 
     def event(self, t: float, kind: str, detail: str = "") -> None: ...
 

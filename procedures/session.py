@@ -178,7 +178,7 @@ def run_procedure(name: str, *, sets: list[str] | None = None, rig: str = "sim",
                 spawn, note = live_target(spawn)
                 early += [note] if note else []
                 viewer = LiveView(f"{name} {log_path.stem}", rrd_path=log_path.with_suffix(".rrd"), spawn=spawn,
-                                  fs=prep.fs, lossless=not realtime and prep.rig_cfg.kind == "sim")
+                                  lossless=not realtime and prep.rig_cfg.kind == "sim")
             eng = Engine(prep.proc, prep.params, rig_obj, fs=prep.fs, limits=prep.limits, watchdog=prep.watchdog,
                          mech=prep.mech,
                          estimator=est, writer=writer, live=viewer, progress=progress,

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from epsrig.errors import EpsrigError
+from epsrig.log.tick_rows import RowLayout
 from estimator.params import Mechanics
 from rig.cia402_states import OE
 from rig.clock import VirtualClock
@@ -157,12 +158,11 @@ class FakeRig:
 
 
 class MemoryLog:
-    """A `LogSink` in memory. `rows[topic]` holds one tuple per `write` (t first, then the values in
+    """A `LogSink` in memory. `rows[topic]` holds one tuple per sample (t first, then the values in
     the order of `names[topic]`); `events` the events as `epsrig.log.LogReader.events` gives them
     (dicts with t, kind, detail, params); `metadata[name]` what `add_metadata` and `close` added
     (the constructor's `metadata` under "run", as `LogWriter`'s); `can` and `serial` the raw
-    traffic. Writing to a topic that `add_signals` did not make, or a row of the wrong length, is an
-    error as in the MCAP log."""
+    traffic. Rows of a topic that `add_signals` did not make are an error as in the MCAP log."""
 
     def __init__(self, metadata: Mapping[str, Any] | None = None):
         self.names: dict[str, list[str]] = {}
@@ -199,17 +199,20 @@ class MemoryLog:
     def add_metadata(self, metadata: Mapping[str, Any], name: str = "run") -> None:
         self.metadata.setdefault(name, {}).update(metadata)
 
-    def write(self, topic: str, t: float, values: Sequence[float]) -> None:
-        names = self.names.get(topic)
-        if names is None:
-            raise EpsrigError(f"memory log: no signal channel {topic} (call add_signals first)")
-        try:
-            row = (float(t), *(math.nan if v is None else float(v) for v in values))
-        except (TypeError, ValueError) as e:
-            raise EpsrigError(f"memory log: {topic}: a value is not a number ({e})") from None
-        if len(row) != len(names) + 1:
-            raise EpsrigError(f"memory log: {topic} has {len(names)} signals {names}, got {len(row) - 1} values")
-        self.rows[topic].append(row)
+    def write_rows(self, layout: RowLayout, rows: bytes | bytearray | memoryview, n: int) -> None:
+        """Each row into the topics of its mask, as the tuples of its channels' columns."""
+        idx = {}
+        for topic in layout.channels:
+            names = self.names.get(topic)
+            if names is None:
+                raise EpsrigError(f"memory log: no signal channel {topic} (call add_signals first)")
+            idx[topic] = (layout.bit(topic), layout.indices(names).tolist())
+        for k in range(n):
+            row = layout.row.unpack_from(rows, k * layout.row.size)
+            mask = int(row[-1])
+            for topic, (bit, cols) in idx.items():
+                if mask & bit:
+                    self.rows[topic].append(tuple(row[i] for i in cols))
 
     def write_can_batch(self, frames: Iterable[CanFrame]) -> None:
         self.can.extend(frames)

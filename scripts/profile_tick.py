@@ -73,8 +73,8 @@ def instrument(eng) -> None:
     if eng.w is not None:
         _instrument_log(eng)
     if eng.live is not None:
-        _wrap(eng.live, "add", "live.add")
-        _wrap(eng.live, "flush", "live.add > flush (per batch)")
+        _wrap(eng.live, "add_rows", "rows.add > hand_over > live.add_rows")
+    _instrument_rows(eng)
     for s in eng.steps:
         s.law = timed("step.law", s.law)
         if s.until is not None:
@@ -84,13 +84,25 @@ def instrument(eng) -> None:
 def _instrument_log(eng) -> None:
     """The log's calls on the tick, and its jobs on the writer thread."""
     w = eng.w
-    for a in ("write", "write_can_batch", "write_serial_batch", "write_event"):
+    for a in ("write_can_batch", "write_serial_batch", "write_event"):
         _wrap(w, a, f"log.{a}")
-    _wrap(eng, "_log_command", "_log_command (commands+status+raw)")
-    _wrap(eng, "_log_status", "_log_command > _log_status")
-    _wrap(eng, "_drain_raw", "_log_command > _drain_raw")
-    for a in ("_put_rows", "_put_can", "_put_serial_batch", "_put_event", "_encode_raw", "_emit_chunk"):
+    _wrap(w, "write_rows", "rows.add > hand_over > log.write_rows")
+    _wrap(eng, "_after_logged_tick", "_after_logged_tick (raw, limit events)")
+    _wrap(eng, "_drain_raw", "_after_logged_tick > _drain_raw")
+    for a in ("_put_tick_rows", "_put_can", "_put_serial_batch", "_put_event", "_encode_raw", "_emit_chunk"):
         _wrap(w, a, f"log job: {a.lstrip('_')}")
+
+
+def _instrument_rows(eng) -> None:
+    """Timers on the tick rows, which the engine makes as its run starts."""
+    setup = eng._setup_rows
+
+    def setup_and_wrap():
+        setup()
+        if eng.rows is not None:
+            _wrap(eng.rows, "add", "rows.add (log + live view)")
+            _wrap(eng.rows, "hand_over", "rows.add > hand_over")
+    eng._setup_rows = setup_and_wrap
 
 
 def _instrument_world(world) -> None:

@@ -102,13 +102,13 @@ def instrument(eng) -> None:
         _wrap(eng.est, "step_tick", "estimator.step_tick")
     _wrap(eng.safety, "filter", "safety.filter")
     if eng.w is not None:
-        for a in ("write", "write_can_batch", "write_serial_batch", "write_event", "flush", "_write_chunk"):
+        for a in ("write_rows", "write_can_batch", "write_serial_batch", "write_event", "flush", "_write_chunk"):
             _wrap(eng.w, a, f"log.{a}")
     if eng.live is not None:
-        _wrap(eng.live, "add", "live.add")
+        _wrap(eng.live, "add_rows", "live.add_rows")
         _wrap(eng.live, "event", "live.event")
     _wrap(eng, "_drain_raw", "drain_raw (+log raw)")
-    _wrap(eng, "_log_command", "_log_command")
+    _wrap(eng, "_after_logged_tick", "_after_logged_tick")
     for s in eng.steps:
         s.law = _timed("step.law", s.law)
 

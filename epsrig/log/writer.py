@@ -40,11 +40,13 @@ from epsrig.log.schema import (
     SERIAL_SCHEMA,
     topic_type,
 )
+from epsrig.log.tick_rows import RowLayout, channel_samples
 from epsrig.signals import unit_of
 
 _BUS = itemgetter(0)  # the bus of a raw CAN frame tuple, the device of a serial chunk
 _DATA = itemgetter(4)  # the data of a raw CAN frame tuple
 _CAN_RECORD = record_dtype(payload_dtype(CAN_SCHEMA))
+_T = struct.Struct("<d").unpack_from  # the t of a packed row
 #: raw CAN frames and serial chunks kept for encoding at most: more than a 0.5 s flush holds at
 #: 1 kHz (about 8 frames and 1 chunk per tick on the protocol rig), so a run encodes at its flushes
 RAW_KEPT = 8192
@@ -86,6 +88,12 @@ class LogWriter(ChunkWriter):
                  flush_interval: float = FLUSH_INTERVAL, zstd_level: int = 1,
                  log_time_origin: float = 0.0, raw_compression: str = DEFAULT_RAW_COMPRESSION):
         self._rows: dict[str, _Rows] = {}
+        # tick rows (write_rows) not yet handed over: their layout, the channels' part in it, the blocks
+        self._tick_layout: RowLayout | None = None
+        self._tick_plan: list[tuple[_WChan, int, np.ndarray]] = []
+        self._tick_blocks: list = []
+        self._tick_n = 0
+        self._tick_topics: set[str] = set()  # the channels written with write_rows
         # raw traffic handed over, not yet encoded (_keep_raw), and the buses / devices with a channel
         self._raw_can: list[list[tuple]] = []
         self._raw_serial: list[list[tuple]] = []
@@ -158,7 +166,7 @@ class LogWriter(ChunkWriter):
         """One sample on a channel made with add_signals (values in the order of its names)."""
         rows = self._rows.get(topic)
         if rows is None:
-            raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
+            raise self._no_channel(topic)
         off = rows.off
         try:
             rows.pack_into(rows.buf, off, t, *values)
@@ -170,6 +178,11 @@ class LogWriter(ChunkWriter):
         d = t - self._flush_t  # self._check_flush(t), its common case inline: this runs every tick
         if d >= self._flush_interval or d < 0:
             self._check_flush(t)
+
+    def _no_channel(self, topic: str) -> EpsrigError:
+        if topic in self._tick_topics:
+            return EpsrigError(f"{self.path}: {topic} takes its samples from write_rows only")
+        return EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
 
     def _numbers(self, topic: str, ch: _WChan, values: Iterable) -> list[float]:
         """The values of a sample that did not pack as they are: None as NaN, or the error."""
@@ -216,7 +229,7 @@ class LogWriter(ChunkWriter):
         sequence of k arrays of length n, or a mapping name → array (n,)."""
         rows = self._rows.get(topic)
         if rows is None:
-            raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
+            raise self._no_channel(topic)
         fields = rows.ch.fields
         t = np.array(t, dtype=np.float64).ravel()  # copies: the job may run after the caller moved on
         n, k = len(t), len(fields)
@@ -245,10 +258,68 @@ class LogWriter(ChunkWriter):
         self._job(self._put_signals, rows.ch, np.column_stack((t, arr)))
         self._check_flush(float(t[-1]))
 
+    def write_rows(self, layout: RowLayout, rows: bytes | bytearray | memoryview, n: int) -> None:
+        """`n` tick rows of `layout` (epsrig.log.tick_rows) packed one after the other in `rows`: the
+        samples of its channels, each made with add_signals and written this way only from the first
+        call on. The buffer is the log's from now on; its rows are handed over with the next ones,
+        BLOCK_ROWS or more at a time and at every flush."""
+        if n <= 0:
+            return
+        if layout is not self._tick_layout:
+            self._tick_rows_of(layout)
+        size = layout.row.size
+        self._tick_blocks.append(rows if len(rows) == n * size else memoryview(rows)[:n * size])
+        self._tick_n += n
+        if self._tick_n >= BLOCK_ROWS:
+            self._hand_over_ticks()
+        t = _T(rows, (n - 1) * size)[0]
+        d = t - self._flush_t  # self._check_flush(t), its common case inline
+        if d >= self._flush_interval or d < 0:
+            self._check_flush(t)
+
+    def _tick_rows_of(self, layout: RowLayout) -> None:
+        """From now on the tick rows are of `layout`: each of its channels is written this way only
+        (what `write` gave it before is handed over first, so its samples stay in order)."""
+        plan = []
+        for topic in layout.channels:
+            ch = self._chans.get(topic)
+            if ch is None or ch.kind != "signals":
+                raise EpsrigError(f"{self.path}: no signal channel {topic} (call add_signals first)")
+            try:
+                idx = layout.indices(ch.fields)
+            except ValueError as e:
+                raise EpsrigError(f"{self.path}: {topic}: {e}") from None
+            plan.append((ch, layout.bit(topic), idx))
+        self._hand_over_ticks()
+        for topic in layout.channels:
+            rows = self._rows.pop(topic, None)
+            if rows is not None:
+                self._hand_over(rows)
+            self._tick_topics.add(topic)
+        self._tick_layout, self._tick_plan = layout, plan
+
+    def _hand_over_ticks(self) -> None:
+        """The tick rows kept so far to the jobs."""
+        if self._tick_n:
+            self._job(self._put_tick_rows, self._tick_plan, self._tick_blocks, self._tick_n,
+                      self._tick_layout.width)
+            self._tick_blocks = []
+            self._tick_n = 0
+
+    def _put_tick_rows(self, plan: list[tuple[_WChan, int, np.ndarray]], blocks: list, n: int, width: int) -> None:
+        """Job: `n` tick rows (in `blocks`) into the records of the channels of `plan`."""
+        data = blocks[0] if len(blocks) == 1 else b"".join(blocks)
+        rows = np.frombuffer(data, dtype="<f8", count=n * width).reshape(n, width)
+        for ch, bit, idx in plan:
+            samples = channel_samples(rows, bit, idx)
+            if len(samples):
+                self._put_signals(ch, samples)
+
     def flush(self) -> None:
         """Write every pending chunk (the signal blocks first) and flush the file (no fsync)."""
         for rows in self._rows.values():
             self._hand_over(rows)
+        self._hand_over_ticks()
         super().flush()
 
     # -- raw traffic and events ------------------------------------------------------------------------

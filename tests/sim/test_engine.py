@@ -16,7 +16,7 @@ from conftest import SHORT
 from epsrig.log import LogReader
 from estimator.params import Mechanics
 from procedures import get, load_params
-from procedures.engine import COMMAND_NAMES, SIGNAL_NAMES
+from procedures.tick_rows import COMMAND_NAMES, SIGNAL_NAMES
 
 REPO = Path(__file__).resolve().parents[2]
 EPSRIG = [sys.executable, "-m", "epsrig.cli"]

@@ -8,12 +8,11 @@ import re
 import subprocess
 import sys
 
-import numpy as np
-
 from procedures.engine import plan_duration
-from procedures.live import ENTITIES, NAMES, RESIDUAL, LiveView
+from procedures.live import ENTITIES, RESIDUAL, LiveView
 from procedures.live_blueprint import ROWS_PER_CHUNK, blueprint
 from procedures.session import prepare
+from procedures.tick_rows import TickRows, tick_layout
 
 RERUN = [sys.executable, "-m", "rerun"]
 ORIGINS = {"/rack_force", "/residual", "/friction", "/speed", "/torque", "/command", "/position"}
@@ -37,19 +36,23 @@ def _stats(path) -> tuple[int, dict[str, int]]:
 
 
 def _sweep_recording(path) -> tuple[int, int]:
-    """A sine sweep's ticks through a LiveView as the engine sends them; (ticks, batches)."""
+    """A sine sweep's ticks through a LiveView as the engine sends them (tick rows, in batches);
+    (ticks, batches)."""
     prep = prepare("sine-sweep")
     fs = prep.fs
     n = int(round(plan_duration(prep.steps) * fs))
-    view = LiveView("sine-sweep", rrd_path=path, spawn=False, fs=fs, lossless=True)
-    row = np.zeros(len(NAMES))
+    view = LiveView("sine-sweep", rrd_path=path, spawn=False, lossless=True)
+    layout = tick_layout(estimator=True)
+    view.start(layout, layout.bit("/commands"))
+    rows = TickRows(layout, fs, None, view)
+    values = len(layout.columns)
     try:
         for k in range(n):
             t = k / fs
-            row[:] = math.sin(2 * math.pi * (0.2 + 0.1 * t) * t)
-            view.add(t, row)
+            rows.add((t, *(math.sin(2 * math.pi * (0.2 + 0.1 * t) * t),) * values, layout.every_channel))
             if k % 10000 == 0:
                 view.event(t, "step", f"step {k // 10000}")
+        rows.hand_over()
         view.event(n / fs, "fault", "end of the test feed")
     finally:
         view.close(timeout=120)
