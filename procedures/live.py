@@ -36,6 +36,7 @@ import os
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -67,6 +68,8 @@ POLL_S = 0.05
 #: bytes the pipe holds (Linux: F_SETPIPE_SZ; the default 64 KiB is two batches): what the run writes
 #: while the live-view process sleeps
 PIPE_BYTES = 1 << 20
+#: s `LiveView.start` waits at most for the live-view process to be ready
+READY_TIMEOUT_S = 30.0
 _MAX_PENDING = 512 * 1024  # bytes queued for the live-view process before batches are dropped
 _MAX_PENDING_LOSSLESS = 64 << 20  # bytes queued before a lockstep run waits for the live view
 
@@ -115,7 +118,7 @@ class LiveView:
         # run this file as a script: the child imports numpy and rerun only (not the epsrig packages)
         args = [sys.executable, str(Path(__file__).resolve()), "--name", run_name]
         args += ["--spawn"] if spawn else ["--rrd", str(rrd_path)]
-        self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+        self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.DEVNULL, close_fds=True)
         self.fd = self.proc.stdin.fileno()
         os.set_blocking(self.fd, False)
@@ -128,12 +131,32 @@ class LiveView:
         self.lossless = lossless  # lockstep runs may wait for the viewer; realtime runs drop instead
 
     # ---- tick side -----------------------------------------------------------------------------
-    def start(self, layout: RowLayout, select: int) -> None:
+    def start(self, layout: RowLayout, select: int, ready_timeout: float = READY_TIMEOUT_S) -> None:
         """The rows `add_rows` gets are tick rows of `layout` (epsrig/log/tick_rows.py); the ones
-        whose mask has a bit of `select` are plotted, a plotted signal it has no column of is NaN."""
+        whose mask has a bit of `select` are plotted, a plotted signal it has no column of is NaN.
+        Returns once the live-view process is ready (at most `ready_timeout` s): its start-up
+        (importing rerun: about a second of a core) is over before the run's first tick."""
         self._row_size = layout.row.size
         spec = {"columns": list(layout.columns), "select": int(select)}
         self._queue(b"L", json.dumps(spec).encode(), droppable=False)
+        self._wait_ready(ready_timeout)
+
+    def _wait_ready(self, timeout: float) -> None:
+        """Until the live-view process says it is ready (one byte on its stdout) or ends."""
+        out = self.proc.stdout
+        if out is None:
+            return
+        said = threading.Event()
+
+        def read() -> None:
+            try:
+                out.read(1)
+            except (OSError, ValueError):
+                pass
+            said.set()
+
+        threading.Thread(target=read, name="live-view ready", daemon=True).start()
+        said.wait(timeout)
 
     def add_rows(self, rows: bytes | bytearray | memoryview, n: int) -> None:
         """A batch of `n` tick rows (copied before it returns)."""
@@ -198,6 +221,8 @@ class LiveView:
             self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -226,6 +251,7 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
     rec.log(RESIDUAL, rr.SeriesLines(names="F_r - F_r_hat"), static=True)
     rec.log("markers/step", rr.SeriesPoints(names="step", markers="up", marker_sizes=4), static=True)
     rec.log("markers/fault", rr.SeriesPoints(names="fault", markers="cross", marker_sizes=8), static=True)
+    _say_ready()
     inp = _Messages(sys.stdin.fileno())
     plot = None  # (the columns of the plotted signals, their entities; the mask bits plotted)
     while True:
@@ -251,6 +277,16 @@ def _serve(name: str, rrd: str | None, spawn: bool) -> None:
     series.flush()
     rec.flush()
     rec.disconnect()
+
+
+def _say_ready() -> None:
+    """One byte on stdout for the run waiting in `LiveView.start`; stdout is /dev/null from then on
+    (nobody reads it any more)."""
+    sys.stdout.flush()
+    os.write(1, b"R")
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.close(null)
 
 
 class _Messages:
