@@ -371,7 +371,11 @@ class Engine:
                          a.get("loadcell", _NAN), a.get("linear_motor", _NAN), a.get("steering_robot", _NAN),
                          bool(rd.override_active), rd.ecu_fault_bits or 0, bool(rd.estop), si, mask_tick))
             if w is not None:
-                self._after_logged_tick(t)
+                self._raw_left -= 1
+                if self._raw_left <= 0:
+                    self._drain_raw()
+                if safety.new_clamps:
+                    self._limit_events(t)
             if st.k_tick < n_max:
                 times.cost[st.k_tick] = pc() - c0
                 times.lateness[st.k_tick] = c0 - wall0 - (t - t_first)
@@ -382,11 +386,8 @@ class Engine:
             if done:
                 break
 
-    def _after_logged_tick(self, t: float) -> None:
-        """The raw traffic every RAW_TICKS ticks, and `limit` events for first clamps."""
-        self._raw_left -= 1
-        if self._raw_left <= 0:
-            self._drain_raw()
+    def _limit_events(self, t: float) -> None:
+        """`limit` events for the channels clamped for the first time in this tick."""
         for ch in self.safety.new_clamps:
             self.event(t, "limit", f"{ch} clamped to its limit", channel=ch)
 

@@ -87,8 +87,7 @@ def _instrument_log(eng) -> None:
     for a in ("write_can_batch", "write_serial_batch", "write_event"):
         _wrap(w, a, f"log.{a}")
     _wrap(w, "write_rows", "rows.add > hand_over > log.write_rows")
-    _wrap(eng, "_after_logged_tick", "_after_logged_tick (raw, limit events)")
-    _wrap(eng, "_drain_raw", "_after_logged_tick > _drain_raw")
+    _wrap(eng, "_drain_raw", "_drain_raw (every RAW_TICKS ticks)")
     for a in ("_put_tick_rows", "_put_can", "_put_serial_batch", "_put_event", "_encode_raw", "_emit_chunk"):
         _wrap(w, a, f"log job: {a.lstrip('_')}")
 

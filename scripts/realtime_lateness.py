@@ -108,7 +108,6 @@ def instrument(eng) -> None:
         _wrap(eng.live, "add_rows", "live.add_rows")
         _wrap(eng.live, "event", "live.event")
     _wrap(eng, "_drain_raw", "drain_raw (+log raw)")
-    _wrap(eng, "_after_logged_tick", "_after_logged_tick")
     for s in eng.steps:
         s.law = _timed("step.law", s.law)
 
