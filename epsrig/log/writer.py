@@ -3,8 +3,10 @@ chunked MCAP writer.
 
 A sample written with ``write`` is packed into its channel's preallocated block of float64 rows
 (``struct.pack_into``: the record payload as it will be stored) and nothing else happens on the
-calling side until the block is handed over, at the latest with the next flush; raw frames, serial
-chunks and events are handed over as they come. Encoding the records (a block at a time with
+calling side until the block is handed over, at the latest with the next flush. A run's engine
+packs its ticks itself, several channels to a row (epsrig/log/tick_rows.py), and gives ``write_rows``
+the packed batches, which are kept and handed over the same way. Raw frames, serial chunks and
+events are handed over as they come. Encoding the records (a block at a time with
 numpy; raw frames and serial chunks are kept by the jobs and encoded a flush's worth at a time,
 epsrig/log/raw_records.py), the chunks and the file are the jobs of ``epsrig.log.chunk_writer``:
 on a run's writer thread, a tick only stores its values (benchmarks/bench_engine.py).
