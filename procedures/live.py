@@ -95,6 +95,13 @@ def live_target(viewer: bool | None, display: bool | None = None) -> tuple[bool,
     return (display if viewer is None else bool(viewer)), None
 
 
+def _write_parts(fd: int, parts: tuple) -> int:
+    """Bytes of `parts` written, one after the other (non-blocking: maybe not all)."""
+    if sys.platform == "win32":  # no writev
+        return os.write(fd, b"".join(parts))
+    return os.writev(fd, parts)
+
+
 def _grow_pipe(fd: int) -> None:
     """The pipe to hold PIPE_BYTES (as far as the system allows; elsewhere it keeps its size)."""
     try:
@@ -138,7 +145,7 @@ class LiveView:
         (importing rerun: about a second of a core) is over before the run's first tick."""
         self._row_size = layout.row.size
         spec = {"columns": list(layout.columns), "select": int(select)}
-        self._queue(b"L", json.dumps(spec).encode(), droppable=False)
+        self._queue(b"L", (json.dumps(spec).encode(),), droppable=False)
         self._wait_ready(ready_timeout)
 
     def _wait_ready(self, timeout: float) -> None:
@@ -165,9 +172,10 @@ class LiveView:
         if n <= 0:
             return
         self.batches += 1
-        self._queue(b"D", _COUNT.pack(n) + rows[:n * self._row_size], droppable=True)
+        self._queue(b"D", (_COUNT.pack(n), memoryview(rows).cast("B")[:n * self._row_size]), droppable=True)
 
-    def _queue(self, kind: bytes, payload: bytes, droppable: bool) -> None:
+    def _queue(self, kind: bytes, parts: tuple, droppable: bool) -> None:
+        """A message (its payload in `parts`, bytes-like) into the pipe, or behind what waits for it."""
         if len(self._pending) > (_MAX_PENDING_LOSSLESS if self.lossless else _MAX_PENDING):
             if self.lossless:
                 self._push_all()
@@ -175,8 +183,21 @@ class LiveView:
                 self.dropped += 1
                 self._push()
                 return
-        self._pending += _HDR.pack(kind, len(payload)) + payload
-        self._push()
+        parts = (_HDR.pack(kind, sum(map(len, parts))), *parts)
+        if self._pending:
+            for p in parts:
+                self._pending += p
+            self._push()
+            return
+        # the common case, nothing waiting: the kernel copies the pieces, we copy only what it did not take
+        try:
+            n = _write_parts(self.fd, parts)
+        except BlockingIOError:
+            n = 0
+        except (BrokenPipeError, OSError):  # the live-view process is gone: live view off
+            return
+        if n < sum(map(len, parts)):
+            self._pending += b"".join(parts)[n:]
 
     def _push_all(self) -> None:
         os.set_blocking(self.fd, True)
@@ -202,7 +223,7 @@ class LiveView:
 
     def event(self, t: float, kind: str, detail: str = "") -> None:
         """A marker: step starts, faults, safe state (placed on the `t` timeline)."""
-        self._queue(b"E", json.dumps({"t": float(t), "kind": kind, "detail": detail}).encode(), droppable=False)
+        self._queue(b"E", (json.dumps({"t": float(t), "kind": kind, "detail": detail}).encode(),), droppable=False)
 
     def close(self, timeout: float = 10.0) -> None:
         if self._closed:
