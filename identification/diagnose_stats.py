@@ -13,21 +13,26 @@ candidate's e1, each row predicted by the model of the fold that held it out. H0
 of one selection step). Its variance comes from the rows themselves, not from K fold means: R0 - R1
 is, to first order, the mean of the per-row loss difference g = e0^2/(2 R0) - e1^2/(2 R1) (delta
 method), and g is a dependent series, so its mean's variance is estimated by batch means (the
-standard estimator for a stationary dependent series): each log's rows are cut into consecutive
-batches of BATCH_TAU integrated autocorrelation times of g (sum of 1 + 2 rho over the initial
-positive autocorrelations) of the most correlated log, at least MIN_BATCHES of them, and
+standard estimator for a stationary dependent series), stratified by log: each log's rows (one
+group: log and kind) are cut into consecutive batches of BATCH_TAU integrated autocorrelation times
+of its own g (sum of 1 + 2 rho over the initial positive autocorrelations), at least MIN_BATCHES of
+them, and with w_g = n_g / n the log's share of the rows and s_g, m_g its batch means' spread and
+count,
 
-    t = (R0 - R1 - MARGIN) / (s_batch / sqrt(n_batch)),   df = n_batch - 1.
+    var(R0 - R1) = sum_g w_g^2 s_g^2 / m_g,   t = (R0 - R1 - MARGIN) / sqrt(var),
 
-One batch length for all logs, the one the most correlated log needs: a length set by the
-row-weighted correlation time let a long, weakly correlated log make the batches of a short,
-strongly correlated one too short, their means correlated and the variance too small (on the
-boundary of H0 with 20 000 rows at 5 rows' correlation and 2000 at 150: 9-10 % rejections at a
-nominal 5 %, against 5.1-5.5 % with this length; tests/unit/test_diagnose_stats.py). A test stratified by
-log (each log's own batch length, Welch-Satterthwaite degrees of freedom) was tried: its size was
-no better on the same boundary (18-36 rejections of 400 over three seeds, against 22-33), and a
-short log's few batches cost so many degrees of freedom that the project's own hidden drift,
-Stribeck rise and the pair stage's pair went unnamed.
+with the Welch-Satterthwaite degrees of freedom. The statistic is the row-weighted mean of the
+logs' means, so this is its variance; batch means pooled over the logs added the spread *between*
+the logs' means to it, which is no sampling variance: an effect that acts in the sweep only (inertia,
+a delay) and not in a long quasi-static preload run had its sweep batches far above the preload's,
+and that difference counted as noise. Measured on the independent rig's pair unit, the second step
+(`inertia_error` given `friction_drift`, 6.16 mNm removed): pooled t = 2.51 over 24 batches (p =
+0.0097, not named at 0.0063), stratified t = 6.65 (df 12, p = 1e-5). On the boundary of H0 with
+three unequal logs (correlation times 5, 40 and 150 rows) the rejections stay in the binomial band
+of the nominal level (tests/unit/test_diagnose_stats.py). A single batch length for all logs (the
+most correlated log's) was the estimator before; a length set by the row-weighted correlation time
+before that, which let a long, weakly correlated log make the batches of a short, strongly correlated
+one too short (9-10 % rejections at a nominal 5 % on that boundary).
 
 Batches five correlation times long are nearly uncorrelated (adjacent batch means correlate by about
 tau / (2 b), 0.1 here), and a drift of the effect's visibility over the log (a sweep that excites an
@@ -154,7 +159,8 @@ def corrected_t(d: np.ndarray, n_test: float, n_train: float, margin: float) -> 
 def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float) -> dict:
     """One-sided test of H0: RMS(e0) - RMS(e1) <= margin on per-row held-out residuals (module
     docstring, "Test"): batch means of the linearised loss difference g = e0^2/(2 R0) - e1^2/(2 R1),
-    batches of BATCH_TAU integrated autocorrelation times of g within each group (log and kind)."""
+    batches of BATCH_TAU integrated autocorrelation times of g within each group (log and kind),
+    the mean's variance stratified by group (module docstring)."""
     ok = np.isfinite(e0) & np.isfinite(e1)
     e0, e1, group = e0[ok], e1[ok], group[ok]
     n = len(e0)
@@ -163,23 +169,30 @@ def batch_test(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, margin: float)
     R0, R1 = math.sqrt(float(e0 @ e0) / n), math.sqrt(float(e1 @ e1) / n)
     g = e0 ** 2 / (2 * max(R0, 1e-12)) - e1 ** 2 / (2 * max(R1, 1e-12))
     parts = [g[group == i] for i in np.unique(group)]
-    # the batches of every group are as long as the most correlated group needs: with a row-weighted
-    # mean, a long, weakly correlated log set the length and the batches of a short, strongly
-    # correlated one were correlated with each other (a variance too small, a test too bold)
-    tau = max(_tau_int(x) for x in parts)
-    b = batch_rows(tau)
-    means = batch_means(parts, b)
-    if len(means) < MIN_BATCHES:  # too few batches for a variance: fall back to MIN_BATCHES shorter ones
-        b = max(1, n // MIN_BATCHES)
-        means = batch_means(parts, b)
-    nb = len(means)
-    if nb < 2:
-        return {"t": 0.0, "p_value": 1.0, "batches": nb, "batch_rows": b, "tau_rows": tau}
-    se = math.sqrt(float(np.var(means, ddof=1)) / nb)
+    var, df_den, nb, taus, lengths = 0.0, 0.0, 0, [], []
+    for x in parts:  # each group its own batches; its mean's variance weighted by its share of rows
+        tau = _tau_int(x)
+        b = batch_rows(tau)
+        means = batch_means([x], b)
+        if len(means) < MIN_BATCHES:  # too few batches for a variance: MIN_BATCHES shorter ones
+            b = max(1, len(x) // MIN_BATCHES)
+            means = batch_means([x], b)
+        taus.append(tau)
+        if len(means) < 2:
+            continue
+        v = (len(x) / n) ** 2 * float(np.var(means, ddof=1)) / len(means)
+        var += v
+        df_den += v * v / (len(means) - 1)
+        nb += len(means)
+        lengths.append(b)
+    if not lengths:
+        return {"t": 0.0, "p_value": 1.0, "batches": nb, "batch_rows": 0, "tau_rows": max(taus)}
+    se = math.sqrt(var)
+    df = var * var / df_den if df_den > 0 else float(nb - 1)  # Welch-Satterthwaite
     diff = (R0 - R1) - margin
     t = diff / se if se > 0 else (math.inf if diff > 0 else -math.inf)
-    return {"t": float(t), "p_value": float(stats.t.sf(t, nb - 1)), "batches": int(nb), "batch_rows": int(b),
-            "tau_rows": tau, "se": se}
+    return {"t": float(t), "p_value": float(stats.t.sf(t, df)), "batches": int(nb), "batch_rows": int(max(lengths)),
+            "tau_rows": max(taus), "se": se, "df": float(df)}
 
 
 def batch_rows(tau: float) -> int:

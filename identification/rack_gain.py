@@ -120,7 +120,7 @@ def score(e0: np.ndarray, e1: np.ndarray, group: np.ndarray) -> dict:
         diff = (R0 - R1) - band
         se = bt["se"]
         t = diff / se if se > 0 else (math.inf if diff > 0 else -math.inf)
-        p = float(stats.t.sf(t, bt["batches"] - 1))
+        p = float(stats.t.sf(t, bt["df"]))
     return {"rmse_base": R0, "rmse": R1, "band": band, "p_value": p, "t": float(t),
             "gain": (R0 - R1) / R0 if R0 > 0 else 0.0, "samples": int(ok.sum()), "batches": bt["batches"]}
 

@@ -189,21 +189,21 @@ def _ar1_tau(rng, n: int, tau: float) -> np.ndarray:
 
 def test_batch_test_size_at_the_boundary_with_unequal_logs():
     """H0 at its boundary: the candidate's held-out residual is smaller than the baseline's by
-    exactly the margin in RMS (independent AR(1) rows, sd 2 mNm against 2.5 mNm). Two logs of the
-    same candidate: 20 000 rows with a correlation time of 5 rows, 2000 rows with 150, where most of
-    the variance of the mean lies (n tau: 1e5 against 3e5). Over 400 draws the rejections at 5 % stay
-    within the binomial 99.9 % band of the nominal level. With one batch length set by the row-weighted
-    correlation time (18 rows; batches of 90 rows in a log correlated over 150) the test rejected
-    11-15 % (measured over three seeds); with the most correlated log's length it rejects 5.5-8 %."""
+    exactly the margin in RMS (independent AR(1) rows, sd 2 mNm against 2.5 mNm). Three logs of
+    unequal length and correlation: 20 000 rows with a correlation time of 5 rows, 6000 with 40 and
+    2000 with 150 (n tau: 1e5, 2.4e5, 3e5). Over 1000 draws the rejections at 5 % lie within the
+    binomial 99.9 % band of the nominal level, on both sides: the stratified variance neither
+    underestimates (a bold test) nor, with the logs' means equal here, overestimates it."""
     from scipy import stats
 
     rng = np.random.default_rng(0)
     sd, margin, n_draws = 2e-3, 0.5e-3, 1000
-    sizes, taus = (20000, 2000), (5.0, 150.0)
+    sizes, taus = (20000, 6000, 2000), (5.0, 40.0, 150.0)
     group = np.concatenate([np.full(n, i) for i, n in enumerate(sizes)])
     rej = 0
     for _ in range(n_draws):
         e1 = np.concatenate([sd * _ar1_tau(rng, n, t) for n, t in zip(sizes, taus, strict=True)])
         e0 = np.concatenate([(sd + margin) * _ar1_tau(rng, n, t) for n, t in zip(sizes, taus, strict=True)])
         rej += st.batch_test(e0, e1, group, margin)["p_value"] < 0.05
-    assert rej <= stats.binom.ppf(0.999, n_draws, 0.05), rej
+    lo, hi = stats.binom.ppf(0.0005, n_draws, 0.05), stats.binom.ppf(0.9995, n_draws, 0.05)
+    assert lo <= rej <= hi, (rej, lo, hi)
