@@ -50,10 +50,22 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
             "best": [(r["name"], round(r["error_reduction"], 3), round(r["p_value"], 5), r["why_not"])
                      for r in doc["effects"][:3]],
             # what a naming rule needs to be judged on these runs without running them again
-            "rows": [{"name": r["name"], "rms_removed": r["rms_removed"], "t": r["t"], "p_value": r["p_value"],
-                      "batches": r["by_kind"][r["evidence"]].get("batches"), "evidence": r["evidence"],
-                      "params": r["params"], "rack_force": r.get("rack_force")} for r in doc["effects"][:4]],
-            "load_direction": doc.get("load_direction")}
+            "rows": _figures([{"name": r["name"], "rms_removed": r["rms_removed"], "t": r["t"], "p_value": r["p_value"],
+                               "batches": r["by_kind"][r["evidence"]].get("batches"), "evidence": r["evidence"],
+                               "params": r["params"], "rack_force": r.get("rack_force")} for r in doc["effects"][:4]]),
+            "load_direction": _figures(doc.get("load_direction"))}
+
+
+def _figures(x):
+    """x with its floats to 4 significant digits and NaN as None: figures two runs of a study compare
+    equal on (a BLAS that sums in another order changes the last bits; NaN equals nothing)."""
+    if isinstance(x, dict):
+        return {k: _figures(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_figures(v) for v in x]
+    if isinstance(x, float):
+        return None if x != x else float(f"{x:.4g}")
+    return x
 
 
 def fitted_params(paths: list[Path]):
