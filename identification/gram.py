@@ -43,33 +43,24 @@ class AtomGrams:
 
     def set_index(self, rows: np.ndarray | None) -> int | None:
         """Index of the registered row set `rows` (registered now if new; -1: all rows), None when
-        too many sets are registered already."""
+        too many sets are registered already (or `rows` is no boolean mask of the rows)."""
         if rows is None:
             return -1
-        for i, r in enumerate(self._sets):
-            if r is rows:
-                return i
-        if not self._fits(rows):
-            return None
-        self._sets.append(rows)
-        self._rebuild()
-        return len(self._sets) - 1
+        self.register([rows])
+        return next((i for i, r in enumerate(self._sets) if r is rows), None)
 
     def register(self, sets: list[np.ndarray]) -> None:
-        """Register the new ones of `sets` (as `set_index` does) and cut the atoms once for all."""
-        new = []
+        """Register the new ones of `sets` (by identity; boolean masks of the rows, at most MAX_SETS
+        in all) and cut the atoms once for all of them."""
+        new: list[np.ndarray] = []
         for rows in sets:
-            if any(r is rows for r in self._sets + new) or not self._fits(rows):
-                continue
             if len(self._sets) + len(new) >= MAX_SETS:
                 break
-            new.append(rows)
+            if rows.dtype == bool and rows.shape == (self.n_rows,) and not any(r is rows for r in self._sets + new):
+                new.append(rows)
         if new:
             self._sets += new
             self._rebuild()
-
-    def _fits(self, rows: np.ndarray) -> bool:
-        return len(self._sets) < MAX_SETS and rows.dtype == bool and rows.shape == (self.n_rows,)
 
     def _rebuild(self) -> None:
         sig = np.stack(self._sets, axis=1) if self._sets else np.zeros((self.n_rows, 0), bool)

@@ -183,7 +183,7 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
     cell_w, nc_w = _cells(speed, sgn)
     z1 = _off_speed(z, cell_w, nc_w)   # what speed explains, in sample: the part not to be credited
     lags = _lags(len(z1), min_lag, n_shifts) if n_shifts else np.zeros(0, int)
-    chunks = _shifted(z1, lags) if len(lags) else []
+    chunks = _shifted(z1, lags)
     rows = []
     for name, x in sigs.items():
         cc = _signal_cells(np.asarray(x, float), sgn, cell_w, nc_w)
