@@ -12,7 +12,8 @@ A candidate is named when (details and why the test is valid for these dependent
 - the batch-means test on the held-out rows rejects H0 "the held-out RMS it removes is no more than
   MARGIN" (half the reported torque's resolution) at ALPHA / M (Bonferroni),
 - it is identifiable (searched parameters inside their range, linear ones' CI clear of zero),
-- it beats a physics-free basis with as many free parameters on its own input signals.
+- it beats two physics-free competitors (identification/flexibility.py): a basis with as many free
+  parameters on its own input signals, and step functions of its own regressors.
 Each row of `effects` says in `why_not` which of these failed.
 
 Forward selection: the best named candidate joins the baseline, the rest are tested again against
@@ -46,6 +47,7 @@ from .diagnose_stats import ALPHA, K_FOLDS, MARGIN
 from .diagnosis import Diagnosis, Residual
 from .effect_data import LogData
 from .effect_fit import Problem
+from .flexibility import flexibility
 from .load_direction import LOAD_DIRECTION, both_load_signs
 from .load_direction import NAME as LOAD_DIR
 from .pointer import cell_cv, pointer
@@ -196,10 +198,12 @@ def _load_dir_text(ld: dict | None) -> str:
 
 def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: CrossVal, alpha: float,
                      margin: float, tau: float, lib, m_tests: int | None = None,
-                     progress=None) -> tuple[list[dict], np.ndarray, int]:
+                     progress=None, shape: bool = True) -> tuple[list[dict], np.ndarray, int]:
     """One forward-selection step: every candidate against the baseline `keep` (the batch test and
     the gates of `diagnose_stats`) at alpha / M, M the (candidate, kind) tests of the step or
-    `m_tests`. Returns (rows, baseline held-out residual, M)."""
+    `m_tests`. `shape=False`: a test of whether a dependence is there, not of the term's shape (the
+    load direction), without the flexibility gate's steps. Returns (rows, baseline held-out
+    residual, M)."""
     e0, sse0, cnt = cv(keep)
     n_train = cv.n_train
     has = cnt.sum(axis=1) > 0
@@ -227,11 +231,16 @@ def _test_candidates(prob: Problem, keep: list[str], cands: list[str], cv: Cross
             f"held-out RMS removed {1e3 * best['rms_removed']:.2f} mNm is not significantly above the "
             f"margin {1e3 * margin:.2f} mNm (p = {best['p_value']:.2g} >= {alpha / M:.2g})"]
         why_not += st.identifiability(full, lib[c], tau, profiles)
-        flex = _flexibility(prob, keep, c, cv, sse1, ev, lib) if not why_not else None
+        flex = flexibility(prob, keep, c, cv, sse1, KINDS.index(ev), full.effect_params.get(c, {}), shape) \
+            if not why_not else None
         if flex and not flex["beats_basis"]:
             why_not.append(f"a physics-free basis with the same {flex['free_params']} free parameters on "
                            f"{', '.join(flex['signals'])} does as well on held-out data "
                            f"({1e3 * flex['rmse_basis']:.3f} vs {1e3 * best['rmse_heldout']:.3f} mNm)")
+        if flex and not flex["beats_steps"]:
+            why_not.append(f"steps of its own regressors with the same {flex['steps_params']} free parameters do as "
+                           f"well on held-out data ({1e3 * flex['rmse_steps']:.3f} vs {1e3 * flex['rmse_effect']:.3f} "
+                           "mNm): the data do not follow its shape")
         rows.append({"name": c, "error_reduction": best["error_reduction"], "p_value": best["p_value"],
                      "t": best["t"], "folds_improved": best["folds_improved"], "folds": best["folds"],
                      "rms_removed": best["rms_removed"], "significant": not why_not, "why_not": why_not,
@@ -251,25 +260,6 @@ def profile_sets(prob: Problem, full, c: str, tau: float) -> dict:
         grid, sse = prob.profile(full, c, p.name)
         out[p.name] = st.profile_gate(grid, sse, min(sse_fit, float(sse.min())), full.n, len(full.values), tau)
     return out
-
-
-def _flexibility(prob: Problem, keep, c, cv: CrossVal, sse1, ev, lib) -> dict:
-    """The effect against its physics-free competitors (diagnose_stats.basis_effects) on the kind
-    where it has its evidence."""
-    g = KINDS.index(ev)
-    nfree = st.free_params(lib[c])
-    basis = st.basis_effects(lib[c], prob.logs, nfree)
-    if not basis:
-        return {"beats_basis": True, "free_params": nfree, "signals": [], "rmse_basis": math.nan}
-    prob.lib.update({b.name: b for b in basis})
-    best_b = math.inf
-    for b in basis:
-        _, sseb, cntb = cv(keep + [b.name])
-        best_b = min(best_b, float(sseb[g].sum()))
-    n = float(cntb[g].sum())
-    sigs = sorted({p.name.split("_", 1)[1].rsplit("_", 1)[0] for p in basis[0].params})
-    return {"beats_basis": bool(sse1[g].sum() < best_b), "free_params": nfree, "signals": sigs,
-            "rmse_basis": math.sqrt(best_b / n) if n else math.nan}
 
 
 def _pair_stage(prob: Problem, base: list[str], rows: list[dict], cv: CrossVal, alpha: float,
@@ -396,7 +386,8 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     cv = CrossVal(prob, *st.folds(prob.t, prob.log_id, prob.kind, k, gap), k)
     load_dir = None
     if base != keep:
-        ld_rows, _, _ = _test_candidates(prob, keep, [LOAD_DIR], cv, alpha, margin, tau, prob.lib)
+        # its claim is the direction (the pointer's sign(F_r)), not the shape of a named effect
+        ld_rows, _, _ = _test_candidates(prob, keep, [LOAD_DIR], cv, alpha, margin, tau, prob.lib, shape=False)
         load_dir = {kk: ld_rows[0][kk] for kk in ("significant", "p_value", "rms_removed", "error_reduction",
                                                  "params", "why_not")}
     e_params = cv(keep)[0]

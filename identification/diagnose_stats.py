@@ -59,10 +59,9 @@ Gates (`gates`), each must pass besides the test:
   by sqrt(tau), tau the integrated autocorrelation time of the residual in rows (the effective
   sample count is n / tau), and for an effect with searched parameters widened to Bonferroni's
   over the G grid points searched (the intervals are those of the best of G fits).
-- flexibility: the effect's held-out SSE is below that of a physics-free basis with as many free
-  parameters (linear + searched) on the effect's own input signals (`uses`; omega_rot as |omega|):
-  p + 1 quantile bins per signal, the first dropped (the baseline has the constant), as columns u*bin
-  (friction-like) and bin (additive); the better of the two is the competitor.
+- flexibility: the effect's held-out SSE is below that of two physics-free competitors, a basis
+  with as many free parameters on its input signals and step functions of its own regressors
+  (identification/flexibility.py).
 """
 
 from __future__ import annotations
@@ -72,7 +71,7 @@ import math
 import numpy as np
 from scipy import stats
 
-from estimator.effects import Effect, Param
+from estimator.effects import Effect
 
 from .lugre_fit import _tau_int
 
@@ -85,8 +84,6 @@ PAIR_SHARE = 0.2
 K_FOLDS = 10
 BATCH_TAU = 5          # batch length of the significance test, in integrated autocorrelation times
 MIN_BATCHES = 10       # fewer batches than this: the batches are shortened to give this many
-#: input signal of an effect -> the derived signal its physics-free competitor is binned in
-BASIS_SIGNAL = {"omega_rot": "abs_omega"}
 
 
 def correlation_length(e: np.ndarray, t: np.ndarray, log_id: np.ndarray) -> tuple[float, float]:
@@ -289,49 +286,3 @@ def identifiability(fr, eff: Effect, tau: float, profiles: dict | None = None) -
     if covered and len(covered) == len(eff.linear_params):
         why.append(f"the 95 % intervals of all its linear parameters cover zero: {', '.join(covered)}")
     return why
-
-
-def free_params(eff: Effect) -> int:
-    return sum(1 for p in eff.params if not p.fixed)
-
-
-def basis_effects(eff: Effect, logs, n_free: int) -> list[Effect]:
-    """The physics-free competitors of `eff` (module docstring): n_free binned columns over its input
-    signals, friction-like (u * bin) and additive (bin). Empty when no input signal is in the logs."""
-    names = []
-    for s in eff.uses:
-        b = BASIS_SIGNAL.get(s, s)
-        if b not in names and all(b in lg.sig for lg in logs):
-            names.append(b)
-    if not names or n_free < 1:
-        return []
-    share = [n_free // len(names) + (1 if i < n_free % len(names) else 0) for i in range(len(names))]
-    spec = []
-    for s, m in zip(names, share, strict=True):
-        if m < 1:
-            continue
-        x = np.concatenate([np.asarray(lg.agg(lg.sig[s], smooth=False), float) for lg in logs])
-        x = x[np.isfinite(x)]
-        edges = np.unique(np.quantile(x, np.linspace(0, 1, m + 2)[1:-1])) if len(x) else np.zeros(0)
-        spec.append((s, edges))
-    out = []
-    for friction in (True, False):
-        cols = [(s, j) for s, edges in spec for j in range(len(edges))]
-        if not cols:
-            return []
-
-        def columns(sig, nl, spec=spec, friction=friction):
-            res = {}
-            for s, edges in spec:
-                x = np.nan_to_num(np.asarray(sig[s], float))
-                for j, lo in enumerate(edges):
-                    hi = edges[j + 1] if j + 1 < len(edges) else math.inf
-                    c = ((x >= lo) & (x < hi)).astype(float)
-                    res[f"b_{s}_{j}"] = sig["u"] * c if friction else c
-            return res
-
-        out.append(Effect(name=f"basis_{'u' if friction else 'add'}_{eff.name}", summary="physics-free basis",
-                          doc="", equation="", uses=eff.uses, columns_fn=columns,
-                          params=[Param(f"b_{s}_{j}", "Nm", 0.0) for s, j in cols]))
-    return out
-

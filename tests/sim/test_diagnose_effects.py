@@ -78,7 +78,7 @@ def test_hidden_effect_is_named_and_helps_held_out(name, study_root, params):
     doc = diagnose(logs, params)
     assert doc.verdict == name, _why(doc)
     row = {r["name"]: r for r in doc.effects}[name]
-    assert row["named"] and row["why_not"] == [] and row["flexibility"]["beats_basis"]
+    assert row["named"] and row["why_not"] == [] and row["flexibility"]["beats_basis"] and row["flexibility"]["beats_steps"]
     before, _ = fit_effects(logs, params, [])
     after, _ = fit_effects(logs, params, [name])
     # held out: a new run (seed 1) of the same rig, the sweep (or the low-speed grid for Stribeck)

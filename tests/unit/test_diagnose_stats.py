@@ -10,6 +10,7 @@ import numpy as np
 from estimator.effects import library
 from identification import diagnose_stats as st
 from identification.effect_fit import FitResult
+from identification.flexibility import free_params, input_basis
 
 
 def test_corrected_t_is_more_conservative_than_the_naive_paired_t():
@@ -107,9 +108,9 @@ def test_physics_free_basis_has_as_many_parameters_as_the_effect():
     lib = library([])
     for name in ("stribeck", "load_quadratic", "inertia_error"):
         eff = lib[name]
-        for b in st.basis_effects(eff, [Lg()], st.free_params(eff)):
+        for b in input_basis(eff, [Lg()], free_params(eff)):
             cols = b.columns(Lg.sig, {})
-            assert len(cols) == st.free_params(eff)
+            assert len(cols) == free_params(eff)
             assert all(np.ptp(c) > 0 for c in cols.values())   # no column is the constant
 
 
