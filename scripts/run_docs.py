@@ -257,10 +257,13 @@ def main(argv: list[str] | None = None) -> int:
             if args.keep:
                 folder = args.keep.resolve() / page.stem
                 folder.mkdir(parents=True, exist_ok=False)
-            if args.write:
-                say(f"{page.relative_to(ROOT)}: {'rewritten' if write(page, folder, say) else 'unchanged'}")
-                continue
-            problems = check(page, folder, say)
+            try:  # a page whose command fails or whose promise does not hold is reported; the rest go on
+                if args.write:
+                    say(f"{page.relative_to(ROOT)}: {'rewritten' if write(page, folder, say) else 'unchanged'}")
+                    continue
+                problems = check(page, folder, say)
+            except (RuntimeError, ValueError) as e:
+                problems = [str(e)]
             failed += bool(problems)
             say("\n".join(problems) if problems else f"{page.relative_to(ROOT)}: in sync")
     return 1 if failed else 0

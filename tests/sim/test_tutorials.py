@@ -45,3 +45,13 @@ def test_an_output_block_shows_the_lines_its_directive_keeps():
     assert blocks[1].output_of is blocks[0] and blocks[1].options == {"match": "a", "drop": "b", "head": "2",
                                                                        "width": "10"}
     assert run_docs.render(blocks[1], "a1\nab\nc\naaaaaaaaaaaaaa\na3\n") == "a1\naaaaaa ...\n"
+
+
+def test_a_failing_page_is_reported_and_the_others_still_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(run_docs, "ROOT", tmp_path)
+    bad, good = tmp_path / "bad.md", tmp_path / "good.md"
+    bad.write_text("```sh\nexit 3\n```\n")
+    good.write_text("```sh\necho hi\n```\n\n```\nhi\n```\n")
+    assert run_docs.main([str(bad), str(good)]) == 1
+    err = capsys.readouterr().err
+    assert "bad.md: `exit 3` exited 3" in err and "good.md: in sync" in err
