@@ -96,12 +96,16 @@ class Problem:
                 allsig = {k: np.concatenate([lg.sig[k] for lg in self.logs]) for k in ("t", "theta")}
                 self.fixed[name] = eff.init_fixed(allsig)
 
+    def values_of(self, name: str, p: dict[str, float]) -> dict[str, float]:
+        """Every parameter of effect `name`: its defaults, its fixed values on these logs, then `p`."""
+        return {**self.lib[name].defaults(), **self.fixed.get(name, {}), **p}
+
     def eff_cols(self, name: str, nl: dict[str, float]) -> tuple[list[str], np.ndarray]:
         key = (name, tuple(sorted(nl.items())))
         if key in self._cache:
             return self._cache[key]
         eff = self.lib[name]
-        full = {**eff.defaults(), **self.fixed.get(name, {}), **nl}
+        full = self.values_of(name, nl)
         lin = [p.name for p in eff.linear_params]
         if eff.has_columns and lin:
             per = [eff.columns(lg.sig, full) for lg in self.logs]
@@ -125,7 +129,7 @@ class Problem:
     def eff_offset(self, name: str, p: dict[str, float]) -> np.ndarray:
         """Term of an effect without linear columns (a user term_fn), block-averaged."""
         eff = self.lib[name]
-        full = {**eff.defaults(), **self.fixed.get(name, {}), **p}
+        full = self.values_of(name, p)
         return np.concatenate([lg.agg(eff.term(lg.sig, full)) for lg in self.logs]
                               + [np.zeros(len(self.y) - self.n_slide)])
 

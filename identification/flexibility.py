@@ -88,21 +88,19 @@ def input_basis(eff: Effect, logs, n_free: int) -> list[Effect]:
     return out
 
 
-def regressor_basis(eff: Effect, logs, values: dict[str, float], extra: int = 0,
+def regressor_basis(eff: Effect, per: list[dict], values: dict[str, float], extra: int = 0,
                     at: int | None = None) -> Effect | None:
     """The regressor-basis competitor of `eff` (module docstring): two quantile bins (one step) per
-    varying regressor column, and `extra` more bins on column number `at`; `values`: the effect's
-    parameters (its searched ones as fitted, the rest defaults) its columns are evaluated at. None
-    when no column varies."""
-    lin = [p.name for p in eff.linear_params]
-    per = [eff.columns(lg.sig, values) for lg in logs]
+    varying regressor column, and `extra` more bins on its `at`-th linear parameter's column;
+    `values`: the effect's parameters (its searched ones as fitted, the rest defaults) its columns
+    are evaluated at, `per` those columns on each log. None when no column varies."""
     spec = []  # (column, interior edges, the bin that holds zero)
-    for k in lin:
+    for i, k in enumerate(p.name for p in eff.linear_params):
         x = np.concatenate([np.asarray(c[k], float) for c in per])
         x = x[np.isfinite(x) & (x != 0)]  # the steps cut where the effect acts
         if x.size == 0 or np.ptp(x) == 0:
             continue
-        bins = 2 + (extra if at == len(spec) else 0)
+        bins = 2 + (extra if at == i else 0)
         edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)[1:-1]))
         spec.append((k, edges, int(np.searchsorted(edges, 0.0, side="right"))))
     names = [(k, j) for k, edges, ref in spec for j in range(len(edges) + 1) if j != ref]
@@ -136,8 +134,9 @@ def regressor_bases(eff: Effect, logs, values: dict[str, float]) -> list[Effect]
     allocs = [(0, None)]
     if extra > 0:
         allocs += [(extra, j) for j in range(len(eff.linear_params))]
-    out = [regressor_basis(eff, logs, values, e, j) for e, j in allocs]
-    return [b for b in out if b is not None and len(b.params) <= free_params(eff)]
+    per = [eff.columns(lg.sig, values) for lg in logs]
+    out = [regressor_basis(eff, per, values, e, j) for e, j in allocs]
+    return [b for b in out if b is not None]
 
 
 def flexibility(prob, keep: list[str], c: str, cv: Callable, sse1: np.ndarray, g: int, values: dict,
@@ -148,7 +147,7 @@ def flexibility(prob, keep: list[str], c: str, cv: Callable, sse1: np.ndarray, g
     `prob.lib` gains the competitors."""
     eff = prob.lib[c]
     nfree = free_params(eff)
-    full = {**eff.defaults(), **prob.fixed.get(c, {}), **values}
+    full = prob.values_of(c, values)
     comps = [("input", 0, b) for b in input_basis(eff, prob.logs, nfree)]
     comps += [("regressors", len(b.params), b) for b in (regressor_bases(eff, prob.logs, full) if shape else [])]
     prob.lib.update({b.name: b for _, _, b in comps})

@@ -48,10 +48,7 @@ from .base import Procedure, ProcedureFault, ProcedureParams, Step, Tick
 from .ports import EngineRig, LiveSink, LogSink, OnlineEstimator
 from .runtime import LoopCollector, Progress, StopSignals, TickTimes
 from .safety import Demand, Fault, SafetyLayer
-from .tick_rows import DEMANDED, NO_COMMAND, NO_STATUS, SENT, TickRows, open_channels, tick_layout
-
-_NAN = math.nan
-
+from .tick_rows import DEMANDED, NO_COMMAND, NO_STATUS, SENT, TickRows, open_channels, status_row, tick_layout
 
 #: ticks of raw CAN frames and serial chunks drained from the rig and handed to the log at a time
 #: (the frames carry their own times): one call and one log job per block instead of per tick (the
@@ -366,10 +363,7 @@ class Engine:
                 if not sent and add_row is not None:  # every reading is logged, the one showing a fault too
                     add_row((t, *sig, F_hat, T_hat, *NO_COMMAND, *NO_STATUS, mask_read))
             if add_row is not None:  # (bools and ints are logged as the float64 they convert to)
-                a = rd.age
-                add_row((t, *sig, F_hat, T_hat, *SENT(cmd), *DEMANDED(demand), a.get("ecu", _NAN),
-                         a.get("loadcell", _NAN), a.get("linear_motor", _NAN), a.get("steering_robot", _NAN),
-                         bool(rd.override_active), rd.ecu_fault_bits or 0, bool(rd.estop), si, mask_tick))
+                add_row((t, *sig, F_hat, T_hat, *SENT(cmd), *DEMANDED(demand), *status_row(rd, si), mask_tick))
             if w is not None:
                 self._raw_left -= 1
                 if self._raw_left <= 0:
@@ -480,10 +474,7 @@ class Engine:
         F_hat = T_hat = math.nan
         if self.est is not None:
             F_hat, T_hat = self.est.step_tick(rd)
-        a = rd.age
-        self.rows.add((t, *signal_row(rd), F_hat, T_hat, *NO_COMMAND, a.get("ecu", _NAN), a.get("loadcell", _NAN),
-                       a.get("linear_motor", _NAN), a.get("steering_robot", _NAN), bool(rd.override_active),
-                       rd.ecu_fault_bits or 0, bool(rd.estop), -1.0, self._mask_tail))
+        self.rows.add((t, *signal_row(rd), F_hat, T_hat, *NO_COMMAND, *status_row(rd, -1.0), self._mask_tail))
         self._raw_left -= 1
         if self._raw_left <= 0:
             self._drain_raw()

@@ -15,6 +15,7 @@ from operator import attrgetter
 from epsrig.errors import EpsrigError
 from epsrig.log.tick_rows import RowLayout
 from epsrig.signals import SIGNAL_COLUMNS
+from rig.command import Reading
 
 from .ports import LiveSink, LogSink
 
@@ -39,6 +40,15 @@ DEMANDED = attrgetter("T_override", "F_lm", "omega_sw")
 #: the /commands and /status columns of a tick row that is no sample of them
 NO_COMMAND = (math.nan,) * len(COMMAND_NAMES)
 NO_STATUS = (math.nan,) * len(STATUS_NAMES)
+_NAN = math.nan
+
+
+def status_row(rd: Reading, step_index: float) -> tuple:
+    """The /status values (STATUS_NAMES) of a reading in step `step_index` (-1: the safe-state tail);
+    the flags and the fault bits are logged as the float64 they convert to."""
+    a = rd.age
+    return (a.get("ecu", _NAN), a.get("loadcell", _NAN), a.get("linear_motor", _NAN), a.get("steering_robot", _NAN),
+            bool(rd.override_active), rd.ecu_fault_bits or 0, bool(rd.estop), step_index)
 
 #: s of ticks in a batch: how often the live view gets rows (so how far behind the run it shows
 #: them), and the log's rows are handed over to it (it keeps them until it has a block's worth)
