@@ -97,14 +97,14 @@ def hit(key: str, case: Case, res: dict) -> bool:
 def measure_case(task: tuple) -> dict:
     """One (case, seed) of the study: its logs (made if missing), the params, the decision (and with
     `loop` the suggested experiments and the decision on all logs). A task of `study`."""
-    key, case, s, root, fitted, both, loop = task
-    paths = case_logs(key, case, s, root, both_signs=both)
+    key, case, s, root, fitted, both, loop, short = task
+    paths = case_logs(key, case, s, root, quick=short, both_signs=both)
     P = fitted_params(paths) if fitted else None
     res = diagnose_case(paths, P)
     if loop:  # the suggested experiments, then the decision on all logs (the params stay)
         from benchmarks.bench_investigate_study import experiment_log
 
-        tag = case_tag(key, both_signs=both, size=case.size)
+        tag = case_tag(key, short, both_signs=both, size=case.size)
         xs = [experiment_log(tag, case, s, root, proc, kw) for proc, kw in res["next"]]
         res = {**diagnose_case(paths + xs, P), "named_pair": res["named"],
                "experiments": [proc for proc, _ in res["next"]]}
@@ -116,12 +116,13 @@ def measure_case(task: tuple) -> dict:
 
 def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False, fitted: bool = False,
           both_signs: bool | None = None, size: float = 1.0, loop: bool = False, scheduler: str | None = None,
-          workers: int = 0) -> dict:
+          workers: int = 0, short: bool = False) -> dict:
     """`fitted`: the fitted-params protocol (params from `fit friction` + `fit lugre` on the case's
     runs, preloads of both signs unless `both_signs` is False) instead of one-sign preloads and
     config/eps.toml; `size`: the hidden effects' sizes times the rig config's; `loop`: run the
     experiments the first decision suggests (`next_experiments`, full settings) and decide again on
-    all logs, as `epsrig investigate` does. Each (case, seed) is a Dask task (`epsrig.scale`: a
+    all logs, as `epsrig investigate` does; `short`: the short pair of the tests (study_worlds
+    PRELOAD_QUICK, SWEEP_QUICK) instead of the study's runs. Each (case, seed) is a Dask task (`epsrig.scale`: a
     local cluster of `workers` processes, 0 all cores, 1 none; or the cluster at `scheduler`); the
     result is the serial one, in its order, and a case that fails is reported, not measured."""
     from epsrig.scale import Failed, run_cases
@@ -134,9 +135,9 @@ def study(root: Path, seeds_variant: int, only: str = "", existing: bool = False
         n = (seeds_variant if key.startswith("variant") or key == "matched:none"
              else min(seeds_variant, OFFFORM_SEEDS) if key.startswith("offform:") else 1)
         for s in range(n):
-            if existing and not (Path(root) / f"{case_tag(key, both_signs=both, size=case.size)}-s{s}-sine-sweep.mcap").exists():
+            if existing and not (Path(root) / f"{case_tag(key, short, both, case.size)}-s{s}-sine-sweep.mcap").exists():
                 continue
-            tasks.append((key, case, s, Path(root), fitted, both, loop))
+            tasks.append((key, case, s, Path(root), fitted, both, loop, short))
 
     def show(i: int, res) -> None:
         if isinstance(res, Failed):  # a fit that refuses these logs, a run that faulted: not measured

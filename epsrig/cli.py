@@ -61,7 +61,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: BLAS/OpenMP thread pools of one thread unless the user set them: the fits and the diagnosis solve
+#: many small least-squares problems, where a second BLAS thread costs more than it brings. Measured
+#: with `epsrig diagnose` on two logs (2 cores): 23.6 s wall and 20.7 s CPU with one thread against
+#: 26.9 s and 40.1 s with the default two; two diagnoses side by side 22.6 s against 41.7 s.
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_blas() -> None:
+    """Set each of BLAS_THREADS to 1 unless it is set; effective before numpy is first imported (the
+    command line imports it only once a command runs), and inherited by the processes it starts."""
+    for name in BLAS_THREADS:
+        os.environ.setdefault(name, "1")
+
+
 def main(argv: list[str] | None = None) -> int:
+    single_threaded_blas()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):

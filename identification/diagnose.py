@@ -36,6 +36,7 @@ from __future__ import annotations
 import html
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -365,6 +366,33 @@ def _select(prob: Problem, base: list[str], cands: list[str], cv: CrossVal, alph
     return {"named": named, "steps": steps, "M": M, "pairs": pairs, "rows": first_rows, "e0": e0}
 
 
+class HeldOut(NamedTuple):
+    """What every test of a diagnosis shares (`held_out_setup`)."""
+
+    keep: list[str]     # the params' own effects
+    lib: dict           # the effect library (built-in and the effect files)
+    prob: Problem
+    base: list[str]     # the baseline: keep, and the load-direction term when both load signs were seen
+    base_fit: object    # its in-sample fit
+    cv: CrossVal        # folds with a gap of the baseline residual's correlation length
+    gap: float          # s
+    tau: float          # the baseline residual's integrated correlation time (rows)
+
+
+def held_out_setup(logs: list[LogData], params, effect_files=(), k: int = K_FOLDS) -> HeldOut:
+    """The problem, baseline and cross-validation of a diagnosis of `logs` with `params`."""
+    keep = [e.name for e, _ in entries_of(params)]
+    lib = library(list(effect_files) + [ent.file for ent in params.effects if ent.file])
+    prob = Problem(logs, {**lib, LOAD_DIR: LOAD_DIRECTION})  # its own dict: the competitors join it
+    ns = prob.n_slide
+    base = keep + ([LOAD_DIR] if both_load_signs(prob.logs) else [])  # load_direction.py
+    base_fit = prob.fit(base)
+    r_in = prob.residual(base_fit)
+    gap, tau = st.correlation_length(r_in[:ns], prob.t[:ns], prob.log_id[:ns])
+    cv = CrossVal(prob, *st.folds(prob.t, prob.log_id, prob.kind, k, gap), k)
+    return HeldOut(keep, lib, prob, base, base_fit, cv, gap, tau)
+
+
 def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str] | None = None,
              k: int = K_FOLDS, alpha: float = ALPHA, margin: float = MARGIN, max_effects: int = 3,
              progress=None, rack_force: bool = True) -> Diagnosis:
@@ -372,18 +400,9 @@ def diagnose(logs: list[LogData], params, effect_files=(), candidates: list[str]
     the rest; `verdict` is the first named effect or "none", `effects_named` all in order.
     `progress(what)`: called before each candidate model is cross-validated; `rack_force`: score the
     named effects and the best candidates on the held-out rack-force estimate too (`rack_gain`)."""
-    keep = [e.name for e, _ in entries_of(params)]
-    files = list(effect_files) + [ent.file for ent in params.effects if ent.file]
-    lib = library(files)
+    keep, lib, prob, base, base_fit, cv, gap, tau = held_out_setup(logs, params, effect_files, k)
     cands = [c for c in (candidates or list(lib)) if c not in keep]
-    prob = Problem(logs, {**lib, LOAD_DIR: LOAD_DIRECTION})  # its own dict: the competitors join it
     ns = prob.n_slide
-    # the load-direction term joins the baseline when both load signs were seen (load_direction.py)
-    base = keep + ([LOAD_DIR] if both_load_signs(prob.logs) else [])
-    base_fit = prob.fit(base)
-    r_in = prob.residual(base_fit)
-    gap, tau = st.correlation_length(r_in[:ns], prob.t[:ns], prob.log_id[:ns])
-    cv = CrossVal(prob, *st.folds(prob.t, prob.log_id, prob.kind, k, gap), k)
     load_dir = None
     if base != keep:
         # its claim is the direction (the pointer's sign(F_r)), not the shape of a named effect

@@ -139,8 +139,11 @@ def best_log(e0: np.ndarray, e1: np.ndarray, group: np.ndarray, names: dict[int,
     return {**min(rows, key=lambda r: (r["p_value"], -r["gain"])), "logs": len(rows)}
 
 
-#: candidates scored beside the named effects: the first step's best by held-out friction reduction
-TOP = 3
+#: candidates scored beside the named effects: the first step's best by held-out friction reduction.
+#: One: the text reports the best unnamed candidate's figure only, and each candidate scored costs
+#: 2 k estimator runs over the logs (measured: a diagnose of two logs 28.6 s with three, 20.0 s with
+#: one, the same text printed)
+TOP = 1
 
 
 def rack_figures(rack: RackForceCV, rows: list[dict], base: list[str], named: list[str], alpha: float) -> None:

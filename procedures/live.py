@@ -365,15 +365,19 @@ def _plot_rows(series, payload: bytes, plotted: list[tuple[int | None, str]], se
     width = (len(payload) - _COUNT.size) // (8 * n) if n else 0
     if width == 0:
         return
+    from epsrig.log.tick_rows import channel_samples
+
     rows = np.frombuffer(payload, dtype=np.float64, count=n * width, offset=_COUNT.size).reshape(n, width)
-    rows = rows[(rows[:, -1].astype(np.int64) & select) != 0]
-    if len(rows) == 0:
+    have = [j for j, _ in plotted if j is not None]
+    got = channel_samples(rows, select, np.array([0, *have], dtype=np.intp))  # t, then the plotted columns
+    if len(got) == 0:
         return
-    t = rows[:, 0]
-    nan = np.full(len(rows), np.nan)
+    t = got[:, 0]
+    col = {j: got[:, k] for k, j in enumerate(have, start=1)}
+    nan = np.full(len(got), np.nan)
     cols = {}
     for (j, path), key in zip(plotted, ENTITIES, strict=True):
-        cols[key] = rows[:, j] if j is not None else nan
+        cols[key] = col[j] if j is not None else nan
         series.add(path, t, cols[key])
     # "watch the error fall": the residual of the model this run estimates with
     series.add(RESIDUAL, t, cols["F_r"] - cols["F_r_hat"])

@@ -34,6 +34,12 @@ from pathlib import Path
 
 import pytest
 
+from epsrig.cli import single_threaded_blas
+
+# before numpy is imported here or in a worker (xdist workers and the pages' commands inherit it):
+# measured from a fresh clone, pytest 571 s with numpy's two BLAS threads in each worker, 519 s with one
+single_threaded_blas()
+
 #: short but realistic parameter sets (seconds of rig time, not minutes); same physics as the defaults
 SHORT: dict[str, dict] = {
     # 3 preloads x 2 speeds x both directions, one repetition: ~20 s of rig time

@@ -1,4 +1,5 @@
-"""Options shared by `epsrig compare` and `epsrig diagnose`.
+"""Options shared by commands: the model's (`epsrig compare`, `epsrig diagnose`) and the rig's
+(`epsrig run`, `check`, `investigate`).
 
 Not a command: the leading underscore keeps epsrig/cli.py's discovery (`epsrig/commands/*.py` with
 `add_parser`) from loading it. No heavy imports here, so that `epsrig --help` stays fast.
@@ -9,6 +10,13 @@ from __future__ import annotations
 #: s, shown in the --ecu-delay help; must equal identification.measured.ECU_DELAY (a test checks it;
 #: not imported here because that module pulls in numpy/scipy)
 ECU_DELAY_HELP_DEFAULT = 0.002
+
+
+def add_rig_arg(p) -> None:
+    """--rig: which rig config (config/rig.NAME.toml, or a file) the command drives."""
+    p.add_argument("--rig", default="sim", metavar="RIG",
+                   help="rig config: 'sim' (default: the simulated rig through its CAN and serial protocols), "
+                   "'sim-direct' (the same plant at signal level, faster), 'lab' or a TOML file")
 
 
 def add_model_args(p) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from epsrig import app
+from epsrig.commands._model_args import add_rig_arg
 from epsrig.console import emit_json, say
 
 HELP = """\
@@ -20,7 +21,7 @@ problem on stderr (the report itself on stderr, or as JSON on stdout with --json
 def add_parser(sub) -> None:
     p = sub.add_parser("check", help="check which devices of the rig answer, and how well (changes no output)",
                        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--rig", default="sim", metavar="RIG", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    add_rig_arg(p)
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds of rig time to listen (default 0.5)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="simulated rig: noise seed (default 0)")

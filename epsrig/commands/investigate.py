@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from epsrig import app
+from epsrig.commands._model_args import add_rig_arg
 from epsrig.console import say
 
 
@@ -13,7 +14,7 @@ def add_parser(sub) -> None:
                                    "diagnose, the suggested experiments (asked before each on a real rig "
                                    "unless --yes), diagnose of all logs, refit with the named effects, "
                                    "validation on a fresh sine sweep, one HTML report.")
-    p.add_argument("--rig", default="sim", metavar="RIG", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    add_rig_arg(p)
     p.add_argument("--out", metavar="DIR", help="folder for logs, params files and the report "
                    "(default logs/investigate-<time>)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="simulated rig seed of the first run (each run adds 1)")

@@ -6,6 +6,7 @@ import argparse
 
 from epsrig import app
 from epsrig.cli import exit_code
+from epsrig.commands._model_args import add_rig_arg
 from epsrig.console import emit_json, say
 
 HELP = """\
@@ -29,7 +30,7 @@ def add_parser(sub) -> None:
                        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("procedure", metavar="PROCEDURE",
                    help="a procedure that `epsrig procedures` lists, e.g. preload-id or sine-sweep")
-    p.add_argument("--rig", default="sim", metavar="RIG", help="rig config: 'sim' (default), 'lab' or a TOML file")
+    add_rig_arg(p)
     p.add_argument("--params", default=None, metavar="PARAMS",
                    help="EPS params file for the online estimator (default: eps.toml of the config, the "
                    "paper's values)")

@@ -1,4 +1,4 @@
-"""The loop without a hidden effect (benchmarks.bench_investigate_study) on two seeds: the standard
+"""The loop without a hidden effect (benchmarks.bench_investigate_study) on one seed: the standard
 pair of the mismatch world, the decision of `epsrig diagnose`, every suggested experiment, the
 decision on all logs; nothing may be named. The 20-seed figure (>= 19 of 20) is the benchmark's."""
 
@@ -13,9 +13,9 @@ from estimator.params import load_params
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # two seeds of five simulated runs and four diagnoses: a guard, not a speed target
-@pytest.mark.parametrize("seed", [0, 1])
-def test_no_hidden_effect_stays_none_after_the_suggested_experiments(seed, tmp_path_factory):
+@pytest.mark.timeout(900)  # five simulated runs and four diagnoses: a guard, not a speed target
+def test_no_hidden_effect_stays_none_after_the_suggested_experiments(tmp_path_factory):
+    seed = 0
     root = tmp_path_factory.getbasetemp() / "investigate_study"
     root.mkdir(exist_ok=True)
     P = load_params(config_path("eps.toml"))

@@ -11,8 +11,9 @@ WORLD = "variant:friction_truth"
 
 
 def test_a_small_study_on_two_workers_equals_the_serial_one(tmp_path):
-    serial = without_times(study(tmp_path, 2, WORLD, workers=1))
+    serial = without_times(study(tmp_path, 2, WORLD, workers=1, short=True))  # the tests' short pair of runs
     with local_cluster(2) as cluster:  # the logs the serial run made: the workers only decide
-        dask = without_times(study(tmp_path, 2, WORLD, existing=True, scheduler=cluster.scheduler_address))
+        dask = without_times(study(tmp_path, 2, WORLD, existing=True, scheduler=cluster.scheduler_address,
+                                   short=True))
     assert [len(r["runs"]) for r in serial.values()] == [2], serial
     assert dask == serial

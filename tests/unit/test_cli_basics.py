@@ -96,3 +96,16 @@ def test_benchmark_table_format():
     lines = out.splitlines()
     assert lines[0].split() == ["benchmark", "value", "unit", "peer", "ratio"]
     assert lines[2].split() == ["log_read", "0.2187", "s", "asammdf", "1.602"]
+
+
+def test_blas_runs_one_thread_unless_the_user_chose(monkeypatch):
+    from epsrig.cli import BLAS_THREADS, single_threaded_blas
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "4")  # the user's choice stands
+    single_threaded_blas()
+    import os
+
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    assert os.environ["OMP_NUM_THREADS"] == "4"
+    assert "OPENBLAS_NUM_THREADS" in BLAS_THREADS
