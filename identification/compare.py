@@ -28,7 +28,7 @@ from epsrig.errors import EpsrigError
 from estimator.effects import apply_effect_params, estimate_with_effects, model_terms
 
 from .effect_data import BLOCK, LogData, prepare_log
-from .measured import ECU_DELAY, measured_friction
+from .measured import measured_friction
 from .residual_null import angle_order, predictable_share, prewhitened, slice_p_values
 
 Z99 = 2.576
@@ -320,9 +320,10 @@ def compare_one(lg: LogData, params, label: str = "") -> dict:
 
 
 def compare(log_paths: list[str], params_list: list[tuple[str, object]],
-            ecu_delay: float | None = ECU_DELAY, progress=None) -> dict:
+            ecu_delay: float | None = None, progress=None) -> dict:
     """`epsrig compare`: one entry per log, one model per params file (before/after side by side);
-    `ecu_delay` (s, None = ECU_DELAY): the ECU filter delay F_r is aligned by (effect_fit.align);
+    `ecu_delay` (s; None: each log's own, `measured.ecu_delay_of`): the ECU filter delay F_r is
+    aligned by (`measured.align`);
     `progress(what)`: called after each (log, params) comparison."""
     out = {"logs": []}
     base = params_list[0][1]

@@ -14,7 +14,7 @@ import numpy as np
 from epsrig.errors import EpsrigError
 from estimator.effects import derive, effect_signals, estimate_with_effects
 
-from .measured import ECU_DELAY, align, measured_friction, read_log
+from .measured import ECU_DELAY, align, ecu_delay_of, measured_friction, read_log
 
 BLOCK = 8              # samples per averaging block (8 ms at 1 kHz)
 LOWPASS = 15.0         # Hz   zero-phase low-pass (2nd-order Butterworth, forward-backward) before
@@ -150,11 +150,11 @@ def _erode(mask: np.ndarray, k: int) -> np.ndarray:
     return binary_erosion(mask, structure=np.ones(2 * k + 1, bool), border_value=0)
 
 
-def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = ECU_DELAY,
+def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_delay: float | None = None,
             events=None) -> LogData:
     """Derive the signals of one log and find its gross-sliding blocks and, with the log's `events`,
     its zero-check blocks (see module docstring). `ecu_delay` (s): the ECU filter delay F_r and x_r
-    are shifted by (`align`); None means the reference ECU_DELAY."""
+    are shifted by (`align`); None means the reference ECU_DELAY (signals without a log's metadata)."""
     for k in NEEDED:
         if k not in signals:
             raise EpsrigError(f"{name or 'log'}: signal {k} missing (compare/diagnose need {', '.join(NEEDED)})")
@@ -188,10 +188,12 @@ def prepare(signals: dict, params, name: str = "", procedure: str = "", ecu_dela
     return lg
 
 
-def prepare_log(path: str | Path, params, ecu_delay: float | None = ECU_DELAY) -> LogData:
-    """Read one log (`measured.read_log`) and `prepare` it; `ecu_delay` (s, None = ECU_DELAY) as there."""
+def prepare_log(path: str | Path, params, ecu_delay: float | None = None) -> LogData:
+    """Read one log (`measured.read_log`) and `prepare` it; `ecu_delay` (s; None: the log's own,
+    `measured.ecu_delay_of`)."""
     lg = read_log(path, NEEDED, OPTIONAL)
-    return prepare(lg.signals, params, name=str(path), procedure=lg.procedure, ecu_delay=ecu_delay,
+    return prepare(lg.signals, params, name=str(path), procedure=lg.procedure,
+                   ecu_delay=ecu_delay_of(lg.metadata, ecu_delay),
                    events=lg.events)
 
 

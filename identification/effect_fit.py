@@ -37,7 +37,6 @@ from epsrig.errors import EpsrigError
 from estimator.effects import Effect, entries_of, library
 
 from .effect_data import (
-    ECU_DELAY,
     NEEDED,
     TRAVEL_MIN,
     LogData,
@@ -477,7 +476,7 @@ def searched_ranges(fr: FitResult, lib: dict[str, Effect]) -> dict[str, dict]:
 
 
 def fit_with_effects(params_doc: dict, log_paths: list[str], effects: list[str], effect_files=(),
-                     ecu_delay: float | None = ECU_DELAY) -> tuple:
+                     ecu_delay: float | None = None) -> tuple:
     """`epsrig fit friction ... --with EFFECT`: eq. (3) refitted jointly with the effects over the
     gross-sliding samples of all logs (static and dynamic), starting from the params-file dict
     `params_doc` (not modified). Returns (EpsParams with the effects, FitResult, doc, the prepared

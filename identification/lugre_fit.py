@@ -33,7 +33,7 @@ from epsrig.errors import EpsrigError
 from estimator.effects.derived import zero_phase_deriv
 from estimator.params import Mechanics
 
-from .measured import ECU_DELAY, IdentLog, align, measured_friction
+from .measured import IdentLog, align, ecu_delay_of, measured_friction
 
 LUGRE_NAMES = ("sigma0", "sigma1_0", "omega_sigma1")
 BOUNDS = {"sigma0": (0.05, 500.0), "sigma1_0": (1e-5, 5.0), "omega_sigma1": (0.01, 100.0)}
@@ -107,7 +107,7 @@ def prepare_log(lg: IdentLog, params) -> dict:
     of 0.021, which doubled the rack-force error on the sweep (18 -> 35 N)."""
     from estimator.effects import apply_effect_params, corrected_signals, effect_terms
 
-    sig = align(lg.signals, ECU_DELAY)
+    sig = align(lg.signals, ecu_delay_of(lg.metadata))
     T_x = None
     if params.effects:
         sig = corrected_signals(params, sig)

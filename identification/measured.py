@@ -23,8 +23,8 @@ from estimator.params import Mechanics
 
 #: s  group delay of the ECU signal filter (all ECU signals: T_sen, T_em, omega_rot, phi_rot, temp) that
 #: the load cell does not have; F_r and x_r are delayed by it so that eq. (1d) combines one instant.
-#: A property of the ECU (reference ECU: 2 ms). Only the default of the `ecu_delay=` arguments
-#: (read_log, prepare, compare, fit_effects...; the commands' --ecu-delay): never assign to it.
+#: A property of the ECU (reference ECU: 2 ms), so of the rig a log comes from: the delay of a log
+#: epsrig recorded on its own rig; other logs carry their own (`ecu_delay_of`). Never assign to it.
 ECU_DELAY = 2.0e-3
 #: shortest record the zero-phase filters of the identification process: a 4th-order sosfiltfilt
 #: pads 15 samples on each side (Savitzky-Golay derivative: 9), so 2 * 15 + 1 with a margin
@@ -87,6 +87,25 @@ def fill_gaps(sig: dict[str, np.ndarray], source="log") -> dict[str, np.ndarray]
         else:
             out[k] = np.interp(t, t[ok], v[ok])
     return out
+
+
+def ecu_delay_of(metadata: Mapping, given: float | None = None) -> float:
+    """The ECU filter delay (s) a log is aligned by: `given` (the commands' --ecu-delay) when set,
+    else the log's own (metadata `ecu_delay`, which `epsrig import` writes: 0 unless the user
+    knows the other DAQ's ECU filter), else ECU_DELAY, the reference ECU of the rig epsrig drives.
+
+    The reference ECU's delay is not imposed on another DAQ's logs: where their signals are in step,
+    shifting the load cell by 2 ms makes the torques lead it by 2 ms, a misalignment no effect of
+    the library can take back (a delay is >= 0) and which library terms then stand in for. On the
+    independent rig's six units (no ECU filter; one with the torques 3 ms late) `diagnose` named the
+    late torques and nothing wrong with the log's own 0, and named none where they were late
+    against a load cell shifted by 2 ms."""
+    if given is not None:
+        return float(given)
+    from epsrig.log.importers.to_log import ECU_DELAY_KEY
+
+    own = metadata.get(ECU_DELAY_KEY)
+    return ECU_DELAY if own is None else float(own)
 
 
 def align(signals: Mapping, ecu_delay: float) -> dict:

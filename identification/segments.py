@@ -35,7 +35,7 @@ from scipy.ndimage import uniform_filter1d
 from epsrig.errors import EpsrigError
 from estimator.params import Mechanics
 
-from .measured import ECU_DELAY, align, measured_friction, read_log
+from .measured import align, ecu_delay_of, measured_friction, read_log
 from .plateaus import find_plateaus, mean_holds, true_runs
 
 #: signals every friction fit needs (eq. 1); `x_r` is used for the end-stop check when present
@@ -402,6 +402,6 @@ def is_dynamic(metadata: dict) -> bool:
 def log_windows(path: Path | str, mech: Mechanics, st: Settings | None = None) -> tuple[WindowSet, dict]:
     """Read one log and find its measuring windows: (WindowSet, metadata)."""
     lg = read_log(path, REQUIRED, OPTIONAL)
-    sig = align(lg.signals, ECU_DELAY)
+    sig = align(lg.signals, ecu_delay_of(lg.metadata))
     return find_windows(sig, lg.events, mech, st, log=str(path)), lg.metadata
 

@@ -29,11 +29,13 @@ def read_signals(log: str | Path, names: Sequence[str] | None = None) -> dict[st
 
 def import_log(file: str | Path, out: str | Path | None = None, maps: Sequence[str] = (), *,
                allow_nan: bool = False, force: bool = False, decimal: str | None = None,
-               unit: str | None = None) -> ImportResult:
+               unit: str | None = None, ecu_delay: float = 0.0) -> ImportResult:
     """`epsrig import FILE`: a CSV (also .gz/.bz2/.xz), MDF4 or .mat file into an epsrig log (`out`,
     default FILE with .mcap); `maps` NAME=SOURCE channel renames; nothing is written unless the whole
-    file is valid."""
-    return import_file(file, out, list(maps), allow_nan=allow_nan, force=force, decimal=decimal, unit=unit)
+    file is valid. `ecu_delay` (s): how late the file's ECU signals are against its load cell, which
+    the identification aligns by (0: as logged)."""
+    return import_file(file, out, list(maps), allow_nan=allow_nan, force=force, decimal=decimal, unit=unit,
+                       ecu_delay=ecu_delay)
 
 
 @dataclass

@@ -24,9 +24,10 @@ def add_model_args(p) -> None:
     (the order of the help text)."""
     p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log(s) of one unit, pooled")
     p.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
-    # not given: None, which prepare_log / compare resolve to identification.measured.ECU_DELAY
+    # not given: None, which prepare_log resolves to the log's own (identification.measured.ecu_delay_of)
     p.add_argument("--ecu-delay", type=float, default=None, metavar="S",
-                   help=f"ECU signal filter delay the load cell lacks (s, default {ECU_DELAY_HELP_DEFAULT:g})")
+                   help="ECU signal filter delay the load cell lacks (s; default: the log's own, which `epsrig "
+                   f"import --ecu-delay` recorded, {ECU_DELAY_HELP_DEFAULT:g} for a log of epsrig's own rig)")
     p.add_argument("--json", action="store_true", help="the result as one JSON document on stdout")
     p.add_argument("--force", action="store_true",
                    help="pool logs whose metadata name different units: warn instead of stop (faulted runs "

@@ -30,6 +30,11 @@ def add_parser(sub) -> None:
     p.add_argument("--unit", metavar="NAME",
                    help="the unit under test (serial number, name), recorded as the log's metadata 'unit': "
                    "commands that pool logs stop when their units differ")
+    p.add_argument("--ecu-delay", type=float, default=0.0, metavar="S",
+                   help="how late the file's ECU signals (T_sen, T_em, omega_rot, phi_rot, temp) are against its "
+                   "load cell (F_r, x_r), e.g. the ECU's signal filter, recorded in the log for the fits, compare "
+                   "and diagnose to align by (s, default 0: the file's time stamps as they are; a delay left "
+                   "out shows in diagnose as signal_delay)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output log")
     p.add_argument("--json", action="store_true",
                    help='one JSON document on stdout: {"log", "rows", "signals", "warnings", "format"}')
@@ -38,7 +43,7 @@ def add_parser(sub) -> None:
 
 def handler(args) -> int:
     res = app.import_log(args.file, args.out, args.map, allow_nan=args.allow_nan, force=args.force,
-                         decimal=args.decimal, unit=args.unit)
+                         decimal=args.decimal, unit=args.unit, ecu_delay=args.ecu_delay)
     for w in res.warnings:
         say(f"epsrig: warning: {w}")
     if args.json:

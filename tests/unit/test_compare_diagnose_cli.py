@@ -46,5 +46,5 @@ def test_shared_options_are_the_same_in_both_commands():
 def test_help_default_is_the_module_default():
     assert _model_args.ECU_DELAY_HELP_DEFAULT == ECU_DELAY
     _, pc = _sub("compare")
-    m = re.search(r"default ([0-9.e-]+)\)", _opts(pc)["ecu_delay"][2])
+    m = re.search(r", ([0-9.e-]+) for a log of epsrig's own rig\)", _opts(pc)["ecu_delay"][2])
     assert m and float(m.group(1)) == ECU_DELAY

@@ -1,6 +1,6 @@
 """The ECU filter delay (s) is an argument passed down (`--ecu-delay` -> read_log/prepare/compare),
 never module state: calls with different delays in one process each get the result of their own
-delay, and `identification.effect_fit.ECU_DELAY` (the default) is never changed."""
+delay, and `identification.measured.ECU_DELAY` (the reference ECU's) is never changed."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from epsrig.cli import main
 from epsrig.config import config_path
 from epsrig.log import LogWriter
 from identification import compare as C
-from identification import effect_fit
+from identification import measured
 from identification.effect_data import ECU_DELAY, align, prepare
 
 D = 0.02  # s, far from the 2 ms default so that the two results differ clearly
@@ -49,7 +49,7 @@ def test_prepare_uses_the_delay_of_each_call(sig):
     np.testing.assert_array_equal(dflt.y_full, prepare(sig, P, "s", "preload-id", ecu_delay=ECU_DELAY).y_full)
     # None (what the commands pass when --ecu-delay is not given) is the default too
     np.testing.assert_array_equal(dflt.y_full, prepare(sig, P, "s", "preload-id", ecu_delay=None).y_full)
-    assert effect_fit.ECU_DELAY == ECU_DELAY == 2.0e-3
+    assert measured.ECU_DELAY == ECU_DELAY == 2.0e-3
 
 
 def _cli(argv, capsys) -> dict:
@@ -68,7 +68,7 @@ def test_cli_ecu_delay_does_not_leak_between_calls(cmd, log, capsys):
     dD_again = _cli(base + ["--ecu-delay", str(D)], capsys)
     assert d0_again == d0 and dD_again == dD
     assert dD != d0
-    assert effect_fit.ECU_DELAY == ECU_DELAY
+    assert measured.ECU_DELAY == ECU_DELAY
     if cmd == "compare":
         # each CLI result is the API's for its own delay
         from epsrig.jsonable import json_values

@@ -4,6 +4,7 @@ touches an existing log unless ``force``."""
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -18,6 +19,10 @@ from epsrig.log.importers.mdf import read_mdf
 from epsrig.log.writer import LogWriter
 
 _CSV = (".csv", ".txt", ".tsv")
+#: metadata key of the ECU filter delay the identification aligns an imported log by
+#: (identification.measured.ecu_delay_of reads it)
+ECU_DELAY_KEY = "ecu_delay"
+ECU_DELAY_MAX = 0.05  # s: longer is not a signal filter but a misassigned time column
 
 
 def _kind(path: Path) -> tuple[str, str]:
@@ -53,12 +58,16 @@ def write_log(out: Path, timebases: list[TimeBase], metadata: dict, force: bool 
 
 def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, maps: Iterable[str] | None = None,
                 allow_nan: bool = False, force: bool = False, decimal: str | None = None,
-                unit: str | None = None) -> ImportResult:
+                unit: str | None = None, ecu_delay: float = 0.0) -> ImportResult:
     """Import a .csv (also .csv.gz, .csv.bz2, .csv.xz), .mf4/.mdf/.dat or .mat file into an epsrig
     log (default: same name without the compression suffix, .mcap). ``decimal`` ("." or ","; None
     detects it) applies to CSV files. ``unit``: the unit under test, recorded as metadata ``unit``
-    (what the pooling check compares)."""
+    (what the pooling check compares). ``ecu_delay`` (s): how late the file's ECU signals are against
+    its load cell (the ECU's filter), recorded as metadata ``ecu_delay`` for the identification to
+    align by; 0: the file's time stamps taken as they are."""
     path = Path(path)
+    if not (math.isfinite(ecu_delay) and 0.0 <= ecu_delay <= ECU_DELAY_MAX):
+        raise EpsrigError(f"--ecu-delay: {ecu_delay:g} s is outside 0 ... {ECU_DELAY_MAX:g} s")
     mp = parse_maps(maps)
     ext, packed = _kind(path)
     if packed and ext not in _CSV:
@@ -85,7 +94,7 @@ def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, m
     if out.resolve() == path.resolve():
         raise EpsrigError(f"{out}: the output would overwrite the input")
     meta = {"procedure": "import", "source_file": str(path), "source_format": fmt,
-            "column_map": mp, "import_warnings": warnings}
+            "column_map": mp, "import_warnings": warnings, ECU_DELAY_KEY: float(ecu_delay)}
     if unit is not None:
         if not unit.strip():
             raise EpsrigError("--unit: empty unit name")
