@@ -34,6 +34,8 @@ from .load_direction import NAME as LOAD_DIR
 
 #: what a log needs for the estimator's error: its inputs (paper Fig. 8), the load cell, time
 ESTIMATOR_SIGNALS = ("t", "T_sen", "T_em", "omega_rot", "phi_rot", "F_r")
+#: RackForceCV's memo key of the params as given (no effect list is a 1-tuple of this string)
+GIVEN = ("<params given>",)
 
 
 def sample_folds(lg: LogData, t_rows: np.ndarray, fold_rows: np.ndarray, k: int) -> np.ndarray:
@@ -89,6 +91,17 @@ class RackForceCV:
                         out[i][:stop][te[:stop]] = self.prob.logs[i].rack_force_error(P, stop)[te[:stop]]
             self._memo[key] = np.concatenate([out[i] for i in self.logs]) if self.logs else np.zeros(0)
         return self._memo[key]
+
+    def given(self) -> np.ndarray:
+        """F_r - F_r_hat of the params as given (not refitted: the model the user runs now) on the same
+        samples as `__call__`, NaN outside the test stretches; one estimator run per log."""
+        if GIVEN not in self._memo:
+            parts = []
+            for i in self.logs:
+                e = self.prob.logs[i].rack_force_error(self.params)
+                parts.append(np.where(self.sample_fold[i] >= 0, e, np.nan))
+            self._memo[GIVEN] = np.concatenate(parts) if parts else np.zeros(0)
+        return self._memo[GIVEN]
 
 
 def rms_se(e: np.ndarray, group: np.ndarray, tau: float) -> float:
@@ -160,8 +173,25 @@ def rack_figures(rack: RackForceCV, rows: list[dict], base: list[str], named: li
     m = max(len(chosen) * len(rack.logs), 1)
     for r in chosen:
         keep = base + (named[: named.index(r["name"])] if r["name"] in named else [])
-        rf = best_log(rack(keep), rack(keep + [r["name"]]), rack.group, rack.names)
+        e1 = rack(keep + [r["name"]])
+        rf = best_log(rack(keep), e1, rack.group, rack.names)
         if rf is not None:
             rf["passes_test"] = bool(rf["p_value"] < alpha / m)
             rf["tests"] = m
+            rf.update(_against_given(rack, e1, rf["log"], alpha / m))
         r["rack_force"] = rf
+
+
+def _against_given(rack: RackForceCV, e1: np.ndarray, log: str, level: float) -> dict:
+    """The step's refit against the params as given, on the log `best_log` chose: `rmse_given`,
+    `p_given` and `beats_given` (the same test at `level`). The refitted baseline is the controlled
+    comparison (same data, same search, without the effect), but it can be worse than what the user
+    runs: eq. (3) refitted on a low-speed grid without a Stribeck term is pulled up by the rise
+    (measured on an independent rig: 49.7 N on its sweep against 12.6 N with the params given, 12.1 N
+    with the term), and the gain over a model nobody runs is no gain to the estimate. The given
+    params' LuGre part was fitted on one of these logs, which favours them: the comparison errs
+    toward "immaterial"."""
+    i = next(k for k, name in rack.names.items() if name == log)
+    msk = rack.group == i
+    sc = score(rack.given()[msk], e1[msk], rack.group[msk])
+    return {"rmse_given": sc["rmse_base"], "p_given": sc["p_value"], "beats_given": bool(sc["p_value"] < level)}

@@ -117,3 +117,33 @@ def test_online_and_offline_agree_with_a_strong_load_term(sim_run, tmp_path, cap
     online = float(np.sqrt(np.mean(e[ok] ** 2)))
     offline = _json(capsys, ["estimate", str(res.path), "--params", str(params), "--json"])["rmse"]
     assert offline == pytest.approx(online, rel=0.02)
+
+
+#: a late omega_rot (corrected forward online and offline) and a low-speed rise (the slow speed's
+#: filter state): the effects whose online path differs most from a plain T_extra
+DELAY_STRIBECK = '''
+[[effects]]
+name = "signal_delay"
+params = { d_T_em = 0.0, d_T_sen = 0.002, d_omega_rot = 0.003 }
+
+[[effects]]
+name = "stribeck"
+params = { omega_s = 1.5, dTs_pos = 0.03, dTs_neg = 0.03 }
+'''
+
+
+def test_online_and_offline_agree_on_the_mismatch_world(sim_run, tmp_path, capsys):
+    """Every mismatch variant on (the plant is not the estimator's model, so the estimate errs): the
+    online estimator of `run` and `estimate` on its log still run the same code on the same samples,
+    so their rack-force errors agree as closely as on the matched plant."""
+    params = tmp_path / "ds.toml"
+    params.write_text((config_path("eps.toml")).read_text() + DELAY_STRIBECK)
+    res = sim_run("sine-sweep", rig="sim-direct", params=str(params), sets=["rig.sim.mismatch.preset=all"], **SWEEP)
+    assert res.completed, res.reason
+    s = LogReader(res.path).signals(["F_r", "F_r_hat"])
+    e = s["F_r_hat"] - s["F_r"]
+    ok = np.isfinite(e)
+    online = float(np.sqrt(np.mean(e[ok] ** 2)))
+    offline = _json(capsys, ["estimate", str(res.path), "--params", str(params), "--json"])["rmse"]
+    assert online > 5.0                     # the mismatch does cost the estimate something
+    assert offline == pytest.approx(online, rel=0.02)

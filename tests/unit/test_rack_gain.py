@@ -64,3 +64,32 @@ def test_each_log_is_its_own_test_and_the_best_is_reported():
     best = best_log(e0, e1, g, {0: "preload.mcap", 1: "sweep.mcap"})
     assert best["log"] == "sweep.mcap" and best["logs"] == 2 and best["p_value"] < 1e-6
     assert best["gain"] > 5 * pooled["gain"]
+
+
+class _Rack:
+    """What `_against_given` reads of a RackForceCV: the logs' names, the group of each sample and
+    the held-out errors of the params as given."""
+
+    def __init__(self, given: np.ndarray, group: np.ndarray):
+        self.names, self.group, self._given = {0: "preload.mcap", 1: "sweep.mcap"}, group, given
+
+    def given(self) -> np.ndarray:
+        return self._given
+
+
+def test_an_effect_is_weighed_against_the_params_given_too():
+    """A refit that beats a poor refitted baseline but not the params the user runs is no gain to the
+    estimate: on the sweep the given params err as much as the refit with the effect (40 N each,
+    independent errors) -> not beaten; where they err 60 N against the effect's 40 N -> beaten.
+    The preload log's samples (another group) must not enter the sweep's figures."""
+    from identification.rack_gain import _against_given
+
+    rng = np.random.default_rng(3)
+    group = np.repeat([0, 1], N)
+    e1 = np.concatenate([_ar1(rng, N, TAU, 5.0), _ar1(rng, N, TAU, 40.0)])
+    same = np.concatenate([_ar1(rng, N, TAU, 500.0), _ar1(rng, N, TAU, 40.0)])
+    worse = np.concatenate([_ar1(rng, N, TAU, 5.0), _ar1(rng, N, TAU, 60.0)])
+    a = _against_given(_Rack(same, group), e1, "sweep.mcap", ALPHA)
+    b = _against_given(_Rack(worse, group), e1, "sweep.mcap", ALPHA)
+    assert not a["beats_given"] and a["rmse_given"] < 50.0
+    assert b["beats_given"] and b["p_given"] < 1e-3
