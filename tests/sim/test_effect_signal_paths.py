@@ -104,6 +104,15 @@ PRELOAD = {"preloads": [-3000.0, 0.0, 3000.0], "omega_rot": [5.0, 20.0], "reps":
            "t_measure": 0.4, "t_return": 1.0}
 
 
+def _online_offline(log, params, capsys) -> tuple[float, float]:
+    """RMS rack-force error (N) of the log's online estimate and of `estimate` with `params` on it."""
+    s = LogReader(log).signals(["F_r", "F_r_hat"])
+    e = s["F_r_hat"] - s["F_r"]
+    ok = np.isfinite(e)
+    online = float(np.sqrt(np.mean(e[ok] ** 2)))
+    return online, _json(capsys, ["estimate", str(log), "--params", str(params), "--json"])["rmse"]
+
+
 def test_online_and_offline_agree_with_a_strong_load_term(sim_run, tmp_path, capsys):
     params = tmp_path / "lq.toml"
     params.write_text((config_path("eps.toml")).read_text() + LOAD_TERM)
@@ -111,11 +120,7 @@ def test_online_and_offline_agree_with_a_strong_load_term(sim_run, tmp_path, cap
                   sets=["rig.sim.effects.load_quadratic.enabled=true", "rig.sim.effects.load_quadratic.dT_ref=0.15"],
                   **PRELOAD)
     assert res.completed, res.reason
-    s = LogReader(res.path).signals(["F_r", "F_r_hat"])
-    e = s["F_r_hat"] - s["F_r"]
-    ok = np.isfinite(e)
-    online = float(np.sqrt(np.mean(e[ok] ** 2)))
-    offline = _json(capsys, ["estimate", str(res.path), "--params", str(params), "--json"])["rmse"]
+    online, offline = _online_offline(res.path, params, capsys)
     assert offline == pytest.approx(online, rel=0.02)
 
 
@@ -140,10 +145,6 @@ def test_online_and_offline_agree_on_the_mismatch_world(sim_run, tmp_path, capsy
     params.write_text((config_path("eps.toml")).read_text() + DELAY_STRIBECK)
     res = sim_run("sine-sweep", rig="sim-direct", params=str(params), sets=["rig.sim.mismatch.preset=all"], **SWEEP)
     assert res.completed, res.reason
-    s = LogReader(res.path).signals(["F_r", "F_r_hat"])
-    e = s["F_r_hat"] - s["F_r"]
-    ok = np.isfinite(e)
-    online = float(np.sqrt(np.mean(e[ok] ** 2)))
-    offline = _json(capsys, ["estimate", str(res.path), "--params", str(params), "--json"])["rmse"]
+    online, offline = _online_offline(res.path, params, capsys)
     assert online > 5.0                     # the mismatch does cost the estimate something
     assert offline == pytest.approx(online, rel=0.02)
