@@ -14,7 +14,8 @@ effect name, or a list of names for a pair). Per unit it runs what a user would:
     epsrig estimate sweep_b.mcap --params base.toml        (and --params fixed.toml)
 
 and prints per unit the verdict and the effects named against the expected ones, the pointer's
-signal for a verdict none, and the rack-force RMS error on the held-out sweep before and after the
+signal for a verdict none, the named effects diagnose calls immaterial to the estimate, and the
+rack-force RMS error on the held-out sweep before and after the
 refit, and the share of the error above the no-effect floor (the units whose `expected` is
 ``none``, after the same flow) that the refit removed. A step that fails is reported with its
 command's message; the other units go on.
@@ -48,6 +49,8 @@ class UnitResult:
     #: the effects with held-out inclusion weight >= 0.5 (identification.support), by weight
     supported: list[str] = field(default_factory=list)
     pointer: str | None = None
+    #: named effects diagnose reports as immaterial to the estimate (identification.rack_gain)
+    immaterial: list[str] = field(default_factory=list)
     rmse_before: float | None = None
     rmse_after: float | None = None
     failed: str | None = None
@@ -109,6 +112,8 @@ def run_unit(unit: Path, work: Path) -> UnitResult:
         res.verdict, res.named = doc["verdict"], list(doc.get("effects_named") or [])
         inc = (doc.get("support") or {}).get("inclusion", {})
         res.supported = [k for k, v in sorted(inc.items(), key=lambda kv: -kv[1]) if v >= 0.5]
+        res.immaterial = [r["name"] for r in doc.get("effects", []) if r.get("named") and r.get("rack_force")
+                          and not (r["rack_force"]["passes_test"] and r["rack_force"].get("beats_given", True))]
         ptr = doc.get("pointer") or {}
         res.pointer = ptr.get("signal") if ptr.get("structure") else None
         res.rmse_before = _cli("estimate", logs["sweep_b"], "--params", base)["rmse"]
@@ -155,13 +160,15 @@ def excess_removed(r: UnitResult, fl: float | None) -> float | None:
 
 
 def table(rows: list[UnitResult]) -> str:
-    head = ("unit", "expected", "named", "ok", "supported", "pointer", "F_r rmse base N", "refit N", "excess removed", "s")
+    head = ("unit", "expected", "named", "ok", "supported", "pointer", "immaterial", "F_r rmse base N", "refit N",
+            "excess removed", "s")
     lines = [head]
     fl = floor(rows)
     for r in rows:
         ex = excess_removed(r, fl)
         lines.append((r.unit, "+".join(r.expected), "+".join(r.named) or "none", "yes" if r.right else "no",
-                      "+".join(r.supported) or "none", r.pointer or "-", _fmt(r.rmse_before), _fmt(r.rmse_after),
+                      "+".join(r.supported) or "none", r.pointer or "-", "+".join(r.immaterial) or "-",
+                      _fmt(r.rmse_before), _fmt(r.rmse_after),
                       "-" if ex is None else f"{100 * ex:.0f} %", f"{r.seconds:.0f}"))
     w = [max(len(str(ln[i])) for ln in lines) for i in range(len(head))]
     txt = ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(ln)).rstrip() for ln in lines]

@@ -160,8 +160,13 @@ TOP = 1
 
 
 def rack_figures(rack: RackForceCV, rows: list[dict], base: list[str], named: list[str], alpha: float) -> None:
-    """`rack_force` in each named row (scored against the baseline with the effects named before it,
-    the model of the step that named it) and in the TOP best other rows (against the baseline):
+    """`rack_force` in each named row (the model with every named effect against the same model
+    without this one: what it adds to the model a refit with all of them gives; the effects named
+    before it are not enough, since one named later can dominate the error it is scored on: on an
+    independent rig's pair, inertia 1.5x and a friction drift, the drift lowered the sweep's error
+    only from 110 to 105 N without the inertia term, while the held-out second sweep's error with
+    both was 9.8 N against 34.1 N with the inertia term alone) and in the TOP best other rows
+    (against the baseline):
     `best_log`'s figures with `passes_test` at `alpha` / the number of (row, log) tests. Reported, not
     a test that names: on the project's mismatch world with no hidden effect a delay term lowers the
     rack-force error of the 1-mass model's unmodelled lags too (measured: `signal_delay` beyond its
@@ -172,9 +177,11 @@ def rack_figures(rack: RackForceCV, rows: list[dict], base: list[str], named: li
     chosen = [r for r in rows if r["name"] in named] + others
     m = max(len(chosen) * len(rack.logs), 1)
     for r in chosen:
-        keep = base + (named[: named.index(r["name"])] if r["name"] in named else [])
-        e1 = rack(keep + [r["name"]])
-        rf = best_log(rack(keep), e1, rack.group, rack.names)
+        if r["name"] in named:
+            e0, e1 = rack(base + [n for n in named if n != r["name"]]), rack(base + named)
+        else:
+            e0, e1 = rack(base), rack(base + [r["name"]])
+        rf = best_log(e0, e1, rack.group, rack.names)
         if rf is not None:
             rf["passes_test"] = bool(rf["p_value"] < alpha / m)
             rf["tests"] = m

@@ -10,6 +10,7 @@ candidate lowers the RMS by no more than the RMS's standard error", so with erro
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy import stats
 
 from identification.rack_gain import best_log, score
@@ -93,3 +94,33 @@ def test_an_effect_is_weighed_against_the_params_given_too():
     b = _against_given(_Rack(worse, group), e1, "sweep.mcap", ALPHA)
     assert not a["beats_given"] and a["rmse_given"] < 50.0
     assert b["beats_given"] and b["p_given"] < 1e-3
+
+
+class _PairRack(_Rack):
+    """Held-out errors of effect lists where inertia dominates: the drift's own gain shows only once
+    the inertia term is in (60 -> 40 N with it; 200 -> 195 N without it)."""
+
+    def __init__(self):
+        rng = np.random.default_rng(5)
+        self.logs = [1]
+        self.noise = _ar1(rng, 2 * N, TAU, 1.0)
+        super().__init__(200.0 * self.noise, np.repeat([0, 1], N))
+        self.names = {1: "sweep.mcap"}
+        self.group = np.ones(2 * N, int)
+
+    def __call__(self, effects: list[str]) -> np.ndarray:
+        rms = {(): 200.0, ("drift",): 195.0, ("inertia",): 60.0, ("drift", "inertia"): 40.0}
+        return rms[tuple(sorted(effects))] * self.noise
+
+
+def test_each_named_effect_is_scored_with_the_others_in():
+    """Two named effects: each one's figure is what it adds to the model with the other (drop one),
+    not to the model of the step that named it, where the other's error hides it."""
+    from identification.rack_gain import rack_figures
+
+    rows = [{"name": "drift", "error_reduction": 0.2}, {"name": "inertia", "error_reduction": 0.1}]
+    rack_figures(_PairRack(), rows, [], ["drift", "inertia"], ALPHA)
+    drift, inertia = rows[0]["rack_force"], rows[1]["rack_force"]
+    assert (drift["rmse_base"], drift["rmse"]) == pytest.approx((60.0, 40.0), rel=0.05)
+    assert (inertia["rmse_base"], inertia["rmse"]) == pytest.approx((195.0, 40.0), rel=0.05)
+    assert drift["passes_test"] and drift["beats_given"]
