@@ -7,7 +7,8 @@ leave a speed dependence in every residual (the 1-mass model misses the complian
 ranking would put omega first even with no effect. The pointer therefore first removes the binned
 conditional mean of z given |omega_rot| per speed sign (in sample: all it can explain), and ranks
 every other signal by the held-out share of what is left that *its* binned mean (per speed sign)
-explains. Each signal enters itself, as its magnitude and as its sign (F_r, |F_r|, sign(F_r), ...).
+explains. Each signal enters itself, as its magnitude and as its sign (F_r, |F_r|, sign(F_r), ...);
+the rotor angle enters by its orders, a ripple's phase n phi_rot (`rotor_orders`).
 The ranking is made on each log; a signal's figure is that of the log where it explains most (an
 effect may be excited in one run only: the rack force changes sign in a sweep, not in preload-id).
 
@@ -46,13 +47,16 @@ import numpy as np
 from scipy import stats
 
 from .diagnose_stats import correlation_length
+from .rotor_orders import order_row
 
 NB = 6                # quantile bins per signal and speed sign
 ALPHA = 0.05          # family-wise level over the signals ranked
 N_SHIFTS = 200        # circular shifts of the residual against the signals (the no-effect level)
 LB_LAGS = (5, 25)     # blocks: the 15 Hz low-pass correlates the blocks over ~4 lags (8 ms blocks)
-BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "temp", "t")
-SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
+#: the torques' rates: a torque that reaches the ECU late (a delay, an analogue low-pass) leaves a
+#: residual that follows its rate of change, which the torque's own level does not show
+BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "dT_sen", "dT_em", "temp", "t")
+SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "dT_sen", "dT_em"}
 #: |Spearman rho| at which two signals' quantile bins on a log are nearly the same, so are their binned
 #: means: one log cannot tell them apart
 COLLINEAR = 0.95
@@ -176,10 +180,11 @@ def _shifted_shares(cell: np.ndarray, nc: int, chunks: list[np.ndarray], folds: 
     return np.concatenate(out)
 
 
-def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
+def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1, phi=None):
     """Signals ranked by the share of the speed-corrected z their (speed-orthogonalised) binned mean
     explains, held out. With `n_shifts`, also each signal's share under that many circular shifts
-    of the residual against the signals (`null`: an array per signal, shift by shift)."""
+    of the residual against the signals (`null`: an array per signal, shift by shift). With the
+    rotor angle `phi`, also its best order's held-out share (`rotor_orders.order_row`)."""
     cell_w, nc_w = _cells(speed, sgn)
     z1 = _off_speed(z, cell_w, nc_w)   # what speed explains, in sample: the part not to be credited
     lags = _lags(len(z1), min_lag, n_shifts) if n_shifts else np.zeros(0, int)
@@ -194,6 +199,9 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1):
         null = _shifted_shares(*cc, chunks, folds)
         rows.append({"signal": name, "explained": float(_share(z1, pred)), "sign": "+" if c >= 0 else "-",
                      "null": null})
+    orders = order_row(z1, np.asarray(phi, float), sgn, folds, chunks) if phi is not None else None
+    if orders is not None:
+        rows.append(orders)
     rows.sort(key=lambda r: -r["explained"])
     return rows
 
@@ -240,8 +248,10 @@ def collinear_groups(pooled: list[dict], sigs: dict[str, dict[str, np.ndarray]],
     while rest:
         head = rest.pop(0)
         x = sigs[head["log"]]
-        group = [head] + [r for r in rest[:GROUP_WINDOW]
-                          if _rho(x[head["signal"]], x[r["signal"]]) >= COLLINEAR]
+        # the rotor angle's orders are a phase, not a level: never collinear with a level (phi_rot's
+        # level moves with x_r, its ripple does not)
+        group = [head] + [r for r in rest[:GROUP_WINDOW] if head["signal"] in x and r["signal"] in x
+                          and _rho(x[head["signal"]], x[r["signal"]]) >= COLLINEAR]
         rest = [r for r in rest if r not in group]
         if len(group) > 1:
             names = [r["signal"] for r in group]
@@ -261,6 +271,8 @@ def collinear_groups(pooled: list[dict], sigs: dict[str, dict[str, np.ndarray]],
 
 
 def _top_text(top: dict, m: int) -> str:
+    if top["signal"] == "phi_rot":
+        return _order_text(top, m)
     s = (f"{top['signal']} explains {100 * top['explained']:.0f} % of the speed-corrected residual against a "
          f"no-effect level of {100 * top['no_effect_level']:.0f} % (p = {top['p_value']:.2g} over {m} signals "
          f"and {N_SHIFTS} shifts)")
@@ -273,6 +285,19 @@ def _top_text(top: dict, m: int) -> str:
         s += (f"; {others} {verb} with it on every log: a run that moves one while holding the other "
               f"(torque injection at a held load) tells them apart")
     return s + f"; try `epsrig effects new NAME --from {top['signal']}`"
+
+
+def _order_text(top: dict, m: int) -> str:
+    n = top["order"]
+    s = (f"the residual is periodic in the rotor angle phi_rot at order {n:.2f} per revolution, which explains "
+         f"{100 * top['explained']:.0f} % of the speed-corrected residual against a no-effect level of "
+         f"{100 * top['no_effect_level']:.0f} % (p = {top['p_value']:.2g} over {m} signals and {N_SHIFTS} shifts, "
+         "the search over orders included)")
+    if abs(n - round(n)) > top["order_resolution"]:
+        s += ("; not an integer order, which `rotor_angle_ripple` cannot follow: a ripple geared to the rotor "
+              "(ball-screw balls, a belt); an effect file with cos and sin of that order times phi_rot "
+              "models it (docs/how-to/add-an-effect.md)")
+    return s
 
 
 def _rows_lag(z: np.ndarray) -> int:
@@ -292,6 +317,7 @@ def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
     log_id = prob.log_id[:ns]
     u = np.concatenate([lg.agg(lg.sig["u"]) for lg in prob.logs])
     speed = np.concatenate([lg.agg(lg.sig["abs_omega"]) for lg in prob.logs])
+    phi = np.concatenate([lg.agg(lg.sig["phi_rot"]) for lg in prob.logs])
     ok = np.isfinite(e) & (np.abs(u) > 0.5)
     sgn = np.sign(u)
     z = np.where(ok, np.nan_to_num(e) / np.where(ok, u, 1.0), 0.0)
@@ -309,7 +335,7 @@ def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
             continue
         name = lg.name if lg.name not in log_sigs else f"{lg.name}#{i}"  # two logs of one name
         log_sigs[name] = {k: v[m] for k, v in sigs.items()}
-        ranking = rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], N_SHIFTS, _rows_lag(z[m]))
+        ranking = rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], N_SHIFTS, _rows_lag(z[m]), phi[m])
         for r in ranking:  # shift k of every log together: the pooled figure's null, shift by shift
             nulls[r["signal"]] = np.maximum(nulls.get(r["signal"], -np.inf), r.pop("null"))
         per_log.append({"log": name, "ranking": ranking})

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from epsrig.errors import EpsrigError
 from estimator.effects import EFFECT_INPUTS, Effect, library
+from estimator.effects.derived import DERIVED_NAMES
 
 #: signal forms `diagnose`'s pointer ranks: SIGNAL, |SIGNAL|, sign(SIGNAL)
 _FORM = re.compile(r"^(?:(?P<abs>\|(?P<a>\w+)\|)|(?:sign\((?P<s>\w+)\))|(?P<p>\w+))$")
@@ -50,7 +51,7 @@ def effect_file_text(name: str, source: str) -> str:
         raise EpsrigError(f"effects new: NAME must be letters, digits and _ and --from SIGNAL, |SIGNAL| or "
                           f"sign(SIGNAL) (got {name!r}, {source!r})")
     sig = m.group("a") or m.group("s") or m.group("p")
-    known = set(EFFECT_INPUTS) | {"t"}
+    known = set(EFFECT_INPUTS) | set(DERIVED_NAMES) | {"t"}  # every signal the pointer ranks
     if sig not in known:
         raise EpsrigError(f"effects new --from: unknown signal {sig!r} (known: {', '.join(sorted(known))})")
     if m.group("abs"):
