@@ -54,9 +54,11 @@ ALPHA = 0.05          # family-wise level over the signals ranked
 N_SHIFTS = 200        # circular shifts of the residual against the signals (the no-effect level)
 LB_LAGS = (5, 25)     # blocks: the 15 Hz low-pass correlates the blocks over ~4 lags (8 ms blocks)
 #: the torques' rates: a torque that reaches the ECU late (a delay, an analogue low-pass) leaves a
-#: residual that follows its rate of change, which the torque's own level does not show
+#: residual that follows its rate of change, which the torque's own level does not show. A lag
+#: leaves d dT/dt, linear in the rate: the rates enter as themselves only, not by magnitude and
+#: sign (each signal ranked widens the max-T family and raises every signal's no-effect level)
 BASE = ("F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "dT_sen", "dT_em", "temp", "t")
-SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega", "dT_sen", "dT_em"}
+SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
 #: |Spearman rho| at which two signals' quantile bins on a log are nearly the same, so are their binned
 #: means: one log cannot tell them apart
 COLLINEAR = 0.95
