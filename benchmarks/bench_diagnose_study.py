@@ -45,6 +45,7 @@ def diagnose_case(paths: list[Path], params=None) -> dict:
             # the pointer's claim (sign(F_r) when the load-direction test comes first), else its best signal
             "top_signal": pt.get("signal") if pt.get("structure") else (pt.get("ranking") or [{}])[0].get("signal"),
             "beyond_signal": (pt.get("beyond") or {}).get("signal"),
+            "then_signals": [r["signal"] for r in pt.get("then") or []],
             "inclusion": (doc.get("support") or {}).get("inclusion", {}),
             "next": [(x["procedure"], x["params"]) for x in doc["next_experiments"]],
             "best": [(r["name"], round(r["error_reduction"], 3), round(r["p_value"], 5), r["why_not"])

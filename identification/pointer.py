@@ -63,6 +63,7 @@ SIGNED = {"F_r", "x_r", "T_sen", "T_em", "delta_sw", "domega"}
 #: means: one log cannot tell them apart
 COLLINEAR = 0.95
 GROUP_WINDOW = 8      # entries of the pooled ranking searched for a group's members
+MAX_CLAIMS = 3        # structures claimed, each beyond the ones before
 
 
 def _cells(x: np.ndarray, sgn: np.ndarray, nb: int = NB) -> tuple[np.ndarray, int]:
@@ -186,7 +187,8 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1, 
     """Signals ranked by the share of the speed-corrected z their (speed-orthogonalised) binned mean
     explains, held out. With `n_shifts`, also each signal's share under that many circular shifts
     of the residual against the signals (`null`: an array per signal, shift by shift). With the
-    rotor angle `phi`, also its best order's held-out share (`rotor_orders.order_row`)."""
+    rotor angle `phi`, also its best order's held-out share (`rotor_orders.order_row`). `pred`: each
+    signal's held-out prediction of the speed-corrected z."""
     cell_w, nc_w = _cells(speed, sgn)
     z1 = _off_speed(z, cell_w, nc_w)   # what speed explains, in sample: the part not to be credited
     lags = _lags(len(z1), min_lag, n_shifts) if n_shifts else np.zeros(0, int)
@@ -200,7 +202,7 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1, 
         c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 and np.std(x) > 0 else 0.0
         null = _shifted_shares(*cc, chunks, folds)
         rows.append({"signal": name, "explained": float(_share(z1, pred)), "sign": "+" if c >= 0 else "-",
-                     "null": null})
+                     "null": null, "pred": pred})
     orders = order_row(z1, np.asarray(phi, float), sgn, folds, chunks) if phi is not None else None
     if orders is not None:
         rows.append(orders)
@@ -308,38 +310,47 @@ def _rows_lag(z: np.ndarray) -> int:
     return max(1, int(round(correlation_length(z, np.arange(n, dtype=float), np.zeros(n, int))[0])))
 
 
-def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
-    """The "unexplained structure" report for a verdict none (module docstring); `e` the baseline's
-    held-out residual of the sliding rows. `load_direction`: the load-direction test's row when it
-    is significant (`e` is then the residual with that term): it comes first, the ranking is of
-    what is left beyond it."""
+def _base(signal: str) -> str:
+    """The signal a ranked form is made of: |F_r| and sign(F_r) of F_r."""
+    return signal.strip("|").removeprefix("sign(").removesuffix(")")
+
+
+def _inputs(prob, e: np.ndarray) -> dict:
+    """The pointer's rows (module docstring): z = e / u of the sliding rows, the speed sign, |omega|,
+    phi_rot, the rows used, the folds (K_FOLDS contiguous per log), the log of each row and the
+    candidate signals."""
     from .diagnose_stats import K_FOLDS
 
     ns = prob.n_slide
     log_id = prob.log_id[:ns]
     u = np.concatenate([lg.agg(lg.sig["u"]) for lg in prob.logs])
-    speed = np.concatenate([lg.agg(lg.sig["abs_omega"]) for lg in prob.logs])
-    phi = np.concatenate([lg.agg(lg.sig["phi_rot"]) for lg in prob.logs])
     ok = np.isfinite(e) & (np.abs(u) > 0.5)
-    sgn = np.sign(u)
-    z = np.where(ok, np.nan_to_num(e) / np.where(ok, u, 1.0), 0.0)
-    sigs = candidates(prob)
     folds = np.zeros(ns, int)
     for i in np.unique(log_id):
         m = log_id == i
         folds[m] = np.minimum((np.arange(int(m.sum())) * K_FOLDS) // max(int(m.sum()), 1), K_FOLDS - 1)
-    per_log = []
-    log_sigs: dict[str, dict[str, np.ndarray]] = {}
-    nulls: dict[str, np.ndarray] = {}
+    return {"z": np.where(ok, np.nan_to_num(e) / np.where(ok, u, 1.0), 0.0), "sgn": np.sign(u), "ok": ok,
+            "speed": np.concatenate([lg.agg(lg.sig["abs_omega"]) for lg in prob.logs]),
+            "phi": np.concatenate([lg.agg(lg.sig["phi_rot"]) for lg in prob.logs]),
+            "folds": folds, "log_id": log_id, "sigs": candidates(prob), "min_rows": 4 * NB * K_FOLDS}
+
+
+def _step(prob, d: dict, z: np.ndarray, skip: set[str] = frozenset()) -> tuple[list, list, dict]:
+    """One ranking of z on every log and pooled, calibrated and grouped: (pooled, per_log, preds),
+    `preds[signal]` its held-out prediction per log as (rows, values). `skip`: base signals left out
+    (those claimed before)."""
+    per_log, log_sigs, nulls, preds = [], {}, {}, {}
     for i, lg in enumerate(prob.logs):
-        m = ok & (log_id == i)
-        if m.sum() < 4 * NB * K_FOLDS:
+        m = d["ok"] & (d["log_id"] == i)
+        if m.sum() < d["min_rows"]:
             continue
         name = lg.name if lg.name not in log_sigs else f"{lg.name}#{i}"  # two logs of one name
-        log_sigs[name] = {k: v[m] for k, v in sigs.items()}
-        ranking = rank(z[m], sgn[m], speed[m], log_sigs[name], folds[m], N_SHIFTS, _rows_lag(z[m]), phi[m])
+        log_sigs[name] = {k: v[m] for k, v in d["sigs"].items() if _base(k) not in skip}
+        ranking = rank(z[m], d["sgn"][m], d["speed"][m], log_sigs[name], d["folds"][m], N_SHIFTS,
+                       _rows_lag(z[m]), d["phi"][m] if "phi_rot" not in skip else None)
         for r in ranking:  # shift k of every log together: the pooled figure's null, shift by shift
             nulls[r["signal"]] = np.maximum(nulls.get(r["signal"], -np.inf), r.pop("null"))
+            preds.setdefault(r["signal"], []).append((m, r.pop("pred")))
         per_log.append({"log": name, "ranking": ranking})
     # a signal counts on the log where it shows most (an effect may be excited in one run only)
     best: dict[str, dict] = {}
@@ -351,12 +362,50 @@ def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
     calibrate(pooled, nulls)
     pooled = collinear_groups(pooled, log_sigs, {pl["log"]: {r["signal"]: r["explained"] for r in pl["ranking"]}
                                                  for pl in per_log})
+    return pooled, per_log, preds
+
+
+def _beyond(prob, d: dict, top: dict, preds: dict) -> list[dict]:
+    """Further claims, each beyond the ones before: the claimed signal's held-out binned mean taken
+    out of z on every log, its forms and collinear group left out, ranked and calibrated again with
+    fresh shifts, up to MAX_CLAIMS in all. A residual carries more than one structure (the 1-mass
+    model's own lag and a hidden effect), and the largest alone would hide the second."""
+    out, skip, z = [], set(), d["z"].copy()
+    while top is not None and len(out) < MAX_CLAIMS - 1:
+        skip |= {_base(top["signal"]), *map(_base, top.get("collinear_with", []))}
+        for m, pred in preds.get(top["signal"], []):
+            z[m] = z[m] - pred
+        pooled, _, preds = _step(prob, d, z, skip)
+        top = next((r for r in pooled if r["p_value"] < ALPHA), None)
+        if top is not None:
+            out.append({k: top[k] for k in ("signal", "explained", "no_effect_level", "p_value", "log", "order")
+                        if k in top} | {"signals": len(pooled)})
+    return out
+
+
+def _beyond_text(then: list[dict]) -> str:
+    return "".join(f"; beyond it, {r['signal']}"
+                   + (f" (order {r['order']:.2f})" if r["signal"] == "phi_rot" else "")
+                   + f" explains {100 * r['explained']:.0f} % of what is left against "
+                   f"{100 * r['no_effect_level']:.0f} % (p = {r['p_value']:.2g} over {r['signals']} signals)"
+                   for r in then)
+
+
+def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
+    """The "unexplained structure" report for a verdict none (module docstring); `e` the baseline's
+    held-out residual of the sliding rows. `load_direction`: the load-direction test's row when it
+    is significant (`e` is then the residual with that term): it comes first, the ranking is of
+    what is left beyond it."""
+    d = _inputs(prob, e)
+    pooled, per_log, preds = _step(prob, d, d["z"])
     for pl in per_log:
         pl["ranking"] = pl["ranking"][:8]
+    ok, log_id = d["ok"], d["log_id"]
     p_white = ljung_box(np.nan_to_num(e[ok]), log_id[ok])
     top = next((r for r in pooled if r["p_value"] < ALPHA), None)
+    then = _beyond(prob, d, top, preds)
     if top is not None:
-        text = "unexplained structure: " + _top_text(top, len(pooled))
+        text = "unexplained structure: " + _top_text(top, len(pooled)) + _beyond_text(then)
     else:
         b = pooled[0] if pooled else None
         text = ("no signal explains more than its no-effect level"
@@ -365,10 +414,11 @@ def pointer(prob, e: np.ndarray, load_direction: dict | None = None) -> dict:
                 + (f"; the residual is not white (Ljung-Box p = {p_white:.2g}): what is left follows no logged "
                    "signal binned alone" if p_white < ALPHA else ""))
     out = {"structure": top is not None, "signal": top["signal"] if top else None,
-            "p_value": top["p_value"] if top else (pooled[0]["p_value"] if pooled else 1.0),
+            "p_value": top["p_value"] if top else (pooled[0]["p_value"] if pooled else 1.0), "then": then,
             "whiteness_p": p_white, "ranking": pooled, "per_log": per_log, "text": text, "shifts": N_SHIFTS,
             "how": "binned mean of residual/u per speed sign, both orthogonalised against |omega_rot|; no-effect "
-                   "levels from circular shifts of the residual, max-T over the signals"}
+                   "levels from circular shifts of the residual, max-T over the signals; each further claim "
+                   "beyond the ones before"}
     return _with_load_direction(out, load_direction) if load_direction else out
 
 

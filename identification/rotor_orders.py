@@ -78,12 +78,18 @@ def _columns(phi: np.ndarray, sgn: np.ndarray, order: float) -> np.ndarray:
 
 
 def held_out_share(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray, order: float) -> float:
-    """Share of z that sin/cos(order phi) per speed sign explain, each fold predicted by the least
-    squares of the other folds' rows."""
-    X = _columns(phi, sgn, order)
+    """Share of z that sin/cos(order phi) per speed sign explain, held out (`held_out_fit`)."""
     tot = float(z @ z)
     if not tot > 0 or not np.isfinite(order):
         return 0.0
+    r = z - held_out_fit(z, phi, sgn, folds, order)
+    return 1.0 - float(r @ r) / tot
+
+
+def held_out_fit(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray, order: float) -> np.ndarray:
+    """sin/cos(order phi) per speed sign fitted to z, each fold predicted by the least squares of
+    the other folds' rows."""
+    X = _columns(phi, sgn, order)
     nf = int(folds.max()) + 1
     k = X.shape[1]
     # per-fold cross-products by bincount (one pass per column pair), the training sums as totals minus the fold's
@@ -95,14 +101,13 @@ def held_out_share(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.nd
     A, h = Gf.sum(axis=0) - Gf, hf.sum(axis=0) - hf
     ridge = 1e-12 * np.trace(A, axis1=1, axis2=2)[:, None, None] * np.eye(k)
     beta = np.linalg.solve(A + ridge + 1e-300 * np.eye(k), h[..., None])[..., 0]
-    r = z - np.einsum("ni,ni->n", X, beta[folds])
-    return 1.0 - float(r @ r) / tot
+    return np.einsum("ni,ni->n", X, beta[folds])
 
 
 def order_row(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray,
               chunks: list[np.ndarray]) -> dict | None:
     """The pointer's row for the rotor angle's orders: `explained` (held-out share at the best
-    order), `order`, `order_resolution` (the transform's spacing of orders, one period over the
+    order), `order`, `pred` (the held-out fit at it), `order_resolution` (the transform's spacing of orders, one period over the
     angle range), and `null` (the same for each shifted residual of `chunks`, rows x shifts)."""
     if len(z) < 8 or np.ptp(phi) < 2 * np.pi / ORDER_MIN:
         return None  # less than one period of the slowest order: nothing to tell
@@ -112,4 +117,4 @@ def order_row(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray
         for j, n in enumerate(best_orders(Z, phi, sgn)):
             null.append(held_out_share(Z[:, j], phi, sgn, folds, float(n)))
     return {"signal": "phi_rot", "explained": held_out_share(z, phi, sgn, folds, n0), "sign": "+",
-            "order": n0, "order_resolution": 2 * np.pi / float(np.ptp(phi)), "null": np.asarray(null)}
+            "order": n0, "pred": held_out_fit(z, phi, sgn, folds, n0), "order_resolution": 2 * np.pi / float(np.ptp(phi)), "null": np.asarray(null)}

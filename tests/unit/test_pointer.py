@@ -88,3 +88,36 @@ def test_the_shifted_null_equals_the_held_out_share_of_each_shifted_residual():
     finally:
         pt.SHIFT_CHUNK = chunk
     np.testing.assert_allclose(got, one_by_one, rtol=1e-10, atol=1e-12)
+
+
+def test_a_second_structure_is_claimed_beyond_the_first():
+    """The residual follows F_r strongly and temp weakly (AR(1) noise, correlation time 10 rows): the
+    first claim is F_r; with its binned mean taken out, temp is claimed beyond it, and no form of F_r
+    (|F_r|, sign(F_r)) is claimed again."""
+    from types import SimpleNamespace
+
+    from identification.pointer import _beyond, _step
+
+    rng = np.random.default_rng(4)
+    n = 6000
+    t = np.arange(n) * 0.008
+    F = 2500.0 * np.sin(2 * np.pi * 0.11 * t + rng.uniform(0, 6)) * np.sin(2 * np.pi * 0.013 * t)
+    temp = 30.0 + 20.0 * np.sin(2 * np.pi * 0.007 * t) + 2.0 * np.sin(2 * np.pi * 0.37 * t)
+    a = np.exp(-0.1)
+    noise = np.empty(n)
+    noise[0] = 0.0
+    w = rng.normal(0, 1e-3 * np.sqrt(1 - a * a), n)
+    for i in range(1, n):
+        noise[i] = a * noise[i - 1] + w[i]
+    z = 4e-3 * np.tanh(F / 1000.0) + 1.5e-3 * np.sin((temp - 30.0) / 6.0) + noise
+    sigs = {"F_r": F, "|F_r|": np.abs(F), "sign(F_r)": np.sign(F), "temp": temp, "t": t}
+    d = {"z": z, "sgn": np.where(np.arange(n) % 2 == 0, 1.0, -1.0), "ok": np.ones(n, bool),
+         "speed": np.ones(n), "phi": np.zeros(n), "folds": np.minimum(np.arange(n) * 10 // n, 9),
+         "log_id": np.zeros(n, int), "sigs": sigs, "min_rows": 100}
+    prob = SimpleNamespace(logs=[SimpleNamespace(name="sweep.mcap")])
+    pooled, _, preds = _step(prob, d, z)
+    top = next(r for r in pooled if r["p_value"] < 0.05)
+    then = _beyond(prob, d, top, preds)
+    assert top["signal"] == "F_r"
+    assert then and then[0]["signal"] == "temp" and then[0]["p_value"] < 0.05, then
+    assert not any(r["signal"] in ("F_r", "|F_r|", "sign(F_r)") for r in then)
