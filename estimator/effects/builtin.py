@@ -65,7 +65,8 @@ class Stribeck(Effect):
            "world: 10-50 Hz error 13 -> 24 N, rack-force RMS 50.7 N instead of 40.8 N). The magnitude, "
            "not the signed speed: low-passed, a fast oscillation's signed speed looks slow and lags, "
            "and the raised level then acted while the rotor slid fast (an independent rig's held-out "
-           "sweep: 16.4 N after the refit against 11.6 N before it; with the magnitude 12.2 N).")
+           "sweep, its logs aligned by a 2 ms ECU delay they did not have: 16.4 N after the refit "
+           "against 11.6 N before it; with the magnitude 12.2 N).")
     equation = ("T_extra = (u+ dTs_pos + u- dTs_neg) * exp(-(omega_slow / omega_s)^2) * |u|^8   [eq. 2b: T_s - T_c; "
                 "|u|^8: the raised level acts once the bristles saturate, not in presliding; omega_slow: "
                 "|omega_rot| low-passed at 10 Hz]")
