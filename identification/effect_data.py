@@ -193,7 +193,7 @@ def prepare_log(path: str | Path, params, ecu_delay: float | None = None) -> Log
     `measured.ecu_delay_of`)."""
     lg = read_log(path, NEEDED, OPTIONAL)
     return prepare(lg.signals, params, name=str(path), procedure=lg.procedure,
-                   ecu_delay=ecu_delay_of(lg.metadata, ecu_delay),
+                   ecu_delay=ecu_delay_of(lg.metadata, ecu_delay, str(path)),
                    events=lg.events)
 
 

@@ -107,7 +107,7 @@ def prepare_log(lg: IdentLog, params) -> dict:
     of 0.021, which doubled the rack-force error on the sweep (18 -> 35 N)."""
     from estimator.effects import apply_effect_params, corrected_signals, effect_terms
 
-    sig = align(lg.signals, ecu_delay_of(lg.metadata))
+    sig = align(lg.signals, ecu_delay_of(lg.metadata, where=lg.path))
     T_x = None
     if params.effects:
         sig = corrected_signals(params, sig)

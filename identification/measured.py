@@ -89,7 +89,7 @@ def fill_gaps(sig: dict[str, np.ndarray], source="log") -> dict[str, np.ndarray]
     return out
 
 
-def ecu_delay_of(metadata: Mapping, given: float | None = None) -> float:
+def ecu_delay_of(metadata: Mapping, given: float | None = None, where: str = "log") -> float:
     """The ECU filter delay (s) a log is aligned by: `given` (the commands' --ecu-delay) when set,
     else the log's own (metadata `ecu_delay`, which `epsrig import` writes: 0 unless the user
     knows the other DAQ's ECU filter), else ECU_DELAY, the reference ECU of the rig epsrig drives.
@@ -99,13 +99,22 @@ def ecu_delay_of(metadata: Mapping, given: float | None = None) -> float:
     the library can take back (a delay is >= 0) and which library terms then stand in for. On the
     independent rig's six units (no ECU filter; one with the torques 3 ms late) `diagnose` named the
     late torques and nothing wrong with the log's own 0, and named none where they were late
-    against a load cell shifted by 2 ms."""
+    against a load cell shifted by 2 ms. `where` (the log's path) names the file in an error."""
     if given is not None:
         return float(given)
-    from epsrig.log.importers.to_log import ECU_DELAY_KEY
+    from epsrig.log.importers.to_log import ECU_DELAY_KEY, ECU_DELAY_MAX
 
     own = metadata.get(ECU_DELAY_KEY)
-    return ECU_DELAY if own is None else float(own)
+    if own is None:
+        return ECU_DELAY
+    try:
+        d = float(own)
+    except (TypeError, ValueError):
+        d = float("nan")
+    if not 0.0 <= d <= ECU_DELAY_MAX:  # the range `epsrig import --ecu-delay` accepts; NaN fails too
+        raise EpsrigError(f"{where}: metadata {ECU_DELAY_KEY} = {own!r} is not a delay in 0 ... {ECU_DELAY_MAX:g} s "
+                          "(re-import the file with --ecu-delay S, or give --ecu-delay S)")
+    return d
 
 
 def align(signals: Mapping, ecu_delay: float) -> dict:

@@ -402,6 +402,6 @@ def is_dynamic(metadata: dict) -> bool:
 def log_windows(path: Path | str, mech: Mechanics, st: Settings | None = None) -> tuple[WindowSet, dict]:
     """Read one log and find its measuring windows: (WindowSet, metadata)."""
     lg = read_log(path, REQUIRED, OPTIONAL)
-    sig = align(lg.signals, ecu_delay_of(lg.metadata))
+    sig = align(lg.signals, ecu_delay_of(lg.metadata, where=str(path)))
     return find_windows(sig, lg.events, mech, st, log=str(path)), lg.metadata
 

@@ -50,6 +50,14 @@ def test_resolution_order():
     assert ecu_delay_of({"ecu_delay": 0.003}, 0.001) == 0.001  # the command's option wins
 
 
+@pytest.mark.parametrize("bad", ["2 ms", -0.001, 0.5, float("nan")])
+def test_a_log_whose_delay_is_not_one_stops_naming_the_file(bad):
+    from epsrig.errors import EpsrigError
+
+    with pytest.raises(EpsrigError, match=r"^run\.mcap: metadata ecu_delay"):
+        ecu_delay_of({"ecu_delay": bad}, None, "run.mcap")
+
+
 def test_import_records_the_delay_and_rejects_nonsense(tmp_path, capsys):
     sig, _ = _sweep_signals(T=2.0)
     csv = _csv(tmp_path / "run.csv", sig)
