@@ -113,7 +113,7 @@ def run_unit(unit: Path, work: Path) -> UnitResult:
         inc = (doc.get("support") or {}).get("inclusion", {})
         res.supported = [k for k, v in sorted(inc.items(), key=lambda kv: -kv[1]) if v >= 0.5]
         res.immaterial = [r["name"] for r in doc.get("effects", []) if r.get("named") and r.get("rack_force")
-                          and not (r["rack_force"]["passes_test"] and r["rack_force"].get("beats_given", True))]
+                          and not r["rack_force"]["material"]]
         ptr = doc.get("pointer") or {}
         res.pointer = ptr.get("signal") if ptr.get("structure") else None
         res.rmse_before = _cli("estimate", logs["sweep_b"], "--params", base)["rmse"]

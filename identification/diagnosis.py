@@ -108,9 +108,8 @@ class Diagnosis:
                    f"(band {rf['band']:.1f} N, p = {rf['p_value']:.2g})")
             if r["named"]:
                 given = (f"; with the params given {rf['rmse_given']:.1f} N" if "rmse_given" in rf else "")
-                material = rf["passes_test"] and rf.get("beats_given", True)
                 out.append(f"rack force with {r['name']}: {fig}{given}"
-                           + ("" if material else ": within the band, immaterial to the estimate here"))
+                           + ("" if rf["material"] else ": within the band, immaterial to the estimate here"))
             elif rf["passes_test"]:
                 out.append(f"rack force with {r['name']} (not named): {fig}; its friction-balance "
                            "evidence falls short, and an unmodelled lag or mode of the rig lowers this error too")

@@ -102,16 +102,13 @@ def ecu_delay_of(metadata: Mapping, given: float | None = None, where: str = "lo
     against a load cell shifted by 2 ms. `where` (the log's path) names the file in an error."""
     if given is not None:
         return float(given)
-    from epsrig.log.importers.to_log import ECU_DELAY_KEY, ECU_DELAY_MAX
+    from epsrig.log.importers.to_log import ECU_DELAY_KEY, ECU_DELAY_MAX, ecu_delay_value
 
     own = metadata.get(ECU_DELAY_KEY)
     if own is None:
         return ECU_DELAY
-    try:
-        d = float(own)
-    except (TypeError, ValueError):
-        d = float("nan")
-    if not 0.0 <= d <= ECU_DELAY_MAX:  # the range `epsrig import --ecu-delay` accepts; NaN fails too
+    d = ecu_delay_value(own)  # the range `epsrig import --ecu-delay` accepts
+    if d is None:
         raise EpsrigError(f"{where}: metadata {ECU_DELAY_KEY} = {own!r} is not a delay in 0 ... {ECU_DELAY_MAX:g} s "
                           "(re-import the file with --ecu-delay S, or give --ecu-delay S)")
     return d

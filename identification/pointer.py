@@ -46,8 +46,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from .diagnose_stats import correlation_length
-from .rotor_orders import order_row
+from .diagnose_stats import K_FOLDS, correlation_length
+from .rotor_orders import explained_share, order_row
 
 NB = 6                # quantile bins per signal and speed sign
 ALPHA = 0.05          # family-wise level over the signals ranked
@@ -87,12 +87,6 @@ def cell_cv(cell: np.ndarray, nc: int, z: np.ndarray, folds: np.ndarray) -> np.n
     s_tr, c_tr = s.sum(axis=0) - s, c.sum(axis=0) - c
     mean = np.where(c_tr > 0, s_tr / np.maximum(c_tr, 1), 0.0)
     return mean[folds, cell]
-
-
-def _share(z: np.ndarray, pred: np.ndarray) -> float:
-    tot = float(z @ z)
-    r = z - pred
-    return 1.0 - float(r @ r) / tot if tot > 0 else 0.0
 
 
 def ljung_box(e: np.ndarray, log_id: np.ndarray) -> float:
@@ -161,7 +155,7 @@ def _shifted(z: np.ndarray, lags: np.ndarray) -> list[np.ndarray]:
 
 
 def _shifted_shares(cell: np.ndarray, nc: int, chunks: list[np.ndarray], folds: np.ndarray) -> np.ndarray:
-    """`_share` of `cell_cv` for every shifted residual of `chunks` (`_shifted`): the cell sums of
+    """`rotor_orders.explained_share` of `cell_cv` for every shifted residual of `chunks` (`_shifted`): the cell sums of
     all shifts in one sparse product (cell-by-row indicator times the shifted residuals)."""
     from scipy import sparse
 
@@ -201,7 +195,7 @@ def rank(z, sgn, speed, sigs: dict, folds, n_shifts: int = 0, min_lag: int = 1, 
         pred = cell_cv(*cc, z1, folds)
         c = np.corrcoef(pred, x)[0, 1] if np.std(pred) > 0 and np.std(x) > 0 else 0.0
         null = _shifted_shares(*cc, chunks, folds)
-        rows.append({"signal": name, "explained": float(_share(z1, pred)), "sign": "+" if c >= 0 else "-",
+        rows.append({"signal": name, "explained": float(explained_share(z1, pred)), "sign": "+" if c >= 0 else "-",
                      "null": null, "pred": pred})
     orders = order_row(z1, np.asarray(phi, float), sgn, folds, chunks) if phi is not None else None
     if orders is not None:
@@ -319,8 +313,6 @@ def _inputs(prob, e: np.ndarray) -> dict:
     """The pointer's rows (module docstring): z = e / u of the sliding rows, the speed sign, |omega|,
     phi_rot, the rows used, the folds (K_FOLDS contiguous per log), the log of each row and the
     candidate signals."""
-    from .diagnose_stats import K_FOLDS
-
     ns = prob.n_slide
     log_id = prob.log_id[:ns]
     u = np.concatenate([lg.agg(lg.sig["u"]) for lg in prob.logs])
@@ -332,7 +324,7 @@ def _inputs(prob, e: np.ndarray) -> dict:
     return {"z": np.where(ok, np.nan_to_num(e) / np.where(ok, u, 1.0), 0.0), "sgn": np.sign(u), "ok": ok,
             "speed": np.concatenate([lg.agg(lg.sig["abs_omega"]) for lg in prob.logs]),
             "phi": np.concatenate([lg.agg(lg.sig["phi_rot"]) for lg in prob.logs]),
-            "folds": folds, "log_id": log_id, "sigs": candidates(prob), "min_rows": 4 * NB * K_FOLDS}
+            "folds": folds, "log_id": log_id, "sigs": candidates(prob)}
 
 
 def _step(prob, d: dict, z: np.ndarray, skip: set[str] = frozenset()) -> tuple[list, list, dict]:
@@ -342,7 +334,7 @@ def _step(prob, d: dict, z: np.ndarray, skip: set[str] = frozenset()) -> tuple[l
     per_log, log_sigs, nulls, preds = [], {}, {}, {}
     for i, lg in enumerate(prob.logs):
         m = d["ok"] & (d["log_id"] == i)
-        if m.sum() < d["min_rows"]:
+        if m.sum() < 4 * NB * K_FOLDS:
             continue
         name = lg.name if lg.name not in log_sigs else f"{lg.name}#{i}"  # two logs of one name
         log_sigs[name] = {k: v[m] for k, v in d["sigs"].items() if _base(k) not in skip}

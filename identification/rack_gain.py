@@ -34,8 +34,6 @@ from .load_direction import NAME as LOAD_DIR
 
 #: what a log needs for the estimator's error: its inputs (paper Fig. 8), the load cell, time
 ESTIMATOR_SIGNALS = ("t", "T_sen", "T_em", "omega_rot", "phi_rot", "F_r")
-#: RackForceCV's memo key of the params as given (no effect list is a 1-tuple of this string)
-GIVEN = ("<params given>",)
 
 
 def sample_folds(lg: LogData, t_rows: np.ndarray, fold_rows: np.ndarray, k: int) -> np.ndarray:
@@ -62,6 +60,7 @@ class RackForceCV:
         self.span = (max(float(np.nanmax(np.abs(lg.sig["omega_rot"]))) for lg in prob.logs),
                      max(float(np.nanmax(np.abs(lg.sig["F_r"]))) for lg in prob.logs))
         self._memo: dict[tuple[str, ...], np.ndarray] = {}
+        self._given: np.ndarray | None = None
 
     @property
     def names(self) -> dict[int, str]:
@@ -95,13 +94,11 @@ class RackForceCV:
     def given(self) -> np.ndarray:
         """F_r - F_r_hat of the params as given (not refitted: the model the user runs now) on the same
         samples as `__call__`, NaN outside the test stretches; one estimator run per log."""
-        if GIVEN not in self._memo:
-            parts = []
-            for i in self.logs:
-                e = self.prob.logs[i].rack_force_error(self.params)
-                parts.append(np.where(self.sample_fold[i] >= 0, e, np.nan))
-            self._memo[GIVEN] = np.concatenate(parts) if parts else np.zeros(0)
-        return self._memo[GIVEN]
+        if self._given is None:
+            parts = [np.where(self.sample_fold[i] >= 0, self.prob.logs[i].rack_force_error(self.params), np.nan)
+                     for i in self.logs]
+            self._given = np.concatenate(parts) if parts else np.zeros(0)
+        return self._given
 
 
 def rms_se(e: np.ndarray, group: np.ndarray, tau: float) -> float:
@@ -167,7 +164,8 @@ def rack_figures(rack: RackForceCV, rows: list[dict], base: list[str], named: li
     only from 110 to 105 N without the inertia term, while the held-out second sweep's error with
     both was 9.8 N against 34.1 N with the inertia term alone) and in the TOP best other rows
     (against the baseline):
-    `best_log`'s figures with `passes_test` at `alpha` / the number of (row, log) tests. Reported, not
+    `best_log`'s figures with `passes_test` at `alpha` / the number of (row, log) tests, the test
+    against the params as given (`_against_given`) and `material`: both passed. Reported, not
     a test that names: on the project's mismatch world with no hidden effect a delay term lowers the
     rack-force error of the 1-mass model's unmodelled lags too (measured: `signal_delay` beyond its
     band in the `all` variant), so a gain on the estimate alone is no evidence of which physics it is."""
@@ -186,6 +184,7 @@ def rack_figures(rack: RackForceCV, rows: list[dict], base: list[str], named: li
             rf["passes_test"] = bool(rf["p_value"] < alpha / m)
             rf["tests"] = m
             rf.update(_against_given(rack, e1, rf["log"], alpha / m))
+            rf["material"] = rf["passes_test"] and rf["beats_given"]
         r["rack_force"] = rf
 
 

@@ -79,11 +79,17 @@ def _columns(phi: np.ndarray, sgn: np.ndarray, order: float) -> np.ndarray:
 
 def held_out_share(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray, order: float) -> float:
     """Share of z that sin/cos(order phi) per speed sign explain, held out (`held_out_fit`)."""
-    tot = float(z @ z)
-    if not tot > 0 or not np.isfinite(order):
+    if not np.isfinite(order):
         return 0.0
-    r = z - held_out_fit(z, phi, sgn, folds, order)
-    return 1.0 - float(r @ r) / tot
+    return explained_share(z, held_out_fit(z, phi, sgn, folds, order))
+
+
+def explained_share(z: np.ndarray, pred: np.ndarray) -> float:
+    """1 - |z - pred|^2 / |z|^2: the share of z a prediction explains (0 for z = 0); the pointer's
+    statistic for every signal."""
+    tot = float(z @ z)
+    r = z - pred
+    return 1.0 - float(r @ r) / tot if tot > 0 else 0.0
 
 
 def held_out_fit(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray, order: float) -> np.ndarray:
@@ -107,8 +113,8 @@ def held_out_fit(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndar
 def order_row(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray,
               chunks: list[np.ndarray]) -> dict | None:
     """The pointer's row for the rotor angle's orders: `explained` (held-out share at the best
-    order), `order`, `pred` (the held-out fit at it), `order_resolution` (the transform's spacing of orders, one period over the
-    angle range), and `null` (the same for each shifted residual of `chunks`, rows x shifts)."""
+    order), `order`, `pred` (the held-out fit at it), `order_resolution` (the transform's spacing of
+    orders, one period over the angle range), and `null` (the same for each shifted residual of `chunks`, rows x shifts)."""
     if len(z) < 8 or np.ptp(phi) < 2 * np.pi / ORDER_MIN:
         return None  # less than one period of the slowest order: nothing to tell
     n0 = float(best_orders(z, phi, sgn)[0])
@@ -116,5 +122,6 @@ def order_row(z: np.ndarray, phi: np.ndarray, sgn: np.ndarray, folds: np.ndarray
     for Z in chunks:
         for j, n in enumerate(best_orders(Z, phi, sgn)):
             null.append(held_out_share(Z[:, j], phi, sgn, folds, float(n)))
-    return {"signal": "phi_rot", "explained": held_out_share(z, phi, sgn, folds, n0), "sign": "+",
-            "order": n0, "pred": held_out_fit(z, phi, sgn, folds, n0), "order_resolution": 2 * np.pi / float(np.ptp(phi)), "null": np.asarray(null)}
+    pred = held_out_fit(z, phi, sgn, folds, n0) if np.isfinite(n0) else np.zeros_like(z)
+    return {"signal": "phi_rot", "explained": explained_share(z, pred), "sign": "+", "order": n0, "pred": pred,
+            "order_resolution": 2 * np.pi / float(np.ptp(phi)), "null": np.asarray(null)}

@@ -80,7 +80,7 @@ def test_the_shifted_null_equals_the_held_out_share_of_each_shifted_residual():
     folds = np.minimum(np.arange(n) * 10 // n, 9)
     z = np.cumsum(rng.standard_normal(n)) * 1e-3 + 0.01 * np.sin(cell)
     lags = pt._lags(n, 5, 37)
-    one_by_one = [pt._share(zs, pt.cell_cv(cell, nc, zs, folds)) for zs in (np.roll(z, int(L)) for L in lags)]
+    one_by_one = [pt.explained_share(zs, pt.cell_cv(cell, nc, zs, folds)) for zs in (np.roll(z, int(L)) for L in lags)]
     chunk = pt.SHIFT_CHUNK
     try:
         pt.SHIFT_CHUNK = 10 * n  # 4 chunks of 10 shifts and one of 7

@@ -4,7 +4,6 @@ touches an existing log unless ``force``."""
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -23,6 +22,15 @@ _CSV = (".csv", ".txt", ".tsv")
 #: (identification.measured.ecu_delay_of reads it)
 ECU_DELAY_KEY = "ecu_delay"
 ECU_DELAY_MAX = 0.05  # s: longer is not a signal filter but a misassigned time column
+
+
+def ecu_delay_value(value) -> float | None:
+    """`value` as an ECU filter delay (s) in 0 ... ECU_DELAY_MAX, or None when it is not one."""
+    try:
+        d = float(value)
+    except (TypeError, ValueError):
+        return None
+    return d if 0.0 <= d <= ECU_DELAY_MAX else None  # NaN fails the comparison
 
 
 def _kind(path: Path) -> tuple[str, str]:
@@ -66,7 +74,7 @@ def import_file(path: str | os.PathLike, out: str | os.PathLike | None = None, m
     its load cell (the ECU's filter), recorded as metadata ``ecu_delay`` for the identification to
     align by; 0: the file's time stamps taken as they are."""
     path = Path(path)
-    if not (math.isfinite(ecu_delay) and 0.0 <= ecu_delay <= ECU_DELAY_MAX):
+    if ecu_delay_value(ecu_delay) is None:
         raise EpsrigError(f"--ecu-delay: {ecu_delay:g} s is outside 0 ... {ECU_DELAY_MAX:g} s")
     mp = parse_maps(maps)
     ext, packed = _kind(path)
